@@ -1,0 +1,1 @@
+"""Per-ramp agents: local control laws (ALINEA family, queue override)."""

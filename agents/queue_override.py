@@ -1,0 +1,164 @@
+"""Ramp-queue override: raise any law's rate so the ramp queue does not spill back.
+
+Field practice, not part of the study. The override is the standard queue-control law
+(Smaragdis & Papageorgiou): with control interval T (s), queue w (veh) and limit w_max (veh),
+
+    r_q(k) = (w(k) - w_max) * 3600 / T + d̂(k),
+    d̂(k)  = (w(k) - w(k-1)) * 3600 / T + r(k-1),
+
+where d̂ is the ramp demand (veh/h) estimated by vehicle conservation over the last interval and
+r(k-1) the rate last applied. r_q is the rate that brings the queue to exactly w_max by the end
+of the next interval if demand stays at d̂. The applied rate is max(inner rate, r_q), clipped to
+the bounds; the override is *active* when r_q exceeds the inner law's rate, i.e. when the queue
+would pass its limit at the inner rate.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import ClassVar
+
+from agents.laws import (
+    ControlLaw,
+    Decision,
+    LocalMeasurement,
+    _config_nonnegative,
+    _config_positive,
+    check_applied_rate,
+)
+from rampnet.errors import ConfigError
+
+__all__ = ["QueueOverride", "QueueOverrideParams"]
+
+
+@dataclass(frozen=True)
+class QueueOverrideParams:
+    """Settings of :class:`QueueOverride`.
+
+    Parameters
+    ----------
+    queue_limit_veh : float
+        Largest admissible ramp queue w_max (veh), >= 0.
+    interval_s : float
+        Control interval T (s), > 0; must match the interval the world aggregates over.
+
+    Raises
+    ------
+    ConfigError
+        If a value is not finite or out of its range.
+    """
+
+    queue_limit_veh: float
+    interval_s: float
+
+    def __post_init__(self) -> None:
+        object.__setattr__(
+            self,
+            "queue_limit_veh",
+            _config_nonnegative("QueueOverrideParams", "queue_limit_veh", self.queue_limit_veh),
+        )
+        object.__setattr__(
+            self,
+            "interval_s",
+            _config_positive("QueueOverrideParams", "interval_s", self.interval_s),
+        )
+
+
+class QueueOverride(ControlLaw):
+    """Wrap ``inner`` so the ramp queue is kept below ``queue_limit_veh``.
+
+    Each step the inner law is run first (always, so its state tracks every good measurement),
+    then the queue-control rate r_q (see the module docstring) is computed from the queue; the
+    decision is ``max(inner rate, r_q)`` clipped to the inner law's bounds. When r_q wins, the
+    note says the override was active, with the queue, its limit, the demand estimate and both
+    rates.
+
+    A bad queue (NaN, infinite, negative) holds the last applied rate and is reported; it is not
+    stored. The queue kept for the demand estimate is then the last good one, and the estimate
+    spreads the change over the intervals since, assuming the applied rate was held meanwhile:
+    d̂ = (w(k) - w_last) * 3600 / (n T) + r(k-1) after n intervals. On the first step (or the
+    first after :meth:`reset`) there is no previous queue and d̂ = r(k-1).
+
+    Parameters
+    ----------
+    inner : ControlLaw
+        The law whose rate may be raised; its bounds are the override's bounds.
+    queue_limit_veh : float
+        Largest admissible ramp queue w_max (veh), >= 0.
+    interval_s : float
+        Control interval T (s), > 0.
+
+    Raises
+    ------
+    ConfigError
+        If ``inner`` is not a :class:`~agents.laws.ControlLaw` or a setting is invalid.
+    """
+
+    name: ClassVar[str] = "queue-override"
+
+    def __init__(self, inner: ControlLaw, queue_limit_veh: float, interval_s: float) -> None:
+        if not isinstance(inner, ControlLaw):
+            raise ConfigError(f"QueueOverride.inner must be a ControlLaw, got {inner!r}")
+        super().__init__(inner.bounds)
+        self.inner: ControlLaw = inner
+        self.params: QueueOverrideParams = QueueOverrideParams(queue_limit_veh, interval_s)
+        self._previous_queue_veh: float | None = None
+        self._intervals_since_previous: int = 0
+
+    @property
+    def previous_queue_veh(self) -> float | None:
+        """The last good queue reading (veh), or ``None`` before the first one."""
+        return self._previous_queue_veh
+
+    def decide(self, m: LocalMeasurement, last_applied_veh_h: float) -> Decision:
+        """Inner law's decision, raised to the queue-control rate if needed.
+
+        See :meth:`ControlLaw.decide`.
+        """
+        last = check_applied_rate(last_applied_veh_h, self.bounds)
+        inner = self.inner.decide(m, last)
+        inner_suffix = "" if inner.note is None else f"; {self.inner.name}: {inner.note}"
+
+        bad = m.problems(("queue_veh",))
+        if bad:
+            if self._previous_queue_veh is not None:
+                self._intervals_since_previous += 1
+            return Decision(
+                last,
+                note=f"held last applied rate {last:g} veh/h: {'; '.join(bad)}{inner_suffix}",
+            )
+
+        queue = float(m.queue_veh)
+        limit = self.params.queue_limit_veh
+        per_hour = 3600.0 / self.params.interval_s  # (veh/interval) -> veh/h
+        if self._previous_queue_veh is None:
+            demand = last
+        else:
+            n = self._intervals_since_previous
+            demand = (queue - self._previous_queue_veh) * per_hour / n + last
+        self._previous_queue_veh = queue
+        self._intervals_since_previous = 1
+
+        queue_rate = (queue - limit) * per_hour + demand
+        if math.isnan(queue_rate) or not queue_rate > inner.rate_veh_h:
+            return inner
+        rate = self.bounds.clip(queue_rate)
+        predicted = queue + (demand - inner.rate_veh_h) / per_hour
+        capped = " (capped at r_max)" if queue_rate > self.bounds.r_max_veh_h else ""
+        note = (
+            f"queue override active: queue_veh={queue:g} veh would reach {predicted:.1f} veh "
+            f"(limit {limit:g} veh) at the {self.inner.name} rate {inner.rate_veh_h:g} veh/h; "
+            f"estimated ramp demand {demand:.1f} veh/h, queue-control rate {queue_rate:.1f} "
+            f"veh/h, applied {rate:g} veh/h{capped}{inner_suffix}"
+        )
+        return Decision(rate, note=note)
+
+    def reset(self) -> None:
+        """Forget the previous queue and reset the inner law."""
+        self._previous_queue_veh = None
+        self._intervals_since_previous = 0
+        self.inner.reset()
+
+    def __repr__(self) -> str:
+        return f"QueueOverride(inner={self.inner!r}, params={self.params!r})"

@@ -1,0 +1,1 @@
+"""Coordinator: identification (SINDYc, DMDc) and MPC."""

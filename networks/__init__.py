@@ -1,0 +1,1 @@
+"""Bundled SUMO networks and the scenario registry."""

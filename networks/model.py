@@ -1,0 +1,182 @@
+"""Plain data describing a network design before it is written to disk.
+
+A builder (``single``, ``corridor``, ``glendale``) returns a :class:`Design`; :mod:`networks.build`
+writes it as plain-XML sources, runs netconvert and writes routes, detectors and the scenario
+file. Everything here is immutable and free of SUMO imports.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+
+@dataclass(frozen=True)
+class Node:
+    """A plain-XML node.
+
+    Parameters
+    ----------
+    id : str
+        SUMO node id.
+    x, y : float
+        Position (m).
+    type : str
+        SUMO node type (``"priority"`` or ``"traffic_light"``).
+    tl : str or None
+        Traffic-light id when ``type == "traffic_light"`` (defaults to the node id in SUMO).
+    """
+
+    id: str
+    x: float
+    y: float
+    type: str = "priority"
+    tl: str | None = None
+
+
+@dataclass(frozen=True)
+class Edge:
+    """A plain-XML edge.
+
+    Parameters
+    ----------
+    id, from_node, to_node : str
+        SUMO ids.
+    lanes : int
+        Number of lanes.
+    speed : float
+        Speed limit (m/s).
+    length : float
+        Length (m), written explicitly so positions match the layout exactly.
+    priority : int
+        Right-of-way priority (mainline > ramps).
+    """
+
+    id: str
+    from_node: str
+    to_node: str
+    lanes: int
+    speed: float
+    length: float
+    priority: int = 1
+
+
+@dataclass(frozen=True)
+class Connection:
+    """A lane-to-lane connection (``from_edge_fromLane -> to_edge_toLane``)."""
+
+    from_edge: str
+    to_edge: str
+    from_lane: int
+    to_lane: int
+
+
+@dataclass(frozen=True)
+class Flow:
+    """A Poisson vehicle flow between two edges.
+
+    Parameters
+    ----------
+    id : str
+        SUMO flow id.
+    from_edge, to_edge : str
+        Origin and destination edges; SUMO routes between them at insertion.
+    veh_per_h : float
+        Mean arrival rate (veh/h); arrivals are exponential (``period="exp(rate/s)"``).
+    """
+
+    id: str
+    from_edge: str
+    to_edge: str
+    veh_per_h: float
+
+
+@dataclass(frozen=True)
+class Loop:
+    """An E1 induction loop: ``id`` on ``lane`` at ``pos`` (m from the lane's start)."""
+
+    id: str
+    lane: str
+    pos: float
+
+
+@dataclass(frozen=True)
+class Station:
+    """A detector station: display ``id`` and its loops, one per mainline lane."""
+
+    id: str
+    loops: tuple[str, ...]
+
+
+@dataclass(frozen=True)
+class Meter:
+    """A ramp meter as the scenario file describes it (see ``scenario.toml``)."""
+
+    id: str
+    tls: str
+    lanes: tuple[str, ...]
+    queue_edges: tuple[str, ...]
+    station: str
+    queue_limit_veh: int
+
+
+@dataclass(frozen=True)
+class Control:
+    """Controller defaults written to the scenario's ``[control]`` table.
+
+    Times are in seconds, rates in veh/h, occupancy in percent.
+    """
+
+    burn_in_s: int
+    duration_s: int
+    interval_s: int = 120
+    r_min_veh_h: int = 200
+    r_max_veh_h: int = 1800
+    green_s: int = 2
+    target_occupancy_pct: float = 15
+
+
+@dataclass(frozen=True)
+class PlainNet:
+    """Nodes, edges and connections: the input to netconvert."""
+
+    nodes: tuple[Node, ...]
+    edges: tuple[Edge, ...]
+    connections: tuple[Connection, ...]
+
+
+@dataclass(frozen=True)
+class Design:
+    """Everything a bundled scenario consists of.
+
+    Parameters
+    ----------
+    name : str
+        Scenario name as written to ``scenario.toml`` (the normalised spec).
+    stem : str
+        File stem of the SUMO files (``<stem>.net.xml`` ...).
+    description : str
+        One-line description.
+    net : PlainNet
+        Network source.
+    flows : tuple of Flow
+        Demand, all flows active over ``[0, burn_in_s + duration_s)``.
+    loops : tuple of Loop
+        Every induction loop.
+    stations, meters : tuple
+        Scenario entries, in order.
+    control : Control
+        Controller defaults.
+    extra_args : tuple of str
+        Extra SUMO command-line arguments.
+    """
+
+    name: str
+    stem: str
+    description: str
+    net: PlainNet
+    flows: tuple[Flow, ...]
+    loops: tuple[Loop, ...]
+    stations: tuple[Station, ...]
+    meters: tuple[Meter, ...]
+    control: Control
+    extra_args: tuple[str, ...] = field(default_factory=tuple)

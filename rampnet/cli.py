@@ -1,0 +1,115 @@
+"""The ``rampnet`` command line."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+from rampnet.errors import ConfigError, RampnetError
+
+__all__ = ["main"]
+
+
+def _seeds(text: str) -> list[int]:
+    try:
+        seeds = [int(part) for part in text.split(",") if part.strip()]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"seeds must be integers like 1,2,3, got {text!r}") from None
+    if not seeds or len(set(seeds)) != len(seeds):
+        raise argparse.ArgumentTypeError(f"seeds must be distinct integers, got {text!r}")
+    return seeds
+
+
+def _positive_seconds(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected seconds, got {text!r}") from None
+    if not value > 0:
+        raise argparse.ArgumentTypeError(f"expected a positive number of seconds, got {text!r}")
+    return value
+
+
+def _cmd_scenarios(args: argparse.Namespace) -> int:
+    import networks
+    from sim.scenario import load_scenario
+
+    for bundled in networks.bundled():
+        scenario = load_scenario(bundled.example_spec)
+        c = scenario.control
+        print(f"{bundled.example_spec}: {bundled.description}")
+        print(f"  control interval {c.interval_s:g} s, burn-in {c.burn_in_s:g} s, "
+              f"analysis {c.duration_s:g} s, rates [{c.r_min_veh_h:g}, {c.r_max_veh_h:g}] veh/h, "
+              f"target {c.target_occupancy_pct:g} %")  # fmt: skip
+        print(f"  stations ({len(scenario.stations)}): {', '.join(scenario.station_ids)}")
+        print(f"  meters ({len(scenario.meters)}):")
+        for meter in scenario.meters:
+            print(f"    {meter.id} (light {meter.tls}, reads {meter.station})")
+    return 0
+
+
+def _cmd_compare(args: argparse.Namespace) -> int:
+    from rampnet.compare import run_comparison
+    from rampnet.controllers import parse_controllers
+    from sim.scenario import load_scenario
+
+    scenario = load_scenario(args.scenario)
+    changes = {}
+    if args.duration is not None:
+        changes["duration_s"] = args.duration
+    if args.burn_in is not None:
+        changes["burn_in_s"] = args.burn_in
+    if changes:
+        scenario = scenario.with_control(**changes)
+    controllers = parse_controllers(args.controllers)
+    if args.jobs < 1:
+        raise ConfigError(f"--jobs must be >= 1, got {args.jobs}")
+    output = run_comparison(
+        scenario, controllers, args.seeds, Path(args.out), jobs=args.jobs,
+        progress=not args.no_progress,
+    )  # fmt: skip
+    import pandas as pd
+
+    with pd.option_context("display.width", 160, "display.max_columns", 20):
+        print(output.summary.round(2).to_string(index=False))
+    print(f"\nresults written to {output.out} (wall time {output.wall_s:.1f} s)")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="rampnet", description=__doc__)
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    p = sub.add_parser("scenarios", help="list the bundled scenarios with their meters and stations")
+    p.set_defaults(func=_cmd_scenarios)
+
+    p = sub.add_parser("compare", help="run controllers over seeds and write result files")
+    p.add_argument("--scenario", required=True,
+                   help="bundled name (single, corridor:N, glendale) or a scenario .toml file")
+    p.add_argument("--controllers", default="none,alinea",
+                   help="comma-separated: none, fixed[:RATE], alinea, pi-alinea, fl-alinea; "
+                        "append +q for the queue override (default: none,alinea)")
+    p.add_argument("--seeds", type=_seeds, default=[1], help="SUMO seeds, e.g. 1,2,3")
+    p.add_argument("--out", required=True, help="results folder")
+    p.add_argument("--duration", type=_positive_seconds, help="analysis window (s)")
+    p.add_argument("--burn-in", type=_positive_seconds, help="burn-in with meters dark (s)")
+    p.add_argument("--jobs", type=int, default=1, help="runs in parallel (processes)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(func=_cmd_compare)  # fmt: skip
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``rampnet`` command."""
+    args = build_parser().parse_args(argv)
+    try:
+        return int(args.func(args))
+    except RampnetError as exc:
+        print(f"rampnet: error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,35 @@
+"""The exception hierarchy shared by every rampnet package.
+
+Each error subclasses :class:`RampnetError` and the built-in it behaves like, so callers can catch
+either ``RampnetError`` or, say, ``ValueError``.
+"""
+
+from __future__ import annotations
+
+
+class RampnetError(Exception):
+    """Base class of every error rampnet raises on purpose."""
+
+
+class ConfigError(RampnetError, ValueError):
+    """A configuration value (TOML entry, command-line option, constructor argument) is invalid."""
+
+
+class ScenarioError(ConfigError):
+    """A scenario file is malformed or names something its SUMO network does not have."""
+
+
+class NetworkBuildError(RampnetError, RuntimeError):
+    """Building a bundled network (netconvert, route or detector generation) failed."""
+
+
+class RateOutOfRangeError(RampnetError, ValueError):
+    """A metering rate (veh/h) outside [r_min, r_max] or not finite was commanded."""
+
+
+class MeasurementError(RampnetError, ValueError):
+    """A measurement is unusable: NaN, infinite, negative or out of its physical range."""
+
+
+class SimulationError(RampnetError, RuntimeError):
+    """The SUMO simulation failed or was used out of order (e.g. stepped before reset)."""

@@ -1,0 +1,146 @@
+"""Turn episode results into the result files' tables (pandas DataFrames).
+
+Column names here are the file format of ``rampnet compare``; the metric definitions themselves
+live in :mod:`sim.metrics`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import pandas as pd
+
+from rampnet.runner import EpisodeResult
+
+__all__ = [
+    "METER_COLUMNS",
+    "STATION_COLUMNS",
+    "SUMMARY_COLUMNS",
+    "meters_frame",
+    "stations_frame",
+    "summary_frame",
+    "timeseries_frame",
+]
+
+SUMMARY_COLUMNS = [
+    "controller",
+    "seed",
+    "tts_veh_h",
+    "throughput_veh",
+    "mean_occ_dev_pct",
+    "mean_flow_veh_h",
+    "mean_green_share_pct",
+    "max_ramp_queue_veh",
+    "mean_ramp_delay_s",
+]
+STATION_COLUMNS = ["controller", "seed", "station", "occ_dev_pct", "flow_veh_h"]
+METER_COLUMNS = [
+    "controller",
+    "seed",
+    "meter",
+    "green_share_pct",
+    "mean_rate_veh_h",
+    "max_queue_veh",
+]
+
+
+def summary_frame(results: Sequence[EpisodeResult]) -> pd.DataFrame:
+    """One row per (controller, seed): the network-level metrics."""
+    rows = [{"controller": r.controller, "seed": r.seed, **r.metrics().summary()} for r in results]
+    return pd.DataFrame(rows, columns=SUMMARY_COLUMNS)
+
+
+def stations_frame(results: Sequence[EpisodeResult]) -> pd.DataFrame:
+    """One row per (controller, seed, station)."""
+    rows = []
+    for r in results:
+        m = r.metrics()
+        for i, sid in enumerate(m.station_ids):
+            rows.append(
+                {
+                    "controller": r.controller,
+                    "seed": r.seed,
+                    "station": sid,
+                    "occ_dev_pct": float(m.occ_dev_pct[i]),
+                    "flow_veh_h": float(m.flow_veh_h[i]),
+                }
+            )
+    return pd.DataFrame(rows, columns=STATION_COLUMNS)
+
+
+def meters_frame(results: Sequence[EpisodeResult]) -> pd.DataFrame:
+    """One row per (controller, seed, meter)."""
+    rows = []
+    for r in results:
+        m = r.metrics()
+        for i, mid in enumerate(m.meter_ids):
+            rows.append(
+                {
+                    "controller": r.controller,
+                    "seed": r.seed,
+                    "meter": mid,
+                    "green_share_pct": float(m.green_share_pct[i]),
+                    "mean_rate_veh_h": float(m.mean_rate_veh_h[i]),
+                    "max_queue_veh": float(m.max_queue_veh[i]),
+                }
+            )
+    return pd.DataFrame(rows, columns=METER_COLUMNS)
+
+
+def timeseries_frame(results: Sequence[EpisodeResult]) -> pd.DataFrame:
+    """Long table, one row per (controller, seed, control step, element).
+
+    ``element`` is ``station`` (occupancy, flow, speed), ``meter`` (rate, queue, backlog,
+    discharged vehicles, green share and the rate's ``source``: ``dark`` during the burn-in,
+    ``local`` for a local law) or ``network`` (TTS, arrivals, vehicles running and waiting).
+    """
+    rows = []
+    for r in results:
+        stations, meters = r.scenario.station_ids, r.scenario.meter_ids
+        for m in r.measurements:
+            base = {
+                "controller": r.controller,
+                "seed": r.seed,
+                "k": m.k,
+                "t_start_s": m.t_start_s,
+                "t_end_s": m.t_end_s,
+            }
+            for i, sid in enumerate(stations):
+                rows.append(
+                    {
+                        **base,
+                        "element": "station",
+                        "id": sid,
+                        "occupancy_pct": float(m.occupancy_pct[i]),
+                        "flow_veh_h": float(m.flow_veh_h[i]),
+                        "speed_m_s": float(m.speed_m_s[i]),
+                    }
+                )
+            for i, mid in enumerate(meters):
+                rows.append(
+                    {
+                        **base,
+                        "element": "meter",
+                        "id": mid,
+                        "rate_veh_h": float(m.rate_veh_h[i]),
+                        "queue_veh": float(m.queue_veh[i]),
+                        "max_queue_veh": float(m.max_queue_veh[i]),
+                        "backlog_veh": float(m.backlog_veh[i]),
+                        "discharged_veh": float(m.discharged_veh[i]),
+                        "green_share_pct": float(m.green_share_pct[i]),
+                        "source": "dark" if m.dark[i] else "local",
+                    }
+                )
+            rows.append(
+                {
+                    **base,
+                    "element": "network",
+                    "id": "",
+                    "tts_veh_h": m.tts_veh_h,
+                    "arrived_veh": float(m.arrived_veh),
+                    "running_veh": float(m.running_veh),
+                    "waiting_veh": float(m.waiting_veh),
+                    "teleports": float(m.teleports),
+                }
+            )
+    return pd.DataFrame(rows)

@@ -1,0 +1,123 @@
+"""Run one controller on one seed in this process: the world plus one local law per meter."""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from agents.laws import LocalMeasurement
+from rampnet.controllers import ControllerSpec
+from sim.measurement import IntervalMeasurement
+from sim.metrics import RunMetrics, run_metrics
+from sim.scenario import Scenario
+from sim.world import World
+
+__all__ = ["EpisodeResult", "run_episode"]
+
+
+@dataclass
+class EpisodeResult:
+    """Everything one (controller, seed) run produced.
+
+    Attributes
+    ----------
+    controller : str
+        The controller's label.
+    seed : int
+    scenario : Scenario
+        The scenario as run (with any duration / burn-in override).
+    measurements : list of IntervalMeasurement
+        Every interval, burn-in (k < 0) included.
+    notes : list of (k, meter id, note)
+        What the laws reported (held rates on bad measurements, active queue overrides).
+    wall_s : float
+        Wall time of the run (s).
+    """
+
+    controller: str
+    seed: int
+    scenario: Scenario
+    measurements: list[IntervalMeasurement]
+    notes: list[tuple[int, str, str]] = field(default_factory=list)
+    wall_s: float = 0.0
+
+    def metrics(self) -> RunMetrics:
+        return run_metrics(
+            self.measurements,
+            self.scenario.station_ids,
+            self.scenario.meter_ids,
+            self.scenario.control.target_occupancy_pct,
+        )
+
+
+def local_measurements(
+    scenario: Scenario, measurement: IntervalMeasurement
+) -> list[LocalMeasurement]:
+    """What each meter's agent sees of an interval, in scenario order."""
+    result = []
+    for i, meter in enumerate(scenario.meters):
+        s = scenario.station_index(meter.station)
+        result.append(
+            LocalMeasurement(
+                occupancy_pct=float(measurement.occupancy_pct[s]),
+                flow_veh_h=float(measurement.flow_veh_h[s]),
+                queue_veh=float(measurement.queue_veh[i]),
+            )
+        )
+    return result
+
+
+def run_episode(
+    scenario: Scenario,
+    controller: ControllerSpec,
+    seed: int,
+    *,
+    progress: bool = False,
+) -> EpisodeResult:
+    """Run ``controller`` over ``scenario``'s burn-in and analysis window with SUMO seed ``seed``.
+
+    Parameters
+    ----------
+    scenario : Scenario
+    controller : ControllerSpec
+    seed : int
+    progress : bool
+        Show a per-step progress bar (tqdm).
+
+    Returns
+    -------
+    EpisodeResult
+    """
+    started = time.perf_counter()
+    laws = controller.build(scenario)
+    notes: list[tuple[int, str, str]] = []
+    with World(scenario) as world:
+        measurement = world.reset(seed=seed)
+        history = [measurement]
+        steps = range(scenario.control.steps)
+        if progress:
+            from tqdm import tqdm
+
+            steps = tqdm(steps, desc=f"{controller.label} seed {seed}", unit="step", leave=False)
+        for k in steps:
+            applied = measurement.rate_veh_h
+            rates = np.empty(len(laws))
+            for i, (law, local) in enumerate(
+                zip(laws, local_measurements(scenario, measurement), strict=True)
+            ):
+                decision = law.decide(local, float(applied[i]))
+                rates[i] = decision.rate_veh_h
+                if decision.note:
+                    notes.append((k, scenario.meters[i].id, decision.note))
+            measurement = world.step(rates)
+            history.append(measurement)
+    return EpisodeResult(
+        controller=controller.label,
+        seed=seed,
+        scenario=scenario,
+        measurements=history,
+        notes=notes,
+        wall_s=time.perf_counter() - started,
+    )

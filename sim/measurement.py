@@ -1,0 +1,79 @@
+"""What the world measures over one control interval."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = ["IntervalMeasurement"]
+
+
+@dataclass(frozen=True)
+class IntervalMeasurement:
+    """Aggregates over one control interval [t_start_s, t_end_s).
+
+    Station arrays have shape (n,) in scenario order; meter arrays shape (m,).
+
+    Attributes
+    ----------
+    k : int
+        Control step: 0 is the first interval of the analysis window, negative in the burn-in.
+    t_start_s, t_end_s : float
+        Simulation time bounds (s).
+    occupancy_pct : ndarray, shape (n,)
+        Station occupancy, mean over lanes and steps (%), from SUMO's E1 interval values.
+    flow_veh_h : ndarray, shape (n,)
+        Station flow, sum over lanes (veh/h).
+    speed_m_s : ndarray, shape (n,)
+        Station speed, vehicle-weighted over lanes (m/s); NaN when no vehicle passed.
+    rate_veh_h : ndarray, shape (m,)
+        Metering rate applied during the interval (veh/h); r_max when dark.
+    dark : ndarray of bool, shape (m,)
+        True where the meter was switched off (all green) for the interval.
+    green_share_pct : ndarray, shape (m,)
+        Share of the interval the ramp links showed green (%).
+    queue_veh : ndarray, shape (m,)
+        Vehicles on the meter's queue edges at the end of the interval.
+    max_queue_veh : ndarray, shape (m,)
+        Largest number of vehicles on the queue edges at any step of the interval.
+    backlog_veh : ndarray, shape (m,)
+        Vehicles waiting to be inserted on the queue edges at the end of the interval.
+    discharged_veh : ndarray, shape (m,)
+        Vehicles that reached the meter's stop line during the interval.
+    ramp_time_veh_s : ndarray, shape (m,)
+        Integral of (queue + backlog) over the interval (veh·s).
+    tts_veh_h : float
+        Total time spent in the interval: vehicles in the network plus those waiting to be
+        inserted, integrated over time (veh·h).
+    arrived_veh : int
+        Vehicles that finished their trips during the interval.
+    running_veh, waiting_veh : int
+        Vehicles in the network and waiting for insertion at the end of the interval.
+    teleports : int
+        Vehicles SUMO teleported (jam resolution) during the interval.
+    """
+
+    k: int
+    t_start_s: float
+    t_end_s: float
+    occupancy_pct: np.ndarray
+    flow_veh_h: np.ndarray
+    speed_m_s: np.ndarray
+    rate_veh_h: np.ndarray
+    dark: np.ndarray
+    green_share_pct: np.ndarray
+    queue_veh: np.ndarray
+    max_queue_veh: np.ndarray
+    backlog_veh: np.ndarray
+    discharged_veh: np.ndarray
+    ramp_time_veh_s: np.ndarray
+    tts_veh_h: float
+    arrived_veh: int
+    running_veh: int
+    waiting_veh: int
+    teleports: int
+
+    @property
+    def interval_s(self) -> float:
+        return self.t_end_s - self.t_start_s

@@ -1,0 +1,130 @@
+"""The metric definitions: the single place every table, test and report takes them from.
+
+All metrics are over the analysis window, i.e. the measurements with k >= 0.
+
+Per station
+    ``occ_dev_pct``: mean over control steps of |occupancy − ô| (%);
+    ``flow_veh_h``: mean flow (veh/h).
+Per meter
+    ``green_share_pct``: share of time the ramp links showed green (%), = r·M_G/3600 for a rate r;
+    ``mean_rate_veh_h``: mean applied rate (veh/h);
+    ``max_queue_veh``: largest number of vehicles on the meter's queue edges at any SUMO step;
+    ``mean_ramp_delay_s``: time spent on the ramp's queue edges or waiting to be inserted there,
+    per vehicle served by the meter (s) — Little's law over the window.
+Network
+    ``tts_veh_h``: total time spent, vehicles in the network plus those waiting to be inserted,
+    integrated over the window (veh·h); ``throughput_veh``: vehicles that finished their trips.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from rampnet.errors import ConfigError
+from sim.measurement import IntervalMeasurement
+
+__all__ = ["RunMetrics", "flow_gain_veh_h", "run_metrics"]
+
+
+@dataclass(frozen=True)
+class RunMetrics:
+    """Metrics of one run over its analysis window.
+
+    Attributes
+    ----------
+    station_ids : tuple of str, shape (n,)
+    meter_ids : tuple of str, shape (m,)
+    occ_dev_pct, flow_veh_h : ndarray, shape (n,)
+    green_share_pct, mean_rate_veh_h, max_queue_veh, mean_ramp_delay_s : ndarray, shape (m,)
+    tts_veh_h : float
+    throughput_veh : int
+    steps : int
+        Control steps in the window.
+    """
+
+    station_ids: tuple[str, ...]
+    meter_ids: tuple[str, ...]
+    occ_dev_pct: np.ndarray
+    flow_veh_h: np.ndarray
+    green_share_pct: np.ndarray
+    mean_rate_veh_h: np.ndarray
+    max_queue_veh: np.ndarray
+    mean_ramp_delay_s: np.ndarray
+    tts_veh_h: float
+    throughput_veh: int
+    steps: int
+    ramp_time_veh_s: float
+    served_veh: float
+
+    def summary(self) -> dict[str, float]:
+        """Network-level figures: the columns of ``summary.csv``."""
+        return {
+            "tts_veh_h": self.tts_veh_h,
+            "throughput_veh": float(self.throughput_veh),
+            "mean_occ_dev_pct": float(np.mean(self.occ_dev_pct)),
+            "mean_flow_veh_h": float(np.mean(self.flow_veh_h)),
+            "mean_green_share_pct": float(np.mean(self.green_share_pct)),
+            "max_ramp_queue_veh": float(np.max(self.max_queue_veh)),
+            "mean_ramp_delay_s": (
+                self.ramp_time_veh_s / self.served_veh if self.served_veh > 0 else float("nan")
+            ),
+        }
+
+
+def run_metrics(
+    measurements: Sequence[IntervalMeasurement],
+    station_ids: Sequence[str],
+    meter_ids: Sequence[str],
+    target_pct: float | np.ndarray,
+) -> RunMetrics:
+    """Compute a run's metrics from its interval measurements.
+
+    Parameters
+    ----------
+    measurements : sequence of IntervalMeasurement
+        Any mix of burn-in (k < 0) and analysis (k >= 0) intervals; only k >= 0 count.
+    station_ids, meter_ids : sequence of str
+        Names in scenario order (shape (n,) and (m,)).
+    target_pct : float or ndarray of shape (n,)
+        Desired occupancy ô per station (%).
+
+    Returns
+    -------
+    RunMetrics
+
+    Raises
+    ------
+    ConfigError
+        If no measurement lies in the analysis window.
+    """
+    window = [m for m in measurements if m.k >= 0]
+    if not window:
+        raise ConfigError("no measurement in the analysis window (k >= 0) to compute metrics on")
+    occ = np.stack([m.occupancy_pct for m in window])
+    served = np.stack([m.discharged_veh for m in window]).sum(axis=0)
+    ramp_time = np.stack([m.ramp_time_veh_s for m in window]).sum(axis=0)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        delay = np.where(served > 0, ramp_time / np.maximum(served, 1), np.nan)
+    return RunMetrics(
+        station_ids=tuple(station_ids),
+        meter_ids=tuple(meter_ids),
+        occ_dev_pct=np.mean(np.abs(occ - np.asarray(target_pct, dtype=float)), axis=0),
+        flow_veh_h=np.stack([m.flow_veh_h for m in window]).mean(axis=0),
+        green_share_pct=np.stack([m.green_share_pct for m in window]).mean(axis=0),
+        mean_rate_veh_h=np.stack([m.rate_veh_h for m in window]).mean(axis=0),
+        max_queue_veh=np.stack([m.max_queue_veh for m in window]).max(axis=0),
+        mean_ramp_delay_s=delay,
+        tts_veh_h=float(sum(m.tts_veh_h for m in window)),
+        throughput_veh=int(sum(m.arrived_veh for m in window)),
+        steps=len(window),
+        ramp_time_veh_s=float(ramp_time.sum()),
+        served_veh=float(served.sum()),
+    )
+
+
+def flow_gain_veh_h(flow_veh_h: np.ndarray, baseline_flow_veh_h: np.ndarray) -> np.ndarray:
+    """Flow gain per station over a baseline run such as no control (veh/h), shape (n,)."""
+    return np.asarray(flow_veh_h, dtype=float) - np.asarray(baseline_flow_veh_h, dtype=float)

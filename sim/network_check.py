@@ -1,0 +1,231 @@
+"""Check a scenario against its SUMO files and index what the world needs to actuate and measure.
+
+Everything here runs before SUMO starts, so a wrong id fails with a message that names the
+scenario entry, not with a SUMO error half-way through a run.
+"""
+
+from __future__ import annotations
+
+import xml.etree.ElementTree as ET
+from dataclasses import dataclass
+from pathlib import Path
+
+from rampnet.errors import ScenarioError
+from sim.scenario import Scenario
+
+__all__ = ["InductionLoop", "MeterLinks", "NetworkIndex", "check_network"]
+
+# Most permissive first: a link the meter does not own is held at the best state its own
+# program ever gives it, so a metering light at a merge leaves the mainline flowing.
+_PERMISSIVENESS = "GgsuyYoOrx"
+
+
+@dataclass(frozen=True)
+class InductionLoop:
+    """An E1 detector as declared in an additional file."""
+
+    id: str
+    lane: str
+    pos_m: float
+    period_s: float | None
+    source: Path
+
+
+@dataclass(frozen=True)
+class MeterLinks:
+    """How a meter maps onto its traffic light's signal string.
+
+    Attributes
+    ----------
+    tls : str
+        Traffic-light id.
+    ramp_links : tuple of int
+        Link indices the meter switches (incoming lane among the meter's lanes).
+    green_state : str
+        The character used for the ramp links' green (``'G'`` or ``'g'``).
+    ramp_lanes : tuple of str
+        The meter's ramp lanes (stop-line lanes), in scenario order.
+    """
+
+    tls: str
+    ramp_links: tuple[int, ...]
+    green_state: str
+    ramp_lanes: tuple[str, ...]
+
+
+@dataclass(frozen=True)
+class NetworkIndex:
+    """What the world needs from the SUMO files, per scenario entry.
+
+    Attributes
+    ----------
+    meters : tuple of MeterLinks, shape (m,)
+    tls_link_count : dict of str to int
+        Number of links each metering traffic light controls.
+    tls_held_state : dict of str to str
+        Signal string a metering light shows on its non-ramp links (ramp links as ``'r'``).
+    loops : dict of str to InductionLoop
+        Every station loop by id.
+    lane_lengths_m : dict of str to float
+        Length of each meter's ramp lane (m).
+    station_speed_limit_m_s : tuple of float, shape (n,)
+        Highest speed limit over each station's loop lanes (m/s), for normalising speeds.
+    """
+
+    meters: tuple[MeterLinks, ...]
+    tls_link_count: dict[str, int]
+    tls_held_state: dict[str, str]
+    loops: dict[str, InductionLoop]
+    lane_lengths_m: dict[str, float]
+    station_speed_limit_m_s: tuple[float, ...]
+
+
+def read_induction_loops(paths: tuple[Path, ...]) -> dict[str, InductionLoop]:
+    """Every ``inductionLoop`` (or legacy ``e1Detector``) declared in the given additional files."""
+    loops: dict[str, InductionLoop] = {}
+    for path in paths:
+        try:
+            root = ET.parse(path).getroot()
+        except ET.ParseError as exc:
+            raise ScenarioError(f"additional file {str(path)!r} is not valid XML: {exc}") from exc
+        for tag in ("inductionLoop", "e1Detector"):
+            for el in root.iter(tag):
+                lid = el.get("id", "")
+                period = el.get("period", el.get("freq"))
+                try:
+                    loops[lid] = InductionLoop(
+                        id=lid,
+                        lane=el.get("lane", ""),
+                        pos_m=float(el.get("pos", "0")),
+                        period_s=float(period) if period is not None else None,
+                        source=path,
+                    )
+                except ValueError as exc:
+                    raise ScenarioError(
+                        f"induction loop {lid!r} in {str(path)!r} has a bad number: {exc}"
+                    ) from exc
+    return loops
+
+
+def check_network(scenario: Scenario) -> NetworkIndex:
+    """Validate every id the scenario names against its SUMO files.
+
+    Parameters
+    ----------
+    scenario : Scenario
+
+    Returns
+    -------
+    NetworkIndex
+
+    Raises
+    ------
+    ScenarioError
+        On an unreadable network, an unknown traffic light, lane, edge or loop id, a meter whose
+        lanes have no link at its light, or two meters sharing a link (the message names the entry
+        and the id).
+    """
+    import sumolib
+
+    try:
+        net = sumolib.net.readNet(str(scenario.sumo.net), withPrograms=True)
+    except Exception as exc:  # sumolib raises bare SAX / Key / Value errors on broken files
+        raise ScenarioError(
+            f"SUMO network {str(scenario.sumo.net)!r} cannot be read: {exc}"
+        ) from exc
+    lanes = {lane.getID(): lane for edge in net.getEdges() for lane in edge.getLanes()}
+    loops = read_induction_loops(scenario.sumo.additional)
+    for station in scenario.stations:
+        for lid in station.loops:
+            if lid not in loops:
+                raise ScenarioError(
+                    f"station {station.id!r}: induction loop {lid!r} is not declared in the "
+                    f"additional files {[str(p) for p in scenario.sumo.additional]}"
+                )
+            if loops[lid].lane not in lanes:
+                raise ScenarioError(
+                    f"station {station.id!r}: loop {lid!r} sits on lane {loops[lid].lane!r}, "
+                    f"which the network does not have"
+                )
+
+    meters: list[MeterLinks] = []
+    link_count: dict[str, int] = {}
+    held: dict[str, list[str]] = {}
+    owner: dict[tuple[str, int], str] = {}
+    for meter in scenario.meters:
+        where = f"meter {meter.id!r}"
+        for lane in meter.lanes:
+            if lane not in lanes:
+                raise ScenarioError(f"{where}: lane {lane!r} is not in the network")
+        for edge in meter.queue_edges:
+            if not net.hasEdge(edge):
+                raise ScenarioError(f"{where}: queue edge {edge!r} is not in the network")
+        try:
+            tls = net.getTLS(meter.tls)
+        except KeyError:
+            known = sorted(t.getID() for t in net.getTrafficLights())
+            raise ScenarioError(
+                f"{where}: traffic light {meter.tls!r} is not in the network (known: {known[:20]})"
+            ) from None
+        connections = tls.getConnections()
+        n_links = 1 + max(index for _, _, index in connections)
+        link_count[meter.tls] = n_links
+        programs = list(tls.getPrograms().values())
+        states = [ph.state for prog in programs for ph in prog.getPhases()] or ["G" * n_links]
+        if meter.tls not in held:
+            held[meter.tls] = [_most_permissive(states, i) for i in range(n_links)]
+        ramp_links = sorted(
+            {index for in_lane, _, index in connections if in_lane.getID() in meter.lanes}
+        )
+        if not ramp_links:
+            incoming = sorted({in_lane.getID() for in_lane, _, _ in connections})
+            raise ScenarioError(
+                f"{where}: traffic light {meter.tls!r} controls no link from its lanes "
+                f"{list(meter.lanes)} (it controls links from {incoming})"
+            )
+        for index in ramp_links:
+            key = (meter.tls, index)
+            if key in owner:
+                raise ScenarioError(
+                    f"meters {owner[key]!r} and {meter.id!r} overlap: both switch link {index} "
+                    f"of traffic light {meter.tls!r}"
+                )
+            owner[key] = meter.id
+        greens = {held[meter.tls][i] for i in ramp_links}
+        meters.append(
+            MeterLinks(
+                tls=meter.tls,
+                ramp_links=tuple(ramp_links),
+                green_state="g" if greens == {"g"} else "G",
+                ramp_lanes=meter.lanes,
+            )
+        )
+    held_state: dict[str, str] = {}
+    for tls_id, chars in held.items():
+        chars = list(chars)
+        for links in meters:
+            if links.tls == tls_id:
+                for i in links.ramp_links:
+                    chars[i] = "r"
+        held_state[tls_id] = "".join(chars)
+    lane_lengths = {
+        lane: lanes[lane].getLength() for meter in scenario.meters for lane in meter.lanes
+    }
+    return NetworkIndex(
+        meters=tuple(meters),
+        tls_link_count=link_count,
+        tls_held_state=held_state,
+        loops={lid: loops[lid] for s in scenario.stations for lid in s.loops},
+        lane_lengths_m=lane_lengths,
+        station_speed_limit_m_s=tuple(
+            max(lanes[loops[lid].lane].getSpeed() for lid in s.loops) for s in scenario.stations
+        ),
+    )
+
+
+def _most_permissive(states: list[str], index: int) -> str:
+    chars = {s[index] for s in states if index < len(s)}
+    for char in _PERMISSIVENESS:
+        if char in chars:
+            return char
+    return "G"

@@ -1,0 +1,336 @@
+"""The SUMO world: advance one control interval at a time, actuate meters, measure stations.
+
+One :meth:`World.step` applies a metering rate per meter for one control interval and returns an
+:class:`~sim.measurement.IntervalMeasurement`. Meter programs are handed to SUMO once per interval;
+per SUMO step the world only advances the simulation and reads a few subscribed values (vehicles in
+the network, waiting insertions, arrivals, vehicles on each ramp edge).
+"""
+
+from __future__ import annotations
+
+import shutil
+import tempfile
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+
+import numpy as np
+
+from rampnet.errors import RateOutOfRangeError, SimulationError
+from sim.backend import Backend, BackendName
+from sim.measurement import IntervalMeasurement
+from sim.meter import MeterClock, check_rate, program_phases
+from sim.network_check import NetworkIndex, check_network
+from sim.runfiles import meter_loop_ids, write_run_files
+from sim.scenario import Scenario, load_scenario
+
+__all__ = ["World"]
+
+# TraCI variable ids (traci.constants), inlined so that importing this module loads no SUMO code.
+_LAST_STEP_VEHICLE_NUMBER = 0x10
+_VAR_PENDING_VEHICLES = 0x94
+_VAR_ARRIVED_VEHICLES_NUMBER = 0x79
+_VAR_TELEPORT_STARTING_VEHICLES_NUMBER = 0x75
+_PROGRAM_ID = "rampnet"
+
+
+class World:
+    """A scenario's SUMO simulation with its meters and detector stations.
+
+    Parameters
+    ----------
+    scenario : Scenario, str or Path
+        A loaded scenario, a bundled spec (``"single"``, ``"corridor:25"``) or a scenario file.
+    backend : {"libsumo", "traci"}
+        SUMO API; libsumo allows one simulation per process.
+    gui : bool
+        Show ``sumo-gui`` (needs ``backend="traci"``).
+    sumo_args : sequence of str
+        Extra SUMO options appended after the scenario's own.
+
+    Notes
+    -----
+    The network is checked against the scenario in the constructor, before SUMO starts.
+    """
+
+    def __init__(
+        self,
+        scenario: Scenario | str | Path,
+        *,
+        backend: BackendName = "libsumo",
+        gui: bool = False,
+        sumo_args: Sequence[str] = (),
+    ) -> None:
+        self.scenario = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
+        self.index: NetworkIndex = check_network(self.scenario)
+        self._backend = Backend(backend, gui)
+        self._sumo_args = tuple(sumo_args)
+        self._workdir = Path(tempfile.mkdtemp(prefix="rampnet-world-"))
+        self._additional = write_run_files(self.scenario, self.index, self._workdir)
+        control = self.scenario.control
+        self._dt = self.scenario.sumo.step_length_s
+        self._steps_per_interval = round(control.interval_s / self._dt)
+        self._green_steps = max(1, round(control.green_s / self._dt))
+        self._station_loops = [s.loops for s in self.scenario.stations]
+        self._meter_loops = [
+            meter_loop_ids(i, links.ramp_lanes) for i, links in enumerate(self.index.meters)
+        ]
+        self._queue_edges = [e for m in self.scenario.meters for e in m.queue_edges]
+        incidence = np.zeros((len(self.scenario.meters), len(self._queue_edges)))
+        col = 0
+        for i, meter in enumerate(self.scenario.meters):
+            incidence[i, col : col + len(meter.queue_edges)] = 1.0
+            col += len(meter.queue_edges)
+        self._edge_to_meter = incidence
+        self._tls = sorted({links.tls for links in self.index.meters})
+        self._clocks: list[MeterClock] = []
+        self._step = 0  # absolute SUMO step
+        self.k: int | None = None  # next control step to run; None before reset
+        self.seed: int | None = None
+
+    # ----------------------------------------------------------------- life cycle
+    @property
+    def n_stations(self) -> int:
+        return len(self.scenario.stations)
+
+    @property
+    def n_meters(self) -> int:
+        return len(self.scenario.meters)
+
+    @property
+    def done(self) -> bool:
+        """True once the analysis window has been run (or before the first reset)."""
+        return self.k is None or self.k >= self.scenario.control.steps
+
+    @property
+    def time_s(self) -> float:
+        """Current simulation time (s)."""
+        return self._step * self._dt
+
+    def reset(self, seed: int = 0) -> IntervalMeasurement:
+        """Start a fresh simulation with SUMO's ``--seed`` and run the burn-in with meters dark.
+
+        Parameters
+        ----------
+        seed : int
+            SUMO random seed (arrivals, driver imperfection).
+
+        Returns
+        -------
+        IntervalMeasurement
+            The last burn-in interval (k = -1), so that local laws have a first measurement.
+        """
+        control = self.scenario.control
+        if control.burn_in_steps < 1:
+            raise SimulationError(
+                f"scenario {self.scenario.name!r}: burn_in_s must be at least one control "
+                f"interval ({control.interval_s} s) so that the first step has a measurement"
+            )
+        sumo = self.scenario.sumo
+        end_s = control.burn_in_s + control.duration_s
+        args = [
+            "-n", str(sumo.net),
+            "-r", ",".join(str(p) for p in sumo.routes),
+            "-a", ",".join(str(p) for p in self._additional),
+            "--step-length", f"{self._dt:g}",
+            "--begin", "0",
+            "--end", f"{end_s:g}",
+            "--seed", str(int(seed)),
+            "--no-step-log", "true",
+            "--no-warnings", "true",
+            "--duration-log.disable", "true",
+            *sumo.extra_args,
+            *self._sumo_args,
+        ]  # fmt: skip
+        api = self._backend.start(args)
+        self.seed = int(seed)
+        self._step = 0
+        self._clocks = [MeterClock(self._green_steps, self._dt) for _ in self.scenario.meters]
+        for edge in self._queue_edges:
+            api.edge.subscribe(edge, [_LAST_STEP_VEHICLE_NUMBER, _VAR_PENDING_VEHICLES])
+        api.simulation.subscribe(
+            [_VAR_ARRIVED_VEHICLES_NUMBER, _VAR_TELEPORT_STARTING_VEHICLES_NUMBER]
+        )
+        last = None
+        for b in range(control.burn_in_steps):
+            last = self._run_interval(k=b - control.burn_in_steps, rates=None)
+        self.k = 0
+        assert last is not None  # burn_in_steps >= 1 checked above
+        return last
+
+    def close(self) -> None:
+        """Stop SUMO and remove the run's temporary files."""
+        self._backend.close()
+        self.k = None
+        shutil.rmtree(self._workdir, ignore_errors=True)
+
+    def __enter__(self) -> World:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    # ----------------------------------------------------------------- control
+    def rates_vector(self, rates: Mapping[str, float] | Sequence[float] | np.ndarray) -> np.ndarray:
+        """Validate rates given by meter id or in scenario order; shape (m,), veh/h.
+
+        Raises
+        ------
+        RateOutOfRangeError
+            If a meter is missing or unknown, or a rate is not finite or outside [r_min, r_max].
+        """
+        control = self.scenario.control
+        ids = self.scenario.meter_ids
+        if isinstance(rates, Mapping):
+            unknown = set(rates) - set(ids)
+            if unknown:
+                raise RateOutOfRangeError(f"rates given for unknown meter(s) {sorted(unknown)}")
+            missing = [m for m in ids if m not in rates]
+            if missing:
+                raise RateOutOfRangeError(f"no rate given for meter(s) {missing}")
+            values = [rates[m] for m in ids]
+        else:
+            values = list(np.asarray(rates, dtype=object).ravel())
+            if len(values) != len(ids):
+                raise RateOutOfRangeError(
+                    f"expected {len(ids)} rates (one per meter {list(ids)}), got {len(values)}"
+                )
+        return np.array(
+            [
+                check_rate(m, v, control.r_min_veh_h, control.r_max_veh_h)
+                for m, v in zip(ids, values, strict=True)
+            ]
+        )
+
+    def step(
+        self, rates: Mapping[str, float] | Sequence[float] | np.ndarray
+    ) -> IntervalMeasurement:
+        """Apply one rate per meter for one control interval and measure it.
+
+        Parameters
+        ----------
+        rates : mapping of meter id to veh/h, or array-like of shape (m,)
+            Rates in [r_min, r_max] veh/h; anything else is rejected before SUMO advances.
+
+        Returns
+        -------
+        IntervalMeasurement
+        """
+        if self.k is None or not self._backend.running:
+            raise SimulationError("World.step() before reset()")
+        if self.done:
+            raise SimulationError(
+                f"the analysis window of {self.scenario.control.steps} steps is over; reset()"
+            )
+        vector = self.rates_vector(rates)
+        measurement = self._run_interval(self.k, vector)
+        self.k += 1
+        return measurement
+
+    # ----------------------------------------------------------------- internals
+    def _apply(self, rates: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
+        n = self._steps_per_interval
+        masks = []
+        for i, clock in enumerate(self._clocks):
+            if rates is None:
+                masks.append(clock.dark(self._step, n))
+            else:
+                masks.append(clock.plan(self._step, n, float(rates[i])))
+        api = self._backend.api
+        tl = api.trafficlight
+        for tls in self._tls:
+            entries = [
+                (links.ramp_links, links.green_state, masks[i])
+                for i, links in enumerate(self.index.meters)
+                if links.tls == tls
+            ]
+            phases = program_phases(self.index.tls_held_state[tls], entries, self._dt)
+            logic = tl.Logic(_PROGRAM_ID, 0, 0, [tl.Phase(d, s) for d, s in phases])
+            tl.setProgramLogic(tls, logic)
+            tl.setProgram(tls, _PROGRAM_ID)
+            tl.setPhase(tls, 0)
+        green_share = np.array([100.0 * m.mean() for m in masks])
+        applied = (
+            np.full(self.n_meters, self.scenario.control.r_max_veh_h)
+            if rates is None
+            else rates.copy()
+        )
+        return applied, green_share
+
+    def _run_interval(self, k: int, rates: np.ndarray | None) -> IntervalMeasurement:
+        api = self._backend.api
+        n = self._steps_per_interval
+        t_start = self.time_s
+        applied, green_share = self._apply(rates)
+        edge_veh = np.zeros((n, len(self._queue_edges)))
+        edge_pending = np.zeros((n, len(self._queue_edges)))
+        in_system = np.zeros(n)
+        arrived = teleports = 0
+        sim, vehicle, edges = api.simulation, api.vehicle, self._queue_edges
+        try:
+            for s in range(n):
+                api.simulationStep()
+                self._step += 1
+                results = api.edge.getAllSubscriptionResults()
+                for j, edge in enumerate(edges):
+                    values = results[edge]
+                    edge_veh[s, j] = values[_LAST_STEP_VEHICLE_NUMBER]
+                    edge_pending[s, j] = len(values[_VAR_PENDING_VEHICLES])
+                counts = sim.getSubscriptionResults("")
+                arrived += counts[_VAR_ARRIVED_VEHICLES_NUMBER]
+                teleports += counts[_VAR_TELEPORT_STARTING_VEHICLES_NUMBER]
+                in_system[s] = vehicle.getIDCount() + int(
+                    sim.getParameter("", "stats.vehicles.waiting")
+                )
+        except Exception as exc:
+            self.k = None
+            raise SimulationError(f"SUMO failed at t = {self.time_s} s: {exc}") from exc
+        running = vehicle.getIDCount()
+        waiting = int(sim.getParameter("", "stats.vehicles.waiting"))
+        loop_api = api.inductionloop
+        occupancy = np.array(
+            [np.mean([loop_api.getLastIntervalOccupancy(d) for d in loops])
+             for loops in self._station_loops]
+        )  # fmt: skip
+        counts = [
+            np.array([loop_api.getLastIntervalVehicleNumber(d) for d in loops], dtype=float)
+            for loops in self._station_loops
+        ]
+        speeds = [
+            np.array([loop_api.getLastIntervalMeanSpeed(d) for d in loops], dtype=float)
+            for loops in self._station_loops
+        ]
+        flow = np.array([c.sum() * 3600.0 / (n * self._dt) for c in counts])
+        speed = np.array(
+            [
+                float(np.sum(c * v) / c.sum()) if c.sum() > 0 else np.nan
+                for c, v in zip(counts, speeds, strict=True)
+            ]
+        )
+        discharged = np.array(
+            [sum(loop_api.getLastIntervalVehicleNumber(d) for d in loops)
+             for loops in self._meter_loops],
+            dtype=float,
+        )  # fmt: skip
+        queue_per_step = edge_veh @ self._edge_to_meter.T  # (n, m)
+        backlog_per_step = edge_pending @ self._edge_to_meter.T
+        return IntervalMeasurement(
+            k=k,
+            t_start_s=t_start,
+            t_end_s=self.time_s,
+            occupancy_pct=occupancy,
+            flow_veh_h=flow,
+            speed_m_s=speed,
+            rate_veh_h=applied,
+            dark=np.full(self.n_meters, rates is None),
+            green_share_pct=green_share,
+            queue_veh=queue_per_step[-1].copy(),
+            max_queue_veh=queue_per_step.max(axis=0),
+            backlog_veh=backlog_per_step[-1].copy(),
+            discharged_veh=discharged,
+            ramp_time_veh_s=(queue_per_step + backlog_per_step).sum(axis=0) * self._dt,
+            tts_veh_h=float(in_system.sum() * self._dt / 3600.0),
+            arrived_veh=int(arrived),
+            running_veh=int(running),
+            waiting_veh=waiting,
+            teleports=int(teleports),
+        )
