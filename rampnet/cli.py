@@ -16,7 +16,9 @@ def _seeds(text: str) -> list[int]:
     try:
         seeds = [int(part) for part in text.split(",") if part.strip()]
     except ValueError:
-        raise argparse.ArgumentTypeError(f"seeds must be integers like 1,2,3, got {text!r}") from None
+        raise argparse.ArgumentTypeError(
+            f"seeds must be integers like 1,2,3, got {text!r}"
+        ) from None
     if not seeds or len(set(seeds)) != len(seeds):
         raise argparse.ArgumentTypeError(f"seeds must be distinct integers, got {text!r}")
     return seeds
@@ -82,15 +84,23 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="rampnet", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
 
-    p = sub.add_parser("scenarios", help="list the bundled scenarios with their meters and stations")
+    p = sub.add_parser(
+        "scenarios", help="list the bundled scenarios with their meters and stations"
+    )
     p.set_defaults(func=_cmd_scenarios)
 
     p = sub.add_parser("compare", help="run controllers over seeds and write result files")
-    p.add_argument("--scenario", required=True,
-                   help="bundled name (single, corridor:N, glendale) or a scenario .toml file")
-    p.add_argument("--controllers", default="none,alinea",
-                   help="comma-separated: none, fixed[:RATE], alinea, pi-alinea, fl-alinea; "
-                        "append +q for the queue override (default: none,alinea)")
+    p.add_argument(
+        "--scenario",
+        required=True,
+        help="bundled name (single, corridor:N, glendale) or a scenario .toml file",
+    )
+    p.add_argument(
+        "--controllers",
+        default="none,alinea",
+        help="comma-separated: none, fixed[:RATE], alinea, pi-alinea, fl-alinea; "
+        "append +q for the queue override (default: none,alinea)",
+    )
     p.add_argument("--seeds", type=_seeds, default=[1], help="SUMO seeds, e.g. 1,2,3")
     p.add_argument("--out", required=True, help="results folder")
     p.add_argument("--duration", type=_positive_seconds, help="analysis window (s)")

@@ -64,8 +64,7 @@ def comparison_tables(
     parts = [
         f"# {title}",
         "",
-        f"Seeds: {', '.join(str(s) for s in seeds)}. Cells are mean ± std over seeds "
-        "(sample std).",
+        f"Seeds: {', '.join(str(s) for s in seeds)}. Cells are mean ± std over seeds (sample std).",
         "",
         "## Average deviation from the desired occupancy |occ − ô| per station (%)",
         "",
@@ -82,8 +81,9 @@ def comparison_tables(
             "",
             "Gain of each seed over the no-control run of the same seed.",
             "",
-            _table(gains, "station", "flow_gain_veh_h", others, 0) if others else "(no other "
-            "controller)",
+            _table(gains, "station", "flow_gain_veh_h", others, 0)
+            if others
+            else "(no other controller)",
             "",
         ]
     else:
@@ -100,7 +100,8 @@ def comparison_tables(
         "",
         "## Network totals over the analysis window",
         "",
-        "| controller | TTS (veh·h) | throughput (veh) | mean ramp delay (s) | max ramp queue (veh) |",
+        "| controller | TTS (veh·h) | throughput (veh) | mean ramp delay (s) "
+        "| max ramp queue (veh) |",
         "|---|---|---|---|---|",
     ]
     for c in controllers:

@@ -20,7 +20,10 @@ __all__ = ["env", "parallel_env"]
 
 
 def parallel_env(scenario: Scenario | str | Path, **options: Any) -> RampMeteringEnv:
-    """The ramp-metering ParallelEnv for a bundled spec or scenario file (see :mod:`sim.ramp_env`)."""
+    """The ramp-metering ParallelEnv for a bundled spec or a scenario file.
+
+    See :mod:`sim.ramp_env` for observations, actions and rewards.
+    """
     from sim.ramp_env import RampMeteringEnv
 
     return RampMeteringEnv(scenario, **options)

@@ -19,7 +19,7 @@ _libsumo_in_use = False
 
 
 def sumo_binary(tool: str = "sumo") -> str:
-    """Path of a SUMO executable (``sumo``, ``sumo-gui``, ``netconvert``) from the eclipse-sumo wheel."""
+    """Path of a SUMO executable (``sumo``, ``sumo-gui``, ``netconvert``) from the wheel."""
     import sumo  # noqa: PLC0415 - importing it sets SUMO_HOME, so only when a binary is needed
 
     path = os.path.join(sumo.SUMO_HOME, "bin", tool)

@@ -33,7 +33,9 @@ def write_run_files(scenario: Scenario, index: NetworkIndex, workdir: Path) -> l
     """
     interval = scenario.control.interval_s
     wrong_period = {
-        lid for lid, loop in index.loops.items() if loop.period_s is None or loop.period_s != interval
+        lid
+        for lid, loop in index.loops.items()
+        if loop.period_s is None or loop.period_s != interval
     }
     files: list[Path] = []
     for i, path in enumerate(scenario.sumo.additional):

@@ -278,7 +278,9 @@ def _check_keys(where: str, table: Any, allowed: set[str], required: set[str]) -
         raise ScenarioError(f"{where} must be a table, got {table!r}")
     unknown = set(table) - allowed
     if unknown:
-        raise ScenarioError(f"{where}: unknown key(s) {sorted(unknown)}; allowed: {sorted(allowed)}")
+        raise ScenarioError(
+            f"{where}: unknown key(s) {sorted(unknown)}; allowed: {sorted(allowed)}"
+        )
     missing = required - set(table)
     if missing:
         raise ScenarioError(f"{where}: missing key(s) {sorted(missing)}")

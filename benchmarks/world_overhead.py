@@ -1,0 +1,113 @@
+"""Benchmark: wall time per simulated hour, and the env's overhead over raw libsumo stepping.
+
+For each scenario, in the same run and on the same SUMO inputs and seed:
+
+* ``raw``: libsumo started on the scenario's files (plus the world's generated meter loops),
+  advanced to the end by a single ``simulationStep(end)``: no per-step Python calls at all;
+* ``env``: the PettingZoo ParallelEnv over the whole run (burn-in + analysis window), every meter
+  at a fixed rate, with all its per-step measurement and per-interval actuation.
+
+Each variant runs in its own subprocess (libsumo holds one simulation per process), alternating,
+``--repeat`` times; the medians are reported. Usage::
+
+    python benchmarks/world_overhead.py --scenarios single,corridor:25,glendale --repeat 3 \
+        --out results/bench_world.csv
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import statistics
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+_RAW = """
+import json, sys, time
+import libsumo
+from sim.backend import sumo_binary
+from sim.scenario import load_scenario
+from sim.network_check import check_network
+from sim.runfiles import write_run_files
+import tempfile, pathlib
+scn = load_scenario(sys.argv[1])
+add = write_run_files(scn, check_network(scn), pathlib.Path(tempfile.mkdtemp()))
+end = scn.control.burn_in_s + scn.control.duration_s
+libsumo.start([sumo_binary(), "-n", str(scn.sumo.net), "-r", ",".join(map(str, scn.sumo.routes)),
+               "-a", ",".join(map(str, add)), "--seed", "1", "--end", str(end),
+               "--no-step-log", "true", "--no-warnings", "true", *scn.sumo.extra_args])
+t = time.perf_counter()
+libsumo.simulationStep(end)
+wall = time.perf_counter() - t
+libsumo.close()
+print(json.dumps({"wall_s": wall, "sim_s": end}))
+"""
+
+_ENV = """
+import json, sys, time
+import sim
+env = sim.parallel_env(sys.argv[1])
+c = env.scenario.control
+t = time.perf_counter()
+env.reset(seed=1)
+while env.agents:
+    env.step({a: [900.0] for a in env.agents})
+wall = time.perf_counter() - t
+env.close()
+print(json.dumps({"wall_s": wall, "sim_s": c.burn_in_s + c.duration_s}))
+"""
+
+
+def _run(code: str, spec: str) -> dict[str, float]:
+    out = subprocess.run([sys.executable, "-c", code, spec], capture_output=True, text=True,
+                         check=True)  # fmt: skip
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--scenarios", default="single,corridor:25,glendale")
+    parser.add_argument("--repeat", type=int, default=3)
+    parser.add_argument("--out", type=Path, default=Path("results/bench_world.csv"))
+    args = parser.parse_args()
+    from tqdm import tqdm
+
+    import networks
+
+    specs = [s for s in args.scenarios.split(",") if s]
+    for spec in specs:  # build outside the timed runs
+        networks.resolve(spec)
+    rows = []
+    bar = tqdm(total=2 * args.repeat * len(specs), desc="world overhead", unit="run")
+    for spec in specs:
+        raw, env = [], []
+        for _ in range(args.repeat):
+            raw.append(_run(_RAW, spec))
+            bar.update()
+            env.append(_run(_ENV, spec))
+            bar.update()
+        sim_h = raw[0]["sim_s"] / 3600
+        raw_s = statistics.median(r["wall_s"] for r in raw)
+        env_s = statistics.median(r["wall_s"] for r in env)
+        rows.append({
+            "scenario": spec, "sim_h": sim_h,
+            "raw_wall_s_per_sim_h": raw_s / sim_h, "env_wall_s_per_sim_h": env_s / sim_h,
+            "overhead_ratio": env_s / raw_s,
+        })  # fmt: skip
+    bar.close()
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    header = list(rows[0])
+    lines = [",".join(header)] + [",".join(f"{r[h]:.4g}" if isinstance(r[h], float) else str(r[h])
+                                           for h in header) for r in rows]  # fmt: skip
+    args.out.write_text("\n".join(lines) + "\n")
+    print(f"machine: {platform.machine()}, {platform.processor() or 'cpu'}, "
+          f"python {platform.python_version()}, {time.strftime('%Y-%m-%d')}")  # fmt: skip
+    for line in lines:
+        print(line)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,102 @@
+"""``rampnet compare`` end to end on a short scenario: files, columns, consistent values."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from rampnet.cli import main
+from rampnet.controllers import ControllerSpec, parse_controllers
+from rampnet.errors import ConfigError
+from rampnet.results import METER_COLUMNS, STATION_COLUMNS, SUMMARY_COLUMNS
+
+
+@pytest.fixture(scope="module")
+def results(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    out = tmp_path_factory.mktemp("cmp")
+    code = main([
+        "compare", "--scenario", "corridor:2", "--controllers", "none,fixed:600,alinea",
+        "--seeds", "1,2", "--duration", "600", "--burn-in", "240", "--jobs", "2",
+        "--out", str(out), "--no-progress",
+    ])  # fmt: skip
+    assert code == 0
+    return out
+
+
+def test_files_and_columns(results: Path) -> None:
+    for name in ["summary.csv", "stations.csv", "meters.csv", "timeseries.parquet", "tables.md",
+                 "runs.json", "station_occupancy.png", "station_flow.png", "meter_rate.png",
+                 "meter_queue.png", "station_occupancy_flow.png"]:  # fmt: skip
+        assert (results / name).stat().st_size > 0, name
+    summary = pd.read_csv(results / "summary.csv")
+    assert list(summary.columns) == SUMMARY_COLUMNS
+    assert len(summary) == 6 and set(summary["controller"]) == {"none", "fixed:600", "alinea"}
+    assert list(pd.read_csv(results / "stations.csv").columns) == STATION_COLUMNS
+    assert list(pd.read_csv(results / "meters.csv").columns) == METER_COLUMNS
+
+
+def test_values_agree_across_files(results: Path) -> None:
+    summary = pd.read_csv(results / "summary.csv").set_index(["controller", "seed"])
+    stations = pd.read_csv(results / "stations.csv")
+    meters = pd.read_csv(results / "meters.csv")
+    ts = pd.read_parquet(results / "timeseries.parquet")
+    # green share = rate * M_G / 3600 (within the rounding of onsets to whole seconds)
+    np.testing.assert_allclose(meters["green_share_pct"], meters["mean_rate_veh_h"] * 2 / 36,
+                               atol=1.0)  # fmt: skip
+    fixed = meters[meters["controller"] == "fixed:600"]
+    assert (fixed["mean_rate_veh_h"] == 600).all()
+    none = meters[meters["controller"] == "none"]
+    assert (none["green_share_pct"] == 100).all()
+    by_run = stations.groupby(["controller", "seed"])
+    np.testing.assert_allclose(by_run["occ_dev_pct"].mean(), summary["mean_occ_dev_pct"]
+                               .loc[by_run["occ_dev_pct"].mean().index])  # fmt: skip
+    window = ts[ts["k"] >= 0]
+    net = window[window["element"] == "network"].groupby(["controller", "seed"])
+    np.testing.assert_allclose(net["tts_veh_h"].sum(), summary["tts_veh_h"]
+                               .loc[net["tts_veh_h"].sum().index])  # fmt: skip
+    np.testing.assert_allclose(net["arrived_veh"].sum(), summary["throughput_veh"]
+                               .loc[net["arrived_veh"].sum().index])  # fmt: skip
+    meter_rows = window[window["element"] == "meter"]
+    assert set(meter_rows["source"]) == {"local"}
+    assert set(ts[(ts["k"] < 0) & (ts["element"] == "meter")]["source"]) == {"dark"}
+    assert meter_rows.groupby(["controller", "seed"]).size().eq(5 * 2).all()  # 5 steps x 2 meters
+    st = window[window["element"] == "station"]
+    dev = (st["occupancy_pct"] - 15).abs().groupby([st["controller"], st["seed"], st["id"]]).mean()
+    np.testing.assert_allclose(
+        dev.sort_index().values,
+        stations.set_index(["controller", "seed", "station"])["occ_dev_pct"].sort_index().values,
+    )
+
+
+def test_tables_markdown(results: Path) -> None:
+    text = (results / "tables.md").read_text()
+    assert "## Average deviation from the desired occupancy" in text
+    assert "## Average flow gain over no control per station" in text
+    assert "## Average green share per meter" in text
+    assert "| fixed:600 |" in text and "±" in text
+
+
+def test_controller_specs() -> None:
+    assert ControllerSpec.parse("fixed:450").fixed_rate_veh_h == 450.0
+    assert ControllerSpec.parse("alinea+q").queue_override
+    assert [c.label for c in parse_controllers("none, pi-alinea")] == ["none", "pi-alinea"]
+    for bad, message in [("mpc", "unknown controller 'mpc'"), ("fixed:fast", "not a rate"),
+                         ("alinea:3", "takes no ':' parameter"), ("none,none", "listed twice"),
+                         ("", "no controller")]:  # fmt: skip
+        with pytest.raises(ConfigError, match=message):
+            parse_controllers(bad)
+
+
+def test_cli_reports_errors_without_a_traceback(tmp_path: Path, capsys) -> None:
+    code = main(["compare", "--scenario", "corridor:0", "--out", str(tmp_path)])
+    assert code == 2
+    assert "corridor:0" in capsys.readouterr().err
+
+
+def test_cli_lists_scenarios(capsys) -> None:
+    assert main(["scenarios"]) == 0
+    out = capsys.readouterr().out
+    assert "glendale" in out and "CA-134E OR #1" in out and "CA-2S #3" in out
