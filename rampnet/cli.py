@@ -70,14 +70,32 @@ def _cmd_compare(args: argparse.Namespace) -> int:
         raise ConfigError(f"--jobs must be >= 1, got {args.jobs}")
     output = run_comparison(
         scenario, controllers, args.seeds, Path(args.out), jobs=args.jobs,
-        progress=not args.no_progress,
+        dither_veh_h=args.dither, progress=not args.no_progress,
     )  # fmt: skip
     import pandas as pd
 
     with pd.option_context("display.width", 160, "display.max_columns", 20):
         print(output.summary.round(2).to_string(index=False))
     print(f"\nresults written to {output.out} (wall time {output.wall_s:.1f} s)")
-    return 0
+    for (controller, seed), error in output.failures.items():
+        print(f"rampnet: run {controller} seed {seed} failed: {error}", file=sys.stderr)
+    return 1 if output.failures else 0
+
+
+def _cmd_identify(args: argparse.Namespace) -> int:
+    from coordinator.identify import identify
+
+    result = identify(
+        [Path(p) for p in args.data],
+        Path(args.out),
+        library=args.library,
+        threshold=args.threshold,
+        kind=args.kind,
+        scenario=args.scenario,
+    )
+    print(result.validation.summary())
+    print(f"model written to {result.model_path} (validation: {result.report_path})")
+    return 0 if result.validation.accepted else 1
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -106,8 +124,33 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--duration", type=_positive_seconds, help="analysis window (s)")
     p.add_argument("--burn-in", type=_positive_seconds, help="burn-in with meters dark (s)")
     p.add_argument("--jobs", type=int, default=1, help="runs in parallel (processes)")
+    p.add_argument(
+        "--dither",
+        type=float,
+        default=0.0,
+        help="excitation: uniform random offset in [-D, D] veh/h added to every rate",
+    )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_compare)  # fmt: skip
+
+    p = sub.add_parser("identify", help="fit, validate and save a SINDYc or DMDc model")
+    p.add_argument(
+        "--data",
+        nargs="+",
+        required=True,
+        help="rampnet compare results folders or trajectory .npz files",
+    )
+    p.add_argument("--out", required=True, help="model JSON to write")
+    p.add_argument("--kind", choices=["sindyc", "dmdc"], default="sindyc")
+    p.add_argument(
+        "--library",
+        choices=["full", "local"],
+        default="full",
+        help="SINDYc library: full, or restricted to network neighbours",
+    )
+    p.add_argument("--threshold", type=float, help="STLSQ threshold (default: the study's 2e-4)")
+    p.add_argument("--scenario", help="scenario for the network topology (default: the data's)")
+    p.set_defaults(func=_cmd_identify)  # fmt: skip
     return parser
 
 

@@ -33,3 +33,11 @@ class MeasurementError(RampnetError, ValueError):
 
 class SimulationError(RampnetError, RuntimeError):
     """The SUMO simulation failed or was used out of order (e.g. stepped before reset)."""
+
+
+class DatasetError(RampnetError, ValueError):
+    """A trajectory or dataset is unusable: wrong shapes, NaN, out-of-range values, bad file."""
+
+
+class ModelError(RampnetError, ValueError):
+    """A model cannot be fitted, evaluated, saved or loaded (bad coefficients, bad model file)."""

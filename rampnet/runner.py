@@ -9,6 +9,7 @@ import numpy as np
 
 from agents.laws import LocalMeasurement
 from rampnet.controllers import ControllerSpec
+from rampnet.errors import ConfigError
 from sim.measurement import IntervalMeasurement
 from sim.metrics import RunMetrics, run_metrics
 from sim.scenario import Scenario
@@ -74,6 +75,8 @@ def run_episode(
     controller: ControllerSpec,
     seed: int,
     *,
+    dither_veh_h: float = 0.0,
+    dither_seed: int | None = None,
     progress: bool = False,
 ) -> EpisodeResult:
     """Run ``controller`` over ``scenario``'s burn-in and analysis window with SUMO seed ``seed``.
@@ -83,6 +86,12 @@ def run_episode(
     scenario : Scenario
     controller : ControllerSpec
     seed : int
+    dither_veh_h : float
+        Excitation for identification: a uniform pseudo-random offset in
+        [-dither, +dither] veh/h added to every law's rate each step, then clipped to the bounds
+        (0: none). The law starts its next step from the dithered rate actually applied.
+    dither_seed : int, optional
+        Seed of the dither sequence (default: ``seed``).
     progress : bool
         Show a per-step progress bar (tqdm).
 
@@ -90,8 +99,12 @@ def run_episode(
     -------
     EpisodeResult
     """
+    if not (np.isfinite(dither_veh_h) and dither_veh_h >= 0):
+        raise ConfigError(f"dither must be a finite rate >= 0 veh/h, got {dither_veh_h!r}")
     started = time.perf_counter()
     laws = controller.build(scenario)
+    control = scenario.control
+    rng = np.random.default_rng(seed if dither_seed is None else dither_seed)
     notes: list[tuple[int, str, str]] = []
     with World(scenario) as world:
         measurement = world.reset(seed=seed)
@@ -111,6 +124,9 @@ def run_episode(
                 rates[i] = decision.rate_veh_h
                 if decision.note:
                     notes.append((k, scenario.meters[i].id, decision.note))
+            if dither_veh_h > 0:
+                rates += rng.uniform(-dither_veh_h, dither_veh_h, size=rates.shape)
+                np.clip(rates, control.r_min_veh_h, control.r_max_veh_h, out=rates)
             measurement = world.step(rates)
             history.append(measurement)
     return EpisodeResult(

@@ -1,0 +1,537 @@
+"""SINDYc: a sparse polynomial model of the stations' occupancy dynamics, fitted with pysindy.
+
+Model (DESIGN.md, "Identification and MPC")::
+
+    dx/dt = f(x, u) = Xi theta(x, s u),   x(k+1) = x(k) + h f(x(k), u(k)),   h = 1 control step
+
+with theta the polynomial library of the given degree over [x, s u] (constant, linear, quadratic
+and mixed terms), s = ``u_scale`` (the study scaled rates by 1/10), and Xi found by STLSQ.
+Time is measured in control steps, so f is in % per control step.
+
+Pairing of x and u for pysindy. A trajectory has T states and T-1 rates, u[k] applied between
+x[k] and x[k+1]. The derivative is computed by the configured pysindy differentiation method on
+the full state sequence x[0..T-1] of each trajectory separately, then the T-1 samples
+(x[k], u[k]) -> x_dot[k], k = 0..T-2, are handed to pysindy as one list entry per trajectory
+(x[:T-1], u, x_dot[:T-1]); x[T-1] only enters through the differences. Nothing is padded and no
+difference straddles two trajectories.
+
+* ``differentiation="forward"`` (default): pysindy ``FiniteDifference(order=1)``, i.e.
+  x_dot[k] = x[k+1] - x[k]. Then the regression is exactly the one-step-ahead fit of the discrete
+  model the MPC uses: x(k+1) - x(k) = f(x(k), u(k)).
+* ``differentiation="centered"``: pysindy's default ``FiniteDifference()`` (second-order,
+  centred: (x[k+1] - x[k-1]) / 2), the study's choice. It smooths noise but mixes the responses
+  to u[k-1] and u[k], which biases the discrete step x(k+1) = x(k) + f.
+
+Libraries:
+
+* ``"full"``: one pysindy ``SINDy(PolynomialLibrary(degree), STLSQ)`` over all n + m variables;
+  C(n+m+degree, degree) terms per station (120 for the study's 8 stations and 6 meters).
+* ``"local"``: station i's derivative may only use the stations and meters within
+  ``neighbourhood`` hops of it (:mod:`coordinator.topology`). Each station is one small STLSQ
+  regression on the pysindy ``PolynomialLibrary`` of its own variables, so the terms grow linearly
+  with the network. The result is one coefficient matrix over the union of all stations'
+  monomials, zero outside each station's neighbourhood.
+
+After fitting, prediction and Jacobians are plain numpy on the stored coefficients and exponents
+(:class:`coordinator.library.PolynomialTerms`); pysindy is not called at prediction time.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+import warnings
+from collections.abc import Mapping, Sequence
+from dataclasses import asdict, dataclass, field
+from typing import Any
+
+import numpy as np
+
+from coordinator._threads import blas_limit
+from coordinator.dataset import Dataset, Trajectory
+from coordinator.library import PolynomialTerms, feature_name, sort_powers
+from coordinator.topology import Topology
+from rampnet.errors import ConfigError, ModelError
+
+__all__ = [
+    "DIFFERENTIATION_METHODS",
+    "LIBRARY_KINDS",
+    "SINDYcConfig",
+    "SINDYcModel",
+    "differentiate",
+    "variable_names",
+]
+
+#: Accepted values of :attr:`SINDYcConfig.differentiation`.
+DIFFERENTIATION_METHODS = ("forward", "centered")
+#: Accepted values of :attr:`SINDYcConfig.library`.
+LIBRARY_KINDS = ("full", "local")
+
+
+def _number(name: str, value: Any, *, low: float, strict: bool) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        raise ConfigError(f"SINDYcConfig.{name} must be a finite number, got {value!r}")
+    if value < low or (strict and value == low):
+        raise ConfigError(f"SINDYcConfig.{name} must be {'>' if strict else '>='} {low:g}, got "
+                          f"{value!r}")
+    return float(value)
+
+
+def _integer(name: str, value: Any, low: int) -> int:
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < low:
+        raise ConfigError(f"SINDYcConfig.{name} must be an integer >= {low}, got {value!r}")
+    return int(value)
+
+
+@dataclass(frozen=True)
+class SINDYcConfig:
+    """Settings of a SINDYc fit (defaults: the study's).
+
+    Attributes
+    ----------
+    degree : int
+        Polynomial degree of the library (>= 1).
+    threshold : float
+        STLSQ threshold on coefficients in model units (% per step per feature unit), >= 0.
+    alpha : float
+        STLSQ ridge weight (>= 0); pysindy's default 0.05 (the study's "lambda = 0.05").
+    u_scale : float
+        Rates enter the library as ``u * u_scale`` (veh/h -> model units), > 0.
+    differentiation : {"forward", "centered"}
+        Numerical derivative over control steps, see the module docstring.
+    library : {"full", "local"}
+        Full polynomial library, or the topology-restricted one.
+    neighbourhood : int
+        Station hops for ``library="local"`` (>= 0).
+    max_iter : int
+        STLSQ iterations.
+    normalize_columns : bool
+        STLSQ's column normalisation before thresholding.
+    unbias : bool
+        STLSQ's unregularised refit on the selected terms.
+    """
+
+    degree: int = 2
+    threshold: float = 2e-4
+    alpha: float = 0.05
+    u_scale: float = 0.1
+    differentiation: str = "forward"
+    library: str = "full"
+    neighbourhood: int = 1
+    max_iter: int = 20
+    normalize_columns: bool = False
+    unbias: bool = True
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "degree", _integer("degree", self.degree, 1))
+        object.__setattr__(self, "threshold",
+                           _number("threshold", self.threshold, low=0.0, strict=False))
+        object.__setattr__(self, "alpha", _number("alpha", self.alpha, low=0.0, strict=False))
+        object.__setattr__(self, "u_scale", _number("u_scale", self.u_scale, low=0.0, strict=True))
+        object.__setattr__(self, "neighbourhood",
+                           _integer("neighbourhood", self.neighbourhood, 0))
+        object.__setattr__(self, "max_iter", _integer("max_iter", self.max_iter, 1))
+        if self.differentiation not in DIFFERENTIATION_METHODS:
+            raise ConfigError(f"SINDYcConfig.differentiation must be one of "
+                              f"{DIFFERENTIATION_METHODS}, got {self.differentiation!r}")
+        if self.library not in LIBRARY_KINDS:
+            raise ConfigError(f"SINDYcConfig.library must be one of {LIBRARY_KINDS}, got "
+                              f"{self.library!r}")
+        for name in ("normalize_columns", "unbias"):
+            if not isinstance(getattr(self, name), bool):
+                raise ConfigError(f"SINDYcConfig.{name} must be true or false, got "
+                                  f"{getattr(self, name)!r}")
+
+    def to_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any]) -> SINDYcConfig:
+        """Inverse of :meth:`to_dict` (unknown keys rejected)."""
+        known = set(cls.__dataclass_fields__)
+        unknown = set(data) - known
+        if unknown:
+            raise ConfigError(f"SINDYcConfig: unknown key(s) {sorted(unknown)}")
+        return cls(**dict(data))
+
+
+def variable_names(station_ids: Sequence[str], meter_ids: Sequence[str]) -> tuple[str, ...]:
+    """Library variable names: ``x[<station>]`` then ``u[<meter>]`` (u scaled by ``u_scale``).
+
+    Brackets keep names readable when ids contain spaces (``x[CA-134E #1] u[CA-2S OR #1]``).
+    """
+    return tuple(f"x[{s}]" for s in station_ids) + tuple(f"u[{m}]" for m in meter_ids)
+
+
+def _differentiation(method: str) -> Any:
+    import pysindy as ps
+
+    return ps.FiniteDifference(order=1) if method == "forward" else ps.FiniteDifference()
+
+
+def differentiate(x: np.ndarray, method: str = "forward") -> np.ndarray:
+    """Numerical time derivative of one trajectory's states over control steps (h = 1).
+
+    Parameters
+    ----------
+    x : ndarray, shape (T, n)
+        Occupancy (%).
+    method : {"forward", "centered"}
+
+    Returns
+    -------
+    ndarray, shape (T, n)
+        dx/dt (% per control step); row k pairs with (x[k], u[k]) for k < T-1.
+    """
+    if method not in DIFFERENTIATION_METHODS:
+        raise ConfigError(f"differentiation must be one of {DIFFERENTIATION_METHODS}, got "
+                          f"{method!r}")
+    x = np.asarray(x, dtype=np.float64)
+    if x.shape[0] < 2:
+        raise ModelError("need at least 2 states to differentiate")
+    if x.shape[0] == 2 or method == "forward":
+        # FiniteDifference(order=1) is the forward difference; with 2 points the centred
+        # stencil does not fit, and the forward difference is the only one.
+        return np.asarray(_differentiation("forward")(x, 1.0))
+    return np.asarray(_differentiation(method)(x, 1.0))
+
+
+def _samples(
+    traj: Trajectory, config: SINDYcConfig
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(x[:T-1], u * u_scale, x_dot[:T-1]) of one trajectory."""
+    x_dot = differentiate(traj.x, config.differentiation)
+    return traj.x[:-1], traj.u * config.u_scale, x_dot[:-1]
+
+
+def _stlsq(config: SINDYcConfig) -> Any:
+    import pysindy as ps
+
+    return ps.STLSQ(
+        threshold=config.threshold,
+        alpha=config.alpha,
+        max_iter=config.max_iter,
+        normalize_columns=config.normalize_columns,
+        unbias=config.unbias,
+    )
+
+
+def _fit_full(
+    samples: list[tuple[np.ndarray, np.ndarray, np.ndarray]],
+    config: SINDYcConfig,
+    names: tuple[str, ...],
+) -> tuple[np.ndarray, np.ndarray, int]:
+    import pysindy as ps
+
+    model = ps.SINDy(
+        optimizer=_stlsq(config),
+        feature_library=ps.PolynomialLibrary(degree=config.degree),
+        differentiation_method=_differentiation(config.differentiation),
+    )
+    model.fit(
+        [s[0] for s in samples],
+        t=1.0,
+        x_dot=[s[2] for s in samples],
+        u=[s[1] for s in samples],
+        feature_names=list(names),
+    )
+    coefficients = np.asarray(model.coefficients(), dtype=np.float64)
+    powers = np.asarray(model.feature_library.powers_, dtype=np.int64)
+    return coefficients, powers, powers.shape[0] * coefficients.shape[0]
+
+
+def _fit_local(
+    samples: list[tuple[np.ndarray, np.ndarray, np.ndarray]],
+    config: SINDYcConfig,
+    neighbourhood: Any,
+) -> tuple[np.ndarray, np.ndarray, int]:
+    import pysindy as ps
+
+    z = np.concatenate([np.hstack([s[0], s[1]]) for s in samples])  # rows already paired
+    y = np.concatenate([s[2] for s in samples])
+    n = y.shape[1]
+    d = z.shape[1]
+    rows: list[tuple[np.ndarray, np.ndarray]] = []  # per station: (global powers, coef)
+    candidates = 0
+    for i in range(n):
+        variables = neighbourhood.variables(i)
+        library = ps.PolynomialLibrary(degree=config.degree)
+        theta = np.asarray(library.fit_transform(z[:, variables]))
+        optimizer = _stlsq(config)
+        optimizer.fit(theta, y[:, i])
+        local = np.asarray(library.powers_, dtype=np.int64)
+        full = np.zeros((local.shape[0], d), dtype=np.int64)
+        full[:, variables] = local
+        rows.append((full, np.asarray(optimizer.coef_, dtype=np.float64).ravel()))
+        candidates += local.shape[0]
+    union: dict[bytes, int] = {}
+    stacked = []
+    for full, _ in rows:
+        for row in full:
+            key = row.tobytes()
+            if key not in union:
+                union[key] = len(stacked)
+                stacked.append(row)
+    powers = np.array(stacked, dtype=np.int64).reshape(-1, d)
+    order = sort_powers(powers)
+    rank = np.empty_like(order)
+    rank[order] = np.arange(order.size)
+    coefficients = np.zeros((n, powers.shape[0]))
+    for i, (full, coef) in enumerate(rows):
+        cols = rank[[union[row.tobytes()] for row in full]]
+        coefficients[i, cols] = coef
+    return coefficients, powers[order], candidates
+
+
+@dataclass(frozen=True, eq=False)
+class SINDYcModel:
+    """A fitted (or loaded) SINDYc model; implements :class:`coordinator.model.DynamicsModel`.
+
+    Parameters
+    ----------
+    station_ids : tuple of str, shape (n,)
+    meter_ids : tuple of str, shape (m,)
+    coefficients : ndarray, shape (n, F)
+        Xi: % per control step per unit of each feature.
+    powers : ndarray of int, shape (F, n + m)
+        Exponents of each feature over [x (%), u * u_scale].
+    u_scale : float
+        Scaling of the rates inside the library.
+    config : SINDYcConfig
+        The settings it was fitted with.
+    interval_s : float or None
+        Control interval of the data (s): the model is valid for this step only.
+    scenario : str or None
+        Scenario name of the data.
+    fit_info : mapping
+        JSON-ready: ``n_trajectories``, ``n_samples`` (transitions), ``n_candidate_terms``
+        (coefficients the regression could use, summed over stations), ``n_features``
+        (columns of ``coefficients``), ``n_nonzero``, ``fit_time_s``, ``warnings`` (pysindy's).
+
+    Raises
+    ------
+    ModelError
+        On inconsistent shapes or non-finite coefficients.
+    """
+
+    station_ids: tuple[str, ...]
+    meter_ids: tuple[str, ...]
+    coefficients: np.ndarray
+    powers: np.ndarray
+    u_scale: float
+    config: SINDYcConfig = field(default_factory=SINDYcConfig)
+    interval_s: float | None = None
+    scenario: str | None = None
+    fit_info: Mapping[str, Any] = field(default_factory=dict)
+    _terms: PolynomialTerms = field(init=False, repr=False)
+    _active: np.ndarray = field(init=False, repr=False)
+    _scale: np.ndarray = field(init=False, repr=False)
+    _hessian: Any = field(init=False, repr=False)
+
+    kind = "sindyc"
+
+    def __post_init__(self) -> None:
+        stations, meters = tuple(self.station_ids), tuple(self.meter_ids)
+        object.__setattr__(self, "station_ids", stations)
+        object.__setattr__(self, "meter_ids", meters)
+        n, m = len(stations), len(meters)
+        if n == 0 or m == 0:
+            raise ModelError("a model needs at least one station and one meter")
+        coefficients = np.array(self.coefficients, dtype=np.float64, order="C")
+        terms = PolynomialTerms(self.powers)
+        if terms.n_variables != n + m:
+            raise ModelError(f"powers has {terms.n_variables} variables, expected n + m = "
+                             f"{n + m} ({n} stations, {m} meters)")
+        if coefficients.shape != (n, terms.n_features):
+            raise ModelError(f"coefficients has shape {coefficients.shape}, expected "
+                             f"({n}, {terms.n_features}) (stations, features)")
+        if not np.all(np.isfinite(coefficients)):
+            raise ModelError("coefficients contain non-finite values")
+        if not (math.isfinite(self.u_scale) and self.u_scale > 0):
+            raise ModelError(f"u_scale must be a finite number > 0, got {self.u_scale!r}")
+        coefficients.setflags(write=False)
+        object.__setattr__(self, "coefficients", coefficients)
+        object.__setattr__(self, "powers", terms.powers)
+        object.__setattr__(self, "u_scale", float(self.u_scale))
+        if self.interval_s is not None:
+            object.__setattr__(self, "interval_s", float(self.interval_s))
+        active = np.flatnonzero(np.any(coefficients != 0.0, axis=0))
+        object.__setattr__(self, "_terms", terms.subset(active))
+        active_coef = np.ascontiguousarray(coefficients[:, active])
+        active_coef.setflags(write=False)
+        object.__setattr__(self, "_active", active_coef)
+        scale = np.concatenate([np.ones(n), np.full(m, float(self.u_scale))])
+        object.__setattr__(self, "_scale", scale)
+        terms_active = self._terms
+        hessian = (
+            terms_active.linear_jacobian(active_coef) if terms_active.degree <= 2 else None
+        )
+        object.__setattr__(self, "_hessian", hessian)
+        object.__setattr__(self, "fit_info", dict(self.fit_info))
+
+    # ------------------------------------------------------------------ fitting
+    @classmethod
+    def fit(
+        cls,
+        dataset: Dataset,
+        config: SINDYcConfig | None = None,
+        topology: Topology | None = None,
+        *,
+        blas_threads: int | None = 1,
+    ) -> SINDYcModel:
+        """Fit on every trajectory of ``dataset`` (each one kept separate).
+
+        Parameters
+        ----------
+        dataset : Dataset
+        config : SINDYcConfig, optional
+        topology : Topology, optional
+            Required for ``config.library == "local"``; must know every station and meter.
+        blas_threads : int or None
+            BLAS threads during the fit (threadpoolctl); None leaves the library default. The
+            regressions are small, and multi-threaded OpenBLAS on a busy machine can be
+            hundreds of times slower than one thread.
+
+        Returns
+        -------
+        SINDYcModel
+
+        Raises
+        ------
+        ConfigError
+            If the local library is asked for without a topology.
+        """
+        config = config or SINDYcConfig()
+        if not isinstance(dataset, Dataset):
+            dataset = Dataset(tuple(dataset))
+        started = time.perf_counter()
+        samples = [_samples(t, config) for t in dataset]
+        names = variable_names(dataset.station_ids, dataset.meter_ids)
+        with warnings.catch_warnings(record=True) as caught, blas_limit(blas_threads):
+            warnings.simplefilter("always")
+            if config.library == "full":
+                coefficients, powers, candidates = _fit_full(samples, config, names)
+            else:
+                if topology is None:
+                    raise ConfigError("library='local' needs a Topology (the network graph)")
+                hood = topology.neighbourhood(
+                    config.neighbourhood, dataset.station_ids, dataset.meter_ids
+                )
+                coefficients, powers, candidates = _fit_local(samples, config, hood)
+        elapsed = time.perf_counter() - started
+        messages = sorted({str(w.message) for w in caught})
+        info = {
+            "n_trajectories": len(dataset),
+            "n_samples": dataset.n_pairs,
+            "n_candidate_terms": int(candidates),
+            "n_features": int(powers.shape[0]),
+            "n_nonzero": int(np.count_nonzero(coefficients)),
+            "fit_time_s": elapsed,
+            "warnings": messages,
+        }
+        return cls(
+            station_ids=dataset.station_ids,
+            meter_ids=dataset.meter_ids,
+            coefficients=coefficients,
+            powers=powers,
+            u_scale=config.u_scale,
+            config=config,
+            interval_s=dataset.interval_s,
+            scenario=dataset.scenarios[0] if len(dataset.scenarios) == 1 else None,
+            fit_info=info,
+        )
+
+    # --------------------------------------------------------------- properties
+    @property
+    def n_stations(self) -> int:
+        return len(self.station_ids)
+
+    @property
+    def n_meters(self) -> int:
+        return len(self.meter_ids)
+
+    @property
+    def variable_names(self) -> tuple[str, ...]:
+        """Library variables: ``x[<station>]`` (%), then ``u[<meter>]`` (rate times ``u_scale``)."""
+        return variable_names(self.station_ids, self.meter_ids)
+
+    @property
+    def feature_names(self) -> tuple[str, ...]:
+        """Name of each library feature (column of :attr:`coefficients`), pysindy style."""
+        return PolynomialTerms(self.powers).names(self.variable_names)
+
+    @property
+    def n_nonzero(self) -> int:
+        """Number of non-zero coefficients."""
+        return int(np.count_nonzero(self.coefficients))
+
+    def equations(self, precision: int = 4) -> list[str]:
+        """Human-readable right-hand sides, one per station: ``x[S1]' = +0.1 1 ...``."""
+        names = self.variable_names
+        out = []
+        for i, sid in enumerate(self.station_ids):
+            terms = [
+                f"{c:+.{precision}g} {feature_name(p, names)}"
+                for c, p in zip(self.coefficients[i], self.powers, strict=True)
+                if c != 0.0
+            ]
+            out.append(f"x[{sid}]' = " + (" ".join(terms) if terms else "0"))
+        return out
+
+    # --------------------------------------------------------------- evaluation
+    def _z(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+        x = np.asarray(x, dtype=np.float64)
+        u = np.asarray(u, dtype=np.float64)
+        n, m = len(self.station_ids), len(self.meter_ids)
+        if x.shape[-1:] != (n,) or u.shape[-1:] != (m,) or x.shape[:-1] != u.shape[:-1]:
+            raise ModelError(f"expected x of shape (..., {n}) and u of shape (..., {m}) with the "
+                             f"same leading shape, got {x.shape} and {u.shape}")
+        return np.concatenate([x, u * self.u_scale], axis=-1)
+
+    def derivative(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """f(x, u) (% per control step), shape (n,) or (K, n) for batched (K, n), (K, m)."""
+        theta = self._terms.evaluate(self._z(x, u))
+        return theta @ self._active.T
+
+    def predict(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """x(k+1) = x + f(x, u).
+
+        Parameters
+        ----------
+        x : ndarray, shape (n,)
+            Occupancy (%).
+        u : ndarray, shape (m,)
+            Rates (veh/h).
+
+        Returns
+        -------
+        ndarray, shape (n,)
+            Next occupancy (%).
+        """
+        return np.asarray(x, dtype=np.float64) + self.derivative(x, u)
+
+    def predict_many(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """Batched :meth:`predict`: x (K, n) %, u (K, m) veh/h -> (K, n) %."""
+        return np.asarray(x, dtype=np.float64) + self.derivative(x, u)
+
+    def jacobians(self, x: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Analytic Jacobians of :meth:`predict` at (x, u).
+
+        Returns
+        -------
+        A : ndarray, shape (n, n)
+            d x(k+1) / d x (dimensionless) = I + d f / d x.
+        B : ndarray, shape (n, m)
+            d x(k+1) / d u (% per veh/h) = (d f / d (s u)) s.
+        """
+        z = self._z(x, u)
+        if z.ndim != 1:
+            raise ModelError("jacobians takes one point: x of shape (n,), u of shape (m,)")
+        n = len(self.station_ids)
+        if self._hessian is not None:
+            jac = (self._hessian @ np.append(z, 1.0)).reshape(n, -1) * self._scale
+        else:
+            jac = self._terms.jacobian(self._active, z) * self._scale
+        a = jac[:, :n]
+        a[np.diag_indices(n)] += 1.0
+        return a, np.ascontiguousarray(jac[:, n:])
