@@ -55,9 +55,9 @@ def _reference_plan(model: AffineModel, cfg: MPCConfig, x0: np.ndarray, u_prev: 
     rhs = np.concatenate([np.sqrt(q) * (target - free), np.sqrt(np.tile(w, n_h)) * d0])
     sol = lsq_linear(rows, rhs, bounds=(cfg.r_min, cfg.r_max), method="bvls", tol=1e-14)
     u = sol.x
-    cost = float(np.sum(q * (gamma @ u + free - target) ** 2) + np.sum(np.tile(w, n_h) *
-                                                                    (diff @ u - d0) ** 2))  # fmt: skip
-    return u.reshape(n_h, m), cost, (gamma, free, q, target, diff, d0, np.tile(w, n_h))
+    ww = np.tile(w, n_h)
+    cost = float(np.sum(q * (gamma @ u + free - target) ** 2) + np.sum(ww * (diff @ u - d0) ** 2))
+    return u.reshape(n_h, m), cost, (gamma, free, q, target, diff, d0, ww)
 
 
 @pytest.mark.parametrize("formulation", ["sparse", "condensed"])

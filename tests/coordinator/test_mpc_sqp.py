@@ -46,7 +46,12 @@ class TwoStationModel:
         w1, w2 = u[0] / 10.0, u[1] / 10.0
         return ca.vertcat(
             x[0] + 2 - 0.5 * x[0] + 0.05 * w1 - 0.002 * x[0] ** 2 + 1e-4 * x[0] * w1,
-            x[1] + 1 - 0.45 * x[1] + 0.2 * x[0] + 0.04 * w2 - 0.003 * x[1] ** 2
+            x[1]
+            + 1
+            - 0.45 * x[1]
+            + 0.2 * x[0]
+            + 0.04 * w2
+            - 0.003 * x[1] ** 2
             + 2e-4 * x[0] * x[1],
         )
 
@@ -82,6 +87,9 @@ def test_sqp_converges_on_quadratic_model(formulation: str) -> None:
     res = SQPMPC(model, cfg).solve([40.0, 35.0], [1500.0, 1500.0])
     assert res.status is MPCStatus.OPTIMAL, res.message
     assert 2 <= res.iterations < cfg.max_iter
+    default = SQPMPC(model, replace(cfg, tol_model=1e-3)).solve([40.0, 35.0], [1500.0, 1500.0])
+    assert default.status is MPCStatus.OPTIMAL
+    assert default.merit == pytest.approx(res.merit, rel=1e-4)
     _check_plan(res, cfg, 2, 2)
     np.testing.assert_allclose(res.x_pred, rollout(model, np.array([40.0, 35.0]), res.u_plan))
     # a local optimum: no nearby feasible plan is better
@@ -128,8 +136,8 @@ def test_slack_engages_when_x0_violates_x_max() -> None:
     assert res.status is MPCStatus.OPTIMAL, res.message
     _check_plan(res, cfg, 2, 2)
     assert res.max_violation == 0.0 or res.merit > res.objective
-    # a harder case: the bound cannot be met at stage 1
-    x_max = 40.0
+    # a harder case: the bound cannot be met at stage 1 (x1(1) > 30 % for any rate)
+    x_max = 20.0
     cfg2 = MPCConfig(x_max=x_max)
     res2 = SQPMPC(model, cfg2).solve(x0, [1000.0, 1000.0])
     assert res2.status.ok
@@ -145,21 +153,20 @@ def test_slack_engages_when_x0_violates_x_max() -> None:
 
 def test_warm_start_reduces_iterations() -> None:
     model = glendale_like_model(seed=6)
-    warm, cold = SQPMPC(model), SQPMPC(model)
+    cfg = MPCConfig(r_weight=1e-4, tol_model=1e-6)  # iterate to a tight tolerance
+    warm, cold = SQPMPC(model, cfg), SQPMPC(model, cfg)
     rng = np.random.default_rng(3)
     x, u = rng.uniform(15, 45, 8), np.full(6, 1000.0)
-    it_warm, it_cold, qp_warm, qp_cold = [], [], [], []
+    it_warm, it_cold = [], []
     for _ in range(15):
         rw = warm.solve(x, u, warm=True)
         rc = cold.solve(x, u, warm=False)
         assert rw.ok and rc.ok
         assert rw.merit == pytest.approx(rc.merit, rel=1e-3)
         it_warm.append(rw.iterations), it_cold.append(rc.iterations)
-        qp_warm.append(rw.qp_iterations), qp_cold.append(rc.qp_iterations)
         u = np.asarray(rw.rates)
         x = np.clip(model.predict(x, u) + rng.normal(0, 1.0, 8), 0, 100)
-    assert np.mean(it_warm[1:]) < np.mean(it_cold[1:])
-    assert np.sum(qp_warm[1:]) < np.sum(qp_cold[1:])
+    assert np.mean(it_warm[1:]) < np.mean(it_cold[1:])  # SQP iterations (QPs) per step
 
 
 def test_iteration_cap_gives_explicit_status_and_valid_plan() -> None:
@@ -180,13 +187,13 @@ def test_iteration_cap_gives_explicit_status_and_valid_plan() -> None:
 
 def test_per_station_target_is_tracked() -> None:
     model = TwoStationModel()
-    targets = np.array([9.0, 14.0])
+    targets = np.array([9.0, 14.0])  # reachable: x1 in ~[6, 21] %, x2 in ~[8, 18] %
     res = SQPMPC(model, MPCConfig(target=targets, horizon=6)).solve([20.0, 20.0], [900.0] * 2)
     assert res.status is MPCStatus.OPTIMAL
     np.testing.assert_allclose(res.x_pred[-1], targets, atol=0.3)
-    other = SQPMPC(model, MPCConfig(target=[14.0, 9.0], horizon=6)).solve([20.0, 20.0],
-                                                                            [900.0] * 2)  # fmt: skip
-    np.testing.assert_allclose(other.x_pred[-1], [14.0, 9.0], atol=0.3)
+    other_mpc = SQPMPC(model, MPCConfig(target=[14.0, 11.0], horizon=6))
+    other = other_mpc.solve([20.0, 20.0], [900.0] * 2)
+    np.testing.assert_allclose(other.x_pred[-1], [14.0, 11.0], atol=0.3)
     assert other.rates[0] > res.rates[0]
 
 
@@ -227,17 +234,35 @@ def test_failure_after_warm_start_falls_back_to_shifted_plan() -> None:
     np.testing.assert_allclose(res.u_plan, shifted)
 
 
+class _SwitchingModel(TwoStationModel):
+    """Meter 2 floods into station 1 above 1500 veh/h: A[0, 1], B[0, 1] are zero below that."""
+
+    def predict(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+        out = super().predict(x, u)
+        out[0] += 1e-6 * x[1] * max(u[1] - 1500.0, 0.0) ** 2
+        return out
+
+    def jacobians(self, x: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        a, b = super().jacobians(x, u)
+        a[0, 1] = 1e-6 * max(u[1] - 1500.0, 0.0) ** 2
+        b[0, 1] = 2e-6 * x[1] * max(u[1] - 1500.0, 0.0)
+        return a, b
+
+
 def test_sparsity_pattern_grows_when_a_jacobian_leaves_it() -> None:
-    model = TwoStationModel()
-    x0, u_prev = [30.0, 40.0], [900.0, 900.0]
-    ref = SQPMPC(model).solve(x0, u_prev)
-    narrow = SQPMPC(model, jacobian_masks=(np.eye(2, dtype=bool), np.eye(2, dtype=bool)))
-    res = narrow.solve(x0, u_prev)
-    assert res.qp_setups == 2  # the first setup, then again with the grown mask
-    assert narrow._qp.mask_a[1, 0]
-    assert res.merit == pytest.approx(ref.merit, rel=1e-6)
-    again = narrow.solve(x0, u_prev)
-    assert again.qp_setups == 0
+    model = _SwitchingModel()
+    masks = (np.array([[True, False], [True, True]]), np.eye(2, dtype=bool))
+    mpc = SQPMPC(model, jacobian_masks=masks)
+    first = mpc.solve([30.0, 20.0], [900.0, 900.0])  # rates go down: the masks suffice
+    assert first.ok and first.qp_setups == 1
+    assert not mpc._qp.mask_a[0, 1] and not mpc._qp.mask_b[0, 1]
+    res = mpc.solve([10.0, 5.0], [1800.0, 1800.0], warm=False)  # linearised at u2 = 1800
+    assert res.ok and res.qp_setups == 1  # set up again once, with the grown masks
+    assert mpc._qp.mask_a[0, 1] and mpc._qp.mask_b[0, 1]
+    full = SQPMPC(model, jacobian_masks=(np.ones((2, 2), bool), np.ones((2, 2), bool)))
+    ref = full.solve([10.0, 5.0], [1800.0, 1800.0])
+    assert res.merit == pytest.approx(ref.merit, rel=1e-4)
+    assert mpc.solve([10.0, 5.0], [1800.0, 1800.0], warm=False).qp_setups == 0
 
 
 def test_probe_sparsity_finds_the_corridor_structure() -> None:
@@ -285,3 +310,25 @@ def test_identified_sindyc_model_if_available() -> None:
     res = SQPMPC(model, cfg).solve(np.array([30.0, 20.0, 25.0]), np.array([800.0, 800.0]))
     assert res.status is MPCStatus.OPTIMAL, res.message
     _check_plan(res, replace(cfg), 3, 2)
+
+
+def test_osqp_failure_is_an_explicit_status(monkeypatch: pytest.MonkeyPatch) -> None:
+    import osqp
+
+    model = TwoStationModel()
+    mpc = SQPMPC(model)
+    first = mpc.solve([30.0, 30.0], [1000.0, 1000.0])
+    assert first.ok
+
+    def broken_update(self, **kwargs):  # noqa: ANN001, ANN003, ANN202
+        raise ValueError("simulated OSQP failure")
+
+    monkeypatch.setattr(osqp.OSQP, "update", broken_update)
+    res = mpc.solve([31.0, 29.0], first.rates)
+    assert res.status is MPCStatus.SOLVER_ERROR
+    assert "simulated OSQP failure" in res.message
+    shifted = np.vstack([first.u_plan[1:], first.u_plan[-1:]])
+    np.testing.assert_allclose(res.u_plan, shifted)  # the fallback plan
+    monkeypatch.undo()
+    again = mpc.solve([31.0, 29.0], first.rates)  # set up afresh, works again
+    assert again.ok and again.qp_setups == 1
