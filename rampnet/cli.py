@@ -70,7 +70,8 @@ def _cmd_compare(args: argparse.Namespace) -> int:
         raise ConfigError(f"--jobs must be >= 1, got {args.jobs}")
     output = run_comparison(
         scenario, controllers, args.seeds, Path(args.out), jobs=args.jobs,
-        dither_veh_h=args.dither, progress=not args.no_progress,
+        dither_veh_h=args.dither, train_seeds=args.train_seeds,
+        train_dither_veh_h=args.train_dither, progress=not args.no_progress,
     )  # fmt: skip
     import pandas as pd
 
@@ -116,8 +117,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--controllers",
         default="none,alinea",
-        help="comma-separated: none, fixed[:RATE], alinea, pi-alinea, fl-alinea; "
-        "append +q for the queue override (default: none,alinea)",
+        help="comma-separated: none, fixed[:RATE], alinea, pi-alinea, fl-alinea, "
+        "sindyc-mpc[:MODEL], dmd-mpc[:MODEL]; append +q for the queue override "
+        "(default: none,alinea)",
     )
     p.add_argument("--seeds", type=_seeds, default=[1], help="SUMO seeds, e.g. 1,2,3")
     p.add_argument("--out", required=True, help="results folder")
@@ -129,6 +131,19 @@ def build_parser() -> argparse.ArgumentParser:
         type=float,
         default=0.0,
         help="excitation: uniform random offset in [-D, D] veh/h added to every rate",
+    )
+    p.add_argument(
+        "--train-seeds",
+        type=_seeds,
+        default=[101, 102, 103, 104, 105],
+        help="seeds of the ALINEA runs an MPC's model is identified from when no "
+        "model file is given (default 101-105)",
+    )
+    p.add_argument(
+        "--train-dither",
+        type=float,
+        default=100.0,
+        help="dither of those training runs (veh/h, default 100)",
     )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_compare)  # fmt: skip

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import multiprocessing
 import time
@@ -12,8 +13,8 @@ from pathlib import Path
 
 import pandas as pd
 
-from rampnet.controllers import ControllerSpec
-from rampnet.errors import SimulationError
+from rampnet.controllers import MPC_KINDS, ControllerSpec
+from rampnet.errors import ConfigError, SimulationError
 from rampnet.plots import write_plots
 from rampnet.results import meters_frame, stations_frame, summary_frame, timeseries_frame
 from rampnet.runner import EpisodeResult, run_episode
@@ -38,6 +39,90 @@ def _run_one(
     scenario: Scenario, controller: ControllerSpec, seed: int, dither_veh_h: float
 ) -> EpisodeResult:
     return run_episode(scenario, controller, seed, dither_veh_h=dither_veh_h)
+
+
+def _run_batch(
+    scenario: Scenario,
+    tasks: Sequence[tuple[ControllerSpec, int]],
+    out: Path,
+    *,
+    jobs: int,
+    dither_veh_h: float,
+    progress: bool,
+    desc: str,
+) -> tuple[list[EpisodeResult], dict[tuple[str, int], str]]:
+    """Run (controller, seed) tasks in worker processes; save each trajectory as it ends."""
+    from tqdm import tqdm
+
+    results: dict[tuple[str, int], EpisodeResult] = {}
+    failures: dict[tuple[str, int], str] = {}
+    context = multiprocessing.get_context("spawn")
+    with ProcessPoolExecutor(max_workers=max(1, jobs), mp_context=context) as pool:
+        futures = {
+            pool.submit(_run_one, scenario, c, s, dither_veh_h): (c.label, s) for c, s in tasks
+        }
+        bar = tqdm(total=len(tasks), desc=desc, unit="run", disable=not progress)
+        for future in as_completed(futures):
+            key = futures[future]
+            try:
+                results[key] = future.result()
+                _save_trajectory(results[key], out, dither_veh_h)
+            except Exception as exc:  # noqa: BLE001 - one failed run must not lose the others
+                failures[key] = f"{type(exc).__name__}: {exc}"
+            bar.set_postfix_str(f"{key[0]} seed {key[1]}")
+            bar.update()
+        bar.close()
+    return [results[(c.label, s)] for c, s in tasks if (c.label, s) in results], failures
+
+
+def _identify_missing_models(
+    scenario: Scenario,
+    controllers: Sequence[ControllerSpec],
+    seeds: Sequence[int],
+    out: Path,
+    *,
+    train_seeds: Sequence[int],
+    train_dither_veh_h: float,
+    jobs: int,
+    progress: bool,
+) -> tuple[list[ControllerSpec], dict[str, object]]:
+    """Give every MPC controller without a model file one identified from ALINEA runs.
+
+    The training runs use ``train_seeds`` (disjoint from the evaluation seeds) with dither; their
+    trajectories go to ``out/training`` and the models to ``out/models/<kind>.json``.
+    """
+    missing = {MPC_KINDS[c.law] for c in controllers if c.is_mpc and c.model_path is None}
+    if not missing:
+        return list(controllers), {}
+    overlap = sorted(set(train_seeds) & set(seeds))
+    if overlap:
+        raise ConfigError(f"training seeds {overlap} are also evaluation seeds")
+    from coordinator.identify import identify
+
+    training = out / "training"
+    alinea = ControllerSpec.parse("alinea")
+    _, failures = _run_batch(
+        scenario, [(alinea, s) for s in train_seeds], training, jobs=jobs,
+        dither_veh_h=train_dither_veh_h, progress=progress, desc="training runs (alinea)",
+    )  # fmt: skip
+    if failures:
+        raise SimulationError(f"training runs failed: {failures}")
+    paths: dict[str, Path] = {}
+    info: dict[str, object] = {"train_seeds": list(train_seeds),
+                               "train_dither_veh_h": train_dither_veh_h}  # fmt: skip
+    for kind in sorted(missing):
+        result = identify([training / "trajectories"], out / "models" / f"{kind}.json",
+                          kind=kind, scenario=scenario)  # fmt: skip
+        paths[kind] = result.model_path
+        info[kind] = {"model": str(result.model_path), "accepted": result.validation.accepted,
+                      "validation": result.validation.summary()}  # fmt: skip
+    specs = [
+        dataclasses.replace(c, model_path=paths[MPC_KINDS[c.law]])
+        if c.is_mpc and c.model_path is None
+        else c
+        for c in controllers
+    ]
+    return specs, info
 
 
 def _save_trajectory(result: EpisodeResult, out: Path, dither_veh_h: float) -> Path:
@@ -68,6 +153,8 @@ def run_comparison(
     *,
     jobs: int = 1,
     dither_veh_h: float = 0.0,
+    train_seeds: Sequence[int] = (101, 102, 103, 104, 105),
+    train_dither_veh_h: float = 100.0,
     progress: bool = True,
 ) -> CompareOutput:
     """Run each controller on each seed and write the result files into ``out``.
@@ -76,6 +163,8 @@ def run_comparison(
     once. Files written: ``summary.csv``, ``stations.csv``, ``meters.csv``,
     ``timeseries.parquet``, ``tables.md``, ``runs.json``, PNG plots, and each run's (x, u)
     trajectory as ``trajectories/<controller>_seed<seed>.npz`` (written as soon as the run ends).
+    MPC controllers without a model file get one identified first (``models/``) from ALINEA runs
+    on ``train_seeds``.
 
     Parameters
     ----------
@@ -89,34 +178,24 @@ def run_comparison(
         Parallel worker processes (>= 1).
     dither_veh_h : float
         Excitation added to every law's rate (veh/h, see :func:`rampnet.runner.run_episode`).
+    train_seeds : sequence of int
+        Seeds of the ALINEA training runs for models to identify (disjoint from ``seeds``).
+    train_dither_veh_h : float
+        Dither of the training runs (veh/h).
     progress : bool
         Show a progress bar over the runs.
     """
-    from tqdm import tqdm
-
     out.mkdir(parents=True, exist_ok=True)
     started = time.perf_counter()
+    controllers, identification = _identify_missing_models(
+        scenario, controllers, seeds, out, train_seeds=train_seeds,
+        train_dither_veh_h=train_dither_veh_h, jobs=jobs, progress=progress,
+    )  # fmt: skip
     tasks = [(c, s) for c in controllers for s in seeds]
-    results: dict[tuple[str, int], EpisodeResult] = {}
-    failures: dict[tuple[str, int], str] = {}
-    context = multiprocessing.get_context("spawn")
-    with ProcessPoolExecutor(max_workers=max(1, jobs), mp_context=context) as pool:
-        futures = {
-            pool.submit(_run_one, scenario, c, s, dither_veh_h): (c.label, s) for c, s in tasks
-        }
-        bar = tqdm(total=len(tasks), desc=f"compare {scenario.name}", unit="run",
-                   disable=not progress)  # fmt: skip
-        for future in as_completed(futures):
-            key = futures[future]
-            try:
-                results[key] = future.result()
-                _save_trajectory(results[key], out, dither_veh_h)
-            except Exception as exc:  # noqa: BLE001 - one failed run must not lose the others
-                failures[key] = f"{type(exc).__name__}: {exc}"
-            bar.set_postfix_str(f"{key[0]} seed {key[1]}")
-            bar.update()
-        bar.close()
-    ordered = [results[(c.label, s)] for c, s in tasks if (c.label, s) in results]
+    ordered, failures = _run_batch(
+        scenario, tasks, out, jobs=jobs, dither_veh_h=dither_veh_h, progress=progress,
+        desc=f"compare {scenario.name}",
+    )  # fmt: skip
     if not ordered:
         raise SimulationError(f"every run failed: {failures}")
     summary = summary_frame(ordered)
@@ -134,8 +213,10 @@ def run_comparison(
     runs = {
         "scenario": scenario.name,
         "scenario_file": str(scenario.path),
-        "control": {k: getattr(scenario.control, k) for k in scenario.control.__dataclass_fields__},
+        "control": dataclasses.asdict(scenario.control),
         "controllers": [c.label for c in controllers],
+        "models": {c.label: str(c.model_path) for c in controllers if c.is_mpc},
+        "identification": identification,
         "seeds": list(seeds),
         "jobs": jobs,
         "dither_veh_h": dither_veh_h,
@@ -152,5 +233,5 @@ def run_comparison(
             for r in ordered
         ],
     }
-    (out / "runs.json").write_text(json.dumps(runs, indent=2))
+    (out / "runs.json").write_text(json.dumps(runs, indent=2, default=str))
     return CompareOutput(out, summary, ordered, failures, wall_s)

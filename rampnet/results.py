@@ -87,12 +87,24 @@ def meters_frame(results: Sequence[EpisodeResult]) -> pd.DataFrame:
     return pd.DataFrame(rows, columns=METER_COLUMNS)
 
 
+def _solver_columns(result: EpisodeResult, k: int) -> dict[str, object]:
+    if k < 0 or not result.solver or not result.solver[k]:
+        return {}
+    info = result.solver[k]
+    return {
+        "mpc_status": str(info.get("status", "")),
+        "mpc_solve_ms": 1e3 * float(info.get("solve_time_s", float("nan"))),
+        "mpc_iterations": float(info.get("iterations", float("nan"))),
+    }
+
+
 def timeseries_frame(results: Sequence[EpisodeResult]) -> pd.DataFrame:
     """Long table, one row per (controller, seed, control step, element).
 
     ``element`` is ``station`` (occupancy, flow, speed), ``meter`` (rate, queue, backlog,
     discharged vehicles, green share and the rate's ``source``: ``dark`` during the burn-in,
-    ``local`` for a local law) or ``network`` (TTS, arrivals, vehicles running and waiting).
+    ``local`` for a local law, ``mpc`` for an MPC plan) or ``network`` (TTS, arrivals, vehicles
+    running and waiting, and for MPC controllers the step's solve status and time).
     """
     rows = []
     for r in results:
@@ -128,7 +140,7 @@ def timeseries_frame(results: Sequence[EpisodeResult]) -> pd.DataFrame:
                         "backlog_veh": float(m.backlog_veh[i]),
                         "discharged_veh": float(m.discharged_veh[i]),
                         "green_share_pct": float(m.green_share_pct[i]),
-                        "source": "dark" if m.dark[i] else "local",
+                        "source": "dark" if m.dark[i] else r.sources[m.k][i],
                     }
                 )
             rows.append(
@@ -141,6 +153,7 @@ def timeseries_frame(results: Sequence[EpisodeResult]) -> pd.DataFrame:
                     "running_veh": float(m.running_veh),
                     "waiting_veh": float(m.waiting_veh),
                     "teleports": float(m.teleports),
+                    **_solver_columns(r, m.k),
                 }
             )
     return pd.DataFrame(rows)

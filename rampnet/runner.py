@@ -7,7 +7,6 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from agents.laws import LocalMeasurement
 from rampnet.controllers import ControllerSpec
 from rampnet.errors import ConfigError
 from sim.measurement import IntervalMeasurement
@@ -33,6 +32,10 @@ class EpisodeResult:
         Every interval, burn-in (k < 0) included.
     notes : list of (k, meter id, note)
         What the laws reported (held rates on bad measurements, active queue overrides).
+    sources : list of tuple of str
+        Per analysis step k, where each meter's rate came from (``local`` or ``mpc``).
+    solver : list of dict
+        Per analysis step k, the MPC's status, solve time (s), iterations (empty for laws).
     wall_s : float
         Wall time of the run (s).
     """
@@ -42,6 +45,8 @@ class EpisodeResult:
     scenario: Scenario
     measurements: list[IntervalMeasurement]
     notes: list[tuple[int, str, str]] = field(default_factory=list)
+    sources: list[tuple[str, ...]] = field(default_factory=list)
+    solver: list[dict[str, object]] = field(default_factory=list)
     wall_s: float = 0.0
 
     def metrics(self) -> RunMetrics:
@@ -51,23 +56,6 @@ class EpisodeResult:
             self.scenario.meter_ids,
             self.scenario.control.target_occupancy_pct,
         )
-
-
-def local_measurements(
-    scenario: Scenario, measurement: IntervalMeasurement
-) -> list[LocalMeasurement]:
-    """What each meter's agent sees of an interval, in scenario order."""
-    result = []
-    for i, meter in enumerate(scenario.meters):
-        s = scenario.station_index(meter.station)
-        result.append(
-            LocalMeasurement(
-                occupancy_pct=float(measurement.occupancy_pct[s]),
-                flow_veh_h=float(measurement.flow_veh_h[s]),
-                queue_veh=float(measurement.queue_veh[i]),
-            )
-        )
-    return result
 
 
 def run_episode(
@@ -102,10 +90,12 @@ def run_episode(
     if not (np.isfinite(dither_veh_h) and dither_veh_h >= 0):
         raise ConfigError(f"dither must be a finite rate >= 0 veh/h, got {dither_veh_h!r}")
     started = time.perf_counter()
-    laws = controller.build(scenario)
+    step_controller = controller.build(scenario)
     control = scenario.control
     rng = np.random.default_rng(seed if dither_seed is None else dither_seed)
     notes: list[tuple[int, str, str]] = []
+    sources: list[tuple[str, ...]] = []
+    solver: list[dict[str, object]] = []
     with World(scenario) as world:
         measurement = world.reset(seed=seed)
         history = [measurement]
@@ -115,15 +105,11 @@ def run_episode(
 
             steps = tqdm(steps, desc=f"{controller.label} seed {seed}", unit="step", leave=False)
         for k in steps:
-            applied = measurement.rate_veh_h
-            rates = np.empty(len(laws))
-            for i, (law, local) in enumerate(
-                zip(laws, local_measurements(scenario, measurement), strict=True)
-            ):
-                decision = law.decide(local, float(applied[i]))
-                rates[i] = decision.rate_veh_h
-                if decision.note:
-                    notes.append((k, scenario.meters[i].id, decision.note))
+            decision = step_controller.decide(measurement)
+            rates = decision.rates_veh_h.copy()
+            notes += [(k, meter, note) for meter, note in decision.notes]
+            sources.append(decision.sources)
+            solver.append(decision.solver)
             if dither_veh_h > 0:
                 rates += rng.uniform(-dither_veh_h, dither_veh_h, size=rates.shape)
                 np.clip(rates, control.r_min_veh_h, control.r_max_veh_h, out=rates)
@@ -135,5 +121,7 @@ def run_episode(
         scenario=scenario,
         measurements=history,
         notes=notes,
+        sources=sources,
+        solver=solver,
         wall_s=time.perf_counter() - started,
     )
