@@ -205,6 +205,16 @@ class DMDcModel:
                              f"same leading shape, got {x.shape} and {u.shape}")
         return x, u
 
+    def jacobian_sparsity(self) -> tuple[np.ndarray, np.ndarray]:
+        """Nonzeros of A (n, n) and B (n, m)."""
+        return self.a != 0, self.b != 0
+
+    def casadi_step(self, x: Any, u: Any) -> Any:
+        """x(k+1) as a CasADi expression of column symbols x (n, 1) % and u (m, 1) veh/h."""
+        import casadi as ca
+
+        return ca.mtimes(ca.DM(self.a), x) + ca.mtimes(ca.DM(self.b), u) + ca.DM(self.c)
+
     def predict(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
         """x(k+1) = A x + B u + c: x (n,) %, u (m,) veh/h -> (n,) %."""
         x, u = self._check(x, u)

@@ -488,6 +488,32 @@ class SINDYcModel:
                              f"same leading shape, got {x.shape} and {u.shape}")
         return np.concatenate([x, u * self.u_scale], axis=-1)
 
+    def jacobian_sparsity(self) -> tuple[np.ndarray, np.ndarray]:
+        """Structural nonzeros of A (n, n) and B (n, m): the variables each equation uses."""
+        n = len(self.station_ids)
+        uses = (self.coefficients != 0).astype(float) @ (self.powers > 0).astype(float) > 0
+        return uses[:, :n] | np.eye(n, dtype=bool), uses[:, n:].copy()
+
+    def casadi_step(self, x: Any, u: Any) -> Any:
+        """x(k+1) as a CasADi expression of column symbols x (n, 1) % and u (m, 1) veh/h."""
+        import casadi as ca
+
+        n, m = len(self.station_ids), len(self.meter_ids)
+        z = [x[i] for i in range(n)] + [u[j] * self.u_scale for j in range(m)]
+        features = []
+        for row in self.powers:
+            term: Any = 1.0
+            for j in np.flatnonzero(row):
+                term = term * z[j] ** int(row[j])
+            features.append(term)
+        rows = []
+        for i in range(n):
+            expr: Any = x[i]
+            for f in np.flatnonzero(self.coefficients[i]):
+                expr = expr + float(self.coefficients[i, f]) * features[f]
+            rows.append(expr)
+        return ca.vertcat(*rows)
+
     def derivative(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
         """f(x, u) (% per control step), shape (n,) or (K, n) for batched (K, n), (K, m)."""
         theta = self._terms.evaluate(self._z(x, u))

@@ -1,0 +1,70 @@
+"""The MPC on identified models: SINDYc/DMDc expose what the SQP and the IPOPT reference need."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from coordinator.dmdc import DMDcModel
+from coordinator.mpc import SQPMPC, LinearMPC, MPCConfig
+from coordinator.sindyc import SINDYcConfig, SINDYcModel
+from coordinator.synthetic import CorridorConfig, corridor_dataset
+
+
+@pytest.fixture(scope="module")
+def dataset():
+    return corridor_dataset(CorridorConfig(n=8), range(12))
+
+
+@pytest.fixture(scope="module")
+def sindyc(dataset) -> SINDYcModel:
+    return SINDYcModel.fit(dataset, SINDYcConfig(normalize_columns=True))
+
+
+def _points(dataset, count: int, seed: int):
+    """(x, u) pairs drawn from the recorded trajectories, where the model was fitted."""
+    rng = np.random.default_rng(seed)
+    pairs = [(t.x[k], t.u[k]) for t in dataset.trajectories for k in range(len(t.u))]
+    return [pairs[i] for i in rng.choice(len(pairs), size=count, replace=False)]
+
+
+@pytest.mark.parametrize("kind", ["sindyc", "dmdc"])
+def test_casadi_step_equals_predict_and_sparsity_covers_jacobians(kind, dataset, sindyc) -> None:
+    ca = pytest.importorskip("casadi", reason="CasADi (test extra) is not installed")
+    model = sindyc if kind == "sindyc" else DMDcModel.fit(dataset)
+    n, m = len(model.station_ids), len(model.meter_ids)
+    xs, us = ca.MX.sym("x", n), ca.MX.sym("u", m)
+    step = ca.Function("step", [xs, us], [model.casadi_step(xs, us)])
+    mask_a, mask_b = model.jacobian_sparsity()
+    for x, u in _points(dataset, 5, 1):
+        np.testing.assert_allclose(np.asarray(step(x, u)).ravel(), model.predict(x, u),
+                                   rtol=1e-10, atol=1e-10)  # fmt: skip
+        a, b = model.jacobians(x, u)
+        assert not np.any(a[~mask_a]) and not np.any(b[~mask_b])
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="known shortfall (issue 5, open): on this strongly nonlinear fitted SINDYc model the "
+    "Gauss-Newton SQP stops in other local optima than IPOPT, up to 4.4x its objective on these "
+    "50 recorded states; the bar is 1 %",
+)
+def test_sqp_on_sindyc_within_one_percent_of_ipopt(dataset, sindyc) -> None:
+    pytest.importorskip("casadi", reason="CasADi (test extra) is not installed")
+    from coordinator.mpc_reference import IpoptMPC
+
+    config = MPCConfig()
+    sqp, ipopt = SQPMPC(sindyc, config), IpoptMPC.from_model(sindyc, config)
+    worse = []
+    for x0, u_prev in _points(dataset, 50, 7):
+        a, b = sqp.solve(x0, u_prev, warm=False), ipopt.solve(x0, u_prev, warm=False)
+        assert a.ok
+        assert np.all((a.u_plan >= config.r_min) & (a.u_plan <= config.r_max))
+        worse.append(a.objective / max(b.objective, 1e-9))
+    assert max(worse) <= 1.01, f"SQP objective above IPOPT's by {max(worse) - 1:.2%}"
+
+
+def test_linear_mpc_takes_a_dmdc_model(dataset) -> None:
+    model = DMDcModel.fit(dataset)
+    result = LinearMPC(model, MPCConfig()).solve(np.full(8, 30.0), np.full(8, 900.0))
+    assert result.ok and result.rates.shape == (8,)
