@@ -275,7 +275,7 @@ class World:
                     values = results[edge]
                     edge_veh[s, j] = values[_LAST_STEP_VEHICLE_NUMBER]
                     edge_pending[s, j] = len(values[_VAR_PENDING_VEHICLES])
-                counts = sim.getSubscriptionResults("")
+                counts = sim.getSubscriptionResults()
                 arrived += counts[_VAR_ARRIVED_VEHICLES_NUMBER]
                 teleports += counts[_VAR_TELEPORT_STARTING_VEHICLES_NUMBER]
                 in_system[s] = vehicle.getIDCount() + int(
