@@ -47,10 +47,16 @@ RAMP_APPROACH_M = 50.0
 RAMP_MERGE_M = 40.0
 #: Off-ramp edge length (m).
 OFF_RAMP_M = 250.0
+#: ``departSpeed`` of vehicles entering on a ramp (see :class:`~networks.model.Flow`).
+RAMP_DEPART_SPEED = "avg"
+#: Lateral gap (m) between the mainline and a parallel ramp.
+RAMP_GAP_M = 1.0
 #: Space one queued vehicle takes (m): SUMO's default length 5 m plus minGap 2.5 m.
 VEHICLE_SPACE_M = 7.5
-#: Share of the ramp's storage counted as its queue limit.
-QUEUE_LIMIT_SHARE = 0.8
+#: Share of the ramp's storage (in vehicles at ``VEHICLE_SPACE_M``) taken as its queue limit.
+#: A queue behind a meter in SUMO holds about 47 vehicles on 450 m (the last ones are still
+#: rolling in), so 0.6 (36 vehicles) leaves room before it reaches the ramp's entry.
+QUEUE_LIMIT_SHARE = 0.6
 #: Minimum distance (m) between two mainline nodes.
 MIN_SPACING_M = 20.0
 
@@ -59,11 +65,15 @@ _RAMP_PRIORITY = 1
 
 
 @dataclass(frozen=True)
-class LaneChange:
-    """The mainline has ``lanes`` lanes from ``pos_m`` (m) on."""
+class Section:
+    """From ``pos_m`` (m) on, the mainline has ``lanes`` lanes and speed limit ``speed_ms`` (m/s).
+
+    ``None`` keeps the current value.
+    """
 
     pos_m: float
-    lanes: int
+    lanes: int | None = None
+    speed_ms: float | None = None
 
 
 @dataclass(frozen=True)
@@ -128,7 +138,7 @@ class Join:
     lanes: int
 
 
-Feature = LaneChange | OnRamp | OffRamp | Diverge | Join
+Feature = Section | OnRamp | OffRamp | Diverge | Join
 
 
 @dataclass(frozen=True)
@@ -216,12 +226,18 @@ class FreewayIds:
         On-ramps in the order of their position.
     off_ramps : tuple of str
         Off-ramp edges in the order of their position.
+    anchors : dict
+        For each connector edge a :class:`Diverge` or :class:`Join` names: the point (m)
+        where its left border meets this freeway's lanes, and this freeway's heading (rad);
+        a connector drawn from its diverge anchor to its join anchor needs no lateral shift in
+        either junction.
     """
 
     entry_edge: str
     exit_edge: str
     ramps: tuple[RampIds, ...]
     off_ramps: tuple[str, ...]
+    anchors: dict[str, tuple[tuple[float, float], float]]
 
 
 @dataclass(frozen=True)
@@ -231,6 +247,7 @@ class _Break:
     kind: str
     feature: Feature | None
     lanes_out: int
+    speed_out: float
 
 
 def _breaks(fw: Freeway) -> list[_Break]:
@@ -243,8 +260,8 @@ def _breaks(fw: Freeway) -> list[_Break]:
         else:
             events.append((feature.pos_m, type(feature).__name__.lower(), feature))
     events.sort(key=lambda e: e[0])
-    breaks = [_Break(0.0, f"{fw.name}_n0", "start", None, fw.lanes)]
-    lanes = fw.lanes
+    breaks = [_Break(0.0, f"{fw.name}_n0", "start", None, fw.lanes, MAINLINE_SPEED_MS)]
+    lanes, speed = fw.lanes, MAINLINE_SPEED_MS
     for k, (pos, kind, feature) in enumerate(events, start=1):
         if not MIN_SPACING_M <= pos <= fw.length_m - MIN_SPACING_M:
             raise NetworkBuildError(f"freeway {fw.name}: feature at {pos} m out of range")
@@ -257,8 +274,9 @@ def _breaks(fw: Freeway) -> list[_Break]:
             lanes += 1
         elif kind == "accend":
             lanes -= 1
-        elif isinstance(feature, LaneChange):
-            lanes = feature.lanes
+        elif isinstance(feature, Section):
+            lanes = lanes if feature.lanes is None else feature.lanes
+            speed = speed if feature.speed_ms is None else feature.speed_ms
         elif isinstance(feature, Diverge):
             if not lanes - feature.lanes <= feature.keep_lanes <= lanes:
                 raise NetworkBuildError(f"freeway {fw.name}: bad diverge at {pos} m")
@@ -267,8 +285,8 @@ def _breaks(fw: Freeway) -> list[_Break]:
             lanes, node = lanes + feature.lanes, feature.node
         if lanes < 1:
             raise NetworkBuildError(f"freeway {fw.name}: no lanes left at {pos} m")
-        breaks.append(_Break(pos, node, kind, feature, lanes))
-    breaks.append(_Break(fw.length_m, f"{fw.name}_n{len(events) + 1}", "end", None, 0))
+        breaks.append(_Break(pos, node, kind, feature, lanes, speed))
+    breaks.append(_Break(fw.length_m, f"{fw.name}_n{len(events) + 1}", "end", None, 0, speed))
     return breaks
 
 
@@ -276,6 +294,10 @@ def _add_on_ramp(
     net: NetBuilder, fw: Freeway, ramp: OnRamp, merge_node: str, main_lanes: int
 ) -> tuple[str, str, str, float]:
     """Add a ramp's nodes and edges.
+
+    The storage edge comes in at a shallow angle; the approach and merge edges run parallel to
+    the mainline, ``RAMP_GAP_M`` right of its lane 0, and the last one ends where the
+    acceleration lane starts, so no junction on the ramp forces a turning-speed limit.
 
     Returns
     -------
@@ -289,20 +311,24 @@ def _add_on_ramp(
     approach_m = RAMP_APPROACH_M + (RAMP_MERGE_M if at_merge else 0.0)
     signal_pos = p - (0.0 if at_merge else RAMP_MERGE_M)
     start, queue = f"{ramp.prefix}_n0", f"{ramp.prefix}_n1"
-    net.node(Node(start, *fw.point(signal_pos - approach_m - RAMP_STORAGE_M, side + 60.0)))
-    net.node(Node(queue, *fw.point(signal_pos - approach_m, side + 10.0)))
+    net.node(Node(start, *fw.point(signal_pos - approach_m - RAMP_STORAGE_M, side + 40.0)))
+    net.node(Node(queue, *fw.point(signal_pos - approach_m, side + RAMP_GAP_M)))
     in_edge, meter_edge = f"{ramp.prefix}_in", f"{ramp.prefix}_meter"
     net.edge(Edge(in_edge, start, queue, 1, RAMP_SPEED_MS, RAMP_STORAGE_M, _RAMP_PRIORITY))
     net.connect(in_edge, 0, meter_edge, 0)
+    into_merge = (fw.point(p - RAMP_MERGE_M, side + RAMP_GAP_M), fw.point(p, side))
     if at_merge:
-        net.edge(Edge(meter_edge, queue, merge_node, 1, RAMP_SPEED_MS, approach_m, _RAMP_PRIORITY))
+        shape = (fw.point(signal_pos - approach_m, side + RAMP_GAP_M), *into_merge)
+        net.edge(Edge(meter_edge, queue, merge_node, 1, RAMP_SPEED_MS, approach_m,
+                      _RAMP_PRIORITY, shape))
         return in_edge, meter_edge, meter_edge, RAMP_STORAGE_M + approach_m
     signal = ramp.tls if ramp.tls is not None else f"{ramp.prefix}_n2"
     node_type = "traffic_light" if ramp.tls is not None else "priority"
-    net.node(Node(signal, *fw.point(signal_pos, side + 3.0), type=node_type, tl=ramp.tls))
+    net.node(Node(signal, *fw.point(signal_pos, side + RAMP_GAP_M), type=node_type, tl=ramp.tls))
     net.edge(Edge(meter_edge, queue, signal, 1, RAMP_SPEED_MS, approach_m, _RAMP_PRIORITY))
     merge_edge = f"{ramp.prefix}_merge"
-    net.edge(Edge(merge_edge, signal, merge_node, 1, RAMP_SPEED_MS, RAMP_MERGE_M, _RAMP_PRIORITY))
+    net.edge(Edge(merge_edge, signal, merge_node, 1, RAMP_SPEED_MS, RAMP_MERGE_M,
+                  _RAMP_PRIORITY, into_merge))
     net.connect(meter_edge, 0, merge_edge, 0)
     return in_edge, meter_edge, merge_edge, RAMP_STORAGE_M + approach_m
 
@@ -342,12 +368,12 @@ def lay_out(net: NetBuilder, fw: Freeway) -> FreewayIds:
         a, b = breaks[k], breaks[k + 1]
         edge_id = f"{fw.name}_{k}"
         net.edge(
-            Edge(edge_id, a.node, b.node, a.lanes_out, MAINLINE_SPEED_MS, b.pos - a.pos,
-                 _MAIN_PRIORITY)
+            Edge(edge_id, a.node, b.node, a.lanes_out, a.speed_out, b.pos - a.pos, _MAIN_PRIORITY)
         )
         mains.append((edge_id, a.pos, b.pos))
     ramps: list[RampIds] = []
     off_ramps: list[str] = []
+    anchors: dict[str, tuple[tuple[float, float], float]] = {}
     for k in range(1, len(breaks) - 1):
         brk, up, down = breaks[k], mains[k - 1][0], mains[k][0]
         feature = brk.feature
@@ -364,8 +390,14 @@ def lay_out(net: NetBuilder, fw: Freeway) -> FreewayIds:
             end = f"{feature.edge}_end"
             side = net.lanes(up) * LANE_WIDTH_M
             net.node(Node(end, *fw.point(brk.pos + OFF_RAMP_M, side + 40.0)))
+            # Starts straight on from lane 0, then bends away: no turning-speed limit.
+            shape = (
+                fw.point(brk.pos, side - LANE_WIDTH_M),
+                fw.point(brk.pos + 50.0, side - LANE_WIDTH_M + 2.0),
+                fw.point(brk.pos + OFF_RAMP_M, side + 40.0),
+            )
             net.edge(Edge(feature.edge, brk.node, end, 1, RAMP_SPEED_MS, OFF_RAMP_M,
-                          _RAMP_PRIORITY))
+                          _RAMP_PRIORITY, shape))
             net.connect_straight(up, down)
             net.connect(up, 0, feature.edge, 0)
             off_ramps.append(feature.edge)
@@ -375,14 +407,17 @@ def lay_out(net: NetBuilder, fw: Freeway) -> FreewayIds:
                 net.connect(up, lane, down, lane - shift)
             for lane in range(feature.lanes):
                 net.connect(up, lane, feature.edge, lane)
+            left = (net.lanes(up) - feature.lanes) * LANE_WIDTH_M
+            anchors[feature.edge] = (fw.point(brk.pos, left), fw.heading)
         elif isinstance(feature, Join):
             for lane in range(net.lanes(up)):
                 net.connect(up, lane, down, lane + feature.lanes)
             for lane in range(feature.lanes):
                 net.connect(feature.edge, lane, down, lane)
+            anchors[feature.edge] = (fw.point(brk.pos, net.lanes(up) * LANE_WIDTH_M), fw.heading)
         else:
             net.connect_straight(up, down)
-    return FreewayIds(mains[0][0], mains[-1][0], tuple(ramps), tuple(off_ramps))
+    return FreewayIds(mains[0][0], mains[-1][0], tuple(ramps), tuple(off_ramps), anchors)
 
 
 def _station_loops(

@@ -49,6 +49,9 @@ class Edge:
         Length (m), written explicitly so positions match the layout exactly.
     priority : int
         Right-of-way priority (mainline > ramps).
+    shape : tuple of (float, float)
+        Geometry (m), from its start to its end; empty for the straight line between the nodes.
+        It may start and end off the node positions (netconvert then fits the junctions to it).
     """
 
     id: str
@@ -58,6 +61,7 @@ class Edge:
     speed: float
     length: float
     priority: int = 1
+    shape: tuple[tuple[float, float], ...] = ()
 
 
 @dataclass(frozen=True)
@@ -82,12 +86,18 @@ class Flow:
         Origin and destination edges; SUMO routes between them at insertion.
     veh_per_h : float
         Mean arrival rate (veh/h); arrivals are exponential (``period="exp(rate/s)"``).
+    depart_speed : str
+        SUMO ``departSpeed``. ``"max"`` (mainline) inserts at the lane's speed limit, which on
+        a single lane caps insertion near 1660 veh/h; ``"avg"`` (ramps) inserts at the speed
+        of the traffic already on the lane and so lets a single-lane ramp take about
+        2000 veh/h.
     """
 
     id: str
     from_edge: str
     to_edge: str
     veh_per_h: float
+    depart_speed: str = "max"
 
 
 @dataclass(frozen=True)

@@ -15,8 +15,13 @@ from .model import Design, Flow, Loop, PlainNet
 _XSD = "http://sumo.dlr.de/xsd"
 _XSI = "http://www.w3.org/2001/XMLSchema-instance"
 
-#: Vehicle type of every flow: SUMO's default passenger car (Krauss car following).
+#: Vehicle type of every flow: SUMO's default passenger car (Krauss car following, LC2013
+#: lane changing) except that it accepts smaller gaps when it must change lanes
+#: (``lcAssertive`` 2 instead of 1). With the default, a single-lane ramp carrying more than
+#: about 1500 veh/h cannot merge its traffic in, so dark ramps meter themselves and the
+#: mainline never congests; with 2, a ramp delivers about 2000 veh/h into a busy mainline.
 VTYPE_ID = "car"
+VTYPE_ATTRS: tuple[tuple[str, str], ...] = (("vClass", "passenger"), ("lcAssertive", "2"))
 
 
 def _num(value: float) -> str:
@@ -62,6 +67,7 @@ def edges_xml(net: PlainNet) -> str:
                 ("numLanes", e.lanes),
                 ("speed", _num(e.speed)),
                 ("length", _num(e.length)),
+                ("shape", " ".join(f"{_num(x)},{_num(y)}" for x, y in e.shape) or None),
             ],
         )
         for e in net.edges
@@ -95,7 +101,7 @@ def _flow(flow: Flow, end_s: int) -> str:
             ("from", flow.from_edge),
             ("to", flow.to_edge),
             ("departLane", "best"),
-            ("departSpeed", "max"),
+            ("departSpeed", flow.depart_speed),
         ],
     )
 
@@ -103,7 +109,7 @@ def _flow(flow: Flow, end_s: int) -> str:
 def routes_xml(design: Design) -> str:
     """The ``<routes>`` document: one vehicle type and Poisson flows over the whole run."""
     end_s = design.control.burn_in_s + design.control.duration_s
-    lines = [_element("vType", [("id", VTYPE_ID), ("vClass", "passenger")])]
+    lines = [_element("vType", [("id", VTYPE_ID), *VTYPE_ATTRS])]
     lines += [_flow(flow, end_s) for flow in design.flows]
     return _document("routes", "routes_file.xsd", lines)
 

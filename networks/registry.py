@@ -1,0 +1,126 @@
+"""Bundled scenario names, spec parsing and :func:`resolve`."""
+
+from __future__ import annotations
+
+import re
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+from rampnet.errors import ConfigError
+
+from . import cache, corridor, glendale, single
+from .model import Design
+
+
+@dataclass(frozen=True)
+class BundledScenario:
+    """A bundled scenario family.
+
+    Attributes
+    ----------
+    name : str
+        Its name (``"corridor"``).
+    description : str
+        One line on what it is.
+    example_spec : str
+        A spec that :func:`resolve` accepts (``"corridor:25"``).
+    """
+
+    name: str
+    description: str
+    example_spec: str
+
+
+_BUNDLED = (
+    BundledScenario(
+        "single", "One 3-lane freeway, one metered on-ramp, one station (small, for tests)",
+        "single",
+    ),
+    BundledScenario(
+        "single:merge", "As single, with the meter's signal at the merge node", "single:merge"
+    ),
+    BundledScenario(
+        "corridor",
+        f"corridor:N - a 3-lane freeway with N metered on-ramps and N off-ramps "
+        f"(1 <= N <= {corridor.MAX_RAMPS})",
+        "corridor:25",
+    ),
+    BundledScenario(
+        "glendale",
+        "The study's Glendale network: 3 freeways, 8 on-ramps and stations, 6 meters",
+        "glendale",
+    ),
+)
+
+_VALID = (
+    f"valid: single, single:merge, corridor:N (1 <= N <= {corridor.MAX_RAMPS}), glendale, "
+    "or the path of an existing .toml scenario file"
+)
+
+
+def bundled() -> list[BundledScenario]:
+    """The bundled scenarios, in a stable order."""
+    return list(_BUNDLED)
+
+
+@dataclass(frozen=True)
+class _Plan:
+    spec: str  # normalised
+    params: dict[str, object]
+    design: Callable[[], Design]
+
+
+def _plan(spec: str) -> _Plan:
+    name, colon, arg = spec.partition(":")
+    if name == "single" and (not colon or arg == "merge"):
+        variant = arg if colon else ""
+        return _Plan(spec, {"variant": variant}, lambda: single.design(variant))
+    if name == "glendale" and not colon:
+        return _Plan(spec, {}, glendale.design)
+    if name == "corridor" and colon:
+        if not re.fullmatch(r"[0-9]{1,6}", arg) or not 1 <= int(arg) <= corridor.MAX_RAMPS:
+            raise ConfigError(
+                f"bad scenario spec {spec!r}: corridor:N needs an integer "
+                f"1 <= N <= {corridor.MAX_RAMPS}; {_VALID}"
+            )
+        n = int(arg)
+        return _Plan(f"corridor:{n}", {"n": n}, lambda: corridor.design(n))
+    raise ConfigError(f"unknown scenario spec {spec!r}; {_VALID}")
+
+
+def _is_path(spec: str) -> bool:
+    return spec.endswith(".toml") or "/" in spec or "\\" in spec
+
+
+def resolve(spec: str) -> Path:
+    """Path to a scenario TOML file.
+
+    Parameters
+    ----------
+    spec : str
+        A bundled scenario (``"single"``, ``"single:merge"``, ``"corridor:25"``,
+        ``"glendale"``) or the path of an existing ``.toml`` file.
+
+    Returns
+    -------
+    Path
+        A path given is returned as is; a bundled scenario is built into the cache on first use
+        (see :mod:`networks.cache`) and its ``scenario.toml`` returned.
+
+    Raises
+    ------
+    ConfigError
+        If ``spec`` names no bundled scenario and no existing file.
+    NetworkBuildError
+        If building a bundled scenario fails.
+    """
+    if not isinstance(spec, str) or not spec:
+        raise ConfigError(f"bad scenario spec {spec!r}; {_VALID}")
+    if _is_path(spec):
+        path = Path(spec)
+        if not path.is_file():
+            raise ConfigError(f"scenario file {spec!r} does not exist; {_VALID}")
+        return path
+    plan = _plan(spec)
+    return cache.ensure_built(plan.spec, plan.params, plan.design)
