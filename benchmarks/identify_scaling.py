@@ -68,21 +68,31 @@ def _run(train, test, topology, args) -> list[dict]:
     from coordinator.sindyc import SINDYcConfig, SINDYcModel
 
     n = len(train.station_ids)
-    base = SINDYcConfig(neighbourhood=args.neighbourhood,
-                        normalize_columns=args.normalize_columns,
-                        **({"threshold": args.threshold} if args.threshold else {}))
+    base = SINDYcConfig(
+        neighbourhood=args.neighbourhood,
+        normalize_columns=args.normalize_columns,
+        **({"threshold": args.threshold} if args.threshold else {}),
+    )
     rows = []
     if n <= args.full_max:
         rows.append(_evaluate("sindyc-full", lambda: SINDYcModel.fit(train, base), test, n))
     local = SINDYcConfig(**{**base.to_dict(), "library": "local"})
-    rows.append(_evaluate(f"sindyc-local(k={args.neighbourhood})",
-                          lambda: SINDYcModel.fit(train, local, topology), test, n))
+    rows.append(
+        _evaluate(
+            f"sindyc-local(k={args.neighbourhood})",
+            lambda: SINDYcModel.fit(train, local, topology),
+            test,
+            n,
+        )
+    )
     rows.append(_evaluate("dmdc", lambda: DMDcModel.fit(train), test, n))
     for row in rows:
-        print(f"  {row['model']:<22} n={n:<4} fit {row['fit_s']:8.2f} s  "
-              f"4-step {row['rmse_4']:.3f} vs {row['persistence_4']:.3f} %  "
-              f"{'ACCEPTED' if row['accepted'] else 'rejected: ' + '; '.join(row['reasons'])}",
-              file=sys.stderr)
+        print(
+            f"  {row['model']:<22} n={n:<4} fit {row['fit_s']:8.2f} s  "
+            f"4-step {row['rmse_4']:.3f} vs {row['persistence_4']:.3f} %  "
+            f"{'ACCEPTED' if row['accepted'] else 'rejected: ' + '; '.join(row['reasons'])}",
+            file=sys.stderr,
+        )
     return rows
 
 
@@ -91,8 +101,10 @@ def _num(value: float) -> str:
 
 
 def _markdown(rows: list[dict]) -> str:
-    head = ("| stations | model | fit (s) | terms | non-zeros | RMSE 1/4/7 (%) | "
-            "persistence 1/4/7 (%) | accepted | predict (ms) | jacobians (ms) |")
+    head = (
+        "| stations | model | fit (s) | terms | non-zeros | RMSE 1/4/7 (%) | "
+        "persistence 1/4/7 (%) | accepted | predict (ms) | jacobians (ms) |"
+    )
     lines = [head, "|" + "---|" * 10]
     for r in rows:
         rmse = "/".join(_num(r[f"rmse_{h}"]) for h in (1, 4, 7))
@@ -115,10 +127,14 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--scenario", help="scenario of --data (for the local topology)")
     parser.add_argument("--neighbourhood", type=int, default=1, help="local library hops")
     parser.add_argument("--threshold", type=float, default=None, help="STLSQ threshold")
-    parser.add_argument("--normalize-columns", action="store_true",
-                        help="STLSQ column normalisation (better local fits on synthetic data)")
-    parser.add_argument("--full-max", type=int, default=100,
-                        help="skip the full library above this many stations")
+    parser.add_argument(
+        "--normalize-columns",
+        action="store_true",
+        help="STLSQ column normalisation (better local fits on synthetic data)",
+    )
+    parser.add_argument(
+        "--full-max", type=int, default=100, help="skip the full library above this many stations"
+    )
     parser.add_argument("--blas-threads", type=int, default=1)
     parser.add_argument("--out", type=Path, help="JSON results file")
     args = parser.parse_args(argv)
@@ -141,23 +157,23 @@ def main(argv: list[str] | None = None) -> int:
             train, test = data.split_by_seed(held)
             spec = args.scenario or data.scenarios[0]
             topology = topology_from_scenario(load_scenario(spec))
-            print(f"{spec}: {len(train)} fit / {len(test)} held-out trajectories",
-                  file=sys.stderr)
+            print(f"{spec}: {len(train)} fit / {len(test)} held-out trajectories", file=sys.stderr)
             rows += _run(train, test, topology, args)
         else:
             for n in (int(s) for s in args.sizes.split(",")):
                 config = CorridorConfig(n=n, steps=args.steps)
                 train = corridor_dataset(config, range(args.train_seeds))
-                test = corridor_dataset(
-                    config, range(1000, 1000 + args.holdout_seeds)
-                )
+                test = corridor_dataset(config, range(1000, 1000 + args.holdout_seeds))
                 print(f"synthetic corridor:{n}: {train.n_pairs} fit samples", file=sys.stderr)
                 rows += _run(train, test, corridor_topology(n), args)
     print(_markdown(rows))
     if args.out:
         args.out.parent.mkdir(parents=True, exist_ok=True)
-        meta = {"python": platform.python_version(), "machine": platform.machine(),
-                "argv": sys.argv[1:] if argv is None else argv}
+        meta = {
+            "python": platform.python_version(),
+            "machine": platform.machine(),
+            "argv": sys.argv[1:] if argv is None else argv,
+        }
         args.out.write_text(json.dumps({"meta": meta, "rows": rows}, indent=1) + "\n")
     return 0
 

@@ -67,11 +67,29 @@ def _run(code: str, spec: str) -> dict[str, float]:
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
+def _run_pair(spec: str) -> tuple[dict[str, float], dict[str, float]]:
+    """raw and env at the same time, one per core (for long scenarios on a 2-core machine)."""
+    procs = [
+        subprocess.Popen([sys.executable, "-c", code, spec], stdout=subprocess.PIPE, text=True)
+        for code in (_RAW, _ENV)
+    ]
+    outs = [p.communicate()[0] for p in procs]
+    if any(p.returncode for p in procs):
+        raise RuntimeError(f"benchmark subprocess failed for {spec}")
+    raw, env = (json.loads(o.strip().splitlines()[-1]) for o in outs)
+    return raw, env
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--scenarios", default="single,corridor:25,glendale")
     parser.add_argument("--repeat", type=int, default=3)
     parser.add_argument("--out", type=Path, default=Path("results/bench_world.csv"))
+    parser.add_argument(
+        "--concurrent",
+        action="store_true",
+        help="run raw and env side by side (needs 2 idle cores)",
+    )
     args = parser.parse_args()
     from tqdm import tqdm
 
@@ -85,6 +103,12 @@ def main() -> None:
     for spec in specs:
         raw, env = [], []
         for _ in range(args.repeat):
+            if args.concurrent:
+                pair = _run_pair(spec)
+                raw.append(pair[0])
+                env.append(pair[1])
+                bar.update(2)
+                continue
             raw.append(_run(_RAW, spec))
             bar.update()
             env.append(_run(_ENV, spec))
