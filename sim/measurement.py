@@ -73,7 +73,3 @@ class IntervalMeasurement:
     running_veh: int
     waiting_veh: int
     teleports: int
-
-    @property
-    def interval_s(self) -> float:
-        return self.t_end_s - self.t_start_s

@@ -60,8 +60,6 @@ class NetworkIndex:
     Attributes
     ----------
     meters : tuple of MeterLinks, shape (m,)
-    tls_link_count : dict of str to int
-        Number of links each metering traffic light controls.
     tls_held_state : dict of str to str
         Signal string a metering light shows on its non-ramp links (ramp links as ``'r'``).
     loops : dict of str to InductionLoop
@@ -73,7 +71,6 @@ class NetworkIndex:
     """
 
     meters: tuple[MeterLinks, ...]
-    tls_link_count: dict[str, int]
     tls_held_state: dict[str, str]
     loops: dict[str, InductionLoop]
     lane_lengths_m: dict[str, float]
@@ -149,7 +146,6 @@ def check_network(scenario: Scenario) -> NetworkIndex:
                 )
 
     meters: list[MeterLinks] = []
-    link_count: dict[str, int] = {}
     held: dict[str, list[str]] = {}
     owner: dict[tuple[str, int], str] = {}
     for meter in scenario.meters:
@@ -169,7 +165,6 @@ def check_network(scenario: Scenario) -> NetworkIndex:
             ) from None
         connections = tls.getConnections()
         n_links = 1 + max(index for _, _, index in connections)
-        link_count[meter.tls] = n_links
         programs = list(tls.getPrograms().values())
         states = [ph.state for prog in programs for ph in prog.getPhases()] or ["G" * n_links]
         if meter.tls not in held:
@@ -213,7 +208,6 @@ def check_network(scenario: Scenario) -> NetworkIndex:
     }
     return NetworkIndex(
         meters=tuple(meters),
-        tls_link_count=link_count,
         tls_held_state=held_state,
         loops={lid: loops[lid] for s in scenario.stations for lid in s.loops},
         lane_lengths_m=lane_lengths,

@@ -85,7 +85,6 @@ class World:
         self._clocks: list[MeterClock] = []
         self._step = 0  # absolute SUMO step
         self.k: int | None = None  # next control step to run; None before reset
-        self.seed: int | None = None
 
     # ----------------------------------------------------------------- life cycle
     @property
@@ -142,7 +141,6 @@ class World:
             *self._sumo_args,
         ]  # fmt: skip
         api = self._backend.start(args)
-        self.seed = int(seed)
         self._step = 0
         self._clocks = [MeterClock(self._green_steps, self._dt) for _ in self.scenario.meters]
         for edge in self._queue_edges:
