@@ -2,10 +2,12 @@
 
 For each scenario, in the same run and on the same SUMO inputs and seed:
 
-* ``raw``: libsumo started on the scenario's files (plus the world's generated meter loops),
-  advanced to the end by a single ``simulationStep(end)``: no per-step Python calls at all;
-* ``env``: the PettingZoo ParallelEnv over the whole run (burn-in + analysis window), every meter
-  at a fixed rate, with all its per-step measurement and per-interval actuation.
+* ``raw``: libsumo started on the scenario's files (plus the world's generated meter loops) with
+  every traffic light off (``--tls.all-off``), advanced to the end by a single
+  ``simulationStep(end)``: no per-step Python calls at all;
+* ``env``: the PettingZoo ParallelEnv over the whole run (burn-in + analysis window) with every
+  meter at r_max (no red: the same traffic as lights off), with all its per-step measurement and
+  per-interval actuation. Same traffic, so the ratio is the framework's own cost.
 
 Each variant runs in its own subprocess (libsumo holds one simulation per process), alternating,
 ``--repeat`` times; the medians are reported. Usage::
@@ -38,7 +40,8 @@ add = write_run_files(scn, check_network(scn), pathlib.Path(tempfile.mkdtemp()))
 end = scn.control.burn_in_s + scn.control.duration_s
 libsumo.start([sumo_binary(), "-n", str(scn.sumo.net), "-r", ",".join(map(str, scn.sumo.routes)),
                "-a", ",".join(map(str, add)), "--seed", "1", "--end", str(end),
-               "--no-step-log", "true", "--no-warnings", "true", *scn.sumo.extra_args])
+               "--no-step-log", "true", "--no-warnings", "true", "--tls.all-off", "true",
+               *scn.sumo.extra_args])
 t = time.perf_counter()
 libsumo.simulationStep(end)
 wall = time.perf_counter() - t
@@ -54,7 +57,7 @@ c = env.scenario.control
 t = time.perf_counter()
 env.reset(seed=1)
 while env.agents:
-    env.step({a: [900.0] for a in env.agents})
+    env.step({a: [c.r_max_veh_h] for a in env.agents})
 wall = time.perf_counter() - t
 env.close()
 print(json.dumps({"wall_s": wall, "sim_s": c.burn_in_s + c.duration_s}))
