@@ -73,3 +73,8 @@ class IntervalMeasurement:
     running_veh: int
     waiting_veh: int
     teleports: int
+
+    @property
+    def interval_s(self) -> float:
+        """Length of the interval (s)."""
+        return self.t_end_s - self.t_start_s
