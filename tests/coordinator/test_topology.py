@@ -141,10 +141,6 @@ def test_topology_from_sumo_network(tiny_scenario) -> None:
 
 
 def test_topology_of_a_bundled_corridor() -> None:
-    import networks
-
-    if not hasattr(networks, "resolve"):
-        pytest.skip("networks.resolve is not available yet")
     from sim.scenario import load_scenario
 
     topo = topology_from_scenario(load_scenario("corridor:3"))
