@@ -18,6 +18,7 @@ mask pair; ``set_masks`` rebuilds it when a Jacobian grows a new nonzero.
 
 from __future__ import annotations
 
+import abc
 from dataclasses import dataclass
 
 import numpy as np
@@ -118,7 +119,7 @@ def _diff_band(n_h: int, m: int, w: np.ndarray) -> tuple[np.ndarray, np.ndarray,
     return np.concatenate(rows), np.concatenate(cols), np.concatenate(vals)
 
 
-class LinearisedQP:
+class LinearisedQP(abc.ABC):
     """Common machinery: pending data, OSQP setup/update, warm starts, linear propagation.
 
     Parameters
@@ -302,12 +303,13 @@ class LinearisedQP:
     _a_shape: tuple[int, int]
     _p_varies: bool
 
+    @abc.abstractmethod
     def _build(self) -> None:
-        raise NotImplementedError
+        """Lay out the variables and the constant sparsity pattern (once per model)."""
 
+    @abc.abstractmethod
     def _fill(self) -> None:
         """Write the pending data into the CSC data, q and bound buffers."""
-        raise NotImplementedError
 
     def _states(self, z: np.ndarray, v: np.ndarray) -> np.ndarray:
         """States x_1..x_N (N, n) of the linear dynamics under the solution's rates ``v``.
@@ -317,9 +319,9 @@ class LinearisedQP:
         """
         return self.propagate(v)
 
+    @abc.abstractmethod
     def primal(self, x_states: np.ndarray, v: np.ndarray) -> np.ndarray:
         """A primal vector for states x_1..x_N (N, n) and scaled rates v (N, m)."""
-        raise NotImplementedError
 
     def _set_p_structure(
         self, rows: np.ndarray, cols: np.ndarray, vals: np.ndarray, size: int

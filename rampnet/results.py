@@ -46,7 +46,7 @@ METER_COLUMNS = [
 
 def summary_frame(results: Sequence[EpisodeResult]) -> pd.DataFrame:
     """One row per (controller, seed): the network-level metrics."""
-    rows = [{"controller": r.controller, "seed": r.seed, **r.metrics().summary()} for r in results]
+    rows = [{"controller": r.controller, "seed": r.seed, **r.metrics.summary()} for r in results]
     return pd.DataFrame(rows, columns=SUMMARY_COLUMNS)
 
 
@@ -54,7 +54,7 @@ def stations_frame(results: Sequence[EpisodeResult]) -> pd.DataFrame:
     """One row per (controller, seed, station)."""
     rows = []
     for r in results:
-        m = r.metrics()
+        m = r.metrics
         for i, sid in enumerate(m.station_ids):
             rows.append(
                 {
@@ -72,7 +72,7 @@ def meters_frame(results: Sequence[EpisodeResult]) -> pd.DataFrame:
     """One row per (controller, seed, meter)."""
     rows = []
     for r in results:
-        m = r.metrics()
+        m = r.metrics
         for i, mid in enumerate(m.meter_ids):
             rows.append(
                 {

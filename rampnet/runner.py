@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import time
 from dataclasses import dataclass, field
 
@@ -49,7 +50,9 @@ class EpisodeResult:
     solver: list[dict[str, object]] = field(default_factory=list)
     wall_s: float = 0.0
 
+    @functools.cached_property
     def metrics(self) -> RunMetrics:
+        """The run's metrics (computed once; every result table reads them)."""
         return run_metrics(
             self.measurements,
             self.scenario.station_ids,
