@@ -7,6 +7,7 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
+from rampnet.cli_distributed import add_distributed_commands
 from rampnet.errors import ConfigError, RampnetError
 
 __all__ = ["main"]
@@ -99,6 +100,14 @@ def _cmd_identify(args: argparse.Namespace) -> int:
     return 0 if result.validation.accepted else 1
 
 
+def _cmd_report(args: argparse.Namespace) -> int:
+    from rampnet.report import write_report
+
+    html, md = write_report(Path(args.dir), Path(args.out) if args.out else None)
+    print(f"report written to {html} and {md}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="rampnet", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
@@ -166,6 +175,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--threshold", type=float, help="STLSQ threshold (default: the study's 2e-4)")
     p.add_argument("--scenario", help="scenario for the network topology (default: the data's)")
     p.set_defaults(func=_cmd_identify)  # fmt: skip
+
+    p = sub.add_parser("report", help="write report.html and report.md for a results folder")
+    p.add_argument("dir", help="a rampnet compare results folder")
+    p.add_argument("--out", help="folder for the report files (default: DIR)")
+    p.set_defaults(func=_cmd_report)
+
+    add_distributed_commands(sub)
     return parser
 
 

@@ -21,7 +21,7 @@ from rampnet.runner import EpisodeResult, run_episode
 from rampnet.tables import comparison_tables
 from sim.scenario import Scenario
 
-__all__ = ["CompareOutput", "run_comparison"]
+__all__ = ["CompareOutput", "run_comparison", "save_run_trajectory", "write_results"]
 
 
 @dataclass(frozen=True)
@@ -66,7 +66,7 @@ def _run_batch(
             key = futures[future]
             try:
                 results[key] = future.result()
-                _save_trajectory(results[key], out, dither_veh_h)
+                save_run_trajectory(results[key], out, dither_veh_h)
             except Exception as exc:  # noqa: BLE001 - one failed run must not lose the others
                 failures[key] = f"{type(exc).__name__}: {exc}"
             bar.set_postfix_str(f"{key[0]} seed {key[1]}")
@@ -125,7 +125,7 @@ def _identify_missing_models(
     return specs, info
 
 
-def _save_trajectory(result: EpisodeResult, out: Path, dither_veh_h: float) -> Path:
+def save_run_trajectory(result: EpisodeResult, out: Path, dither_veh_h: float) -> Path:
     """Write a run's (x, u) trajectory for identification, from the last burn-in step on."""
     from coordinator.dataset import save_trajectory, trajectory_from_measurements
 
@@ -143,6 +143,29 @@ def _save_trajectory(result: EpisodeResult, out: Path, dither_veh_h: float) -> P
         extra={"dither_veh_h": dither_veh_h, "scenario_file": str(scenario.path)},
     )
     return save_trajectory(trajectory, path)
+
+
+def write_results(
+    out: Path, scenario: Scenario, labels: Sequence[str], results: Sequence[EpisodeResult]
+) -> pd.DataFrame:
+    """Write the result files every run command shares and return the summary.
+
+    ``summary.csv``, ``stations.csv``, ``meters.csv``, ``timeseries.parquet``, ``tables.md`` and
+    the PNG plots, into ``out``.
+    """
+    results = list(results)
+    summary = summary_frame(results)
+    stations = stations_frame(results)
+    meters = meters_frame(results)
+    summary.to_csv(out / "summary.csv", index=False)
+    stations.to_csv(out / "stations.csv", index=False)
+    meters.to_csv(out / "meters.csv", index=False)
+    timeseries = timeseries_frame(results)
+    timeseries.to_parquet(out / "timeseries.parquet", index=False)
+    title = f"{scenario.name}: {', '.join(labels)}"
+    (out / "tables.md").write_text(comparison_tables(summary, stations, meters, title))
+    write_plots(timeseries, out, scenario.control.target_occupancy_pct)
+    return summary
 
 
 def run_comparison(
@@ -198,17 +221,7 @@ def run_comparison(
     )  # fmt: skip
     if not ordered:
         raise SimulationError(f"every run failed: {failures}")
-    summary = summary_frame(ordered)
-    stations = stations_frame(ordered)
-    meters = meters_frame(ordered)
-    summary.to_csv(out / "summary.csv", index=False)
-    stations.to_csv(out / "stations.csv", index=False)
-    meters.to_csv(out / "meters.csv", index=False)
-    timeseries = timeseries_frame(ordered)
-    timeseries.to_parquet(out / "timeseries.parquet", index=False)
-    title = f"{scenario.name}: {', '.join(c.label for c in controllers)}"
-    (out / "tables.md").write_text(comparison_tables(summary, stations, meters, title))
-    write_plots(timeseries, out, scenario.control.target_occupancy_pct)
+    summary = write_results(out, scenario, [c.label for c in controllers], ordered)
     wall_s = time.perf_counter() - started
     runs = {
         "scenario": scenario.name,

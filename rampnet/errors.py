@@ -41,3 +41,22 @@ class DatasetError(RampnetError, ValueError):
 
 class ModelError(RampnetError, ValueError):
     """A model cannot be fitted, evaluated, saved or loaded (bad coefficients, bad model file)."""
+
+
+class ProtocolError(RampnetError, ValueError):
+    """A bus message is unusable: not decodable, wrong schema, bad value, bad or no signature.
+
+    Attributes
+    ----------
+    reason : str
+        A short machine-readable reason (``malformed``, ``schema``, ``signature``, ``value`` …)
+        under which receivers count rejected messages.
+    """
+
+    def __init__(self, message: str, reason: str = "malformed") -> None:
+        super().__init__(message)
+        self.reason = reason
+
+
+class BusError(RampnetError, RuntimeError):
+    """The Zenoh bus could not be opened, or a peer the run depends on is gone."""

@@ -15,8 +15,9 @@ import numpy as np
 
 from agents.laws import ControlLaw, LocalMeasurement
 from coordinator.model import DynamicsModel
-from coordinator.mpc import SQPMPC, LinearMPC, MPCConfig
-from rampnet.errors import ConfigError, MeasurementError, RateOutOfRangeError
+from coordinator.mpc import MPCConfig
+from coordinator.planning import make_mpc, plan_step
+from rampnet.errors import ConfigError
 from sim.measurement import IntervalMeasurement
 from sim.scenario import Scenario
 
@@ -123,27 +124,13 @@ class MPCController(StepController):
             )
         self.scenario = scenario
         self.fallback = fallback
-        self.mpc = LinearMPC(model, config) if linear else SQPMPC(model, config)
+        self.mpc = make_mpc(model, config, linear=linear)
 
     def decide(self, measurement: IntervalMeasurement) -> StepDecision:
         local = self.fallback.decide(measurement)
-        try:
-            result = self.mpc.solve(measurement.occupancy_pct, measurement.rate_veh_h)
-        except (MeasurementError, RateOutOfRangeError) as exc:
-            # A measurement the MPC cannot use: this step runs on the local laws.
-            return StepDecision(local.rates_veh_h, local.sources, local.notes,
-                                {"status": "rejected_input", "message": str(exc)})  # fmt: skip
-        solver = {
-            "status": result.status.value,
-            "solve_time_s": result.solve_time,
-            "iterations": result.iterations,
-            "objective": result.objective,
-        }
-        if not result.ok:
-            return StepDecision(local.rates_veh_h, local.sources, local.notes, solver)
+        outcome = plan_step(self.mpc, measurement.occupancy_pct, measurement.rate_veh_h)
+        if outcome.rates_veh_h is None:
+            return StepDecision(local.rates_veh_h, local.sources, local.notes, outcome.solver)
         return StepDecision(
-            np.asarray(result.rates, dtype=float).copy(),
-            ("mpc",) * len(local.sources),
-            local.notes,
-            solver,
+            outcome.rates_veh_h, ("mpc",) * len(local.sources), local.notes, outcome.solver
         )

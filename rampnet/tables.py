@@ -7,7 +7,14 @@ from collections.abc import Sequence
 import numpy as np
 import pandas as pd
 
-__all__ = ["BASELINE", "comparison_tables", "mean_std"]
+__all__ = [
+    "BASELINE",
+    "comparison_tables",
+    "flow_gains",
+    "mean_std",
+    "mean_std_table",
+    "totals_table",
+]
 
 BASELINE = "none"
 
@@ -23,23 +30,111 @@ def mean_std(values: pd.Series | np.ndarray, digits: int = 2) -> str:
     return f"{arr.mean():.{digits}f} ± {arr.std(ddof=1):.{digits}f}"
 
 
-def _table(frame: pd.DataFrame, row: str, value: str, controllers: Sequence[str], digits: int,
-           average_label: str = "Average") -> str:  # fmt: skip
+def mean_std_table(
+    frame: pd.DataFrame,
+    row: str,
+    value: str,
+    controllers: Sequence[str],
+    digits: int,
+    average_label: str = "Average",
+) -> pd.DataFrame:
+    """One of the study's tables as ``"mean ± std"`` strings over seeds.
+
+    Parameters
+    ----------
+    frame : DataFrame
+        Long table with columns ``controller``, ``seed``, ``row`` and ``value`` (e.g. the frame
+        of ``stations.csv``).
+    row : str
+        Column whose items become the table's rows, in first-seen order (e.g. ``"station"``).
+    value : str
+        Column averaged over seeds (e.g. ``"occ_dev_pct"``, in its own unit).
+    controllers : sequence of str
+        The table's columns, in order.
+    digits : int
+        Decimals of the cells.
+    average_label : str
+        Label of the last row: the average over rows, taken per seed first so that its spread
+        is the spread over seeds.
+
+    Returns
+    -------
+    DataFrame
+        Index ``row`` (the items as strings, then ``average_label``), one column per controller.
+    """
     order = list(dict.fromkeys(frame[row]))
-    lines = [
-        "| " + " | ".join([row, *controllers]) + " |",
-        "|" + "---|" * (len(controllers) + 1),
-    ]
-    for item in order:
-        cells = [
+    rows = [
+        [
             mean_std(frame[(frame[row] == item) & (frame["controller"] == c)][value], digits)
             for c in controllers
         ]
-        lines.append("| " + " | ".join([str(item), *cells]) + " |")
-    # The average over rows is taken per seed first, so its spread is the spread over seeds.
+        for item in order
+    ]
     per_seed = frame.groupby(["controller", "seed"])[value].mean().reset_index()
-    cells = [mean_std(per_seed[per_seed["controller"] == c][value], digits) for c in controllers]
-    lines.append("| " + " | ".join([f"**{average_label}**", *cells]) + " |")
+    rows.append([mean_std(per_seed[per_seed["controller"] == c][value], digits)
+                 for c in controllers])  # fmt: skip
+    index = pd.Index([*(str(item) for item in order), average_label], name=row)
+    return pd.DataFrame(rows, index=index, columns=list(controllers))
+
+
+def flow_gains(stations: pd.DataFrame) -> pd.DataFrame:
+    """Each run's flow gain over the :data:`BASELINE` run of the same seed, per station.
+
+    Parameters
+    ----------
+    stations : DataFrame
+        The frame of ``stations.csv``.
+
+    Returns
+    -------
+    DataFrame
+        The rows of ``stations`` that have a baseline run of their seed (the baseline's own rows
+        included, with gain 0), plus ``flow_veh_h_base`` and ``flow_gain_veh_h`` (veh/h).
+    """
+    base = stations[stations["controller"] == BASELINE][["seed", "station", "flow_veh_h"]]
+    gains = stations.merge(base, on=["seed", "station"], suffixes=("", "_base"))
+    gains["flow_gain_veh_h"] = gains["flow_veh_h"] - gains["flow_veh_h_base"]
+    return gains
+
+
+def totals_table(summary: pd.DataFrame, controllers: Sequence[str]) -> pd.DataFrame:
+    """Network totals over the analysis window as ``"mean ± std"`` strings over seeds.
+
+    Parameters
+    ----------
+    summary : DataFrame
+        The frame of ``summary.csv``.
+    controllers : sequence of str
+        The table's rows, in order.
+
+    Returns
+    -------
+    DataFrame
+        Index ``controller``; columns TTS (veh·h), throughput (veh), mean ramp delay (s) and
+        max ramp queue (veh).
+    """
+    columns = {
+        "TTS (veh·h)": ("tts_veh_h", 1),
+        "throughput (veh)": ("throughput_veh", 0),
+        "mean ramp delay (s)": ("mean_ramp_delay_s", 1),
+        "max ramp queue (veh)": ("max_ramp_queue_veh", 0),
+    }
+    rows = []
+    for c in controllers:
+        runs = summary[summary["controller"] == c]
+        rows.append([mean_std(runs[name], digits) for name, digits in columns.values()])
+    return pd.DataFrame(rows, index=pd.Index(list(controllers), name="controller"),
+                        columns=list(columns))  # fmt: skip
+
+
+def _markdown(table: pd.DataFrame, bold_last: bool) -> str:
+    lines = [
+        "| " + " | ".join([str(table.index.name), *table.columns]) + " |",
+        "|" + "---|" * (len(table.columns) + 1),
+    ]
+    for i, (label, cells) in enumerate(table.iterrows()):
+        shown = f"**{label}**" if bold_last and i == len(table) - 1 else str(label)
+        lines.append("| " + " | ".join([shown, *cells]) + " |")
     return "\n".join(lines)
 
 
@@ -68,20 +163,18 @@ def comparison_tables(
         "",
         "## Average deviation from the desired occupancy |occ − ô| per station (%)",
         "",
-        _table(stations, "station", "occ_dev_pct", controllers, 2),
+        _markdown(mean_std_table(stations, "station", "occ_dev_pct", controllers, 2), True),
         "",
     ]
     if BASELINE in controllers:
-        base = stations[stations["controller"] == BASELINE][["seed", "station", "flow_veh_h"]]
-        gains = stations.merge(base, on=["seed", "station"], suffixes=("", "_base"))
-        gains["flow_gain_veh_h"] = gains["flow_veh_h"] - gains["flow_veh_h_base"]
         others = [c for c in controllers if c != BASELINE]
+        gains = flow_gains(stations)
         parts += [
             "## Average flow gain over no control per station (veh/h)",
             "",
             "Gain of each seed over the no-control run of the same seed.",
             "",
-            _table(gains, "station", "flow_gain_veh_h", others, 0)
+            _markdown(mean_std_table(gains, "station", "flow_gain_veh_h", others, 0), True)
             if others
             else "(no other controller)",
             "",
@@ -96,19 +189,10 @@ def comparison_tables(
     parts += [
         "## Average green share per meter (%)",
         "",
-        _table(meters, "meter", "green_share_pct", controllers, 1),
+        _markdown(mean_std_table(meters, "meter", "green_share_pct", controllers, 1), True),
         "",
         "## Network totals over the analysis window",
         "",
-        "| controller | TTS (veh·h) | throughput (veh) | mean ramp delay (s) "
-        "| max ramp queue (veh) |",
-        "|---|---|---|---|---|",
+        _markdown(totals_table(summary, controllers), False),
     ]
-    for c in controllers:
-        rows = summary[summary["controller"] == c]
-        parts.append(
-            f"| {c} | {mean_std(rows['tts_veh_h'], 1)} | {mean_std(rows['throughput_veh'], 0)} "
-            f"| {mean_std(rows['mean_ramp_delay_s'], 1)} "
-            f"| {mean_std(rows['max_ramp_queue_veh'], 0)} |"
-        )
     return "\n".join(parts) + "\n"

@@ -2,7 +2,8 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
+from typing import Any
 
 import numpy as np
 
@@ -78,3 +79,26 @@ class IntervalMeasurement:
     def interval_s(self) -> float:
         """Length of the interval (s)."""
         return self.t_end_s - self.t_start_s
+
+    def to_record(self) -> dict[str, Any]:
+        """A JSON-ready dict (arrays as lists, NaN as None); :meth:`from_record` inverts it."""
+        record: dict[str, Any] = {}
+        for f in fields(self):
+            value = getattr(self, f.name)
+            if isinstance(value, np.ndarray):
+                value = [None if isinstance(v, float) and np.isnan(v) else v
+                         for v in value.tolist()]  # fmt: skip
+            record[f.name] = value
+        return record
+
+    @classmethod
+    def from_record(cls, record: dict[str, Any]) -> IntervalMeasurement:
+        """Rebuild a measurement written by :meth:`to_record`."""
+        values: dict[str, Any] = {}
+        for f in fields(cls):
+            value = record[f.name]
+            if isinstance(value, list):
+                dtype = bool if f.name == "dark" else float
+                value = np.array([np.nan if v is None else v for v in value], dtype=dtype)
+            values[f.name] = value
+        return cls(**values)

@@ -1,0 +1,370 @@
+"""The agent of one on-ramp: its local law, the plan check, and its process loop on the bus.
+
+Each step: the bridge's measurement of interval ``k`` arrives; the agent computes its local rate
+at once; if a coordinator is alive (its liveliness token is up) and plans are expected, it waits
+for the coordinator's plan for step ``k`` until ``plan_timeout_s`` after the measurement arrived;
+it applies the plan's rate if the plan is valid and fresh (step ``k``, a sequence number above the
+last accepted one, a rate within bounds, signed when the deployment has a key), else its local
+rate; and it publishes what it applied and where it came from (``mpc`` or ``local``).
+
+Invalid messages are counted by reason and logged, never raised out of the loop.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import resource
+import time
+from collections import Counter
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from agents.bus import BusConfig, Inbox, Outbox, Presence
+from agents.faults import FaultInjector, FaultSpec
+from agents.law_spec import LawSpec
+from agents.laws import ControlLaw, Decision, LocalMeasurement, RateBounds
+from agents.protocol import Applied, Codec, EndOfRun, Plan, RampMeasurement
+from rampnet.errors import ConfigError, ProtocolError, RampnetError
+from sim.scenario import Scenario
+
+__all__ = ["AgentConfig", "AgentCore", "AgentStats", "run_agent"]
+
+log = logging.getLogger("rampnet.agent")
+
+
+@dataclass(frozen=True)
+class AgentConfig:
+    """Settings of one agent process.
+
+    Parameters
+    ----------
+    meter_id : str
+        The scenario's meter this agent controls.
+    law : LawSpec
+        Its local law (the fallback when plans are expected).
+    expect_plans : bool
+        Wait for the coordinator's plans (only while a coordinator token is up).
+    plan_timeout_s : float
+        Wall time after a measurement arrives that the agent waits for its plan (s).
+    bridge_grace_s : float
+        How long the agent keeps waiting after the bridge's token went away before it exits (s);
+        a bridge that comes back within it is served as before.
+    """
+
+    meter_id: str
+    law: LawSpec = field(default_factory=lambda: LawSpec("alinea"))
+    expect_plans: bool = True
+    plan_timeout_s: float = 1.0
+    bridge_grace_s: float = 30.0
+
+    def __post_init__(self) -> None:
+        if not 0.0 < self.plan_timeout_s <= 600.0:
+            raise ConfigError(f"plan_timeout_s must be in (0, 600] s, got {self.plan_timeout_s!r}")
+        if not 0.0 <= self.bridge_grace_s <= 86400.0:
+            raise ConfigError(
+                f"bridge_grace_s must be in [0, 86400] s, got {self.bridge_grace_s!r}"
+            )
+
+
+@dataclass
+class AgentStats:
+    """What one agent did over a run.
+
+    Attributes
+    ----------
+    steps : int
+        Measurements answered.
+    sources : Counter
+        Applied rates by source (``mpc``, ``local``).
+    rejected : Counter
+        Refused messages by reason (``signature``, ``schema``, ``value``, ``stale``,
+        ``replay``, ``range``, ``meter`` …).
+    late_plans : int
+        Plans that arrived after the agent had applied its local rate for their step.
+    plan_wait_s : list of float
+        Per plan used: wall time from measurement to plan (s).
+    """
+
+    meter_id: str
+    steps: int = 0
+    sources: Counter[str] = field(default_factory=Counter)
+    rejected: Counter[str] = field(default_factory=Counter)
+    late_plans: int = 0
+    plan_wait_s: list[float] = field(default_factory=list)
+    exit_reason: str = ""
+
+    def to_dict(self) -> dict[str, object]:
+        usage = resource.getrusage(resource.RUSAGE_SELF)
+        return {
+            "meter": self.meter_id,
+            "steps": self.steps,
+            "sources": dict(self.sources),
+            "rejected": dict(self.rejected),
+            "late_plans": self.late_plans,
+            "plan_wait_s": self.plan_wait_s,
+            "exit_reason": self.exit_reason,
+            "max_rss_mib": usage.ru_maxrss / 1024.0,  # Linux reports KiB
+            "cpu_s": usage.ru_utime + usage.ru_stime,
+        }
+
+
+class AgentCore:
+    """An agent's decisions, without the bus (the process loop feeds it decoded messages).
+
+    Parameters
+    ----------
+    meter_id : str
+    law : ControlLaw
+    bounds : RateBounds
+        The meter's admissible rates; a plan rate outside them is refused.
+    """
+
+    def __init__(self, meter_id: str, law: ControlLaw, bounds: RateBounds) -> None:
+        self.meter_id = meter_id
+        self.law = law
+        self.bounds = bounds
+        self.stats = AgentStats(meter_id)
+        self.last_seq = -1
+        self.current: RampMeasurement | None = None
+        self.local: Decision | None = None
+        self.answered_k: int | None = None
+        self._early: dict[int, Plan] = {}
+
+    def on_measurement(self, m: RampMeasurement) -> Decision:
+        """Compute the local rate for ``m`` (it becomes the step being decided).
+
+        Raises
+        ------
+        ProtocolError
+            For another meter's measurement (``meter``), or an applied rate outside the bounds
+            (``range``); the agent then does not answer that step.
+        """
+        if m.meter != self.meter_id:
+            raise ProtocolError(
+                f"measurement for meter {m.meter!r}, this is {self.meter_id!r}", reason="meter"
+            )
+        if not self.bounds.contains(m.rate_veh_h):
+            raise ProtocolError(
+                f"measurement says rate {m.rate_veh_h!r} veh/h was applied, outside {self.bounds}",
+                reason="range",
+            )
+        if self.current is not None and m.k <= self.current.k:
+            raise ProtocolError(
+                f"measurement for step {m.k} after step {self.current.k}", reason="stale"
+            )
+        local = self.law.decide(
+            LocalMeasurement(m.occupancy_pct, m.flow_veh_h, m.queue_veh), m.rate_veh_h
+        )
+        self.current, self.local = m, local
+        self._early = {k: p for k, p in self._early.items() if k >= m.k}
+        return local
+
+    def check_plan(self, plan: Plan) -> Plan | None:
+        """Validate a plan; the plan if it answers the open step now, None if kept or refused.
+
+        Raises
+        ------
+        ProtocolError
+            ``replay`` (sequence not above the last accepted), ``stale`` (for a step already
+            answered or passed), ``range`` (rate outside bounds), ``meter`` (no rate for this
+            meter).
+        """
+        if plan.seq <= self.last_seq:
+            raise ProtocolError(
+                f"plan seq {plan.seq} is not above {self.last_seq}", reason="replay"
+            )
+        current_k = self.current.k if self.current is not None else None
+        if current_k is not None and (plan.k < current_k or plan.k == self.answered_k):
+            if plan.k == self.answered_k or plan.k == current_k - 1:
+                self.stats.late_plans += 1
+            raise ProtocolError(f"plan for step {plan.k}, current step {current_k}", reason="stale")
+        if plan.status == "ok":
+            rate = plan.rate_for(self.meter_id)
+            if rate is None:
+                raise ProtocolError(f"plan has no rate for meter {self.meter_id!r}", reason="meter")
+            if not self.bounds.contains(rate):
+                raise ProtocolError(
+                    f"plan rate {rate!r} veh/h for {self.meter_id!r} is outside {self.bounds}",
+                    reason="range",
+                )
+        self.last_seq = plan.seq
+        if current_k is None or plan.k > current_k:
+            self._early[plan.k] = plan  # arrived before our own measurement
+            return None
+        return plan
+
+    def early_plan(self) -> Plan | None:
+        """A plan for the open step that arrived before its measurement."""
+        return self._early.pop(self.current.k, None) if self.current is not None else None
+
+    def answer(self, plan: Plan | None, plan_wait_s: float = 0.0, why: str = "") -> Applied:
+        """The applied message for the open step: the plan's rate if given (and ok), else local."""
+        if self.current is None or self.local is None:
+            raise RuntimeError("AgentCore.answer called before any measurement")
+        m, local = self.current, self.local
+        note = local.note or ""
+        if plan is not None and plan.status == "ok":
+            rate, source = plan.rate_for(self.meter_id), "mpc"
+            self.stats.plan_wait_s.append(plan_wait_s)
+        else:
+            rate, source = local.rate_veh_h, "local"
+            reason = why or (plan.detail if plan is not None else "")
+            note = "; ".join(filter(None, [note, reason]))
+        self.answered_k = m.k
+        self.stats.steps += 1
+        self.stats.sources[source] += 1
+        return Applied(
+            k=m.k,
+            t_s=m.t_s,
+            sender=f"agent:{self.meter_id}",
+            meter=self.meter_id,
+            rate_veh_h=float(rate),
+            source=source,
+            note=note,
+            plan_wait_s=plan_wait_s,
+        )
+
+    @property
+    def open(self) -> bool:
+        """Whether the current measurement still waits for an answer."""
+        return self.current is not None and self.answered_k != self.current.k
+
+
+def run_agent(
+    scenario: Scenario,
+    config: AgentConfig,
+    bus: BusConfig,
+    *,
+    key: bytes | None = None,
+    faults: FaultSpec | None = None,
+    stats_path: Path | None = None,
+) -> AgentStats:
+    """Run one agent on the bus until the bridge ends the run (or goes away for good).
+
+    Parameters
+    ----------
+    scenario : Scenario
+    config : AgentConfig
+    bus : BusConfig
+    key : bytes, optional
+        Deployment key: messages are signed and unsigned ones refused.
+    faults : FaultSpec, optional
+        Faults to inject into what this agent publishes.
+    stats_path : Path, optional
+        Where to write the run's :class:`AgentStats` as JSON (at exit).
+    """
+    if config.meter_id not in scenario.meter_ids:
+        raise ConfigError(
+            f"meter {config.meter_id!r} is not in scenario {scenario.name!r} "
+            f"(meters: {list(scenario.meter_ids)})"
+        )
+    index = scenario.meter_ids.index(config.meter_id)
+    control = scenario.control
+    bounds = RateBounds(control.r_min_veh_h, control.r_max_veh_h)
+    core = AgentCore(config.meter_id, config.law.build(scenario, index), bounds)
+    codec = Codec(key)
+    keys = bus.keys
+    inbox = Inbox()
+    coordinators = Presence(keys, "coordinator")
+    bridges = Presence(keys, "bridge")
+    injector = FaultInjector(faults) if faults is not None and faults.active else None
+    deadline: float | None = None
+    received_at = 0.0
+    bridge_gone_at: float | None = None
+    seen_bridge = False
+    with bus.open() as session:
+        subscribers = [
+            session.declare_subscriber(
+                keys.measurement(config.meter_id), inbox.callback("measurement")
+            ),
+            session.declare_subscriber(keys.plan, inbox.callback("plan")),
+            session.declare_subscriber(keys.control, inbox.callback("control")),
+            session.liveliness().declare_subscriber(
+                keys.all_alive(), inbox.liveliness_callback(), history=True
+            ),
+        ]
+        token = session.liveliness().declare_token(keys.alive("agent", config.meter_id))
+        outbox = Outbox(session, codec, injector)
+        applied_key = keys.applied(config.meter_id)
+
+        def reply(plan: Plan | None, why: str = "") -> None:
+            nonlocal deadline
+            wait = max(0.0, time.monotonic() - received_at) if plan is not None else 0.0
+            outbox.put(applied_key, core.answer(plan, wait, why))
+            deadline = None
+
+        log.info(
+            "agent %s up (law %s, plans %s)",
+            config.meter_id,
+            config.law.label,
+            "expected" if config.expect_plans else "off",
+        )
+        try:
+            while True:
+                now = time.monotonic()
+                if deadline is not None and now >= deadline:
+                    reply(None, "no plan before the deadline")
+                    continue
+                if bridge_gone_at is not None and now - bridge_gone_at > config.bridge_grace_s:
+                    core.stats.exit_reason = "bridge gone"
+                    log.warning(
+                        "agent %s: bridge gone for %.0f s, exiting",
+                        config.meter_id,
+                        now - bridge_gone_at,
+                    )
+                    break
+                wait = deadline - now if deadline is not None else 0.5
+                item = inbox.get(wait)
+                if item is None:
+                    continue
+                if item.channel == "alive":
+                    coordinators.update(item)
+                    if bridges.update(item):
+                        seen_bridge = seen_bridge or bool(bridges.up)
+                        bridge_gone_at = None if bridges.up or not seen_bridge else time.monotonic()
+                    if deadline is not None and not coordinators.up:
+                        reply(None, "coordinator gone")
+                    continue
+                try:
+                    if item.channel == "measurement":
+                        message = codec.decode(item.payload, RampMeasurement)
+                        if core.open:  # the bridge moved on before we answered
+                            reply(None, "superseded by a newer measurement")
+                        core.on_measurement(message)  # type: ignore[arg-type]
+                        received_at = item.received
+                        early = core.early_plan()
+                        if early is not None:
+                            reply(early)
+                        elif not config.expect_plans or not coordinators.up:
+                            reply(None)
+                        else:
+                            deadline = received_at + config.plan_timeout_s
+                    elif item.channel == "plan":
+                        plan = core.check_plan(codec.decode(item.payload, Plan))  # type: ignore[arg-type]
+                        if plan is not None and core.open:
+                            reply(plan)
+                    elif item.channel == "control":
+                        end = codec.decode(item.payload, EndOfRun)
+                        core.stats.exit_reason = f"end of run: {end.reason}"  # type: ignore[attr-defined]
+                        break
+                except RampnetError as exc:
+                    reason = exc.reason if isinstance(exc, ProtocolError) else type(exc).__name__
+                    core.stats.rejected[reason] += 1
+                    log.warning(
+                        "agent %s: rejected %s message on %s: %s",
+                        config.meter_id,
+                        item.channel,
+                        item.key,
+                        exc,
+                    )
+        finally:
+            if core.open and deadline is not None:
+                reply(None, "agent stopping")
+            token.undeclare()
+            for sub in subscribers:
+                sub.undeclare()
+            if stats_path is not None:
+                stats_path.parent.mkdir(parents=True, exist_ok=True)
+                stats_path.write_text(json.dumps(core.stats.to_dict(), indent=1))
+    return core.stats

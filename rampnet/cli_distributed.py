@@ -1,0 +1,319 @@
+"""Subcommands of the distributed runtime: ``launch``, and the processes it starts (``agent``,
+``coordinator``, ``bridge``), each of which can also run by hand on any host of the bus."""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import sys
+from pathlib import Path
+from typing import Any
+
+__all__ = ["add_distributed_commands"]
+
+
+def _seconds(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected seconds, got {text!r}") from None
+    if not value > 0:
+        raise argparse.ArgumentTypeError(f"expected a positive number of seconds, got {text!r}")
+    return value
+
+
+def _add_scenario(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--scenario",
+        required=True,
+        help="bundled name (single, corridor:N, glendale) or a scenario .toml file",
+    )
+    p.add_argument("--duration", type=_seconds, help="analysis window (s)")
+    p.add_argument("--burn-in", type=float, help="burn-in with meters dark (s)")
+
+
+def _add_bus(p: argparse.ArgumentParser, *, default_mode: str = "peer") -> None:
+    g = p.add_argument_group("bus")
+    g.add_argument(
+        "--mode",
+        choices=["peer", "client", "router"],
+        default=default_mode,
+        help=f"Zenoh session mode (default {default_mode})",
+    )
+    g.add_argument(
+        "--connect",
+        action="append",
+        default=[],
+        metavar="ENDPOINT",
+        help="Zenoh endpoint to connect to, e.g. tcp/10.0.0.5:7447 (repeatable)",
+    )
+    g.add_argument(
+        "--listen",
+        action="append",
+        default=[],
+        metavar="ENDPOINT",
+        help="Zenoh endpoint to listen on, e.g. tcp/0.0.0.0:7447 (repeatable)",
+    )
+    g.add_argument("--prefix", default="rampnet", help="deployment prefix of every key")
+    g.add_argument(
+        "--no-multicast", action="store_true", help="no multicast scouting (use explicit endpoints)"
+    )
+    g.add_argument(
+        "--key-file",
+        type=Path,
+        help="deployment key for signing (default: $RAMPNET_KEY, hex; none: unsigned)",
+    )
+    g.add_argument(
+        "--inject",
+        metavar="SPEC",
+        help="faults on what this process publishes: drop=0.3,delay=2s,seed=1",
+    )
+
+
+def _scenario(args: argparse.Namespace) -> Any:
+    from sim.scenario import load_scenario
+
+    scenario = load_scenario(args.scenario)
+    changes = {}
+    if args.duration is not None:
+        changes["duration_s"] = args.duration
+    if args.burn_in is not None:
+        changes["burn_in_s"] = args.burn_in
+    return scenario.with_control(**changes) if changes else scenario
+
+
+def _bus(args: argparse.Namespace) -> tuple[Any, bytes | None, Any]:
+    from agents.bus import BusConfig
+    from agents.faults import FaultSpec
+    from agents.protocol import load_key
+
+    bus = BusConfig(
+        mode=args.mode,
+        connect=tuple(args.connect),
+        listen=tuple(args.listen),
+        multicast_scouting=not args.no_multicast,
+        prefix=args.prefix,
+    )
+    key = load_key(args.key_file)
+    if key is None:
+        logging.getLogger("rampnet").warning(
+            "no deployment key ($RAMPNET_KEY or --key-file): messages are not signed, so any "
+            "process on the bus could send plans"
+        )
+    faults = FaultSpec.parse(args.inject) if args.inject else None
+    return bus, key, faults
+
+
+def _logging() -> None:
+    logging.basicConfig(
+        level=logging.INFO,
+        stream=sys.stderr,
+        format="%(asctime)s %(name)s %(levelname)s %(message)s",
+    )
+
+
+def _cmd_agent(args: argparse.Namespace) -> int:
+    from agents.agent_process import AgentConfig, run_agent
+    from agents.law_spec import LawSpec
+
+    _logging()
+    scenario = _scenario(args)
+    bus, key, faults = _bus(args)
+    config = AgentConfig(
+        meter_id=args.meter,
+        law=LawSpec.parse(args.law),
+        expect_plans=not args.no_plans,
+        plan_timeout_s=args.plan_timeout,
+        bridge_grace_s=args.bridge_grace,
+    )
+    stats = run_agent(scenario, config, bus, key=key, faults=faults, stats_path=args.stats)
+    print(
+        f"agent {args.meter}: {stats.steps} steps, sources {dict(stats.sources)}, "
+        f"rejected {dict(stats.rejected)}, exit: {stats.exit_reason}"
+    )
+    return 0
+
+
+def _cmd_coordinator(args: argparse.Namespace) -> int:
+    from coordinator.coordinator_process import CoordinatorConfig, run_coordinator
+
+    _logging()
+    scenario = _scenario(args)
+    bus, key, faults = _bus(args)
+    slow = ()
+    if args.slow_steps:
+        lo, _, hi = args.slow_steps.partition("-")
+        slow = tuple(range(int(lo), int(hi or lo) + 1))
+    config = CoordinatorConfig(
+        kind=args.kind,
+        model_path=args.model,
+        learn_online=args.learn_online,
+        min_steps=args.min_steps,
+        refit_every=args.refit_every,
+        chunk_steps=args.chunk_steps,
+        library=args.library,
+        solve_delay_s=args.solve_delay,
+        slow_steps=slow,
+    )
+    phase = run_coordinator(scenario, config, bus, args.state, key=key, faults=faults)
+    print(f"coordinator: ended in phase {phase.value}")
+    return 0
+
+
+def _cmd_bridge(args: argparse.Namespace) -> int:
+    from sim.bridge import BridgeConfig, run_bridge
+
+    _logging()
+    scenario = _scenario(args)
+    bus, key, faults = _bus(args)
+    config = BridgeConfig(
+        seed=args.seed,
+        deadline_s=args.deadline,
+        start_timeout_s=args.start_timeout,
+        expect_coordinator=args.expect_coordinator,
+    )
+    path = run_bridge(
+        scenario, config, bus, args.out, key=key, faults=faults, progress=args.progress
+    )
+    print(f"bridge: steps written to {path}")
+    return 0
+
+
+def _cmd_launch(args: argparse.Namespace) -> int:
+    from agents.faults import FaultSpec
+    from rampnet.controllers import ControllerSpec
+    from rampnet.launch import LaunchConfig, launch
+
+    scenario = _scenario(args)
+    faults = []
+    for text in args.inject or []:
+        role, sep, spec = text.partition(":")
+        if not sep or role not in ("coordinator", "agent", "bridge"):
+            role, spec = "coordinator", text
+        faults.append((role, FaultSpec.parse(spec)))
+    config = LaunchConfig(
+        controller=ControllerSpec.parse(args.controller),
+        seed=args.seed,
+        plan_timeout_s=args.plan_timeout,
+        deadline_s=args.deadline,
+        listen=tuple(args.listen),
+        connect=tuple(args.connect),
+        prefix=args.prefix,
+        learn_online=args.learn_online,
+        key_file=args.key_file,
+        faults=tuple(faults),
+    )
+    output = launch(scenario, config, Path(args.out), progress=not args.no_progress)
+    d = output.distributed
+    print(output.summary.to_string(index=False))
+    print(
+        f"sources {d['sources']}, misses {d['misses']}, latency p50/p99 "
+        f"{d['latency_s']['p50']}/{d['latency_s']['p99']} s, wall {d['wall_s']:.1f} s"
+    )
+    print(f"results written to {output.out}")
+    return 0
+
+
+def add_distributed_commands(sub: Any) -> None:
+    """Register ``launch``, ``agent``, ``coordinator`` and ``bridge`` on ``sub``."""
+    p = sub.add_parser("launch", help="run the distributed system: bridge, agents, coordinator")
+    _add_scenario(p)
+    p.add_argument(
+        "--controller",
+        default="alinea",
+        help="alinea, pi-alinea, … or sindyc-mpc:MODEL / dmd-mpc:MODEL",
+    )
+    p.add_argument("--seed", type=int, default=1, help="SUMO seed")
+    p.add_argument("--out", required=True, help="results folder")
+    p.add_argument(
+        "--plan-timeout",
+        type=_seconds,
+        default=1.0,
+        help="agents' wait for a plan after their measurement (s)",
+    )
+    p.add_argument(
+        "--deadline", type=_seconds, default=3.0, help="bridge's wait for applied rates (s)"
+    )
+    p.add_argument(
+        "--listen",
+        action="append",
+        default=[],
+        metavar="ENDPOINT",
+        help="endpoint the launcher's bus listens on (default: a free loopback port)",
+    )
+    p.add_argument(
+        "--connect",
+        action="append",
+        default=[],
+        metavar="ENDPOINT",
+        help="also connect the launcher's bus to this router or peer",
+    )
+    p.add_argument("--prefix", default="rampnet", help="deployment prefix of every key")
+    p.add_argument("--key-file", type=Path, help="deployment key (default: fresh per run)")
+    p.add_argument(
+        "--learn-online",
+        action="store_true",
+        help="coordinator: collect, fit, validate, then control",
+    )
+    p.add_argument(
+        "--inject",
+        action="append",
+        metavar="[ROLE:]SPEC",
+        help="faults, e.g. drop=0.3,delay=2s (coordinator's plans) or agent:drop=0.1",
+    )
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(func=_cmd_launch)
+
+    p = sub.add_parser("agent", help="run one ramp's agent on the bus")
+    _add_scenario(p)
+    _add_bus(p)
+    p.add_argument("--meter", required=True, help="the meter id")
+    p.add_argument("--law", default="alinea", help="local law (alinea, pi-alinea+q, fixed:600)")
+    p.add_argument("--no-plans", action="store_true", help="never wait for coordinator plans")
+    p.add_argument("--plan-timeout", type=_seconds, default=1.0, help="plan wait (s)")
+    p.add_argument(
+        "--bridge-grace",
+        type=float,
+        default=30.0,
+        help="exit after the bridge has been gone this long (s)",
+    )
+    p.add_argument("--stats", type=Path, help="write the agent's counters here (JSON) at exit")
+    p.set_defaults(func=_cmd_agent)
+
+    p = sub.add_parser("coordinator", help="run the coordinator (data, model, MPC) on the bus")
+    _add_scenario(p)
+    _add_bus(p)
+    p.add_argument("--model", type=Path, help="start from this model file")
+    p.add_argument("--kind", choices=["sindyc", "dmdc"], default="sindyc")
+    p.add_argument("--learn-online", action="store_true", help="collect, fit, validate, control")
+    p.add_argument(
+        "--state",
+        type=Path,
+        default=Path("coordinator-state"),
+        help="folder for its data, model and logs (reused on restart)",
+    )
+    p.add_argument("--min-steps", type=int, default=20, help="steps before the first fit")
+    p.add_argument("--refit-every", type=int, default=0, help="refit every N steps (0: never)")
+    p.add_argument("--chunk-steps", type=int, default=8, help="fit/hold-out chunk length")
+    p.add_argument("--library", choices=["full", "local"], default="full")
+    p.add_argument(
+        "--solve-delay",
+        type=float,
+        default=0.0,
+        help="fault injection: extra delay before each plan is sent (s)",
+    )
+    p.add_argument("--slow-steps", help="steps the delay applies to, e.g. 5-8 (default: all)")
+    p.set_defaults(func=_cmd_coordinator)
+
+    p = sub.add_parser("bridge", help="run the SUMO world behind the bus")
+    _add_scenario(p)
+    _add_bus(p)
+    p.add_argument("--seed", type=int, default=1)
+    p.add_argument("--out", type=Path, required=True, help="folder for steps.jsonl")
+    p.add_argument("--deadline", type=_seconds, default=3.0, help="wait for applied rates (s)")
+    p.add_argument(
+        "--start-timeout", type=_seconds, default=120.0, help="wait for the agents' tokens (s)"
+    )
+    p.add_argument("--expect-coordinator", action="store_true", help="also wait for a coordinator")
+    p.add_argument("--progress", action="store_true", help="per-step progress bar")
+    p.set_defaults(func=_cmd_bridge)

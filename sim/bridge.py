@@ -1,0 +1,357 @@
+"""The world's bridge to the bus: runs the SUMO world and trades measurements for applied rates.
+
+Each control step the bridge publishes every ramp's :class:`~agents.protocol.RampMeasurement`
+and the network's :class:`~agents.protocol.NetworkState` for interval ``k``, then collects the
+agents' :class:`~agents.protocol.Applied` rates for step ``k`` until every live agent answered or
+the deadline passed. A meter whose agent did not answer (or answered with an invalid rate) holds
+the rate it had, as field hardware does; that is a miss, recorded with source ``hold``. Then it
+advances the world one interval.
+
+Every step is appended to ``steps.jsonl`` (one JSON object per line, flushed and fsynced), so a
+run killed midway keeps all the steps it finished.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import os
+import time
+from collections import Counter
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from agents.bus import BusConfig, Inbox, Outbox, Presence
+from agents.faults import FaultInjector, FaultSpec
+from agents.laws import RateBounds
+from agents.protocol import (
+    Applied,
+    Codec,
+    EndOfRun,
+    Keys,
+    NetworkState,
+    RampMeasurement,
+    key_chunk,
+)
+from rampnet.errors import BusError, ConfigError, ProtocolError
+from sim.measurement import IntervalMeasurement
+from sim.scenario import Scenario
+from sim.world import World
+
+__all__ = ["BridgeConfig", "read_steps", "run_bridge"]
+
+log = logging.getLogger("rampnet.bridge")
+STEPS_FILE = "steps.jsonl"
+
+
+@dataclass(frozen=True)
+class BridgeConfig:
+    """Settings of the bridge.
+
+    Parameters
+    ----------
+    seed : int
+        SUMO seed.
+    deadline_s : float
+        Wall time after publishing a measurement that the bridge waits for applied rates (s).
+    start_timeout_s : float
+        How long to wait for every agent's (and the coordinator's) token before starting (s).
+    expect_coordinator : bool
+        Wait for a coordinator token before starting.
+    """
+
+    seed: int = 1
+    deadline_s: float = 3.0
+    start_timeout_s: float = 120.0
+    expect_coordinator: bool = False
+
+    def __post_init__(self) -> None:
+        if not 0.0 < self.deadline_s <= 3600.0:
+            raise ConfigError(f"bridge deadline_s must be in (0, 3600] s, got {self.deadline_s!r}")
+        if not 0.0 < self.start_timeout_s <= 86400.0:
+            raise ConfigError(
+                f"start_timeout_s must be in (0, 86400] s, got {self.start_timeout_s!r}"
+            )
+
+
+class _StepLog:
+    """Appends one JSON line per step, flushed and fsynced."""
+
+    def __init__(self, path: Path) -> None:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        self._fh = path.open("w", encoding="utf-8")
+
+    def append(self, record: dict[str, Any]) -> None:
+        self._fh.write(json.dumps(record) + "\n")
+        self._fh.flush()
+        os.fsync(self._fh.fileno())
+
+    def close(self) -> None:
+        self._fh.close()
+
+
+def read_steps(path: Path) -> list[dict[str, Any]]:
+    """The records of a bridge's ``steps.jsonl``; a torn last line (a killed bridge) is skipped.
+
+    The first record (``k`` None) holds the last burn-in interval's measurement, measured before
+    any agent acted; each later one a step: ``k`` of the measurement answered, per meter the
+    applied rate's ``sources`` (``mpc``/``local``/``hold``), ``notes``, ``latency_s`` (publish →
+    applied, s; None for a miss) and the ``measurement`` of the interval those rates ran.
+    """
+    records = []
+    for line in path.read_text(encoding="utf-8").splitlines():
+        try:
+            record = json.loads(line)
+        except json.JSONDecodeError:
+            break
+        record["measurement"] = IntervalMeasurement.from_record(record["measurement"])
+        records.append(record)
+    return records
+
+
+def _publish(outbox: Outbox, keys: Keys, scenario: Scenario, m: IntervalMeasurement) -> None:
+    t_s = float(m.t_end_s)
+    for i, meter in enumerate(scenario.meters):
+        s = scenario.station_index(meter.station)
+        outbox.put(
+            keys.measurement(meter.id),
+            RampMeasurement(
+                k=m.k,
+                t_s=t_s,
+                sender="bridge",
+                meter=meter.id,
+                occupancy_pct=float(m.occupancy_pct[s]),
+                flow_veh_h=float(m.flow_veh_h[s]),
+                queue_veh=float(m.queue_veh[i]),
+                rate_veh_h=float(m.rate_veh_h[i]),
+            ),
+        )
+    outbox.put(
+        keys.state,
+        NetworkState(
+            k=m.k,
+            t_s=t_s,
+            sender="bridge",
+            occupancy_pct=tuple(map(float, m.occupancy_pct)),
+            flow_veh_h=tuple(map(float, m.flow_veh_h)),
+            queue_veh=tuple(map(float, m.queue_veh)),
+            rate_veh_h=tuple(map(float, m.rate_veh_h)),
+        ),
+    )
+
+
+def run_bridge(
+    scenario: Scenario,
+    config: BridgeConfig,
+    bus: BusConfig,
+    out: Path,
+    *,
+    key: bytes | None = None,
+    faults: FaultSpec | None = None,
+    progress: bool = False,
+) -> Path:
+    """Run the world behind the bus for the scenario's burn-in and analysis window.
+
+    Parameters
+    ----------
+    scenario : Scenario
+    config : BridgeConfig
+    bus : BusConfig
+    out : Path
+        Folder for ``steps.jsonl`` and ``bridge.json`` (counters).
+    key : bytes, optional
+        Deployment key (sign and check every message).
+    faults : FaultSpec, optional
+        Faults to inject into what the bridge publishes.
+    progress : bool
+        Show a per-step progress bar.
+
+    Returns
+    -------
+    Path
+        The ``steps.jsonl`` written.
+
+    Raises
+    ------
+    BusError
+        If the agents (or the coordinator) do not show up within ``start_timeout_s``.
+    """
+    keys = bus.keys
+    codec = Codec(key)
+    inbox = Inbox()
+    agents = Presence(keys, "agent")
+    coordinators = Presence(keys, "coordinator")
+    control = scenario.control
+    bounds = RateBounds(control.r_min_veh_h, control.r_max_veh_h)
+    meter_ids = scenario.meter_ids
+    chunks = {key_chunk(m): m for m in meter_ids}
+    rejected: Counter[str] = Counter()
+    misses: Counter[str] = Counter()
+    injector = FaultInjector(faults) if faults is not None and faults.active else None
+    steps_path = out / STEPS_FILE
+    started = time.perf_counter()
+    with bus.open() as session:
+        subscribers = [
+            session.declare_subscriber(keys.all_applied, inbox.callback("applied")),
+            session.liveliness().declare_subscriber(
+                keys.all_alive(), inbox.liveliness_callback(), history=True
+            ),
+        ]
+        token = session.liveliness().declare_token(keys.alive("bridge", "world"))
+        outbox = Outbox(session, codec, injector)
+        _wait_for_peers(inbox, agents, coordinators, list(chunks), config)
+        step_log = _StepLog(steps_path)
+        try:
+            with World(scenario) as world:
+                measurement = world.reset(seed=config.seed)
+                step_log.append({"k": None, "measurement": measurement.to_record()})
+                steps = range(control.steps)
+                if progress:
+                    from tqdm import tqdm
+
+                    steps = tqdm(steps, desc=f"bridge seed {config.seed}", unit="step")
+                for _ in steps:
+                    k = measurement.k
+                    _publish(outbox, keys, scenario, measurement)
+                    sent_at = time.monotonic()
+                    applied = _collect(
+                        inbox,
+                        codec,
+                        agents,
+                        coordinators,
+                        chunks,
+                        bounds,
+                        k,
+                        sent_at + config.deadline_s,
+                        rejected,
+                    )
+                    rates = measurement.rate_veh_h.astype(float).copy()
+                    sources, notes, latency = [], [], []
+                    for i, meter in enumerate(meter_ids):
+                        if meter in applied:
+                            msg, at = applied[meter]
+                            rates[i] = msg.rate_veh_h
+                            sources.append(msg.source)
+                            latency.append(at - sent_at)
+                            if msg.note:
+                                notes.append([meter, msg.note])
+                        else:
+                            misses[meter] += 1
+                            sources.append("hold")
+                            latency.append(None)
+                    measurement = world.step(rates)
+                    step_log.append(
+                        {
+                            "k": k,
+                            "sources": sources,
+                            "notes": notes,
+                            "latency_s": latency,
+                            "measurement": measurement.to_record(),
+                        }
+                    )
+            reason = "completed"
+        except BaseException as exc:
+            reason = f"aborted: {type(exc).__name__}: {exc}"
+            raise
+        finally:
+            step_log.close()
+            outbox.put(keys.control, EndOfRun(k=0, t_s=0.0, sender="bridge", reason=reason))
+            time.sleep(0.2)  # let the end message leave before the session closes
+            (out / "bridge.json").write_text(
+                json.dumps(
+                    {
+                        "seed": config.seed,
+                        "reason": reason,
+                        "wall_s": time.perf_counter() - started,
+                        "misses": dict(misses),
+                        "rejected": dict(rejected),
+                        "sent": dict(outbox.sent),
+                        "dropped": dict(outbox.dropped),
+                    },
+                    indent=1,
+                )
+            )
+            token.undeclare()
+            for sub in subscribers:
+                sub.undeclare()
+    return steps_path
+
+
+def _wait_for_peers(
+    inbox: Inbox,
+    agents: Presence,
+    coordinators: Presence,
+    expected: list[str],
+    config: BridgeConfig,
+) -> None:
+    give_up = time.monotonic() + config.start_timeout_s
+    while True:
+        missing = agents.missing(expected)
+        need_coordinator = config.expect_coordinator and not coordinators.up
+        if not missing and not need_coordinator:
+            return
+        if time.monotonic() >= give_up:
+            raise BusError(
+                f"bridge: after {config.start_timeout_s:g} s, no token from agents {missing}"
+                + (" nor from a coordinator" if need_coordinator else "")
+            )
+        item = inbox.get(0.2)
+        if item is not None and item.channel == "alive":
+            agents.update(item) or coordinators.update(item)
+
+
+def _collect(
+    inbox: Inbox,
+    codec: Codec,
+    agents: Presence,
+    coordinators: Presence,
+    chunks: dict[str, str],
+    bounds: RateBounds,
+    k: int,
+    deadline: float,
+    rejected: Counter[str],
+) -> dict[str, tuple[Applied, float]]:
+    """Applied rates for step ``k`` from the agents, until all live ones answered or deadline."""
+    applied: dict[str, tuple[Applied, float]] = {}
+    while True:
+        live = {chunks[c] for c in agents.up if c in chunks}
+        if live and live <= set(applied):
+            return applied
+        remaining = deadline - time.monotonic()
+        if remaining <= 0 or not live:
+            return applied
+        item = inbox.get(remaining)
+        if item is None:
+            continue
+        if item.channel == "alive":
+            agents.update(item) or coordinators.update(item)
+            continue
+        try:
+            msg = codec.decode(item.payload, Applied)
+            if not isinstance(msg, Applied):  # decode(expect=Applied) guarantees it
+                continue
+            if msg.meter not in chunks.values() or item.key.rsplit("/", 1)[-1] != key_chunk(
+                msg.meter
+            ):
+                raise ProtocolError(
+                    f"applied rate for unknown or mismatched meter {msg.meter!r} on {item.key}",
+                    reason="meter",
+                )
+            if msg.k != k:
+                raise ProtocolError(
+                    f"applied rate for step {msg.k}, current step {k}", reason="stale"
+                )
+            if not bounds.contains(msg.rate_veh_h):
+                raise ProtocolError(
+                    f"applied rate {msg.rate_veh_h!r} veh/h for {msg.meter!r} is outside {bounds}",
+                    reason="range",
+                )
+            if msg.meter in applied:
+                raise ProtocolError(
+                    f"second applied rate for {msg.meter!r} at step {k}", reason="duplicate"
+                )
+            applied[msg.meter] = (msg, item.received)
+        except ProtocolError as exc:
+            rejected[exc.reason] += 1
+            log.warning("bridge: rejected message on %s: %s", item.key, exc)

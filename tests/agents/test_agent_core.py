@@ -1,0 +1,102 @@
+"""An agent's decisions without the bus: local law, plan checks, replay and staleness."""
+
+from __future__ import annotations
+
+import pytest
+
+from agents.agent_process import AgentCore
+from agents.laws import Alinea, RateBounds
+from agents.protocol import Plan, RampMeasurement
+from rampnet.errors import ProtocolError
+
+BOUNDS = RateBounds(200.0, 1800.0)
+
+
+def core() -> AgentCore:
+    return AgentCore("M1", Alinea(BOUNDS), BOUNDS)
+
+
+def meas(k: int, occ: float = 20.0, rate: float = 1000.0, meter: str = "M1") -> RampMeasurement:
+    return RampMeasurement(k=k, t_s=120.0 * (k + 10), sender="bridge", meter=meter,
+                           occupancy_pct=occ, flow_veh_h=4000.0, queue_veh=3.0, rate_veh_h=rate)
+
+
+def plan(k: int, seq: int, rate: float = 700.0, status: str = "ok") -> Plan:
+    rates = (rate, 900.0) if status == "ok" else ()
+    return Plan(k=k, t_s=0.0, sender="coordinator", seq=seq, status=status,
+                meter_ids=("M1", "M2"), rates_veh_h=rates, detail="test")
+
+
+def test_local_rate_is_alinea_from_the_applied_rate() -> None:
+    agent = core()
+    local = agent.on_measurement(meas(0, occ=20.0, rate=1000.0))
+    assert local.rate_veh_h == pytest.approx(1000.0 + 70.0 * (15.0 - 20.0))
+    applied = agent.answer(None)
+    assert (applied.source, applied.rate_veh_h, applied.k) == ("local", 650.0, 0)
+    assert not agent.open
+
+
+def test_a_valid_fresh_plan_is_applied() -> None:
+    agent = core()
+    agent.on_measurement(meas(0))
+    accepted = agent.check_plan(plan(0, seq=5, rate=444.0))
+    applied = agent.answer(accepted, plan_wait_s=0.01)
+    assert (applied.source, applied.rate_veh_h, applied.plan_wait_s) == ("mpc", 444.0, 0.01)
+    assert agent.stats.sources == {"mpc": 1}
+
+
+def test_replayed_stale_and_out_of_range_plans_are_refused() -> None:
+    agent = core()
+    agent.on_measurement(meas(0))
+    agent.answer(agent.check_plan(plan(0, seq=5)))
+    agent.on_measurement(meas(1))
+    with pytest.raises(ProtocolError) as info:
+        agent.check_plan(plan(1, seq=5))  # same sequence number again: a replay
+    assert info.value.reason == "replay"
+    with pytest.raises(ProtocolError) as info:
+        agent.check_plan(plan(0, seq=6))  # the previous step's plan, late
+    assert info.value.reason == "stale"
+    assert agent.stats.late_plans == 1
+    with pytest.raises(ProtocolError) as info:
+        agent.check_plan(plan(1, seq=7, rate=5000.0))
+    assert info.value.reason == "range"
+    agent_plan = agent.check_plan(plan(1, seq=8, rate=1800.0))
+    assert agent.answer(agent_plan).rate_veh_h == 1800.0
+
+
+def test_a_plan_without_this_meter_or_a_no_plan_falls_back() -> None:
+    agent = core()
+    agent.on_measurement(meas(0))
+    other = Plan(k=0, t_s=0.0, sender="coordinator", seq=1, status="ok", meter_ids=("M2",),
+                 rates_veh_h=(900.0,))
+    with pytest.raises(ProtocolError) as info:
+        agent.check_plan(other)
+    assert info.value.reason == "meter"
+    no_plan = agent.check_plan(plan(0, seq=2, status="no_plan"))
+    applied = agent.answer(no_plan)
+    assert applied.source == "local" and "test" in applied.note
+
+
+def test_a_plan_that_arrives_before_its_measurement_is_kept() -> None:
+    agent = core()
+    agent.on_measurement(meas(0))
+    agent.answer(None)
+    assert agent.check_plan(plan(1, seq=3, rate=321.0)) is None  # step 1 not measured yet
+    agent.on_measurement(meas(1))
+    early = agent.early_plan()
+    assert agent.answer(early).rate_veh_h == 321.0
+
+
+def test_bad_measurements_are_refused_without_touching_the_law() -> None:
+    agent = core()
+    for bad, reason in [(meas(0, meter="M2"), "meter"), (meas(0, rate=5000.0), "range")]:
+        with pytest.raises(ProtocolError) as info:
+            agent.on_measurement(bad)
+        assert info.value.reason == reason
+    agent.on_measurement(meas(4))
+    agent.answer(None)
+    with pytest.raises(ProtocolError) as info:
+        agent.on_measurement(meas(3))
+    assert info.value.reason == "stale"
+    with pytest.raises(RuntimeError, match="before any measurement"):
+        core().answer(None)

@@ -1,0 +1,89 @@
+"""The distributed runtime end to end: real processes on a loopback Zenoh bus."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from rampnet.compare import run_comparison
+from rampnet.controllers import ControllerSpec
+from rampnet.errors import BusError, ConfigError
+from rampnet.launch import LaunchConfig, launch
+from rampnet.runner import run_episode
+from sim.scenario import load_scenario
+
+pytestmark = pytest.mark.timeout(300)
+
+
+def rates(result) -> np.ndarray:
+    return np.array([m.rate_veh_h for m in result.measurements])
+
+
+def test_distributed_alinea_reproduces_the_in_process_run(tmp_path) -> None:
+    scenario = load_scenario("corridor:3").with_control(duration_s=960.0, burn_in_s=360.0)
+    spec = ControllerSpec.parse("alinea")
+    in_process = run_episode(scenario, spec, seed=4)
+    out = launch(scenario, LaunchConfig(spec, seed=4), tmp_path / "run", progress=False)
+    np.testing.assert_array_equal(rates(out.result), rates(in_process))
+    a, b = out.result.metrics, in_process.metrics
+    for name in a.__dataclass_fields__:
+        np.testing.assert_array_equal(getattr(a, name), getattr(b, name), err_msg=name)
+    d = out.distributed
+    assert d["sources"] == {"mpc": 0, "local": 8 * 3, "hold": 0} and d["misses"] == {}
+    assert set(d["exit_codes"].values()) == {0}  # every child stopped by itself
+    assert d["latency_s"]["p99"] < 3.0
+    for name in ("summary.csv", "stations.csv", "meters.csv", "timeseries.parquet", "tables.md",
+                 "runs.json", "distributed.json", "bridge/steps.jsonl"):
+        assert (tmp_path / "run" / name).is_file(), name
+    ts = pd.read_parquet(tmp_path / "run" / "timeseries.parquet")
+    meters = ts[(ts.element == "meter") & (ts.k >= 0)]
+    assert set(meters.source) == {"local"}
+    stats = json.loads((tmp_path / "run" / "agents" / "M2.json").read_text())
+    assert stats["steps"] == 8 and stats["max_rss_mib"] > 10
+
+
+@pytest.fixture(scope="module")
+def single_models(tmp_path_factory):
+    """In-process MPC runs on `single`, with models identified from ALINEA training runs."""
+    scenario = load_scenario("single").with_control(duration_s=960.0, burn_in_s=360.0)
+    out = tmp_path_factory.mktemp("inproc")
+    comparison = run_comparison(scenario, [ControllerSpec.parse(c) for c in
+                                           ("sindyc-mpc", "dmd-mpc")], [1], out,
+                                train_seeds=(101, 102, 103), progress=False)  # fmt: skip
+    return scenario, out, {r.controller: r for r in comparison.results}
+
+
+@pytest.mark.parametrize(("name", "kind"), [("sindyc-mpc", "sindyc"), ("dmd-mpc", "dmdc")])
+def test_distributed_mpc_matches_the_in_process_run(tmp_path, single_models, name, kind) -> None:
+    scenario, models, runs = single_models
+    spec = ControllerSpec.parse(f"{name}:{models / 'models' / f'{kind}.json'}")
+    out = launch(scenario, LaunchConfig(spec, seed=1), tmp_path / "run", progress=False)
+    in_process = runs[name]
+    assert [s for s in out.result.sources] == in_process.sources
+    np.testing.assert_allclose(rates(out.result), rates(in_process), rtol=1e-6, atol=1e-3)
+    assert out.result.metrics.tts_veh_h == pytest.approx(in_process.metrics.tts_veh_h, rel=1e-6)
+    statuses = [s.get("status") for s in out.result.solver]
+    assert statuses == [s.get("status") for s in in_process.solver]
+    log = pd.read_csv(tmp_path / "run" / "coordinator" / "solve_log.csv")
+    assert len(log) == 8 and set(log.phase) == {"controlling"}
+    assert out.distributed["plan_share"] == pytest.approx(
+        np.mean([s == "mpc" for step in in_process.sources for s in step])
+    )
+
+
+def test_launch_rejects_an_mpc_without_a_model() -> None:
+    with pytest.raises(ConfigError, match="needs a model file"):
+        LaunchConfig(ControllerSpec.parse("sindyc-mpc"))
+    with pytest.raises(ConfigError, match="must exceed"):
+        LaunchConfig(ControllerSpec.parse("alinea"), plan_timeout_s=2.0, deadline_s=1.0)
+
+
+def test_launch_reports_a_child_that_cannot_start(tmp_path) -> None:
+    scenario = load_scenario("single").with_control(duration_s=240.0, burn_in_s=120.0)
+    config = LaunchConfig(ControllerSpec.parse("alinea"), start_timeout_s=30.0)
+    bad = scenario.__class__(**{**scenario.__dict__, "path": tmp_path / "gone.toml"})
+    with pytest.raises(BusError, match="exited before the run started"):
+        launch(bad, config, tmp_path / "run", progress=False)

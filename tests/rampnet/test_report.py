@@ -1,0 +1,371 @@
+"""``rampnet report`` of a real comparison: tables, plots, settings, versions; in Chromium too."""
+
+from __future__ import annotations
+
+import base64
+import json
+import re
+import shutil
+import subprocess
+from html.parser import HTMLParser
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from rampnet import study_figures as study
+from rampnet.cli import main
+from rampnet.errors import ConfigError
+from rampnet.report import software_versions, write_report
+from rampnet.results import METER_COLUMNS, STATION_COLUMNS, SUMMARY_COLUMNS
+
+PLOTS = ["station_occupancy.png", "station_flow.png", "station_occupancy_flow.png",
+         "meter_rate.png", "meter_queue.png"]  # fmt: skip
+OCC = "Average deviation from the desired occupancy |occ − ô| per station (%)"
+GAIN = "Average flow gain over no control per station (veh/h)"
+GREEN = "Average green share per meter (%)"
+TOTALS = "Network totals over the analysis window"
+
+
+@pytest.fixture(scope="module")
+def results(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A real short comparison on corridor:2 with its report written by the command line."""
+    out = tmp_path_factory.mktemp("report")
+    code = main([
+        "compare", "--scenario", "corridor:2", "--controllers", "none,fixed:600",
+        "--seeds", "1,2", "--duration", "360", "--burn-in", "120", "--jobs", "2",
+        "--out", str(out), "--no-progress",
+    ])  # fmt: skip
+    assert code == 0
+    assert main(["report", str(out)]) == 0
+    return out
+
+
+class _Tables(HTMLParser):
+    """Each ``<table>`` of a page as rows of cell texts, keyed by the ``<h2>`` above it."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.tables: dict[str, list[list[str]]] = {}
+        self.study_cells: dict[str, int] = {}
+        self._heading: str | None = None
+        self._text: list[str] | None = None
+        self._rows: list[list[str]] | None = None
+
+    def handle_starttag(self, tag: str, attrs: list[tuple[str, str | None]]) -> None:
+        if tag in ("h2", "th", "td"):
+            self._text = []
+        if tag == "h2":
+            self._heading = ""
+        elif tag == "table":
+            self._rows = []
+        elif tag == "tr" and self._rows is not None:
+            self._rows.append([])
+        if tag in ("th", "td") and ("class", "study") in attrs and self._heading:
+            self.study_cells[self._heading] = self.study_cells.get(self._heading, 0) + 1
+
+    def handle_data(self, data: str) -> None:
+        if self._text is not None:
+            self._text.append(data)
+
+    def handle_endtag(self, tag: str) -> None:
+        if tag == "h2" and self._text is not None:
+            self._heading = "".join(self._text)
+        elif tag in ("th", "td") and self._rows and self._text is not None:
+            self._rows[-1].append("".join(self._text))
+        elif tag == "table" and self._rows is not None and self._heading:
+            self.tables.setdefault(self._heading, self._rows)
+            self._rows = None
+        if tag in ("h2", "th", "td"):
+            self._text = None
+
+
+def _html_tables(path: Path) -> _Tables:
+    parser = _Tables()
+    parser.feed(path.read_text(encoding="utf-8"))
+    return parser
+
+
+def _ms(values: pd.Series, digits: int) -> str:
+    v = np.asarray(values, dtype=float)
+    return f"{v.mean():.{digits}f} ± {v.std(ddof=1):.{digits}f}"
+
+
+def _expected(frame: pd.DataFrame, row: str, value: str, controllers: list[str],
+              digits: int) -> list[list[str]]:  # fmt: skip
+    rows = [[row, *controllers]]
+    for item in dict.fromkeys(frame[row]):
+        sub = frame[frame[row] == item]
+        rows.append([item, *(_ms(sub[sub["controller"] == c][value], digits) for c in controllers)])
+    per_seed = frame.groupby(["controller", "seed"])[value].mean()
+    rows.append(["Average", *(_ms(per_seed[c], digits) for c in controllers)])
+    return rows
+
+
+def _markdown_row(cells: list[str], bold: bool = False) -> str:
+    return "| " + " | ".join([f"**{cells[0]}**" if bold else cells[0], *cells[1:]]) + " |"
+
+
+def test_tables_hold_mean_and_std_over_seeds(results: Path) -> None:
+    summary = pd.read_csv(results / "summary.csv")
+    stations = pd.read_csv(results / "stations.csv")
+    meters = pd.read_csv(results / "meters.csv")
+    controllers = ["none", "fixed:600"]
+    base = stations[stations["controller"] == "none"].set_index(["seed", "station"])["flow_veh_h"]
+    fixed = stations[stations["controller"] == "fixed:600"].copy()
+    fixed["gain"] = fixed["flow_veh_h"].to_numpy() - base.loc[
+        list(zip(fixed["seed"], fixed["station"], strict=True))].to_numpy()  # fmt: skip
+    totals = [["controller", "TTS (veh·h)", "throughput (veh)", "mean ramp delay (s)",
+               "max ramp queue (veh)"]]  # fmt: skip
+    for c in controllers:
+        runs = summary[summary["controller"] == c]
+        totals.append([c, _ms(runs["tts_veh_h"], 1), _ms(runs["throughput_veh"], 0),
+                       _ms(runs["mean_ramp_delay_s"], 1),
+                       _ms(runs["max_ramp_queue_veh"], 0)])  # fmt: skip
+    expected = {
+        OCC: _expected(stations, "station", "occ_dev_pct", controllers, 2),
+        GAIN: _expected(fixed, "station", "gain", ["fixed:600"], 0),
+        GREEN: _expected(meters, "meter", "green_share_pct", controllers, 1),
+        TOTALS: totals,
+    }
+    assert expected[GAIN][-1][1] != "0 ± 0"  # the fixed rate changes the flows
+    html = _html_tables(results / "report.html")
+    markdown = (results / "report.md").read_text(encoding="utf-8")
+    for heading, rows in expected.items():
+        assert html.tables[heading] == rows, heading
+        assert f"## {heading}" in markdown
+        for i, cells in enumerate(rows[1:], start=1):
+            bold = heading != TOTALS and i == len(rows) - 1
+            assert _markdown_row(cells, bold) in markdown, (heading, cells)
+    assert "study:" not in markdown and not html.study_cells  # not glendale
+
+
+def test_plots_are_embedded(results: Path) -> None:
+    text = (results / "report.html").read_text(encoding="utf-8")
+    sources = re.findall(r'<img src="([^"]*)"', text)
+    assert len(sources) == len(PLOTS)
+    decoded = {base64.b64decode(s.removeprefix("data:image/png;base64,")) for s in sources}
+    assert decoded == {(results / name).read_bytes() for name in PLOTS}
+    assert "<link" not in text and "://" not in text  # no external assets
+    markdown = (results / "report.md").read_text(encoding="utf-8")
+    for name in PLOTS:
+        assert f"]({name})" in markdown
+
+
+def test_settings_and_versions(results: Path) -> None:
+    markdown = (results / "report.md").read_text(encoding="utf-8")
+    html = _html_tables(results / "report.html")
+    runs = json.loads((results / "runs.json").read_text())
+    for key, value in runs["control"].items():
+        assert f"| {key} | {value:g} |" in markdown
+    assert "| seeds | 1, 2 |" in markdown
+    assert "| controller | model file |\n|---|---|\n| none | – |\n| fixed:600 | – |" in markdown
+    assert "| scenario | corridor:2 |" in markdown
+    versions = software_versions()
+    assert set(versions) >= {"python", "rampnet", "eclipse-sumo", "libsumo", "numpy", "pandas",
+                             "pysindy", "osqp", "eclipse-zenoh", "pettingzoo"}  # fmt: skip
+    assert versions["numpy"] == np.__version__
+    for name, version in versions.items():
+        assert [name, version] in html.tables["Software versions"]
+        assert f"| {name} | {version} |" in markdown
+
+
+def test_out_folder_links_the_plots_back(results: Path, tmp_path: Path) -> None:
+    assert main(["report", str(results), "--out", str(tmp_path / "rep")]) == 0
+    markdown = (tmp_path / "rep" / "report.md").read_text(encoding="utf-8")
+    links = re.findall(r"!\[[^]]*\]\(([^)]+)\)", markdown)
+    assert len(links) == len(PLOTS)
+    assert all((tmp_path / "rep" / link).resolve().is_file() for link in links)
+
+
+def _chromium() -> str | None:
+    for name in ("chromium", "chromium-browser", "/usr/bin/chromium"):
+        found = shutil.which(name)
+        if found:
+            return found
+    return None
+
+
+def _browser(args: list[str], page: Path, profile: Path) -> subprocess.CompletedProcess[str]:
+    binary = _chromium()
+    if binary is None:
+        pytest.skip("Chromium not found (chromium / chromium-browser on PATH, /usr/bin/chromium)")
+    flags = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
+             "--disable-background-networking", "--disable-component-update", "--disable-sync",
+             f"--user-data-dir={profile}", "--hide-scrollbars"]  # fmt: skip
+    return subprocess.run([binary, *flags, *args, page.as_uri()], capture_output=True,
+                          text=True, timeout=60, check=True)  # fmt: skip
+
+
+def test_report_renders_in_chromium(results: Path, tmp_path: Path) -> None:
+    # A copy with a probe script: after load, count the images the browser decoded.
+    probe = tmp_path / "probe.html"
+    script = ('<script>addEventListener("load", () => { const i = [...document.images]; '
+              'document.body.dataset.decoded = i.filter(x => x.complete && x.naturalWidth > 0)'
+              '.length + "/" + i.length; });</script></body>')  # fmt: skip
+    probe.write_text((results / "report.html").read_text(encoding="utf-8")
+                     .replace("</body>", script), encoding="utf-8")  # fmt: skip
+    dom = _browser(["--dump-dom"], probe, tmp_path / "profile").stdout
+    assert f'data-decoded="{len(PLOTS)}/{len(PLOTS)}"' in dom
+    rendered = _Tables()
+    rendered.feed(dom)
+    assert rendered.tables == _html_tables(results / "report.html").tables
+    assert len(rendered.tables[OCC]) == 1 + 2 + 1  # header, S1, S2, Average
+
+    shot = tmp_path / "shot.png"
+    _browser(["--window-size=1280,4000", f"--screenshot={shot}"], results / "report.html",
+             tmp_path / "profile2")  # fmt: skip
+    import matplotlib.image
+
+    pixels = matplotlib.image.imread(shot)[..., :3]
+    assert pixels.std() > 0.05  # not blank
+    # Only the plots are in colour (the text and tables are grey): they were drawn.
+    saturation = pixels.max(axis=2) - pixels.min(axis=2)
+    assert (saturation > 0.3).sum() > 2000
+
+
+def _fake_folder(path: Path, scenario: str | None, tables_title: str | None = None) -> Path:
+    """A hand-made results folder with glendale names, one name the study lacks, no plots."""
+    controllers = ["none", "alinea", "alinea+q", "sindyc-mpc:model.json"]
+    station_ids = ["CA-134E #1", "CA-2S #3", "Extra #1"]
+    meter_ids = ["CA-134E OR #1", "Extra OR #1"]
+    summary, stations, meters = [], [], []
+    for i, c in enumerate(controllers):
+        for seed in (1, 2):
+            summary.append([c, seed, 100.0 + i, 1000.0 + seed, 5.0, 6000.0, 50.0, 10.0, 60.0])
+            for j, s in enumerate(station_ids):
+                stations.append([c, seed, s, 10.0 - i + seed, 6000.0 + 100 * i + 10 * j + seed])
+            for s in meter_ids:
+                meters.append([c, seed, s, 100.0 - 10 * i, 1800.0 - 100 * i, 5.0])
+    path.mkdir(parents=True)
+    pd.DataFrame(summary, columns=SUMMARY_COLUMNS).to_csv(path / "summary.csv", index=False)
+    pd.DataFrame(stations, columns=STATION_COLUMNS).to_csv(path / "stations.csv", index=False)
+    pd.DataFrame(meters, columns=METER_COLUMNS).to_csv(path / "meters.csv", index=False)
+    if scenario is not None:
+        (path / "runs.json").write_text(json.dumps({"scenario": scenario,
+                                                    "controllers": controllers}))  # fmt: skip
+    if tables_title is not None:
+        (path / "tables.md").write_text(f"# {tables_title}\n\nSeeds: 1, 2.\n")
+    return path
+
+
+def test_study_figures_beside_ours_on_glendale(tmp_path: Path) -> None:
+    folder = _fake_folder(tmp_path / "g", "glendale")
+    html_path, md_path = write_report(folder)
+    tables = _html_tables(html_path)
+    occ = tables.tables[OCC]
+    assert occ[0] == ["station", "none", "study: No Control", "alinea", "study: ALINEA",
+                      "alinea+q", "sindyc-mpc:model.json", "study: SINDYc-MPC"]  # fmt: skip
+    rows = {r[0]: r for r in occ[1:]}
+    assert [rows["CA-134E #1"][i] for i in (2, 4, 7)] == ["18.37", "5.10", "5.73"]
+    assert [rows["CA-2S #3"][i] for i in (2, 4, 7)] == ["3.71", "2.13", "1.57"]
+    assert [rows["Extra #1"][i] for i in (2, 4, 7)] == ["–", "–", "–"]
+    assert [rows["Average"][i] for i in (2, 4, 7)] == ["20.64", "8.31", "7.51"]
+    assert rows["CA-134E #1"][1] == "11.50 ± 0.71"  # ours untouched: seeds give 11 and 12
+    gain = tables.tables[GAIN]
+    assert gain[0] == ["station", "alinea", "study: ALINEA", "alinea+q",
+                       "sindyc-mpc:model.json", "study: SINDYc-MPC"]  # fmt: skip
+    assert {r[0]: [r[2], r[5]] for r in gain[1:]} == {
+        "CA-134E #1": ["3000", "3157"], "CA-2S #3": ["447", "694"], "Extra #1": ["–", "–"],
+        "Average": ["1794", "1999"]}  # fmt: skip
+    green = {r[0]: r for r in tables.tables[GREEN]}
+    assert green["meter"][1:] == ["none", "alinea", "study: ALINEA", "alinea+q",
+                                  "sindyc-mpc:model.json", "study: SINDYc-MPC"]  # fmt: skip
+    assert [green["CA-134E OR #1"][i] for i in (3, 6)] == ["96.8", "93.2"]
+    assert [green["Average"][i] for i in (3, 6)] == ["33.7", "39.2"]
+    assert tables.study_cells[OCC] == 3 * (1 + 4)  # header and 4 rows per study column
+    markdown = md_path.read_text(encoding="utf-8")
+    assert "| CA-134E #1 | 11.50 ± 0.71 | 18.37 | 10.50 ± 0.71 | 5.10 |" in markdown
+    assert "It also reports PI-ALINEA, DMD-MPC, not run here." in markdown
+    # optional files absent: no plots, models or settings sections
+    assert "## Plots" not in markdown and "## Identified models" not in markdown
+    assert "## Scenario and controller settings" in markdown
+    assert "<img" not in html_path.read_text(encoding="utf-8")
+
+
+def test_study_figures_only_for_glendale(tmp_path: Path) -> None:
+    _, md = write_report(_fake_folder(tmp_path / "c", "corridor:2"))
+    assert "study:" not in md.read_text(encoding="utf-8")
+    # Without runs.json the scenario comes from the heading of tables.md.
+    _, md = write_report(_fake_folder(tmp_path / "t", None, "glendale: none, alinea"))
+    text = md.read_text(encoding="utf-8")
+    assert "study: ALINEA" in text and "## Scenario and controller settings" not in text
+    _, md = write_report(_fake_folder(tmp_path / "n", None))
+    assert "study:" not in md.read_text(encoding="utf-8")
+
+
+def test_study_data_module() -> None:
+    from networks.glendale import design
+
+    glendale = design()
+    station_ids = {s.id for s in glendale.stations}
+    meter_ids = {m.id for m in glendale.meters}
+    for table, names, half_digit in [(study.OCC_DEV_PCT, station_ids, 0.005),
+                                     (study.FLOW_GAIN_VEH_H, station_ids, 0.5),
+                                     (study.GREEN_SHARE_PCT, meter_ids, 0.05)]:  # fmt: skip
+        assert set(table.values) == set(table.average) <= set(study.STUDY_CONTROLLERS)
+        for controller, values in table.values.items():
+            assert set(values) == names, (table.label, controller)
+            mean = float(np.mean(list(values.values())))
+            assert abs(mean - table.average[controller]) <= half_digit + 1e-9, table.label
+    assert study.study_controller("alinea") == "alinea"
+    assert study.study_controller("sindyc-mpc:m.json") == "sindyc-mpc"
+    for other in ("alinea+q", "fixed:600", "fl-alinea", "sindyc-mpc:m.json+q"):
+        assert study.study_controller(other) is None
+
+
+def test_missing_or_broken_files_are_named(tmp_path: Path, capsys) -> None:
+    with pytest.raises(ConfigError, match="does not exist"):
+        write_report(tmp_path / "nowhere")
+    folder = _fake_folder(tmp_path / "f", "glendale")
+    (folder / "stations.csv").unlink()
+    with pytest.raises(ConfigError, match=r"stations\.csv: missing"):
+        write_report(folder)
+    assert main(["report", str(folder)]) == 2
+    assert "stations.csv" in capsys.readouterr().err
+
+    folder = _fake_folder(tmp_path / "j", "glendale")
+    (folder / "runs.json").write_text("{not json")
+    with pytest.raises(ConfigError, match=r"runs\.json: not a readable JSON file"):
+        write_report(folder)
+
+    folder = _fake_folder(tmp_path / "c", "glendale")
+    meters = pd.read_csv(folder / "meters.csv")
+    meters.drop(columns="green_share_pct").to_csv(folder / "meters.csv", index=False)
+    with pytest.raises(ConfigError, match=r"meters\.csv: missing columns \['green_share_pct'\]"):
+        write_report(folder)
+    meters.assign(green_share_pct="lots").to_csv(folder / "meters.csv", index=False)
+    with pytest.raises(ConfigError, match=r"meters\.csv: column 'green_share_pct' is not numeric"):
+        write_report(folder)
+    (folder / "summary.csv").write_text("")
+    with pytest.raises(ConfigError, match=r"summary\.csv: not a readable CSV"):
+        write_report(folder)
+
+
+def test_models_and_identification_sections(tmp_path: Path) -> None:
+    folder = _fake_folder(tmp_path / "m", "glendale")
+    runs = json.loads((folder / "runs.json").read_text())
+    validation = "sindyc model ACCEPTED on 2 held-out trajectories\n  1-step RMSE 1.2 %"
+    runs["identification"] = {"train_seeds": [101, 102], "train_dither_veh_h": 100.0,
+                              "sindyc": {"model": "models/sindyc.json", "accepted": True,
+                                         "validation": validation}}  # fmt: skip
+    runs["failures"] = [{"controller": "alinea", "seed": 3, "error": "SimulationError: boom"}]
+    (folder / "runs.json").write_text(json.dumps(runs))
+    (folder / "models").mkdir()
+    ids = {"station_ids": ["S1", "S2"], "meter_ids": ["M1"]}
+    (folder / "models" / "sindyc.json").write_text(json.dumps(
+        {"kind": "sindyc", **ids, "sindyc": {"coefficients": [[0.0, 1.5, 0.0], [2.0, 0.0, -1.0]]},
+         "validation": {"accepted": True}}))  # fmt: skip
+    (folder / "models" / "dmdc.json").write_text(json.dumps({"kind": "dmdc", **ids,
+                                                             "validation": None}))  # fmt: skip
+    html_path, md_path = write_report(folder)
+    markdown = md_path.read_text(encoding="utf-8")
+    assert "| models/dmdc.json | dmdc | 2 | 1 | linear (A, B, c) | – |" in markdown
+    assert "| models/sindyc.json | sindyc | 2 | 1 | 3 nonzero | accepted |" in markdown
+    assert "| train_seeds | 101, 102 |" in markdown and f"```\n{validation}\n```" in markdown
+    assert "<pre>sindyc model ACCEPTED" in html_path.read_text(encoding="utf-8")
+    assert "| alinea | 3 | SimulationError: boom |" in markdown and "1 run(s) failed" in markdown
+    (folder / "models" / "dmdc.json").write_text("[1, 2]")
+    with pytest.raises(ConfigError, match=r"dmdc\.json: expected a JSON object"):
+        write_report(folder)
