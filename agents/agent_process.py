@@ -20,7 +20,7 @@ from collections import Counter
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from agents.bus import BusConfig, Inbox, Outbox, Presence
+from agents.bus import BusConfig, Inbox, Outbox, Presence, RejectLog
 from agents.faults import FaultInjector, FaultSpec
 from agents.law_spec import LawSpec
 from agents.laws import ControlLaw, Decision, LocalMeasurement, RateBounds
@@ -263,6 +263,8 @@ def run_agent(
     control = scenario.control
     bounds = RateBounds(control.r_min_veh_h, control.r_max_veh_h)
     core = AgentCore(config.meter_id, config.law.build(scenario, index), bounds)
+    rejects = RejectLog(log, f"agent {config.meter_id}")
+    rejects.counts = core.stats.rejected
     codec = Codec(key)
     keys = bus.keys
     inbox = Inbox()
@@ -350,14 +352,7 @@ def run_agent(
                         break
                 except RampnetError as exc:
                     reason = exc.reason if isinstance(exc, ProtocolError) else type(exc).__name__
-                    core.stats.rejected[reason] += 1
-                    log.warning(
-                        "agent %s: rejected %s message on %s: %s",
-                        config.meter_id,
-                        item.channel,
-                        item.key,
-                        exc,
-                    )
+                    rejects.reject(reason, item.channel, item.key, exc)
         finally:
             if core.open and deadline is not None:
                 reply(None, "agent stopping")

@@ -8,6 +8,7 @@ control loop takes messages from its :class:`Inbox` and decodes them itself.
 from __future__ import annotations
 
 import json
+import logging
 import queue
 import threading
 import time
@@ -24,7 +25,15 @@ if TYPE_CHECKING:
 
     from agents.faults import FaultInjector
 
-__all__ = ["BusConfig", "Inbox", "InboxItem", "Outbox", "Presence", "free_tcp_endpoint"]
+__all__ = [
+    "BusConfig",
+    "Inbox",
+    "InboxItem",
+    "Outbox",
+    "Presence",
+    "RejectLog",
+    "free_tcp_endpoint",
+]
 
 Mode = Literal["peer", "client", "router"]
 
@@ -225,6 +234,25 @@ class Outbox:
         else:
             publisher.put(payload)
         self.sent[kind] += 1
+
+
+class RejectLog:
+    """Counts rejected messages by reason and logs them without flooding the log.
+
+    The first ``first`` rejections of each reason are logged, then every ``every``-th, with the
+    running count: a process under a flood of garbage stays responsive and its log readable.
+    """
+
+    def __init__(self, logger: logging.Logger, who: str, first: int = 20, every: int = 1000):
+        self.logger, self.who, self.first, self.every = logger, who, first, every
+        self.counts: Counter[str] = Counter()
+
+    def reject(self, reason: str, channel: str, key: str, error: Exception) -> None:
+        self.counts[reason] += 1
+        n = self.counts[reason]
+        if n <= self.first or n % self.every == 0:
+            self.logger.warning("%s: rejected %s message on %s (%s #%d): %s", self.who, channel,
+                                key, reason, n, error)  # fmt: skip
 
 
 class Presence:

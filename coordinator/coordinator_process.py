@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import csv
 import enum
+import json
 import logging
 import os
 import shutil
@@ -37,7 +38,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from agents.bus import BusConfig, Inbox, Outbox, Presence
+from agents.bus import BusConfig, Inbox, Outbox, Presence, RejectLog
 from agents.faults import FaultInjector, FaultSpec
 from agents.protocol import Codec, EndOfRun, NetworkState, Plan
 from coordinator.dataset import Trajectory, load_trajectory, save_trajectory
@@ -257,6 +258,7 @@ def run_coordinator(
     mpc_config: MPCConfig | None = None,
     key: bytes | None = None,
     faults: FaultSpec | None = None,
+    bridge_grace_s: float = 30.0,
 ) -> Phase:
     """Run the coordinator until the bridge ends the run.
 
@@ -273,6 +275,8 @@ def run_coordinator(
         Deployment key (sign plans, check what arrives).
     faults : FaultSpec, optional
         Faults to inject into what it publishes.
+    bridge_grace_s : float
+        Exit when the bridge's token has been gone this long (s).
 
     Returns
     -------
@@ -316,6 +320,10 @@ def run_coordinator(
     keys = bus.keys
     inbox = Inbox()
     bridges = Presence(keys, "bridge")
+    bridge_gone_at: float | None = None
+    rejected = RejectLog(log, "coordinator")
+    planned = 0
+    exit_reason = "interrupted"
     injector = FaultInjector(faults) if faults is not None and faults.active else None
     with bus.open() as session:
         subscribers = [
@@ -333,20 +341,30 @@ def run_coordinator(
                 if fitter is not None and not fitter.is_alive():
                     phase, fitted_at = _take_fit(fitter, phase, model_file, load)
                     fitter = None
+                if (
+                    bridge_gone_at is not None
+                    and time.monotonic() - bridge_gone_at > bridge_grace_s
+                ):
+                    exit_reason = "bridge gone"
+                    log.warning("coordinator: bridge gone for %.0f s, exiting", bridge_grace_s)
+                    break
                 item = inbox.get(0.5)
                 if item is None:
                     continue
                 if item.channel == "alive":
                     bridges.update(item)
+                    bridge_gone_at = None if bridges.up else time.monotonic()
                     continue
                 try:
                     if item.channel == "control":
-                        codec.decode(item.payload, EndOfRun)
+                        end = codec.decode(item.payload, EndOfRun)
+                        exit_reason = f"end of run: {end.reason}"  # type: ignore[attr-defined]
                         break
                     state = codec.decode(item.payload, NetworkState)
                     _check_sizes(state, scenario)  # type: ignore[arg-type]
                 except RampnetError as exc:
-                    log.warning("coordinator: rejected message on %s: %s", item.key, exc)
+                    reason = getattr(exc, "reason", type(exc).__name__)
+                    rejected.reject(reason, item.channel, item.key, exc)
                     continue
                 started = time.perf_counter()
                 store.record(state)
@@ -386,6 +404,7 @@ def run_coordinator(
                         detail=f"coordinator {phase.value}: {detail}",
                     )
                 outbox.put(keys.plan, plan)
+                planned += plan.status == "ok"
                 solve_log.write(
                     k=state.k,
                     t_s=state.t_s,
@@ -399,6 +418,10 @@ def run_coordinator(
                     phase = Phase.FITTING if phase is not Phase.CONTROLLING else phase
         finally:
             solve_log.close()
+            stats = {"phase": phase.value, "exit_reason": exit_reason, "plans": planned,
+                     "recorded_steps": store.steps, "rejected": dict(rejected.counts),
+                     "sent": dict(outbox.sent), "dropped": dict(outbox.dropped)}  # fmt: skip
+            (state_dir / "coordinator.json").write_text(json.dumps(stats, indent=1))
             token.undeclare()
             for sub in subscribers:
                 sub.undeclare()

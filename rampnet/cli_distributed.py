@@ -155,7 +155,9 @@ def _cmd_coordinator(args: argparse.Namespace) -> int:
         solve_delay_s=args.solve_delay,
         slow_steps=slow,
     )
-    phase = run_coordinator(scenario, config, bus, args.state, key=key, faults=faults)
+    phase = run_coordinator(
+        scenario, config, bus, args.state, key=key, faults=faults, bridge_grace_s=args.bridge_grace
+    )
     print(f"coordinator: ended in phase {phase.value}")
     return 0
 
@@ -167,6 +169,7 @@ def _cmd_bridge(args: argparse.Namespace) -> int:
     scenario = _scenario(args)
     bus, key, faults = _bus(args)
     config = BridgeConfig(
+        pace_s=args.pace,
         seed=args.seed,
         deadline_s=args.deadline,
         start_timeout_s=args.start_timeout,
@@ -180,17 +183,12 @@ def _cmd_bridge(args: argparse.Namespace) -> int:
 
 
 def _cmd_launch(args: argparse.Namespace) -> int:
-    from agents.faults import FaultSpec
     from rampnet.controllers import ControllerSpec
+    from rampnet.fault_plan import FaultPlan
     from rampnet.launch import LaunchConfig, launch
 
     scenario = _scenario(args)
-    faults = []
-    for text in args.inject or []:
-        role, sep, spec = text.partition(":")
-        if not sep or role not in ("coordinator", "agent", "bridge"):
-            role, spec = "coordinator", text
-        faults.append((role, FaultSpec.parse(spec)))
+    faults = FaultPlan.parse(args.inject or [], scenario.meter_ids)
     config = LaunchConfig(
         controller=ControllerSpec.parse(args.controller),
         seed=args.seed,
@@ -201,7 +199,9 @@ def _cmd_launch(args: argparse.Namespace) -> int:
         prefix=args.prefix,
         learn_online=args.learn_online,
         key_file=args.key_file,
-        faults=tuple(faults),
+        faults=faults,
+        pace_s=args.pace,
+        bridge_grace_s=args.bridge_grace,
     )
     output = launch(scenario, config, Path(args.out), progress=not args.no_progress)
     d = output.distributed
@@ -258,8 +258,19 @@ def add_distributed_commands(sub: Any) -> None:
     p.add_argument(
         "--inject",
         action="append",
-        metavar="[ROLE:]SPEC",
-        help="faults, e.g. drop=0.3,delay=2s (coordinator's plans) or agent:drop=0.1",
+        metavar="FAULT",
+        help="a fault (repeatable): drop=0.3,delay=2s (the coordinator's plans), "
+        "agent:drop=0.1, kill-coordinator@5, restart-coordinator@8, kill-agent:ID@3, "
+        "restart-agent:ID@6, kill-bridge@4, slow-coordinator:5s@3-6",
+    )
+    p.add_argument(
+        "--pace", type=float, default=0.0, help="least wall time per step (s; 0: no pacing)"
+    )
+    p.add_argument(
+        "--bridge-grace",
+        type=float,
+        default=30.0,
+        help="agents and coordinator exit after the bridge is gone this long (s)",
     )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_launch)
@@ -303,6 +314,12 @@ def add_distributed_commands(sub: Any) -> None:
         help="fault injection: extra delay before each plan is sent (s)",
     )
     p.add_argument("--slow-steps", help="steps the delay applies to, e.g. 5-8 (default: all)")
+    p.add_argument(
+        "--bridge-grace",
+        type=float,
+        default=30.0,
+        help="exit after the bridge has been gone this long (s)",
+    )
     p.set_defaults(func=_cmd_coordinator)
 
     p = sub.add_parser("bridge", help="run the SUMO world behind the bus")
@@ -315,5 +332,11 @@ def add_distributed_commands(sub: Any) -> None:
         "--start-timeout", type=_seconds, default=120.0, help="wait for the agents' tokens (s)"
     )
     p.add_argument("--expect-coordinator", action="store_true", help="also wait for a coordinator")
+    p.add_argument(
+        "--pace",
+        type=float,
+        default=0.0,
+        help="least wall time per control step (s; 0: as fast as possible)",
+    )
     p.add_argument("--progress", action="store_true", help="per-step progress bar")
     p.set_defaults(func=_cmd_bridge)

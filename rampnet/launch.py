@@ -22,7 +22,7 @@ import signal
 import subprocess
 import sys
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -30,11 +30,12 @@ from typing import Any
 import numpy as np
 
 from agents.bus import BusConfig, Inbox, Presence, free_tcp_endpoint
-from agents.faults import FaultSpec
 from agents.protocol import Codec, NetworkState, key_chunk, load_key
 from rampnet.compare import save_run_trajectory, write_results
 from rampnet.controllers import ControllerSpec
 from rampnet.errors import BusError, ConfigError, ProtocolError, SimulationError
+from rampnet.fault_plan import FaultPlan, ProcessEvent
+from rampnet.fault_report import format_fault_report, write_fault_report
 from rampnet.runner import EpisodeResult
 from sim.bridge import STEPS_FILE, read_steps
 from sim.scenario import Scenario
@@ -65,11 +66,14 @@ class LaunchConfig:
         The coordinator starts without a model and runs its whole life cycle.
     key_file : Path, optional
         Deployment key (default: a fresh random key per run).
-    faults : tuple of (role, FaultSpec)
-        Faults injected into what processes of that role (``coordinator``, ``agent``,
-        ``bridge``) publish.
-    coordinator_args : tuple of str
-        Extra options for the coordinator (e.g. ``--solve-delay 5``).
+    faults : FaultPlan
+        Bus faults, process kills and restarts, a slow coordinator (see
+        :mod:`rampnet.fault_plan`). With any, a fault report is written and printed.
+    pace_s : float
+        Least wall time per control step (s; 0: as fast as the processes go). A paced run gives
+        restarted processes real time to come back, as in the field.
+    bridge_grace_s : float
+        How long agents and coordinator wait for a bridge that went away before exiting (s).
     start_timeout_s : float
         How long to wait for every token (s).
     """
@@ -83,8 +87,9 @@ class LaunchConfig:
     prefix: str = "rampnet"
     learn_online: bool = False
     key_file: Path | None = None
-    faults: tuple[tuple[str, FaultSpec], ...] = ()
-    coordinator_args: tuple[str, ...] = ()
+    faults: FaultPlan = field(default_factory=FaultPlan)
+    pace_s: float = 0.0
+    bridge_grace_s: float = 30.0
     start_timeout_s: float = 180.0
 
     def __post_init__(self) -> None:
@@ -98,9 +103,14 @@ class LaunchConfig:
                 f"controller {self.controller.label!r} needs a model file "
                 f"({self.controller.law}:model.json) or --learn-online"
             )
-        for role, _ in self.faults:
-            if role not in ("coordinator", "agent", "bridge"):
-                raise ConfigError(f"faults for unknown role {role!r}")
+        if not 0.0 <= self.pace_s <= 3600.0:
+            raise ConfigError(f"pace_s must be in [0, 3600] s, got {self.pace_s!r}")
+        needs_coordinator = self.faults.slow_s > 0 or any(
+            e.target == "coordinator" for e in self.faults.events
+        )
+        if needs_coordinator and not self.controller.is_mpc:
+            raise ConfigError(f"coordinator faults need an MPC controller, not "
+                              f"{self.controller.label!r}")  # fmt: skip
 
 
 @dataclass
@@ -120,7 +130,19 @@ class _Children:
         self.logs = logs
         self.env = env
         self.procs: dict[str, subprocess.Popen[bytes]] = {}
+        self.args: dict[str, list[str]] = {}
+        self.events: list[dict[str, object]] = []
         logs.mkdir(parents=True, exist_ok=True)
+
+    def apply(self, event: ProcessEvent) -> None:
+        """Kill (SIGKILL) or restart (same command line) a child."""
+        proc = self.procs.get(event.target)
+        if event.action == "kill" and proc is not None and proc.poll() is None:
+            proc.kill()
+            proc.wait()
+        elif event.action == "restart" and (proc is None or proc.poll() is not None):
+            self.start(event.target, self.args[event.target])
+        self.events.append({"event": str(event), "wall_unix_s": time.time()})
 
     def start(self, name: str, args: Sequence[str]) -> subprocess.Popen[bytes]:
         log = (self.logs / f"{name.replace(':', '_').replace(' ', '_')}.log").open("ab")
@@ -133,7 +155,11 @@ class _Children:
         )
         log.close()
         self.procs[name] = proc
+        self.args[name] = list(args)
         return proc
+
+    def exit_codes(self) -> dict[str, int | None]:
+        return {n: p.poll() for n, p in self.procs.items()}
 
     def dead(self) -> dict[str, int]:
         return {n: p.returncode for n, p in self.procs.items() if p.poll() is not None}
@@ -169,7 +195,7 @@ def _scenario_args(scenario: Scenario) -> list[str]:
 
 
 def _fault_args(config: LaunchConfig, role: str) -> list[str]:
-    return [a for r, spec in config.faults if r == role for a in ("--inject", str(spec))]
+    return [a for r, spec in config.faults.bus if r == role for a in ("--inject", str(spec))]
 
 
 def launch(
@@ -178,7 +204,6 @@ def launch(
     out: Path,
     *,
     progress: bool = True,
-    on_step: Callable[[int, _Children, list[str]], None] | None = None,
 ) -> LaunchOutput:
     """Run the distributed system for one seed and write the result files into ``out``.
 
@@ -191,15 +216,12 @@ def launch(
         Results folder (created).
     progress : bool
         Show a progress bar over the steps (from the bridge's state messages).
-    on_step : callable, optional
-        Called with (k, children, child command of the coordinator) each time the bridge
-        publishes step ``k``'s state; fault-injection scenarios use it to kill or restart
-        processes at given steps.
 
     Raises
     ------
     BusError
-        If a process does not show up in time or the bridge fails.
+        If a process does not show up in time or the bridge fails (after a planned
+        ``kill-bridge`` too: the fault report is written first).
     """
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -234,7 +256,9 @@ def launch(
             str(out / "coordinator"),
             *(["--model", str(spec.model_path)] if spec.model_path else []),
             *(["--learn-online"] if config.learn_online else []),
-            *config.coordinator_args,
+            "--bridge-grace",
+            repr(config.bridge_grace_s),
+            *_slow_args(config.faults),
             *_fault_args(config, "coordinator"),
         ]
     law = spec.local_law.label
@@ -268,6 +292,8 @@ def launch(
                         repr(config.plan_timeout_s),
                         "--stats",
                         str(out / "agents" / f"{key_chunk(meter)}.json"),
+                        "--bridge-grace",
+                        repr(config.bridge_grace_s),
                         *([] if spec.is_mpc else ["--no-plans"]),
                         *_fault_args(config, "agent"),
                     ],
@@ -295,11 +321,13 @@ def launch(
                     str(out / "bridge"),
                     "--deadline",
                     repr(config.deadline_s),
+                    "--pace",
+                    repr(config.pace_s),
                     *(["--expect-coordinator"] if coordinator_cmd else []),
                     *_fault_args(config, "bridge"),
                 ],
             )
-            _follow(bridge, inbox, codec, scenario, children, coordinator_cmd, progress, on_step)
+            _follow(bridge, inbox, codec, scenario, children, config.faults.events, progress)
             children.stop()
             token.undeclare()
             for sub in subs:
@@ -308,6 +336,10 @@ def launch(
         children.stop(grace_s=0.0)
         raise
     if bridge.returncode != 0:
+        if not config.faults.empty:
+            report = write_fault_report(out, scenario, config, children.exit_codes(),
+                                        children.events, None)  # fmt: skip
+            print(format_fault_report(report))
         raise BusError(
             f"the bridge exited with code {bridge.returncode}; see {out / 'logs' / 'bridge.log'}"
         )
@@ -338,6 +370,12 @@ def launch(
         ],
     }
     (out / "runs.json").write_text(json.dumps(runs, indent=2, default=str))
+    if not config.faults.empty:
+        report = write_fault_report(out, scenario, config, children.exit_codes(),
+                                    children.events, result)  # fmt: skip
+        distributed["fault_report"] = report
+        if progress:
+            print(format_fault_report(report))
     return LaunchOutput(out, result, summary, distributed)
 
 
@@ -366,17 +404,23 @@ def _wait_tokens(
             agents.update(item) or coordinators.update(item)
 
 
+def _slow_args(faults: FaultPlan) -> list[str]:
+    if not faults.slow_s:
+        return []
+    steps = faults.slow_steps
+    return ["--solve-delay", repr(faults.slow_s), "--slow-steps", f"{steps[0]}-{steps[-1]}"]
+
+
 def _follow(
     bridge: subprocess.Popen[bytes],
     inbox: Inbox,
     codec: Codec,
     scenario: Scenario,
     children: _Children,
-    coordinator_cmd: list[str],
+    events: Sequence[ProcessEvent],
     progress: bool,
-    on_step: Callable[[int, _Children, list[str]], None] | None,
 ) -> None:
-    """Until the bridge exits: progress from its state messages, and the step hook."""
+    """Until the bridge exits: progress from its state messages; fault events at their step."""
     from tqdm import tqdm
 
     bar = tqdm(
@@ -395,8 +439,9 @@ def _follow(
             except ProtocolError:
                 continue
             bar.update(1)
-            if on_step is not None:
-                on_step(state.k, children, coordinator_cmd)
+            for event in events:
+                if event.k == state.k:
+                    children.apply(event)
     finally:
         bar.close()
 
@@ -460,7 +505,7 @@ def _assemble(
         "seed": config.seed,
         "plan_timeout_s": config.plan_timeout_s,
         "deadline_s": config.deadline_s,
-        "faults": [[r, str(f)] for r, f in config.faults],
+        "faults": config.faults.describe(),
         "steps": len(steps),
         "sources": {s: int((sources == s).sum()) for s in ("mpc", "local", "hold")},
         "sources_per_meter": {
@@ -480,7 +525,8 @@ def _assemble(
             "mean": float(np.mean(rss)) if rss else None,
             "max": float(np.max(rss)) if rss else None,
         },
-        "exit_codes": {n: p.returncode for n, p in children.procs.items()},
+        "exit_codes": children.exit_codes(),
+        "events": children.events,
         "agents": agents_stats,
     }
     return result, distributed

@@ -22,7 +22,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from agents.bus import BusConfig, Inbox, Outbox, Presence
+from agents.bus import BusConfig, Inbox, Outbox, Presence, RejectLog
 from agents.faults import FaultInjector, FaultSpec
 from agents.laws import RateBounds
 from agents.protocol import (
@@ -59,14 +59,20 @@ class BridgeConfig:
         How long to wait for every agent's (and the coordinator's) token before starting (s).
     expect_coordinator : bool
         Wait for a coordinator token before starting.
+    pace_s : float
+        Least wall time per step (s): with 0 the world runs as fast as the agents answer; with
+        the control interval it runs in real time.
     """
 
     seed: int = 1
     deadline_s: float = 3.0
     start_timeout_s: float = 120.0
     expect_coordinator: bool = False
+    pace_s: float = 0.0
 
     def __post_init__(self) -> None:
+        if not 0.0 <= self.pace_s <= 86400.0:
+            raise ConfigError(f"bridge pace_s must be in [0, 86400] s, got {self.pace_s!r}")
         if not 0.0 < self.deadline_s <= 3600.0:
             raise ConfigError(f"bridge deadline_s must be in (0, 3600] s, got {self.deadline_s!r}")
         if not 0.0 < self.start_timeout_s <= 86400.0:
@@ -186,7 +192,7 @@ def run_bridge(
     bounds = RateBounds(control.r_min_veh_h, control.r_max_veh_h)
     meter_ids = scenario.meter_ids
     chunks = {key_chunk(m): m for m in meter_ids}
-    rejected: Counter[str] = Counter()
+    rejected = RejectLog(log, "bridge")
     misses: Counter[str] = Counter()
     injector = FaultInjector(faults) if faults is not None and faults.active else None
     steps_path = out / STEPS_FILE
@@ -241,6 +247,7 @@ def run_bridge(
                             sources.append("hold")
                             latency.append(None)
                     measurement = world.step(rates)
+                    time.sleep(max(0.0, sent_at + config.pace_s - time.monotonic()))
                     step_log.append(
                         {
                             "k": k,
@@ -265,7 +272,7 @@ def run_bridge(
                         "reason": reason,
                         "wall_s": time.perf_counter() - started,
                         "misses": dict(misses),
-                        "rejected": dict(rejected),
+                        "rejected": dict(rejected.counts),
                         "sent": dict(outbox.sent),
                         "dropped": dict(outbox.dropped),
                     },
@@ -310,7 +317,7 @@ def _collect(
     bounds: RateBounds,
     k: int,
     deadline: float,
-    rejected: Counter[str],
+    rejected: RejectLog,
 ) -> dict[str, tuple[Applied, float]]:
     """Applied rates for step ``k`` from the agents, until all live ones answered or deadline."""
     applied: dict[str, tuple[Applied, float]] = {}
@@ -353,5 +360,4 @@ def _collect(
                 )
             applied[msg.meter] = (msg, item.received)
         except ProtocolError as exc:
-            rejected[exc.reason] += 1
-            log.warning("bridge: rejected message on %s: %s", item.key, exc)
+            rejected.reject(exc.reason, item.channel, item.key, exc)

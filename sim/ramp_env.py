@@ -35,15 +35,12 @@ from pettingzoo import ParallelEnv
 from rampnet.errors import RateOutOfRangeError, SimulationError
 from sim.backend import BackendName
 from sim.measurement import IntervalMeasurement
+from sim.observation import ObservationScales, agent_observation_space
 from sim.rewards import make_reward
 from sim.scenario import Scenario, load_scenario
 from sim.world import World
 
 __all__ = ["RampMeteringEnv"]
-
-_FLOW_PER_LANE_VEH_H = 2000.0
-_DEFAULT_QUEUE_SCALE_VEH = 100.0
-_QUEUE_OBS_MAX = 1000.0
 
 
 class RampMeteringEnv(ParallelEnv):
@@ -86,25 +83,14 @@ class RampMeteringEnv(ParallelEnv):
         self.possible_agents = list(self.scenario.meter_ids)
         self.agents: list[str] = []
         self.render_mode = None
-        control = self.scenario.control
-        self._station_of = np.array(
-            [self.scenario.station_index(m.station) for m in self.scenario.meters]
-        )
-        lanes = np.array([len(s.loops) for s in self.scenario.stations], dtype=float)
-        self._flow_scale = _FLOW_PER_LANE_VEH_H * lanes
-        self._speed_scale = np.array(self.world.index.station_speed_limit_m_s)
-        self._queue_scale = np.array(
-            [m.queue_limit_veh or _DEFAULT_QUEUE_SCALE_VEH for m in self.scenario.meters]
-        )
-        self._r_max = control.r_max_veh_h
+        self._scales = ObservationScales.for_scenario(self.scenario, self.world.index)
         self._last: IntervalMeasurement | None = None
         self._next_seed = 0
 
     # ------------------------------------------------------------------ spaces
     @functools.cache  # noqa: B019 - PettingZoo convention; one env lives as long as its spaces
     def observation_space(self, agent: str) -> spaces.Box:
-        high = np.array([1.0, 2.0, 2.0, _QUEUE_OBS_MAX, _QUEUE_OBS_MAX, 1.0], dtype=np.float32)
-        return spaces.Box(low=np.zeros(6, dtype=np.float32), high=high, dtype=np.float32)
+        return agent_observation_space()
 
     @functools.cache  # noqa: B019
     def action_space(self, agent: str) -> spaces.Box:
@@ -168,17 +154,7 @@ class RampMeteringEnv(ParallelEnv):
         return observations, rewards, terminations, truncations, infos
 
     def state(self) -> np.ndarray:
-        m = self._require_measurement()
-        speed = np.where(np.isnan(m.speed_m_s), self._speed_scale, m.speed_m_s)
-        parts = [
-            m.occupancy_pct / 100.0,
-            m.flow_veh_h / self._flow_scale,
-            speed / self._speed_scale,
-            m.queue_veh / self._queue_scale,
-            m.backlog_veh / self._queue_scale,
-            m.rate_veh_h / self._r_max,
-        ]
-        return np.concatenate(parts).astype(np.float32)
+        return self._scales.state(self._require_measurement())
 
     def render(self) -> None:
         return None
@@ -199,30 +175,14 @@ class RampMeteringEnv(ParallelEnv):
         return self._last
 
     def _observations(self) -> dict[str, np.ndarray]:
-        m = self._require_measurement()
-        obs = {}
-        for i, agent in enumerate(self.possible_agents):
-            s = self._station_of[i]
-            speed = m.speed_m_s[s]
-            speed_norm = 1.0 if np.isnan(speed) else speed / self._speed_scale[s]
-            obs[agent] = np.array(
-                [
-                    m.occupancy_pct[s] / 100.0,
-                    m.flow_veh_h[s] / self._flow_scale[s],
-                    speed_norm,
-                    m.queue_veh[i] / self._queue_scale[i],
-                    m.backlog_veh[i] / self._queue_scale[i],
-                    m.rate_veh_h[i] / self._r_max,
-                ],
-                dtype=np.float32,
-            ).clip(0.0, self.observation_space(agent).high)
-        return obs
+        obs = self._scales.observations(self._require_measurement())
+        return {a: row.copy() for a, row in zip(self.possible_agents, obs, strict=True)}
 
     def _infos(self) -> dict[str, dict[str, Any]]:
         m = self._require_measurement()
         infos = {}
         for i, agent in enumerate(self.possible_agents):
-            s = self._station_of[i]
+            s = self._scales.station_of[i]
             infos[agent] = {
                 "k": m.k,
                 "time_s": m.t_end_s,

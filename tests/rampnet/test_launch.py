@@ -8,7 +8,6 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from rampnet.compare import run_comparison
 from rampnet.controllers import ControllerSpec
 from rampnet.errors import BusError, ConfigError
 from rampnet.launch import LaunchConfig, launch
@@ -43,17 +42,6 @@ def test_distributed_alinea_reproduces_the_in_process_run(tmp_path) -> None:
     assert set(meters.source) == {"local"}
     stats = json.loads((tmp_path / "run" / "agents" / "M2.json").read_text())
     assert stats["steps"] == 8 and stats["max_rss_mib"] > 10
-
-
-@pytest.fixture(scope="module")
-def single_models(tmp_path_factory):
-    """In-process MPC runs on `single`, with models identified from ALINEA training runs."""
-    scenario = load_scenario("single").with_control(duration_s=960.0, burn_in_s=360.0)
-    out = tmp_path_factory.mktemp("inproc")
-    comparison = run_comparison(scenario, [ControllerSpec.parse(c) for c in
-                                           ("sindyc-mpc", "dmd-mpc")], [1], out,
-                                train_seeds=(101, 102, 103), progress=False)  # fmt: skip
-    return scenario, out, {r.controller: r for r in comparison.results}
 
 
 @pytest.mark.parametrize(("name", "kind"), [("sindyc-mpc", "sindyc"), ("dmd-mpc", "dmdc")])

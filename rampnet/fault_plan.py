@@ -1,0 +1,111 @@
+"""What ``rampnet launch --inject`` does to a run: bus faults per role and process events.
+
+Each ``--inject`` value is one of
+
+* a bus fault, ``[ROLE:]drop=P,delay=D[,seed=S][,types=T+T]``: what processes of ROLE
+  (``coordinator`` by default, ``agent``, ``bridge``) publish is dropped with probability P and
+  delayed by D (see :mod:`agents.faults`);
+* a process event at a control step, ``ACTION@K``: ``kill-coordinator@5`` (SIGKILL),
+  ``restart-coordinator@8`` (same state folder: it resumes), ``kill-agent:M1@3``,
+  ``restart-agent:M1@6``, ``kill-bridge@4``;
+* a slow coordinator, ``slow-coordinator:S@K1-K2``: every plan of steps K1..K2 leaves S seconds
+  after its solve (past the agents' deadline when S exceeds their plan timeout).
+"""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass
+
+from agents.faults import FaultSpec
+from rampnet.errors import ConfigError
+
+__all__ = ["FaultPlan", "ProcessEvent"]
+
+_ROLES = ("coordinator", "agent", "bridge")
+_EVENT = re.compile(r"^(kill|restart)-(coordinator|bridge|agent:(?P<meter>.+))@(?P<k>-?\d+)$")
+_SLOW = re.compile(r"^slow-coordinator:(?P<s>\d+(?:\.\d*)?)s?@(?P<a>-?\d+)(?:-(?P<b>-?\d+))?$")
+
+
+@dataclass(frozen=True)
+class ProcessEvent:
+    """Kill (SIGKILL) or restart a process when the bridge publishes step ``k``.
+
+    Attributes
+    ----------
+    action : {"kill", "restart"}
+    target : str
+        ``coordinator``, ``bridge`` or ``agent:<meter id>`` (the launcher's child names).
+    k : int
+    """
+
+    action: str
+    target: str
+    k: int
+
+    def __str__(self) -> str:
+        return f"{self.action}-{self.target}@{self.k}"
+
+
+@dataclass(frozen=True)
+class FaultPlan:
+    """Every fault of one run.
+
+    Attributes
+    ----------
+    bus : tuple of (role, FaultSpec)
+    events : tuple of ProcessEvent
+    slow_s : float
+        Coordinator's extra delay per plan (s) on ``slow_steps``.
+    slow_steps : tuple of int
+    """
+
+    bus: tuple[tuple[str, FaultSpec], ...] = ()
+    events: tuple[ProcessEvent, ...] = ()
+    slow_s: float = 0.0
+    slow_steps: tuple[int, ...] = ()
+
+    @property
+    def empty(self) -> bool:
+        return not (self.bus or self.events or self.slow_s)
+
+    @classmethod
+    def parse(cls, items: list[str] | tuple[str, ...], meter_ids: tuple[str, ...]) -> FaultPlan:
+        """Parse ``--inject`` values (see the module docstring) for a scenario's meters."""
+        bus: list[tuple[str, FaultSpec]] = []
+        events: list[ProcessEvent] = []
+        slow_s, slow_steps = 0.0, ()
+        for text in items:
+            text = text.strip()
+            if m := _EVENT.fullmatch(text):
+                target = m.group(2)
+                if m.group("meter") is not None and m.group("meter") not in meter_ids:
+                    raise ConfigError(f"fault {text!r}: no meter {m.group('meter')!r} "
+                                      f"(meters: {list(meter_ids)})")  # fmt: skip
+                events.append(ProcessEvent(m.group(1), target, int(m.group("k"))))
+            elif m := _SLOW.fullmatch(text):
+                a = int(m.group("a"))
+                b = int(m.group("b")) if m.group("b") is not None else a
+                if b < a:
+                    raise ConfigError(f"fault {text!r}: step range {a}-{b} is empty")
+                slow_s, slow_steps = float(m.group("s")), tuple(range(a, b + 1))
+            elif "=" in text:
+                role, sep, spec = text.partition(":")
+                if not sep or role not in _ROLES:
+                    role, spec = "coordinator", text
+                bus.append((role, FaultSpec.parse(spec)))
+            else:
+                raise ConfigError(
+                    f"fault {text!r} is none of: [ROLE:]drop=P,delay=D; "
+                    f"kill-|restart-coordinator|bridge|agent:ID@K; slow-coordinator:S@K1-K2"
+                )
+        return cls(tuple(bus), tuple(events), slow_s, slow_steps)
+
+    def describe(self) -> list[str]:
+        """One line per fault, for reports."""
+        lines = [f"{role}: {spec}" for role, spec in self.bus]
+        lines += [str(e) for e in self.events]
+        if self.slow_s:
+            steps = self.slow_steps
+            lines.append(f"slow-coordinator:{self.slow_s:g}s@{steps[0]}-{steps[-1]}")
+        return lines
