@@ -104,9 +104,24 @@ class AgentStats:
             "late_plans": self.late_plans,
             "plan_wait_s": self.plan_wait_s,
             "exit_reason": self.exit_reason,
-            "max_rss_mib": usage.ru_maxrss / 1024.0,  # Linux reports KiB
+            "max_rss_mib": _peak_rss_mib(usage),
             "cpu_s": usage.ru_utime + usage.ru_stime,
         }
+
+
+def _peak_rss_mib(usage: resource.struct_rusage) -> float:
+    """Peak resident memory of this process (MiB).
+
+    ``/proc/self/status`` VmHWM where there is one: ``ru_maxrss`` survives ``exec`` on Linux,
+    so a child of a large launcher would report the launcher's peak.
+    """
+    try:
+        for line in Path("/proc/self/status").read_text().splitlines():
+            if line.startswith("VmHWM:"):
+                return int(line.split()[1]) / 1024.0
+    except OSError:
+        pass
+    return usage.ru_maxrss / 1024.0
 
 
 class AgentCore:
