@@ -15,6 +15,7 @@ import time
 from collections import Counter
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import TYPE_CHECKING, Any, Literal
 
 from agents.protocol import Codec, Keys, Message
@@ -58,17 +59,22 @@ class BusConfig:
         the same machine or LAN by itself; no router needs to run.
     connect, listen : tuple of str
         Zenoh endpoints (e.g. ``tcp/127.0.0.1:7447``) to connect to and listen on.
-    multicast_scouting : bool
-        Discover peers by UDP multicast (off in tests and whenever explicit endpoints suffice).
+    multicast_scouting : bool or None
+        Discover peers by UDP multicast (off in tests and whenever explicit endpoints suffice);
+        None leaves Zenoh's default (on) or the config file's setting.
     prefix : str
         Deployment prefix of every key (see :class:`agents.protocol.Keys`).
+    config_file : Path, optional
+        A Zenoh JSON5 configuration (TLS, access control, …) the settings above are applied on
+        top of (see ``examples/zenoh/``).
     """
 
     mode: Mode = "peer"
     connect: tuple[str, ...] = ()
     listen: tuple[str, ...] = ()
-    multicast_scouting: bool = True
+    multicast_scouting: bool | None = None
     prefix: str = "rampnet"
+    config_file: Path | None = None
 
     def __post_init__(self) -> None:
         if self.mode not in ("peer", "client", "router"):
@@ -81,8 +87,10 @@ class BusConfig:
                         f"{name} endpoint {endpoint!r} is not '<protocol>/<address>', "
                         f"e.g. tcp/127.0.0.1:7447"
                     )
-        if self.mode == "client" and not self.connect and not self.multicast_scouting:
+        if self.mode == "client" and not self.connect and self.multicast_scouting is False:
             raise ConfigError("a client with multicast scouting off needs a connect endpoint")
+        if self.config_file is not None and not Path(self.config_file).is_file():
+            raise ConfigError(f"Zenoh config file {str(self.config_file)!r} does not exist")
         Keys(self.prefix)
 
     @property
@@ -92,9 +100,16 @@ class BusConfig:
     def zenoh_config(self) -> zenoh.Config:
         import zenoh
 
-        conf = zenoh.Config()
+        if self.config_file is not None:
+            try:
+                conf = zenoh.Config.from_file(str(self.config_file))
+            except Exception as exc:  # zenoh raises its own ZError
+                raise ConfigError(f"Zenoh config file {str(self.config_file)!r}: {exc}") from exc
+        else:
+            conf = zenoh.Config()
         conf.insert_json5("mode", json.dumps(self.mode))
-        conf.insert_json5("scouting/multicast/enabled", json.dumps(self.multicast_scouting))
+        if self.multicast_scouting is not None:
+            conf.insert_json5("scouting/multicast/enabled", json.dumps(self.multicast_scouting))
         if self.connect:
             conf.insert_json5("connect/endpoints", json.dumps(list(self.connect)))
         if self.listen:
@@ -121,8 +136,10 @@ class BusConfig:
             args += ["--connect", e]
         for e in self.listen:
             args += ["--listen", e]
-        if not self.multicast_scouting:
+        if self.multicast_scouting is False:
             args.append("--no-multicast")
+        if self.config_file is not None:
+            args += ["--zenoh-config", str(self.config_file)]
         return args
 
 

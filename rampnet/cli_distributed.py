@@ -59,6 +59,11 @@ def _add_bus(p: argparse.ArgumentParser, *, default_mode: str = "peer") -> None:
         "--no-multicast", action="store_true", help="no multicast scouting (use explicit endpoints)"
     )
     g.add_argument(
+        "--zenoh-config",
+        type=Path,
+        help="Zenoh JSON5 config (TLS, access control) under the options above; see examples/zenoh",
+    )
+    g.add_argument(
         "--key-file",
         type=Path,
         help="deployment key for signing (default: $RAMPNET_KEY, hex; none: unsigned)",
@@ -88,10 +93,11 @@ def _bus(args: argparse.Namespace) -> tuple[Any, bytes | None, Any]:
     from agents.protocol import load_key
 
     bus = BusConfig(
+        config_file=args.zenoh_config,
         mode=args.mode,
         connect=tuple(args.connect),
         listen=tuple(args.listen),
-        multicast_scouting=not args.no_multicast,
+        multicast_scouting=False if args.no_multicast else None,
         prefix=args.prefix,
     )
     key = load_key(args.key_file)
