@@ -50,6 +50,8 @@ class AgentConfig:
     bridge_grace_s : float
         How long the agent keeps waiting after the bridge's token went away before it exits (s);
         a bridge that comes back within it is served as before.
+    target_pct : float, optional
+        Its station's target occupancy (%) instead of the scenario's ô (per-station targets).
     """
 
     meter_id: str
@@ -57,8 +59,11 @@ class AgentConfig:
     expect_plans: bool = True
     plan_timeout_s: float = 1.0
     bridge_grace_s: float = 30.0
+    target_pct: float | None = None
 
     def __post_init__(self) -> None:
+        if self.target_pct is not None and not 0.0 < self.target_pct < 100.0:
+            raise ConfigError(f"target_pct must be in (0, 100) %, got {self.target_pct!r}")
         if not 0.0 < self.plan_timeout_s <= 600.0:
             raise ConfigError(f"plan_timeout_s must be in (0, 600] s, got {self.plan_timeout_s!r}")
         if not 0.0 <= self.bridge_grace_s <= 86400.0:
@@ -277,7 +282,7 @@ def run_agent(
     index = scenario.meter_ids.index(config.meter_id)
     control = scenario.control
     bounds = RateBounds(control.r_min_veh_h, control.r_max_veh_h)
-    core = AgentCore(config.meter_id, config.law.build(scenario, index), bounds)
+    core = AgentCore(config.meter_id, config.law.build(scenario, index, config.target_pct), bounds)
     rejects = RejectLog(log, f"agent {config.meter_id}")
     rejects.counts = core.stats.rejected
     codec = Codec(key)

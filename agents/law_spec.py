@@ -7,6 +7,7 @@ laws through :meth:`LawSpec.build`, so they run exactly the same law.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 from agents.laws import LAW_NAMES, ControlLaw, RateBounds, make_law
@@ -14,7 +15,7 @@ from agents.queue_override import QueueOverride
 from rampnet.errors import ConfigError
 from sim.scenario import Scenario
 
-__all__ = ["DEFAULT_FIXED_RATE_VEH_H", "LawSpec"]
+__all__ = ["DEFAULT_FIXED_RATE_VEH_H", "LawSpec", "meter_target"]
 
 DEFAULT_FIXED_RATE_VEH_H = 600.0
 
@@ -67,8 +68,14 @@ class LawSpec:
         rate = f":{self.fixed_rate_veh_h:g}" if self.name == "fixed" else ""
         return f"{self.name}{rate}{'+q' if self.queue_override else ''}"
 
-    def build(self, scenario: Scenario, meter_index: int) -> ControlLaw:
-        """A fresh law for meter ``meter_index`` of ``scenario``."""
+    def build(
+        self, scenario: Scenario, meter_index: int, target_pct: float | None = None
+    ) -> ControlLaw:
+        """A fresh law for meter ``meter_index`` of ``scenario``.
+
+        ``target_pct`` overrides the scenario's ô for the ALINEA laws (a per-station target,
+        see ``target = "auto"`` in :class:`sim.scenario.ControlSettings`).
+        """
         control = scenario.control
         meter = scenario.meters[meter_index]
         params: dict[str, object] = {}
@@ -78,7 +85,9 @@ class LawSpec:
             station = scenario.stations[scenario.station_index(meter.station)]
             params["n_lanes"] = len(station.loops)
         elif self.name in ("alinea", "pi-alinea"):
-            params["target_occupancy_pct"] = control.target_occupancy_pct
+            params["target_occupancy_pct"] = (
+                control.target_occupancy_pct if target_pct is None else target_pct
+            )
         law = make_law(self.name, RateBounds(control.r_min_veh_h, control.r_max_veh_h), **params)
         if self.queue_override:
             if meter.queue_limit_veh is None:
@@ -89,6 +98,24 @@ class LawSpec:
             law = QueueOverride(law, meter.queue_limit_veh, control.interval_s)
         return law
 
-    def build_all(self, scenario: Scenario) -> list[ControlLaw]:
-        """One fresh law per meter, in scenario order."""
-        return [self.build(scenario, i) for i in range(len(scenario.meters))]
+    def build_all(
+        self, scenario: Scenario, station_targets_pct: Sequence[float] | None = None
+    ) -> list[ControlLaw]:
+        """One fresh law per meter, in scenario order.
+
+        ``station_targets_pct`` (shape (n,), %): each law regulates its station to its entry.
+        """
+        return [
+            self.build(scenario, i, meter_target(scenario, i, station_targets_pct))
+            for i in range(len(scenario.meters))
+        ]
+
+
+def meter_target(
+    scenario: Scenario, meter_index: int, station_targets_pct: Sequence[float] | None
+) -> float | None:
+    """The target of the station meter ``meter_index`` reads, or None without per-station ones."""
+    if station_targets_pct is None:
+        return None
+    station = scenario.meters[meter_index].station
+    return float(station_targets_pct[scenario.station_index(station)])

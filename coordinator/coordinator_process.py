@@ -42,7 +42,7 @@ from agents.bus import BusConfig, Inbox, Outbox, Presence, RejectLog
 from agents.faults import FaultInjector, FaultSpec
 from agents.protocol import Codec, EndOfRun, NetworkState, Plan
 from coordinator.dataset import Trajectory, load_trajectory, save_trajectory
-from coordinator.model_io import load_model
+from coordinator.model_io import load_model, station_targets
 from coordinator.mpc import MPCConfig
 from coordinator.planning import PlanOutcome, make_mpc, plan_step
 from rampnet.errors import ConfigError, ProtocolError, RampnetError
@@ -284,9 +284,7 @@ def run_coordinator(
         The phase it ended in.
     """
     control = scenario.control
-    mpc_config = mpc_config or MPCConfig(
-        target=control.target_occupancy_pct, r_min=control.r_min_veh_h, r_max=control.r_max_veh_h
-    )
+    fixed_config = mpc_config
     state_dir.mkdir(parents=True, exist_ok=True)
     store = _DataStore(state_dir / "data", scenario)
     solve_log = _SolveLog(state_dir / SOLVE_LOG)
@@ -301,6 +299,15 @@ def run_coordinator(
             expect_stations=scenario.station_ids,
             expect_meters=scenario.meter_ids,
             expect_kind=config.kind,
+        )
+        # The study's MPC with the scenario's bounds; per-station targets from this model's file
+        # under target = "auto".
+        mpc_config = fixed_config or MPCConfig(
+            target=control.target_occupancy_pct
+            if control.target != "auto"
+            else station_targets(scenario, path),
+            r_min=control.r_min_veh_h,
+            r_max=control.r_max_veh_h,
         )
         mpc = make_mpc(model, mpc_config, linear=linear)
 

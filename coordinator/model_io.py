@@ -24,7 +24,7 @@ import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -34,6 +34,9 @@ from coordinator.targets import StationTarget, targets_from_dicts
 from coordinator.validation import ValidationReport
 from rampnet.errors import ConfigError, ModelError
 
+if TYPE_CHECKING:
+    from sim.scenario import Scenario
+
 __all__ = [
     "MODEL_SCHEMA",
     "MODEL_SCHEMA_VERSION",
@@ -41,8 +44,7 @@ __all__ = [
     "json_ready",
     "load_model",
     "read_model_file",
-    "save_model",
-]
+    "save_model", "station_targets"]
 
 MODEL_SCHEMA = "rampnet.model"
 MODEL_SCHEMA_VERSION = 1
@@ -350,3 +352,40 @@ def load_model(
         raise ModelError(f"model file {str(saved.path)!r} was not accepted by validation: "
                          + "; ".join(map(str, reasons)))
     return saved.model
+
+
+def station_targets(scenario: Scenario, model_path: str | Path | None = None) -> np.ndarray:
+    """Each station's target occupancy (%) under the scenario's ``target`` setting.
+
+    Parameters
+    ----------
+    scenario : Scenario
+    model_path : path, optional
+        For ``target = "auto"`` without a ``targets_file``: take the targets saved with this
+        model (an MPC's own).
+
+    Returns
+    -------
+    ndarray, shape (n,)
+        ``target_occupancy_pct`` everywhere for ``target = "fixed"``; else the saved targets
+        (whose estimation already fell back to the configured ô where data were insufficient).
+
+    Raises
+    ------
+    ModelError
+        If ``auto`` has no file to read, or the file has no targets or other stations.
+    """
+    control = scenario.control
+    n = len(scenario.station_ids)
+    if control.target != "auto":
+        return np.full(n, control.target_occupancy_pct)
+    path = control.targets_file or model_path
+    if path is None:
+        raise ModelError(
+            f'scenario {scenario.name!r} has target = "auto" but no targets_file (and the '
+            f"controller has no model file to take targets from)"
+        )
+    saved = read_model_file(path, expect_stations=scenario.station_ids)
+    if saved.targets is None:
+        raise ModelError(f"model file {str(path)!r} holds no per-station targets")
+    return np.array([t.target_pct for t in saved.targets], dtype=float)

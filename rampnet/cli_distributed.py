@@ -131,6 +131,7 @@ def _cmd_agent(args: argparse.Namespace) -> int:
         expect_plans=not args.no_plans,
         plan_timeout_s=args.plan_timeout,
         bridge_grace_s=args.bridge_grace,
+        target_pct=args.target,
     )
     stats = run_agent(scenario, config, bus, key=key, faults=faults, stats_path=args.stats)
     print(
@@ -294,6 +295,7 @@ def add_distributed_commands(sub: Any) -> None:
         default=30.0,
         help="exit after the bridge has been gone this long (s)",
     )
+    p.add_argument("--target", type=float, help="its station's target occupancy (%%)")
     p.add_argument("--stats", type=Path, help="write the agent's counters here (JSON) at exit")
     p.set_defaults(func=_cmd_agent)
 

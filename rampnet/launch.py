@@ -30,6 +30,7 @@ from typing import Any
 import numpy as np
 
 from agents.bus import BusConfig, Inbox, Presence, free_tcp_endpoint
+from agents.law_spec import meter_target
 from agents.protocol import Codec, NetworkState, key_chunk, load_key
 from rampnet.compare import save_run_trajectory, write_results
 from rampnet.controllers import ControllerSpec
@@ -262,6 +263,7 @@ def launch(
             *_fault_args(config, "coordinator"),
         ]
     law = spec.local_law.label
+    targets = spec.station_targets(scenario)
     inbox = Inbox()
     codec = Codec(key)
     agents = Presence(keys, "agent")
@@ -294,6 +296,7 @@ def launch(
                         str(out / "agents" / f"{key_chunk(meter)}.json"),
                         "--bridge-grace",
                         repr(config.bridge_grace_s),
+                        *_target_args(scenario, meter, targets),
                         *([] if spec.is_mpc else ["--no-plans"]),
                         *_fault_args(config, "agent"),
                     ],
@@ -402,6 +405,11 @@ def _wait_tokens(
         item = inbox.get(0.2)
         if item is not None and item.channel == "alive":
             agents.update(item) or coordinators.update(item)
+
+
+def _target_args(scenario: Scenario, meter: str, targets: np.ndarray | None) -> list[str]:
+    target = meter_target(scenario, scenario.meter_ids.index(meter), targets)
+    return [] if target is None else ["--target", repr(target)]
 
 
 def _slow_args(faults: FaultPlan) -> list[str]:

@@ -115,7 +115,13 @@ class ControlSettings:
     green_s : float
         Green time per vehicle M_G (s); red is (3600 - r M_G) / r.
     target_occupancy_pct : float
-        Desired downstream occupancy ô (%).
+        Desired downstream occupancy ô (%), the same at every station (``target = "fixed"``).
+    target : {"fixed", "auto"}
+        ``auto``: each station's own target, the critical occupancy estimated from data and saved
+        with a model (``targets_file``, or an MPC's own model file), stations without an estimate
+        falling back to ``target_occupancy_pct``.
+    targets_file : str or None
+        Model file holding the per-station targets (resolved against the scenario's folder).
     """
 
     interval_s: float = 120.0
@@ -125,9 +131,15 @@ class ControlSettings:
     r_max_veh_h: float = 1800.0
     green_s: float = 2.0
     target_occupancy_pct: float = 15.0
+    target: str = "fixed"
+    targets_file: str | None = None
 
     def __post_init__(self) -> None:
         where = "[control]"
+        if self.target not in ("fixed", "auto"):
+            raise ScenarioError(f'{where}: target must be "fixed" or "auto", got {self.target!r}')
+        if self.targets_file is not None and not isinstance(self.targets_file, str):
+            raise ScenarioError(f"{where}: targets_file must be a path, got {self.targets_file!r}")
         _positive(where, "interval_s", self.interval_s)
         _positive(where, "burn_in_s", self.burn_in_s, allow_zero=True)
         _positive(where, "duration_s", self.duration_s)
@@ -345,6 +357,9 @@ def parse_scenario(data: Mapping[str, Any], path: Path) -> Scenario:
     control_raw = table.get("control", {})
     allowed = {f.name for f in dataclasses.fields(ControlSettings)}
     _check_keys("[control]", control_raw, allowed, set())
+    if isinstance(control_raw.get("targets_file"), str):
+        targets_file = str((base / control_raw["targets_file"]).resolve())
+        control_raw = {**control_raw, "targets_file": targets_file}
     try:
         control = ControlSettings(**control_raw)
     except TypeError as exc:  # pragma: no cover - keys are checked above

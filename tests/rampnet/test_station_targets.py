@@ -1,0 +1,52 @@
+"""Per-station targets (``target = "auto"``) reach ALINEA, the MPC and the agents."""
+
+from __future__ import annotations
+
+import json
+import tomllib
+
+import numpy as np
+import pytest
+
+from rampnet.controllers import ControllerSpec
+from rampnet.errors import ModelError, ScenarioError
+from sim.scenario import parse_scenario
+
+
+def _auto_scenario(scenario, **control):
+    data = tomllib.loads(scenario.path.read_text())
+    data.setdefault("control", {}).update(control)
+    return parse_scenario(data, scenario.path)
+
+
+@pytest.fixture
+def model_with_target(single_models, tmp_path):
+    _, models, _ = single_models
+    doc = json.loads((models / "models" / "dmdc.json").read_text())
+    assert doc["targets"] and doc["targets"][0]["station_id"] == "S1"
+    doc["targets"][0]["target_pct"] = 21.5
+    path = tmp_path / "dmdc_target.json"
+    path.write_text(json.dumps(doc))
+    return path
+
+
+def test_alinea_and_mpc_use_the_saved_station_target(single_models, model_with_target) -> None:
+    scenario, _, _ = single_models
+    auto = _auto_scenario(scenario, target="auto", targets_file=str(model_with_target))
+    law = ControllerSpec.parse("alinea").build(auto).laws[0]
+    assert law.params.target_occupancy_pct == 21.5
+    mpc = ControllerSpec.parse(f"dmd-mpc:{model_with_target}")
+    np.testing.assert_array_equal(mpc.default_mpc_config(auto).target, [21.5])
+    # An MPC without targets_file takes the targets saved with its own model.
+    own = _auto_scenario(scenario, target="auto")
+    np.testing.assert_array_equal(mpc.default_mpc_config(own).target, [21.5])
+    fixed = ControllerSpec.parse("alinea").build(scenario).laws[0]
+    assert fixed.params.target_occupancy_pct == 15.0
+
+
+def test_auto_without_targets_is_a_clear_error(single_models, tmp_path) -> None:
+    scenario, _, _ = single_models
+    with pytest.raises(ModelError, match="no targets_file"):
+        ControllerSpec.parse("alinea").build(_auto_scenario(scenario, target="auto"))
+    with pytest.raises(ScenarioError, match='"fixed" or "auto"'):
+        _auto_scenario(scenario, target="critical")
