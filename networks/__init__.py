@@ -6,6 +6,6 @@ cached on first use. See :func:`resolve`.
 """
 
 from .cache import cache_root
-from .registry import BundledScenario, bundled, resolve
+from .registry import BundledScenario, bundled, bundled_model, resolve
 
-__all__ = ["BundledScenario", "bundled", "cache_root", "resolve"]
+__all__ = ["BundledScenario", "bundled", "bundled_model", "cache_root", "resolve"]

@@ -124,3 +124,14 @@ def resolve(spec: str) -> Path:
         return path
     plan = _plan(spec)
     return cache.ensure_built(plan.spec, plan.params, plan.design)
+
+
+#: Folder of the models the project ships for its bundled scenarios (made by
+#: ``examples/make_glendale_model.py``).
+MODELS_DIR = Path(__file__).resolve().parent / "models"
+
+
+def bundled_model(scenario_name: str, kind: str) -> Path | None:
+    """The shipped ``kind`` (``sindyc`` or ``dmdc``) model of a bundled scenario, or None."""
+    path = MODELS_DIR / f"{scenario_name}_{kind}.json"
+    return path if path.is_file() else None

@@ -196,8 +196,18 @@ def _cmd_launch(args: argparse.Namespace) -> int:
 
     scenario = _scenario(args)
     faults = FaultPlan.parse(args.inject or [], scenario.meter_ids)
+    spec = ControllerSpec.parse(args.controller)
+    if spec.is_mpc and spec.model_path is None and not args.learn_online:
+        import dataclasses
+
+        import networks
+        from rampnet.controllers import MPC_KINDS
+
+        shipped = networks.bundled_model(scenario.name, MPC_KINDS[spec.law])
+        if shipped is not None:
+            spec = dataclasses.replace(spec, model_path=shipped)
     config = LaunchConfig(
-        controller=ControllerSpec.parse(args.controller),
+        controller=spec,
         seed=args.seed,
         plan_timeout_s=args.plan_timeout,
         deadline_s=args.deadline,
