@@ -320,6 +320,8 @@ def run_coordinator(
         shutil.copyfile(config.model_path, tmp)
         os.replace(tmp, model_file)
     phase = Phase.CONTROLLING if mpc is not None else Phase.COLLECTING
+    if config.learn_online:
+        import coordinator.identify  # noqa: F401 - import now, not in the first fit's time
     fitter: _Fitter | None = None
     fitted_at = store.steps if mpc is not None else -1
     seq = -1

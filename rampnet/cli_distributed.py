@@ -215,6 +215,8 @@ def _cmd_launch(args: argparse.Namespace) -> int:
         connect=tuple(args.connect),
         prefix=args.prefix,
         learn_online=args.learn_online,
+        min_steps=args.min_steps,
+        refit_every=args.refit_every,
         key_file=args.key_file,
         faults=faults,
         pace_s=args.pace,
@@ -289,6 +291,8 @@ def add_distributed_commands(sub: Any) -> None:
         default=30.0,
         help="agents and coordinator exit after the bridge is gone this long (s)",
     )
+    p.add_argument("--min-steps", type=int, default=20, help="--learn-online: steps before the fit")
+    p.add_argument("--refit-every", type=int, default=0, help="--learn-online: refit period")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_launch)
 

@@ -65,6 +65,8 @@ class LaunchConfig:
         Deployment prefix of the keys.
     learn_online : bool
         The coordinator starts without a model and runs its whole life cycle.
+    min_steps, refit_every : int
+        With ``learn_online``: steps recorded before the first fit, and refit period (0: never).
     key_file : Path, optional
         Deployment key (default: a fresh random key per run).
     faults : FaultPlan
@@ -87,6 +89,8 @@ class LaunchConfig:
     connect: tuple[str, ...] = ()
     prefix: str = "rampnet"
     learn_online: bool = False
+    min_steps: int = 20
+    refit_every: int = 0
     key_file: Path | None = None
     faults: FaultPlan = field(default_factory=FaultPlan)
     pace_s: float = 0.0
@@ -257,6 +261,10 @@ def launch(
             str(out / "coordinator"),
             *(["--model", str(spec.model_path)] if spec.model_path else []),
             *(["--learn-online"] if config.learn_online else []),
+            "--min-steps",
+            str(config.min_steps),
+            "--refit-every",
+            str(config.refit_every),
             "--bridge-grace",
             repr(config.bridge_grace_s),
             *_slow_args(config.faults),

@@ -75,3 +75,27 @@ def test_launch_reports_a_child_that_cannot_start(tmp_path) -> None:
     bad = scenario.__class__(**{**scenario.__dict__, "path": tmp_path / "gone.toml"})
     with pytest.raises(BusError, match="exited before the run started"):
         launch(bad, config, tmp_path / "run", progress=False)
+
+
+def test_learn_online_collects_fits_validates_and_controls(tmp_path, single_models) -> None:
+    """The coordinator's whole life cycle, resuming from data it kept on disk (three earlier
+    ALINEA runs with dither) plus what it records in this run."""
+    import shutil
+
+    scenario, models, _ = single_models
+    scenario = scenario.with_control(duration_s=2400.0)
+    data = tmp_path / "run" / "coordinator" / "data"
+    data.mkdir(parents=True)
+    for i, path in enumerate(sorted((models / "training" / "trajectories").glob("*.npz"))):
+        shutil.copyfile(path, data / f"segment_{i:04d}.npz")
+    spec = ControllerSpec.parse("dmd-mpc")
+    config = LaunchConfig(spec, seed=1, learn_online=True, min_steps=16, pace_s=0.5)
+    out = launch(scenario, config, tmp_path / "run", progress=False)
+    log = pd.read_csv(tmp_path / "run" / "coordinator" / "solve_log.csv")
+    phases = list(log.phase)
+    assert phases[:2] == ["collecting", "fitting"] and "controlling" in phases, phases
+    first = phases.index("controlling")
+    assert set(phases[first:]) == {"controlling"}
+    assert (tmp_path / "run" / "coordinator" / "model.json").is_file()
+    sources = [s[0] for s in out.result.sources]
+    assert sources[first + 1] == "mpc" and "hold" not in sources
