@@ -77,7 +77,7 @@ def write_fault_report(
     events: list[dict[str, object]],
     result: EpisodeResult | None,
     *,
-    baseline: bool = True,
+    baseline_tts_veh_h: float | None = None,
 ) -> dict[str, Any]:
     """Build, write (JSON and markdown) and return the fault report of the run in ``out``.
 
@@ -93,8 +93,9 @@ def write_fault_report(
         Process events the launcher carried out.
     result : EpisodeResult or None
         The run (None when the bridge died and there is no complete run).
-    baseline : bool
-        Also run the fault-free in-process run of the same controller and seed for its TTS.
+    baseline_tts_veh_h : float, optional
+        TTS of the fault-free run (veh·h); if not given, the fault-free in-process run of the
+        same controller and seed is run now for it.
     """
     steps, torn = _bridge_steps(out / "bridge" / STEPS_FILE)
     meters = scenario.meter_ids
@@ -140,12 +141,15 @@ def write_fault_report(
         "tts_veh_h": result.metrics.tts_veh_h if result is not None else None,
         "tts_fault_free_veh_h": None,
     }
-    if baseline and result is not None:
-        from rampnet.runner import run_episode
+    if result is not None:
+        if baseline_tts_veh_h is None:
+            from rampnet.runner import run_episode
 
-        free = run_episode(scenario, config.controller, config.seed)
-        report["tts_fault_free_veh_h"] = free.metrics.tts_veh_h
-        report["tts_change_pct"] = 100.0 * (result.metrics.tts_veh_h / free.metrics.tts_veh_h - 1)
+            baseline_tts_veh_h = run_episode(
+                scenario, config.controller, config.seed
+            ).metrics.tts_veh_h
+        report["tts_fault_free_veh_h"] = baseline_tts_veh_h
+        report["tts_change_pct"] = 100.0 * (result.metrics.tts_veh_h / baseline_tts_veh_h - 1)
     (out / "fault_report.json").write_text(json.dumps(report, indent=1, default=str))
     (out / "fault_report.md").write_text(format_fault_report(report) + "\n")
     return report

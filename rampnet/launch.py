@@ -77,6 +77,9 @@ class LaunchConfig:
         restarted processes real time to come back, as in the field.
     bridge_grace_s : float
         How long agents and coordinator wait for a bridge that went away before exiting (s).
+    fault_report : bool
+        Write the fault report even without injected faults (e.g. with a rogue publisher on the
+        bus).
     start_timeout_s : float
         How long to wait for every token (s).
     """
@@ -95,7 +98,12 @@ class LaunchConfig:
     faults: FaultPlan = field(default_factory=FaultPlan)
     pace_s: float = 0.0
     bridge_grace_s: float = 30.0
+    fault_report: bool = False
     start_timeout_s: float = 180.0
+
+    @property
+    def reports_faults(self) -> bool:
+        return self.fault_report or not self.faults.empty
 
     def __post_init__(self) -> None:
         if self.deadline_s <= self.plan_timeout_s:
@@ -209,6 +217,7 @@ def launch(
     out: Path,
     *,
     progress: bool = True,
+    baseline_tts_veh_h: float | None = None,
 ) -> LaunchOutput:
     """Run the distributed system for one seed and write the result files into ``out``.
 
@@ -221,6 +230,8 @@ def launch(
         Results folder (created).
     progress : bool
         Show a progress bar over the steps (from the bridge's state messages).
+    baseline_tts_veh_h : float, optional
+        With faults: the fault-free run's TTS for the report (default: run it in-process).
 
     Raises
     ------
@@ -347,7 +358,7 @@ def launch(
         children.stop(grace_s=0.0)
         raise
     if bridge.returncode != 0:
-        if not config.faults.empty:
+        if config.reports_faults:
             report = write_fault_report(out, scenario, config, children.exit_codes(),
                                         children.events, None)  # fmt: skip
             print(format_fault_report(report))
@@ -381,9 +392,10 @@ def launch(
         ],
     }
     (out / "runs.json").write_text(json.dumps(runs, indent=2, default=str))
-    if not config.faults.empty:
+    if config.reports_faults:
         report = write_fault_report(out, scenario, config, children.exit_codes(),
-                                    children.events, result)  # fmt: skip
+                                    children.events, result,
+                                    baseline_tts_veh_h=baseline_tts_veh_h)  # fmt: skip
         distributed["fault_report"] = report
         if progress:
             print(format_fault_report(report))
