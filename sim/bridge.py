@@ -326,10 +326,12 @@ def _collect(
         if live and live <= set(applied):
             return applied
         remaining = deadline - time.monotonic()
-        if remaining <= 0 or not live:
-            return applied
-        item = inbox.get(remaining)
+        # With no live agent, only take what has already arrived (a token coming back, say):
+        # nobody is going to answer, but a returning agent must be seen.
+        item = inbox.get(0.0 if not live else max(0.0, remaining))
         if item is None:
+            if remaining <= 0 or not live:
+                return applied
             continue
         if item.channel == "alive":
             agents.update(item) or coordinators.update(item)

@@ -121,6 +121,15 @@ def test_agent_killed_holds_then_rejoins(tmp_path) -> None:
         assert m2_rates.rate_veh_h[k] == m2_rates.rate_veh_h[k - 1]  # held its last rate
 
 
+def test_the_only_agent_killed_and_restarted_rejoins(tmp_path, single_models) -> None:
+    # With no agent left the bridge must still notice one coming back.
+    scenario, _, _ = single_models
+    out = run(scenario, dmd(single_models), tmp_path, "kill-agent:M1@1", "restart-agent:M1@3",
+              pace_s=1.5)  # fmt: skip
+    sources = [s[0] for s in out.result.sources]
+    assert "hold" in sources[2:5] and sources[-2:] == ["mpc", "mpc"], sources
+
+
 def test_bridge_killed_agents_and_coordinator_exit_cleanly(tmp_path, single_models) -> None:
     scenario, _, _ = single_models
     with pytest.raises(BusError, match="bridge exited"):
