@@ -389,29 +389,18 @@ def run_coordinator(
                     time.sleep(config.solve_delay_s)
                 seq = _next_seq(seq)
                 solver = outcome.solver
-                detail = f"{solver.get('status')}"
-                if outcome.rates_veh_h is not None:
-                    plan = Plan(
-                        k=state.k,
-                        t_s=state.t_s,
-                        sender="coordinator",
-                        seq=seq,
-                        status="ok",
-                        meter_ids=scenario.meter_ids,
-                        rates_veh_h=tuple(map(float, outcome.rates_veh_h)),
-                        detail=detail,
-                    )
-                else:
-                    plan = Plan(
-                        k=state.k,
-                        t_s=state.t_s,
-                        sender="coordinator",
-                        seq=seq,
-                        status="no_plan",
-                        meter_ids=scenario.meter_ids,
-                        rates_veh_h=(),
-                        detail=f"coordinator {phase.value}: {detail}",
-                    )
+                status = f"{solver.get('status')}"
+                rates = outcome.rates_veh_h
+                plan = Plan(
+                    k=state.k,
+                    t_s=state.t_s,
+                    sender="coordinator",
+                    seq=seq,
+                    status="ok" if rates is not None else "no_plan",
+                    meter_ids=scenario.meter_ids,
+                    rates_veh_h=() if rates is None else tuple(map(float, rates)),
+                    detail=status if rates is not None else f"coordinator {phase.value}: {status}",
+                )
                 outbox.put(keys.plan, plan)
                 planned += plan.status == "ok"
                 solve_log.write(

@@ -7,6 +7,7 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
+from rampnet.cli_args import positive_seconds, scenario_from_args
 from rampnet.cli_distributed import add_distributed_commands
 from rampnet.errors import ConfigError, RampnetError
 
@@ -23,16 +24,6 @@ def _seeds(text: str) -> list[int]:
     if not seeds or len(set(seeds)) != len(seeds):
         raise argparse.ArgumentTypeError(f"seeds must be distinct integers, got {text!r}")
     return seeds
-
-
-def _positive_seconds(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected seconds, got {text!r}") from None
-    if not value > 0:
-        raise argparse.ArgumentTypeError(f"expected a positive number of seconds, got {text!r}")
-    return value
 
 
 def _cmd_scenarios(args: argparse.Namespace) -> int:
@@ -56,16 +47,8 @@ def _cmd_scenarios(args: argparse.Namespace) -> int:
 def _cmd_compare(args: argparse.Namespace) -> int:
     from rampnet.compare import run_comparison
     from rampnet.controllers import parse_controllers
-    from sim.scenario import load_scenario
 
-    scenario = load_scenario(args.scenario)
-    changes = {}
-    if args.duration is not None:
-        changes["duration_s"] = args.duration
-    if args.burn_in is not None:
-        changes["burn_in_s"] = args.burn_in
-    if changes:
-        scenario = scenario.with_control(**changes)
+    scenario = scenario_from_args(args)
     controllers = parse_controllers(args.controllers)
     if args.jobs < 1:
         raise ConfigError(f"--jobs must be >= 1, got {args.jobs}")
@@ -132,8 +115,8 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--seeds", type=_seeds, default=[1], help="SUMO seeds, e.g. 1,2,3")
     p.add_argument("--out", required=True, help="results folder")
-    p.add_argument("--duration", type=_positive_seconds, help="analysis window (s)")
-    p.add_argument("--burn-in", type=_positive_seconds, help="burn-in with meters dark (s)")
+    p.add_argument("--duration", type=positive_seconds, help="analysis window (s)")
+    p.add_argument("--burn-in", type=positive_seconds, help="burn-in with meters dark (s)")
     p.add_argument("--jobs", type=int, default=1, help="runs in parallel (processes)")
     p.add_argument(
         "--dither",

@@ -9,17 +9,9 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from rampnet.cli_args import positive_seconds, scenario_from_args
+
 __all__ = ["add_distributed_commands"]
-
-
-def _seconds(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected seconds, got {text!r}") from None
-    if not value > 0:
-        raise argparse.ArgumentTypeError(f"expected a positive number of seconds, got {text!r}")
-    return value
 
 
 def _add_scenario(p: argparse.ArgumentParser) -> None:
@@ -28,7 +20,7 @@ def _add_scenario(p: argparse.ArgumentParser) -> None:
         required=True,
         help="bundled name (single, corridor:N, glendale) or a scenario .toml file",
     )
-    p.add_argument("--duration", type=_seconds, help="analysis window (s)")
+    p.add_argument("--duration", type=positive_seconds, help="analysis window (s)")
     p.add_argument("--burn-in", type=float, help="burn-in with meters dark (s)")
 
 
@@ -75,18 +67,6 @@ def _add_bus(p: argparse.ArgumentParser, *, default_mode: str = "peer") -> None:
     )
 
 
-def _scenario(args: argparse.Namespace) -> Any:
-    from sim.scenario import load_scenario
-
-    scenario = load_scenario(args.scenario)
-    changes = {}
-    if args.duration is not None:
-        changes["duration_s"] = args.duration
-    if args.burn_in is not None:
-        changes["burn_in_s"] = args.burn_in
-    return scenario.with_control(**changes) if changes else scenario
-
-
 def _bus(args: argparse.Namespace) -> tuple[Any, bytes | None, Any]:
     from agents.bus import BusConfig
     from agents.faults import FaultSpec
@@ -123,7 +103,7 @@ def _cmd_agent(args: argparse.Namespace) -> int:
     from agents.law_spec import LawSpec
 
     _logging()
-    scenario = _scenario(args)
+    scenario = scenario_from_args(args)
     bus, key, faults = _bus(args)
     config = AgentConfig(
         meter_id=args.meter,
@@ -145,7 +125,7 @@ def _cmd_coordinator(args: argparse.Namespace) -> int:
     from coordinator.coordinator_process import CoordinatorConfig, run_coordinator
 
     _logging()
-    scenario = _scenario(args)
+    scenario = scenario_from_args(args)
     bus, key, faults = _bus(args)
     slow = ()
     if args.slow_steps:
@@ -173,7 +153,7 @@ def _cmd_bridge(args: argparse.Namespace) -> int:
     from sim.bridge import BridgeConfig, run_bridge
 
     _logging()
-    scenario = _scenario(args)
+    scenario = scenario_from_args(args)
     bus, key, faults = _bus(args)
     config = BridgeConfig(
         pace_s=args.pace,
@@ -194,7 +174,7 @@ def _cmd_launch(args: argparse.Namespace) -> int:
     from rampnet.fault_plan import FaultPlan
     from rampnet.launch import LaunchConfig, launch
 
-    scenario = _scenario(args)
+    scenario = scenario_from_args(args)
     faults = FaultPlan.parse(args.inject or [], scenario.meter_ids)
     spec = ControllerSpec.parse(args.controller)
     if spec.is_mpc and spec.model_path is None and not args.learn_online:
@@ -246,12 +226,12 @@ def add_distributed_commands(sub: Any) -> None:
     p.add_argument("--out", required=True, help="results folder")
     p.add_argument(
         "--plan-timeout",
-        type=_seconds,
+        type=positive_seconds,
         default=1.0,
         help="agents' wait for a plan after their measurement (s)",
     )
     p.add_argument(
-        "--deadline", type=_seconds, default=3.0, help="bridge's wait for applied rates (s)"
+        "--deadline", type=positive_seconds, default=3.0, help="bridge's wait for applied rates (s)"
     )
     p.add_argument(
         "--listen",
@@ -302,7 +282,7 @@ def add_distributed_commands(sub: Any) -> None:
     p.add_argument("--meter", required=True, help="the meter id")
     p.add_argument("--law", default="alinea", help="local law (alinea, pi-alinea+q, fixed:600)")
     p.add_argument("--no-plans", action="store_true", help="never wait for coordinator plans")
-    p.add_argument("--plan-timeout", type=_seconds, default=1.0, help="plan wait (s)")
+    p.add_argument("--plan-timeout", type=positive_seconds, default=1.0, help="plan wait (s)")
     p.add_argument(
         "--bridge-grace",
         type=float,
@@ -349,9 +329,14 @@ def add_distributed_commands(sub: Any) -> None:
     _add_bus(p)
     p.add_argument("--seed", type=int, default=1)
     p.add_argument("--out", type=Path, required=True, help="folder for steps.jsonl")
-    p.add_argument("--deadline", type=_seconds, default=3.0, help="wait for applied rates (s)")
     p.add_argument(
-        "--start-timeout", type=_seconds, default=120.0, help="wait for the agents' tokens (s)"
+        "--deadline", type=positive_seconds, default=3.0, help="wait for applied rates (s)"
+    )
+    p.add_argument(
+        "--start-timeout",
+        type=positive_seconds,
+        default=120.0,
+        help="wait for the agents' tokens (s)",
     )
     p.add_argument("--expect-coordinator", action="store_true", help="also wait for a coordinator")
     p.add_argument(
