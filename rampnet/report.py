@@ -273,6 +273,8 @@ def _intro(folder: _Folder, show_study: bool) -> list[_Block]:
 
 def _cell(value: object, digits: int | None = None) -> str:
     """A settings value as text: lists joined, floats with ``digits`` decimals (else ``:g``)."""
+    if value is None:
+        return "–"
     if isinstance(value, float):
         return f"{value:g}" if digits is None else f"{value:.{digits}f}"
     if isinstance(value, list):

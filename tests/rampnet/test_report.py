@@ -158,7 +158,8 @@ def test_settings_and_versions(results: Path) -> None:
     html = _html_tables(results / "report.html")
     runs = json.loads((results / "runs.json").read_text())
     for key, value in runs["control"].items():
-        assert f"| {key} | {value:g} |" in markdown
+        shown = "–" if value is None else f"{value:g}" if isinstance(value, float) else value
+        assert f"| {key} | {shown} |" in markdown
     assert "| seeds | 1, 2 |" in markdown
     assert "| controller | model file |\n|---|---|\n| none | – |\n| fixed:600 | – |" in markdown
     assert "| scenario | corridor:2 |" in markdown

@@ -1,0 +1,243 @@
+"""Parameter-shared PPO on the ramp-metering ParallelEnv (issue 8, MARL).
+
+Every meter is one agent of :class:`sim.ramp_env.RampMeteringEnv`, and all agents share one
+Stable-Baselines3 PPO policy: SuperSuit turns the ParallelEnv into a vector env with one slot per
+agent (``pettingzoo_env_to_vec_env_v1``) and hands it to SB3 (``concat_vec_envs_v1``)::
+
+    python examples/train_marl.py --scenario corridor:3 --timesteps 6000 --out results/marl
+
+Files written into ``--out``:
+
+* ``policy.zip``: the PPO policy; evaluate it with
+  ``rampnet compare --controllers none,alinea,policy:OUT/policy.zip``;
+* ``training_log.csv``: one row per episode: SUMO seed, timesteps so far, wall time (s) and the
+  agents' undiscounted returns (mean, min, max; with ``shared_tts`` the return is −TTS of the
+  analysis window in veh·h);
+* ``training.json``: settings, timesteps, episodes and training wall time (s).
+
+One env step is one control interval for every agent at once, and SB3 counts one timestep per
+agent: timesteps = intervals × meters. libsumo runs one SUMO per process, so the vector env holds
+one copy of the environment, in this process.
+
+The policy acts in [−2, 0], mapped onto the scenario's [r_min, r_max] by SuperSuit's
+``action_lambda_v1`` with :func:`rampnet.policy_controller.rate_from_action` (the map the
+``policy`` controller applies). SB3's Gaussian policy starts at mean 0, so training starts from
+r_max, i.e. no metering (with the bundled scenarios' r_max × green_s = 3600 s/h a meter at r_max
+shows green throughout), and explores metering from there.
+
+Every episode ends by truncation at the end of the analysis window (the environment never
+terminates), and the observation has no clock. The ends are handed to SB3 as time limits, so PPO
+bootstraps from the final observation; valued as terminal (0) instead, late states with long
+queues look good (a first ``corridor:3`` run that way drifted to r_min at every meter).
+Rewards are scaled by SB3's ``VecNormalize`` (observations are not: the policy needs no
+statistics to act). Training episodes run on SUMO seeds ``--seed`` + 1, + 2, … (the first reset
+seeds the chain; the environment takes the next seed at every reset), disjoint from the usual
+evaluation seeds 1, 2, 3.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import platform
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import supersuit as ss
+import torch
+from gymnasium import spaces
+from stable_baselines3 import PPO
+from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.utils import set_random_seed
+from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper, VecMonitor, VecNormalize
+from stable_baselines3.common.vec_env.base_vec_env import VecEnvStepReturn
+
+import sim
+from rampnet.policy_controller import rate_from_action
+from sim.rewards import REWARDS
+
+_ACTION_BOX = spaces.Box(-2.0, 0.0, shape=(1,), dtype=np.float32)
+_LOG_COLUMNS = ["episode", "sumo_seed", "timesteps", "wall_s", "return_mean", "return_min",
+                "return_max"]  # fmt: skip
+
+
+class EpisodeLog(BaseCallback):
+    """Append one row per finished episode to a CSV file (see the module docstring).
+
+    Parameters
+    ----------
+    path : Path
+        The CSV file (overwritten).
+    first_seed : int
+        SUMO seed of the first training episode.
+    """
+
+    def __init__(self, path: Path, first_seed: int) -> None:
+        super().__init__()
+        self._path = path
+        self._first_seed = first_seed
+        self.episodes = 0
+        self._started = time.perf_counter()
+        self._file: Any = None
+        self._writer: Any = None
+
+    def _on_training_start(self) -> None:
+        self._started = time.perf_counter()
+        self._file = self._path.open("w", newline="")
+        self._writer = csv.writer(self._file)
+        self._writer.writerow(_LOG_COLUMNS)
+
+    def _on_step(self) -> bool:
+        infos, dones = self.locals["infos"], self.locals["dones"]
+        if dones.all():  # the agents of one episode finish together
+            returns = np.array([info["episode"]["r"] for info in infos])
+            self._writer.writerow([
+                self.episodes, self._first_seed + self.episodes, self.num_timesteps,
+                round(time.perf_counter() - self._started, 2), round(float(returns.mean()), 4),
+                round(float(returns.min()), 4), round(float(returns.max()), 4),
+            ])  # fmt: skip
+            self._file.flush()
+            self.episodes += 1
+        return True
+
+    def _on_training_end(self) -> None:
+        self._file.close()
+
+
+class TimeLimitEnds(VecEnvWrapper):
+    """Mark every episode end as a time limit, and hand SB3 ``dones`` as bool.
+
+    The ramp-metering env never terminates, so each end is a truncation; SuperSuit folds
+    truncations into ``dones`` (as uint8, its issue #175, which ``VecNormalize`` would use as
+    indices) and keeps the final observation in ``info["terminal_observation"]``.
+    """
+
+    def reset(self) -> np.ndarray:
+        return self.venv.reset()
+
+    def step_wait(self) -> VecEnvStepReturn:
+        observations, rewards, dones, infos = self.venv.step_wait()
+        dones = dones.astype(bool)
+        for info, done in zip(infos, dones, strict=True):
+            if done:
+                info["TimeLimit.truncated"] = True
+        return observations, rewards, dones, infos
+
+
+def make_vec_env(
+    scenario: str,
+    *,
+    reward: str,
+    seed: int,
+    gamma: float,
+    duration_s: float | None = None,
+    burn_in_s: float | None = None,
+) -> VecEnv:
+    """The ParallelEnv as an SB3 vector env, one slot per agent, its SUMO seeds from ``seed``.
+
+    Parameters
+    ----------
+    scenario : str
+        Bundled spec or scenario file.
+    reward : str
+        A name from :data:`sim.rewards.REWARDS`.
+    seed : int
+        SUMO seed of the first reset; each later episode takes the next one.
+    gamma : float
+        Discount of the return whose running std scales the rewards.
+    duration_s, burn_in_s : float, optional
+        Override the scenario's analysis window and burn-in (s).
+
+    Returns
+    -------
+    VecEnv
+        ``VecNormalize`` (rewards only) over ``VecMonitor`` over :class:`TimeLimitEnds` over
+        SuperSuit's vector env.
+    """
+    env = sim.parallel_env(scenario, reward=reward, duration_s=duration_s, burn_in_s=burn_in_s)
+    low, high = float(_ACTION_BOX.low[0]), float(_ACTION_BOX.high[0])
+    env = ss.action_lambda_v1(
+        env,
+        lambda action, space: rate_from_action(action, low, high, space.low, space.high),
+        lambda space: _ACTION_BOX,
+    )
+    vec = ss.pettingzoo_env_to_vec_env_v1(env)
+    # concat_vec_envs_v1 works on a pickled copy of ``env``; that copy is the one that runs.
+    vec = ss.concat_vec_envs_v1(vec, 1, num_cpus=0, base_class="stable_baselines3")
+    vec.venv.reset(seed=seed)  # SB3's VecEnv.seed() does not reach SuperSuit's envs
+    monitored = VecMonitor(TimeLimitEnds(vec))
+    return VecNormalize(monitored, norm_obs=False, norm_reward=True, gamma=gamma)
+
+
+def _parse_args(argv: list[str] | None) -> argparse.Namespace:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--scenario", default="corridor:3", help="bundled spec or scenario file")
+    parser.add_argument("--timesteps", type=int, default=6000,
+                        help="agent timesteps (intervals x meters)")  # fmt: skip
+    parser.add_argument("--out", type=Path, required=True, help="output folder (created)")
+    parser.add_argument("--seed", type=int, default=1000,
+                        help="torch/numpy seed; SUMO seeds of training: seed+1, ...")  # fmt: skip
+    parser.add_argument("--reward", default="shared_tts", choices=sorted(REWARDS))
+    parser.add_argument("--duration", type=float, help="analysis window (s)")
+    parser.add_argument("--burn-in", type=float, help="burn-in (s)")
+    parser.add_argument("--n-steps", type=int, default=120, help="rollout intervals per update")
+    parser.add_argument("--batch-size", type=int, default=120, help="minibatch (agent steps)")
+    parser.add_argument("--n-epochs", type=int, default=5)
+    parser.add_argument("--learning-rate", type=float, default=3e-4)
+    parser.add_argument("--gamma", type=float, default=0.97)
+    parser.add_argument("--log-std-init", type=float, default=-1.0,
+                        help="initial log std of the actions (box of width 2)")  # fmt: skip
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    return parser.parse_args(argv)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Train, save ``policy.zip``, ``training_log.csv`` and ``training.json``; return 0."""
+    args = _parse_args(argv)
+    args.out.mkdir(parents=True, exist_ok=True)
+    torch.set_num_threads(1)  # a small MLP; SUMO runs in this process between updates
+    set_random_seed(args.seed)
+    vec = make_vec_env(args.scenario, reward=args.reward, seed=args.seed, gamma=args.gamma,
+                       duration_s=args.duration, burn_in_s=args.burn_in)  # fmt: skip
+    model = PPO(
+        "MlpPolicy",
+        vec,
+        n_steps=args.n_steps,
+        batch_size=args.batch_size,
+        n_epochs=args.n_epochs,
+        learning_rate=args.learning_rate,
+        gamma=args.gamma,
+        policy_kwargs={"log_std_init": args.log_std_init},
+        device="cpu",
+    )
+    log = EpisodeLog(args.out / "training_log.csv", first_seed=args.seed + 1)
+    started = time.perf_counter()
+    model.learn(total_timesteps=args.timesteps, callback=log, progress_bar=not args.no_progress)
+    wall_s = time.perf_counter() - started
+    model.save(args.out / "policy.zip")
+    vec.close()
+    settings = {k: str(v) if isinstance(v, Path) else v for k, v in vars(args).items()}
+    info = {
+        "scenario": args.scenario,
+        "settings": settings,
+        "timesteps": model.num_timesteps,
+        "episodes": log.episodes,
+        "training_sumo_seeds": [args.seed + 1, args.seed + log.episodes] if log.episodes else [],
+        "train_wall_s": round(wall_s, 1),
+        "policy": str(args.out / "policy.zip"),
+        "python": platform.python_version(),
+        "torch": torch.__version__,
+        "argv": sys.argv[1:] if argv is None else list(argv),
+    }
+    (args.out / "training.json").write_text(json.dumps(info, indent=2))
+    print(f"{model.num_timesteps} timesteps, {log.episodes} episodes in {wall_s:.0f} s -> "
+          f"{args.out / 'policy.zip'}")  # fmt: skip
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
