@@ -25,7 +25,9 @@ def test_distributed_alinea_reproduces_the_in_process_run(tmp_path) -> None:
     scenario = load_scenario("corridor:3").with_control(duration_s=960.0, burn_in_s=360.0)
     spec = ControllerSpec.parse("alinea")
     in_process = run_episode(scenario, spec, seed=4)
-    out = launch(scenario, LaunchConfig(spec, seed=4), tmp_path / "run", progress=False)
+    # Generous deadlines: equality is the point here, not timing on a loaded CI machine.
+    out = launch(scenario, LaunchConfig(spec, seed=4, deadline_s=30.0), tmp_path / "run",
+                 progress=False)  # fmt: skip
     np.testing.assert_array_equal(rates(out.result), rates(in_process))
     a, b = out.result.metrics, in_process.metrics
     for name in a.__dataclass_fields__:
@@ -48,7 +50,8 @@ def test_distributed_alinea_reproduces_the_in_process_run(tmp_path) -> None:
 def test_distributed_mpc_matches_the_in_process_run(tmp_path, single_models, name, kind) -> None:
     scenario, models, runs = single_models
     spec = ControllerSpec.parse(f"{name}:{models / 'models' / f'{kind}.json'}")
-    out = launch(scenario, LaunchConfig(spec, seed=1), tmp_path / "run", progress=False)
+    config = LaunchConfig(spec, seed=1, plan_timeout_s=20.0, deadline_s=30.0)
+    out = launch(scenario, config, tmp_path / "run", progress=False)
     in_process = runs[name]
     assert [s for s in out.result.sources] == in_process.sources
     np.testing.assert_allclose(rates(out.result), rates(in_process), rtol=1e-6, atol=1e-3)
