@@ -30,7 +30,10 @@ import numpy as np
 
 from rampnet.errors import ConfigError
 
-__all__ = ["MPCConfig", "MPCResult", "MPCStatus", "Weight"]
+__all__ = ["START_NAMES", "MPCConfig", "MPCResult", "MPCStatus", "Weight"]
+
+#: Names of the SQP's alternative initial plans (``MPCConfig.starts``).
+START_NAMES = frozenset({"held", "r_min", "r_max", "mid"})
 
 Weight = float | Sequence[float] | np.ndarray
 """A diagonal weight or a per-element value: a scalar, or a vector of the state / input size."""
@@ -93,8 +96,42 @@ class MPCConfig:
     formulation : {"sparse", "condensed"}
         QP layout: stacked states, rates and slacks with banded dynamics rows ("sparse"), or rates
         and slacks only with the states eliminated through the linearised dynamics ("condensed").
+    shooting : {"auto", "multiple", "single"}
+        SQP iterate: rates and states, the dynamics' defects in the merit with an exact penalty
+        ("multiple", as the IPOPT reference's NLP), or rates only with the states their rollout
+        ("single": every iterate a consistent plan, but an unstable model's rollout can blow up).
+        "auto": multiple shooting for a start whose rollout leaves [0, 100] %, else single.
+        Either way the returned plan's states are its rollout.
+    tol_defect : float
+        Multiple shooting converges only once every defect |x_{l+1} − F(x_l, u_l)| is below this
+        (%).
+    hessian : {"gauss_newton", "exact"}
+        The SQP's QP Hessian: the objective's own only ("gauss_newton"), or plus the model's
+        curvature weighted by the dynamics' multipliers ("exact", the Lagrangian's Hessian,
+        convexified). Both are the same for an affine model; on the nonconvex recorded SINDYc
+        model Gauss-Newton reached IPOPT's objective far more often (see
+        :mod:`coordinator.mpc_sqp`).
+    hessian_dense_max : int
+        Stage blocks (n + m variables) up to this size are convexified by clipping their negative
+        eigenvalues (dense blocks); larger ones by a diagonal shift that keeps their sparsity.
+    starts : tuple of str
+        Named alternative initial plans of the multi-start (besides the primary one: the
+        shifted previous plan, else u_prev held): ``"held"`` (u_prev held), ``"r_min"``,
+        ``"r_max"``, ``"mid"`` (constant plans).
+    random_starts : int
+        Further alternative plans drawn uniformly in [r_min, r_max] (once, from ``start_seed``).
+    start_seed : int
+        Seed of the random plans.
+    starts_after : int
+        The alternatives run only when the primary run has not converged within this many SQP
+        iterations (a well-behaved problem converges in one to three and pays nothing).
+    screen_iter : int
+        Each alternative first runs this many iterations; then the ``screen_keep`` runs with the
+        best merits (primary included) continue to ``max_iter`` and the best plan wins.
+    screen_keep : int
+        Runs continued after the screening (>= 1).
     max_iter : int
-        SQP iteration cap (QPs per control step).
+        SQP iteration cap (QPs per control step and run).
     tol_step : float
         Converged when the accepted step's largest rate change is below this (veh/h).
     tol_decrease : float
@@ -105,8 +142,15 @@ class MPCConfig:
         the whole step, and the remaining suboptimality is of the order of that mismatch (this
         saves the confirming QP; a linear model always stops after one QP). Measured against
         IPOPT on glendale-sized models the default leaves < 1e-4 relative suboptimality.
-    globalisation : {"line_search", "none"}
-        Backtracking line search on the exact-penalty merit function, or full steps.
+    globalisation : {"line_search", "trust_region", "none"}
+        A backtracking line search on the exact-penalty merit function along the QP step, a box
+        trust region on the rate step (each QP's rates within ± the radius of the iterate's; a
+        step is accepted when the merit falls by at least a tenth of the QP's prediction, the
+        radius adapts to how well the two agree; measured worse on nonconvex models), or full
+        steps.
+    trust_radius : float
+        Initial trust-region radius (veh/h) of every run; the default spans the rate range,
+        so a well-behaved problem's first QP is not restricted.
     armijo : float
         Sufficient-decrease fraction of the predicted decrease, in (0, 1).
     backtrack : float
@@ -147,11 +191,22 @@ class MPCConfig:
     du_regularisation: float = 1.0e-5
     rate_scale: float = 100.0
     formulation: Literal["sparse", "condensed"] = "sparse"
-    max_iter: int = 20
+    shooting: Literal["auto", "multiple", "single"] = "auto"
+    tol_defect: float = 1.0e-4
+    hessian: Literal["exact", "gauss_newton"] = "gauss_newton"
+    hessian_dense_max: int = 64
+    starts: tuple[str, ...] = ("r_min", "mid", "r_max")
+    random_starts: int = 4
+    start_seed: int = 0
+    starts_after: int = 5
+    screen_iter: int = 5
+    screen_keep: int = 3
+    max_iter: int = 50
     tol_step: float = 0.5
     tol_decrease: float = 1.0e-7
     tol_model: float = 1.0e-3
-    globalisation: Literal["line_search", "none"] = "line_search"
+    globalisation: Literal["line_search", "trust_region", "none"] = "line_search"
+    trust_radius: float = 1600.0
     armijo: float = 1.0e-4
     backtrack: float = 0.5
     min_step: float = 1.0e-3
@@ -199,14 +254,36 @@ class MPCConfig:
             raise ConfigError(
                 f"formulation must be 'sparse' or 'condensed', got {self.formulation!r}"
             )
+        if self.shooting not in ("auto", "multiple", "single"):
+            raise ConfigError(
+                f"shooting must be 'auto', 'multiple' or 'single', got {self.shooting!r}"
+            )
+        _check_positive("tol_defect", self.tol_defect)
+        if self.hessian not in ("exact", "gauss_newton"):
+            raise ConfigError(f"hessian must be 'exact' or 'gauss_newton', got {self.hessian!r}")
+        _check_int("hessian_dense_max", self.hessian_dense_max, 0)
+        starts = self.starts
+        if isinstance(starts, str) or not all(isinstance(v, str) for v in starts):
+            raise ConfigError(f"starts must be a sequence of names, got {starts!r}")
+        object.__setattr__(self, "starts", tuple(starts))
+        bad = [v for v in self.starts if v not in START_NAMES]
+        if bad:
+            raise ConfigError(f"unknown start(s) {bad}; choose from {sorted(START_NAMES)}")
+        _check_int("random_starts", self.random_starts, 0)
+        _check_int("start_seed", self.start_seed, 0)
+        _check_int("starts_after", self.starts_after, 1)
+        _check_int("screen_iter", self.screen_iter, 1)
+        _check_int("screen_keep", self.screen_keep, 1)
         _check_int("max_iter", self.max_iter, 1)
         _check_positive("tol_step", self.tol_step)
         _check_positive("tol_decrease", self.tol_decrease)
         _check_positive("tol_model", self.tol_model)
-        if self.globalisation not in ("line_search", "none"):
+        if self.globalisation not in ("trust_region", "line_search", "none"):
             raise ConfigError(
-                f"globalisation must be 'line_search' or 'none', got {self.globalisation!r}"
+                "globalisation must be 'trust_region', 'line_search' or 'none', got "
+                f"{self.globalisation!r}"
             )
+        _check_positive("trust_radius", self.trust_radius)
         for name in ("armijo", "backtrack"):
             value = getattr(self, name)
             if not (isinstance(value, int | float) and 0.0 < value < 1.0):

@@ -6,11 +6,21 @@ Two layouts of the same QP:
 
 ``SparseQP``
     variables z = [x_1..x_N, v_0..v_{N-1}, s_1..s_N]; rows: dynamics (equalities), lower and upper
-    soft state bounds, rate bounds, s >= 0. The Hessian is constant (Q, P, the rate-change band and
-    the slack weight); each iteration updates only the dynamics values in A and the bounds.
+    soft state bounds, rate bounds, s >= 0. Without curvature terms the Hessian is constant (Q, P,
+    the rate-change band and the slack weight) and each iteration updates only the dynamics values
+    in A and the bounds.
 ``CondensedQP``
     variables z = [v_0..v_{N-1}, s_1..s_N]; the states are eliminated, x = G v + d, so the Hessian
     G'QG + D'WD is dense in the rates and changes with every linearisation.
+
+Curvature terms (an SQP's second-order model of the dynamics): with a ``curvature_mask`` the QP
+objective gets ½ Σ_l (w_l − w̄_l)' K_l (w_l − w̄_l) over each stage's w_l = (x_l, v_l) around a
+reference point w̄ (``set_curvature``); the caller keeps the total Hessian positive semidefinite.
+Stage 0 uses only K_0's rate block (x_0 is fixed). In the sparse layout this adds the stages'
+(x_l, v_l) blocks (restricted to the mask) to P, whose values then change with every update;
+the condensed layout can instead project its rate Hessian onto the semidefinite cone
+(``CondensedQP.convexify``). ``set_rate_box`` narrows the rate bounds (a trust region), which
+changes only bounds (no refactorisation).
 
 The sparsity structure (and the OSQP setup, i.e. the symbolic factorisation) is built once per
 mask pair; ``set_masks`` rebuilds it when a Jacobian grows a new nonzero.
@@ -79,17 +89,22 @@ class QPSolution:
 
 
 def _structure(
-    rows: np.ndarray, cols: np.ndarray, shape: tuple[int, int]
+    rows: np.ndarray, cols: np.ndarray, shape: tuple[int, int], *, allow_duplicates: bool = False
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """CSC indices and indptr, and each entry's position in the CSC data array."""
-    ids = np.arange(1, rows.size + 1, dtype=float)
-    mat = sp.csc_matrix((ids, (rows, cols)), shape=shape)
-    mat.sort_indices()
-    if mat.nnz != rows.size:
+    """CSC indices and indptr, and each entry's position in the CSC data array.
+
+    With ``allow_duplicates`` repeated (row, col) pairs share one position (their values are
+    to be summed); otherwise a repeat is an internal error.
+    """
+    n_rows, n_cols = shape
+    keys = np.asarray(cols, dtype=np.int64) * n_rows + np.asarray(rows, dtype=np.int64)
+    uniq, pos = np.unique(keys, return_inverse=True)
+    if uniq.size != keys.size and not allow_duplicates:
         raise ConfigError("internal: duplicate entries in a QP sparsity structure")
-    pos = np.empty(rows.size, dtype=np.int64)
-    pos[mat.data.astype(np.int64) - 1] = np.arange(rows.size)
-    return mat.indices.copy(), mat.indptr.copy(), pos
+    indices = (uniq % n_rows).astype(np.int32)
+    counts = np.bincount(uniq // n_rows, minlength=n_cols)
+    indptr = np.concatenate([[0], np.cumsum(counts)]).astype(np.int32)
+    return indices, indptr, pos.astype(np.int64).ravel()
 
 
 def _shift_index(segments: list[tuple[int, int]]) -> np.ndarray:
@@ -130,13 +145,23 @@ class LinearisedQP(abc.ABC):
         Where A_l may be nonzero.
     mask_b : ndarray of bool, shape (n, m)
         Where B_l may be nonzero.
+    curvature_mask : ndarray of bool, shape (n + m, n + m), optional
+        Where the stage curvature blocks K_l (over (x_l, v_l)) may be nonzero; None: no curvature
+        terms (the QP's Hessian is the objective's own).
     """
 
     #: Stage-major segments of the primal / dual vectors (stages, width), for shifting.
     _var_segments: list[tuple[int, int]]
     _con_segments: list[tuple[int, int]]
 
-    def __init__(self, problem: Problem, mask_a: np.ndarray, mask_b: np.ndarray) -> None:
+    def __init__(
+        self,
+        problem: Problem,
+        mask_a: np.ndarray,
+        mask_b: np.ndarray,
+        *,
+        curvature_mask: np.ndarray | None = None,
+    ) -> None:
         self.problem = problem
         self.setups = 0
         self._settings = problem.config.osqp_settings()
@@ -148,6 +173,16 @@ class LinearisedQP(abc.ABC):
         self._solver: osqp.OSQP | None = None
         self._mat_dirty = True
         self._last: tuple[np.ndarray, np.ndarray] | None = None
+        d = n + m
+        if curvature_mask is not None:
+            curvature_mask = np.asarray(curvature_mask, dtype=bool)
+            if curvature_mask.shape != (d, d):
+                raise ConfigError(f"curvature_mask must have shape ({d}, {d}), got "
+                                  f"{curvature_mask.shape}")  # fmt: skip
+            curvature_mask = curvature_mask | curvature_mask.T | np.eye(d, dtype=bool)
+        self.curvature_mask = curvature_mask
+        self._K = np.zeros((n_h, d, d)) if curvature_mask is not None else None
+        self._w_ref = np.zeros((n_h, d))
         self.set_masks(mask_a, mask_b)
 
     # -- data -------------------------------------------------------------------------------
@@ -167,6 +202,7 @@ class LinearisedQP(abc.ABC):
         self._var_shift = _shift_index(self._var_segments)
         self._con_shift = _shift_index(self._con_segments)
         self._mat_dirty = True
+        self._curv_dirty = True
         self._solver = None
         self._last = None
 
@@ -196,6 +232,67 @@ class LinearisedQP(abc.ABC):
         self._Bs = Bs
         self._c = c
         self._mat_dirty = self._mat_dirty or matrices_changed
+
+    def set_curvature(self, K: np.ndarray | None, w_ref: np.ndarray | None = None) -> None:  # noqa: N803
+        """Set the curvature terms ½ Σ_l (w_l − w̄_l)' K_l (w_l − w̄_l) (see the module docstring).
+
+        Parameters
+        ----------
+        K : ndarray, shape (N, n + m, n + m), or None
+            Symmetric stage blocks over (x_l (%), v_l (scaled rates)); entries outside
+            ``curvature_mask`` and K_0's state rows and columns are ignored. None: no curvature.
+        w_ref : ndarray, shape (N, n + m)
+            The reference point (x_l, v_l) per stage (x_0's entries unused).
+
+        Raises
+        ------
+        ConfigError
+            If the QP was built without a curvature mask and ``K`` is not None.
+        """
+        if self._K is None:
+            if K is not None:
+                raise ConfigError("this QP was built without curvature terms")
+            return
+        if K is None:
+            self._K = np.zeros_like(self._K)
+        else:
+            self._K = K
+            self._w_ref = w_ref
+        self._curv_dirty = True
+
+    def bound_duals(self, y: np.ndarray | None = None) -> np.ndarray | None:
+        """Multipliers of the soft state bounds, lower + upper row, shape (N, n).
+
+        In OSQP's convention (Lagrangian f + y'Az): negative where a lower bound is active,
+        positive at an upper one. ``y`` defaults to the last usable solution's duals (None if
+        there is none).
+        """
+        if y is None:
+            if self._last is None:
+                return None
+            y = self._last[1]
+        lo, hi, nx = self._lo_row, self._hi_row, self.problem.horizon * self.problem.n
+        return (y[lo : lo + nx] + y[hi : hi + nx]).reshape(self.problem.horizon, self.problem.n)
+
+    def curvature_value(self, x_states: np.ndarray, v: np.ndarray) -> float:
+        """½ Σ_l Δw_l' K_l Δw_l of states x_1..x_N (N, n) and scaled rates v (N, m)."""
+        if self._K is None:
+            return 0.0
+        n = self.problem.n
+        dw = np.empty_like(self._w_ref)
+        dw[0, :n] = 0.0
+        dw[1:, :n] = x_states[:-1] - self._w_ref[1:, :n]
+        dw[:, n:] = v - self._w_ref[:, n:]
+        return 0.5 * float(np.einsum("la,lab,lb->", dw, self._K, dw))
+
+    def set_rate_box(self, lo: np.ndarray | None = None, hi: np.ndarray | None = None) -> None:
+        """Bounds of the scaled rates (N, m) for the next solves, inside [v_lo, v_hi] (a trust
+        region); None restores the rate bounds themselves."""
+        pr = self.problem
+        nv = pr.horizon * pr.m
+        rows = slice(self._rate_row, self._rate_row + nv)
+        self._lo[rows] = pr.v_lo if lo is None else np.maximum(np.ravel(lo), pr.v_lo)
+        self._hi[rows] = pr.v_hi if hi is None else np.minimum(np.ravel(hi), pr.v_hi)
 
     def set_u_prev(self, v_prev: np.ndarray) -> None:
         """Set the last applied rates (scaled units), shape (m,)."""
@@ -275,20 +372,34 @@ class LinearisedQP(abc.ABC):
             solver.setup(p_mat, self._q, a_mat, self._lo, self._hi, **self._settings)
             self._solver = solver
             self.setups += 1
-        elif self._mat_dirty and self._p_varies:
-            self._solver.update(q=self._q, l=self._lo, u=self._hi, Px=self._p_data,
-                                Ax=self._a_data)  # fmt: skip
-        elif self._mat_dirty:
-            self._solver.update(q=self._q, l=self._lo, u=self._hi, Ax=self._a_data)
         else:
-            self._solver.update(q=self._q, l=self._lo, u=self._hi)
+            p_changed = self._p_changed()
+            if self._mat_dirty and p_changed:
+                self._solver.update(q=self._q, l=self._lo, u=self._hi, Px=self._p_data,
+                                    Ax=self._a_data)  # fmt: skip
+            elif self._mat_dirty:
+                self._solver.update(q=self._q, l=self._lo, u=self._hi, Ax=self._a_data)
+            elif p_changed:
+                self._solver.update(q=self._q, l=self._lo, u=self._hi, Px=self._p_data)
+            else:
+                self._solver.update(q=self._q, l=self._lo, u=self._hi)
         self._mat_dirty = False
+        self._curv_dirty = False
         if warm is not None:
             x0, y0 = warm
             if y0 is None:
                 self._solver.warm_start(x=x0)
             else:
                 self._solver.warm_start(x=x0, y=y0)
+
+    @property
+    def last(self) -> tuple[np.ndarray, np.ndarray] | None:
+        """The last usable primal-dual solution (what :meth:`shifted_start` shifts)."""
+        return self._last
+
+    @last.setter
+    def last(self, value: tuple[np.ndarray, np.ndarray] | None) -> None:
+        self._last = value
 
     def shifted_start(self) -> tuple[np.ndarray, np.ndarray] | None:
         """The last usable primal-dual solution shifted by one stage (for the next control step)."""
@@ -297,8 +408,36 @@ class LinearisedQP(abc.ABC):
         x, y = self._last
         return x[self._var_shift], y[self._con_shift]
 
+    def _p_changed(self) -> bool:
+        """True when the pending update changes P's values."""
+        return (self._mat_dirty and self._p_varies) or (self._curv_dirty and self._K is not None)
+
+    def _stage_gather(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Curvature entries kept per stage: (stage, a, b) into K (upper triangle of the mask;
+        stage 0: the rate block only) and each entry's global (row, col) in (x_1.., v_0..)."""
+        pr = self.problem
+        n, n_h = pr.n, pr.horizon
+        ka, kb = np.nonzero(np.triu(self.curvature_mask))
+        st, aa, bb = [], [], []
+        for stage in range(n_h):
+            keep = (ka >= n) if stage == 0 else np.ones(ka.size, dtype=bool)
+            st.append(np.full(int(keep.sum()), stage))
+            aa.append(ka[keep])
+            bb.append(kb[keep])
+        return np.concatenate(st), np.concatenate(aa), np.concatenate(bb), ka
+
+    def _curvature_q(self) -> np.ndarray:
+        """−K_l w̄_l per stage, shape (N, n + m) (stage 0's state part zero)."""
+        k = self._K
+        g = -np.einsum("lab,lb->la", k, self._w_ref)
+        g[0, : self.problem.n] = 0.0
+        return g
+
     # -- layout hooks -------------------------------------------------------------------------
     _v_slice: slice
+    _lo_row: int
+    _hi_row: int
+    _rate_row: int
     _p_shape: tuple[int, int]
     _a_shape: tuple[int, int]
     _p_varies: bool
@@ -328,9 +467,10 @@ class LinearisedQP(abc.ABC):
     ) -> np.ndarray:
         """Set P's structure and data (entry order); return the entries' CSC positions."""
         self._p_shape = (size, size)
-        self._p_ind, self._p_ptr, pos = _structure(rows, cols, self._p_shape)
-        self._p_data = np.empty(rows.size)
-        self._p_data[pos] = vals
+        self._p_ind, self._p_ptr, pos = _structure(rows, cols, self._p_shape,
+                                                   allow_duplicates=True)  # fmt: skip
+        self._p_data = np.zeros(self._p_ind.size)
+        np.add.at(self._p_data, pos, vals)
         return pos
 
     def _set_a_structure(
@@ -358,6 +498,7 @@ class SparseQP(LinearisedQP):
         self._var_segments = [(n_h, n), (n_h, m), (n_h, n)]
         self._con_segments = [(n_h, n), (n_h, n), (n_h, n), (n_h, m), (n_h, n)]
         r_dyn, r_lo, r_hi, r_in, r_sb = 0, nx, 2 * nx, 3 * nx, 3 * nx + nv
+        self._lo_row, self._hi_row, self._rate_row = r_lo, r_hi, r_in
         n_rows = 4 * nx + nv
         ix = np.arange(nx)
         iv = np.arange(nv)
@@ -382,19 +523,33 @@ class SparseQP(LinearisedQP):
                                     np.concatenate(vals), (n_rows, 2 * nx + nv))  # fmt: skip
         self._pos_a = pos[n_const : n_const + n_a]
         self._pos_b = pos[n_const + n_a :]
-        # constant Hessian (upper triangle)
+        # the objective's Hessian (upper triangle), plus the curvature blocks' pattern
         pr_rows, pr_cols, pr_vals = _diff_band(n_h, m, pr.w_dv)
         p_rows = [ix, ov + pr_rows, os_ + ix]
         p_cols = [ix, ov + pr_cols, os_ + ix]
         p_vals = [2.0 * pr.stage_q.ravel(), pr_vals,
                   np.full(nx, 2.0 * pr.config.slack_penalty_quadratic)]  # fmt: skip
-        self._set_p_structure(np.concatenate(p_rows), np.concatenate(p_cols),
-                              np.concatenate(p_vals), 2 * nx + nv)  # fmt: skip
+        n_base = sum(v.size for v in p_vals)
+        if self.curvature_mask is not None:
+            st, ka, kb, _ = self._stage_gather()
+            # local index a < n: x_stage (column block stage - 1); a >= n: v_stage
+            def glob(stage: np.ndarray, a: np.ndarray) -> np.ndarray:
+                return np.where(a < n, ox + (stage - 1) * n + a, ov + stage * m + (a - n))
+
+            p_rows.append(glob(st, ka))
+            p_cols.append(glob(st, kb))
+            p_vals.append(np.zeros(st.size))
+            self._k_gather = (st, ka, kb)
+        pos = self._set_p_structure(np.concatenate(p_rows), np.concatenate(p_cols),
+                                    np.concatenate(p_vals), 2 * nx + nv)  # fmt: skip
+        self._p_base = self._p_data.copy()
+        self._pos_k = pos[n_base:]
         # constant parts of q and the bounds
         c = pr.config
-        self._q = np.concatenate(
+        self._q_const = np.concatenate(
             [-2.0 * (pr.stage_q * pr.target).ravel(), np.zeros(nv), np.full(nx, c.slack_penalty)]
         )
+        self._q = self._q_const.copy()
         self._lo = np.concatenate(
             [np.zeros(nx), np.full(nx, c.x_min), np.full(nx, -_INF), np.full(nv, pr.v_lo),
              np.zeros(nx)]
@@ -403,7 +558,7 @@ class SparseQP(LinearisedQP):
             [np.zeros(nx), np.full(nx, _INF), np.full(nx, c.x_max), np.full(nv, pr.v_hi),
              np.full(nx, _INF)]
         )  # fmt: skip
-        self._nx, self._ov, self._m = nx, ov, m
+        self._nx, self._ov, self._m, self._nv = nx, ov, m, nv
         self._q_vprev = -2.0 * pr.w_dv
 
     def _fill(self) -> None:
@@ -412,8 +567,18 @@ class SparseQP(LinearisedQP):
             self._a_data[self._pos_a] *= -1.0
             self._a_data[self._pos_b] = self._Bs[:, self.mask_b].ravel()
             self._a_data[self._pos_b] *= -1.0
-        self._q[self._ov : self._ov + self._m] = self._v_prev
-        self._q[self._ov : self._ov + self._m] *= self._q_vprev
+        q = self._q
+        q[:] = self._q_const
+        q[self._ov : self._ov + self._m] += self._q_vprev * self._v_prev
+        if self._K is not None:
+            if self._curv_dirty:
+                st, ka, kb = self._k_gather
+                self._p_data[:] = self._p_base
+                self._p_data[self._pos_k] += self._K[st, ka, kb]
+            g = self._curvature_q()
+            n = self.problem.n
+            q[: self._nx - n] += g[1:, :n].ravel()
+            q[self._ov : self._ov + self._nv] += g[:, n:].ravel()
         c = self._c.ravel()
         self._lo[: self._nx] = c
         self._hi[: self._nx] = c
@@ -426,9 +591,16 @@ class SparseQP(LinearisedQP):
 
 
 class CondensedQP(LinearisedQP):
-    """Scaled rates and slacks only; states eliminated (see the module docstring)."""
+    """Scaled rates and slacks only; states eliminated (see the module docstring).
+
+    With curvature terms and ``convexify`` (set by the caller) the rate Hessian, objective plus
+    Σ_l J_l' K_l J_l, is projected onto the positive semidefinite cone (negative eigenvalues
+    clipped): the reduced Hessian itself is convexified, so the stage blocks K_l may be
+    indefinite.
+    """
 
     _p_varies = True
+    convexify = False
 
     def _build(self) -> None:
         pr = self.problem
@@ -450,6 +622,7 @@ class CondensedQP(LinearisedQP):
         self._g_mask = g_mask
         gi, gj = np.nonzero(g_mask)
         r_lo, r_hi, r_in, r_sb = 0, nx, 2 * nx, 2 * nx + nv
+        self._lo_row, self._hi_row, self._rate_row = r_lo, r_hi, r_in
         ix, iv = np.arange(nx), np.arange(nv)
         rows = [r_lo + gi, r_hi + gi, r_lo + ix, r_hi + ix, r_in + iv, r_sb + ix]
         cols = [ov + gj, ov + gj, os_ + ix, os_ + ix, ov + iv, os_ + ix]
@@ -461,6 +634,8 @@ class CondensedQP(LinearisedQP):
         # Hessian pattern: G'G plus the rate-change band, slack diagonal
         gf = g_mask.astype(float)
         h_mask = (gf.T @ gf) > 0
+        if self.curvature_mask is not None:
+            h_mask[:] = True  # Σ J_l' K_l J_l: dense in the rates
         br, bc, bv = _diff_band(n_h, m, pr.w_dv)
         h_mask[br, bc] = True
         hr, hc = np.nonzero(np.triu(h_mask))
@@ -505,22 +680,62 @@ class CondensedQP(LinearisedQP):
             d[stage] = self._As[stage] @ d[stage - 1] + self._c[stage]
         return d.ravel()
 
+    def curvature_value(self, x_states: np.ndarray, v: np.ndarray) -> float:
+        """½ Δv' H Δv with H the curvature terms' rate Hessian as sent to OSQP (after the
+        projection with ``convexify``); equal to the stage sum without it."""
+        if self._K is None:
+            return 0.0
+        dv = v.ravel() - self._w_ref[:, self.problem.n :].ravel()
+        return 0.5 * float(dv @ self._h_add @ dv)
+
+    def _curvature_hessian(self) -> np.ndarray:
+        """Σ_l J_l' K_l J_l over the rates, shape (nv, nv)."""
+        pr = self.problem
+        n, m, n_h = pr.n, pr.m, pr.horizon
+        k = self._K
+        h = np.zeros((self._nv, self._nv))
+        for stage in range(n_h):
+            vs = slice(stage * m, (stage + 1) * m)
+            h[vs, vs] += k[stage, n:, n:]
+            if stage == 0:
+                continue
+            g_l = self._g[(stage - 1) * n : stage * n]  # d x_stage / d v
+            kxx, kxv = k[stage, :n, :n], k[stage, :n, n:]
+            h += g_l.T @ kxx @ g_l
+            cross = g_l.T @ kxv  # (nv, m)
+            h[:, vs] += cross
+            h[vs, :] += cross.T
+        return h
+
     def _fill(self) -> None:
         pr = self.problem
-        if self._mat_dirty or self._g is None:
-            self._g = self._gain()
-            gq = self._g.T * self._qvec
-            self._gq = gq
-            hess = 2.0 * (gq @ self._g) + self._band
+        curv = self._K is not None
+        if self._mat_dirty or self._g is None or (curv and self._curv_dirty):
+            if self._mat_dirty or self._g is None:
+                self._g = self._gain()
+                self._gq = self._g.T * self._qvec
+                gv = self._g[self._g_mask]
+                self._a_data[self._pos_g1] = gv
+                self._a_data[self._pos_g2] = gv
+            hess = 2.0 * (self._gq @ self._g) + self._band
+            if curv:
+                h_c = self._curvature_hessian()
+                if self.convexify:
+                    total = _project_psd(hess + h_c)
+                    h_c = total - hess
+                    hess = total
+                else:
+                    hess = hess + h_c
+                self._h_add = h_c
+                self._q_curv = -(h_c @ self._w_ref[:, self.problem.n :].ravel())
             self._p_data[self._pos_h] = hess[self._h_rows, self._h_cols]
-            gv = self._g[self._g_mask]
-            self._a_data[self._pos_g1] = gv
-            self._a_data[self._pos_g2] = gv
         d = self._offset()
         self._d = d
         nv, nx = self._nv, self._nx
         self._q[:nv] = 2.0 * self._gq @ (d - self._tvec)
         self._q[: pr.m] += self._q_vprev * self._v_prev
+        if curv:
+            self._q[:nv] += self._q_curv
         self._lo[:nx] = pr.config.x_min - d
         self._hi[nx : 2 * nx] = pr.config.x_max - d
 
@@ -532,8 +747,21 @@ class CondensedQP(LinearisedQP):
         return np.concatenate([v.ravel(), self.problem.violation(x_states).ravel()])
 
 
-def make_qp(problem: Problem, mask_a: np.ndarray, mask_b: np.ndarray) -> LinearisedQP:
+def _project_psd(h: np.ndarray) -> np.ndarray:
+    """A symmetric matrix with its negative eigenvalues set to 0."""
+    lam, vec = np.linalg.eigh(h)
+    if lam[0] >= 0.0:
+        return h
+    return (vec * np.maximum(lam, 0.0)) @ vec.T
+
+
+def make_qp(
+    problem: Problem,
+    mask_a: np.ndarray,
+    mask_b: np.ndarray,
+    *,
+    curvature_mask: np.ndarray | None = None,
+) -> LinearisedQP:
     """The QP layout chosen by ``problem.config.formulation``."""
-    if problem.config.formulation == "condensed":
-        return CondensedQP(problem, mask_a, mask_b)
-    return SparseQP(problem, mask_a, mask_b)
+    cls = CondensedQP if problem.config.formulation == "condensed" else SparseQP
+    return cls(problem, mask_a, mask_b, curvature_mask=curvature_mask)

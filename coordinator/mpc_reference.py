@@ -162,7 +162,14 @@ class IpoptMPC:
         """Forget the previous solution (next solve starts cold)."""
         self._prev = None
 
-    def solve(self, x0: object, u_prev: object, *, warm: bool = True) -> MPCResult:
+    def solve(
+        self,
+        x0: object,
+        u_prev: object,
+        *,
+        warm: bool = True,
+        u_init: np.ndarray | None = None,
+    ) -> MPCResult:
         """Solve the MPC NLP with IPOPT.
 
         Parameters
@@ -174,6 +181,10 @@ class IpoptMPC:
         warm : bool
             Initial guess from the previous solution shifted one stage (else u_prev held and its
             rollout).
+        u_init : ndarray, shape (N, m), optional
+            Initial guess of the rates (veh/h, clipped into the bounds) and, for the states, its
+            rollout with each state clipped into [0, 100] % before it is propagated; overrides
+            ``warm``. For checking another solver's plan (IPOPT started there) and multi-starts.
 
         Returns
         -------
@@ -185,7 +196,18 @@ class IpoptMPC:
         n, m, n_h, su = pr.n, pr.m, pr.horizon, cfg.rate_scale
         x0 = check_x0(x0, n)
         u_prev = check_u_prev(u_prev, m, cfg.r_min, cfg.r_max)
-        if warm and self._prev is not None:
+        if u_init is not None:
+            u_g = pr.clip_rates(np.asarray(u_init, dtype=float).reshape(n_h, m))
+            xg = np.empty((n_h, n))
+            state = x0
+            with np.errstate(all="ignore"):
+                for stage in range(n_h):
+                    state = np.clip(self._eval_model.predict(state, u_g[stage]), 0.0, 100.0)
+                    xg[stage] = state
+            if not np.all(np.isfinite(xg)):
+                xg = np.tile(x0, (n_h, 1))
+            v0, sg = u_g / su, pr.violation(xg)
+        elif warm and self._prev is not None:
             v0, xg, sg = self._prev
             shift = np.concatenate([np.arange(1, n_h), [n_h - 1]])
             v0, xg, sg = v0[shift], xg[shift], sg[shift]

@@ -171,7 +171,8 @@ def test_warm_start_reduces_iterations() -> None:
 
 def test_iteration_cap_gives_explicit_status_and_valid_plan() -> None:
     model = glendale_like_model(seed=7)
-    cfg = MPCConfig(max_iter=1, tol_step=1e-9, tol_decrease=1e-15, tol_model=1e-15)
+    cfg = MPCConfig(max_iter=1, tol_step=1e-9, tol_decrease=1e-15, tol_model=1e-15,
+                    starts=(), random_starts=0)  # one run  # fmt: skip
     x0, u_prev = np.full(8, 50.0), np.full(6, 1800.0)
     res = SQPMPC(model, cfg).solve(x0, u_prev)
     assert res.status is MPCStatus.MAX_ITER
@@ -316,7 +317,7 @@ def test_osqp_failure_is_an_explicit_status(monkeypatch: pytest.MonkeyPatch) -> 
     import osqp
 
     model = TwoStationModel()
-    mpc = SQPMPC(model)
+    mpc = SQPMPC(model, MPCConfig(starts=(), random_starts=0))  # one run: no other start to try
     first = mpc.solve([30.0, 30.0], [1000.0, 1000.0])
     assert first.ok
 
@@ -332,3 +333,169 @@ def test_osqp_failure_is_an_explicit_status(monkeypatch: pytest.MonkeyPatch) -> 
     monkeypatch.undo()
     again = mpc.solve([31.0, 29.0], first.rates)  # set up afresh, works again
     assert again.ok and again.qp_setups == 1
+
+
+# -- second derivatives, exact Hessian -------------------------------------------------------
+
+
+def test_model_curvature_kinds() -> None:
+    from coordinator.mpc_sqp import model_curvature
+    from coordinator.mpc_synthetic import AffineModel
+
+    cfg = MPCConfig()
+    two = TwoStationModel()
+    masks = probe_sparsity(two, cfg)
+    curv = model_curvature(two, cfg, masks)
+    assert curv.kind == "constant"
+    t = np.asarray(curv.tensor).T.reshape(2, 4, 4)  # t[i] = Hessian of F_i over (x1, x2, v1, v2)
+    # x1+ = ... − 0.002 x1² + 1e-4 x1 w1 with w = u / 10 = 10 v (v = u / 100)
+    assert t[0, 0, 0] == pytest.approx(-0.004)
+    assert t[0, 0, 2] == pytest.approx(1e-3) and t[0, 2, 0] == pytest.approx(1e-3)
+    assert t[1, 1, 1] == pytest.approx(-0.006) and t[1, 0, 1] == pytest.approx(2e-4)
+    assert np.count_nonzero(t) == 6  # the symmetric pairs
+    affine = AffineModel(np.eye(2) * 0.5, np.eye(2) * 0.01, np.ones(2))
+    assert model_curvature(affine, cfg, probe_sparsity(affine, cfg)).kind == "zero"
+    switching = _SwitchingModel()
+    assert model_curvature(switching, cfg, probe_sparsity(switching, cfg)).kind == "varying"
+
+
+@pytest.mark.parametrize("model_name", ["two", "glendale", "switching"])
+def test_exact_hessian_is_the_reduced_objectives_hessian(model_name: str) -> None:
+    """The condensed QP's rate Hessian with the curvature terms (before convexification) equals
+    the finite-difference Hessian of the merit of the plan (states = rollout, no violation)."""
+    if model_name == "two":
+        model, x0, u_prev = TwoStationModel(), np.array([40.0, 35.0]), np.array([900.0, 1100.0])
+    elif model_name == "glendale":
+        model, x0, u_prev = glendale_like_model(seed=3), np.full(8, 30.0), np.full(6, 900.0)
+    else:
+        model, x0, u_prev = _SwitchingModel(), np.array([30.0, 20.0]), np.array([900.0, 1700.0])
+    cfg = MPCConfig(formulation="condensed", hessian="exact", x_max=100.0)
+    mpc = SQPMPC(model, cfg)
+    pr, qp = mpc.problem, mpc._qp
+    qp.convexify = False
+    m = pr.m
+    u = np.tile(u_prev, (4, 1)) + np.linspace(-100, 100, 4 * m).reshape(4, m)
+    x = rollout(model, x0, u)
+    assert pr.violation(x[1:]).max() == 0
+    lin = mpc._linearise(x, u, x[1:])
+    qp.set_dynamics(*lin)
+    qp.set_u_prev(u_prev / 100)
+    p = mpc._multipliers(x, lin[0], np.zeros_like(x[1:]))
+    qp.set_curvature(mpc._stage_curvature(x, u, p), np.hstack([x[:-1], u / 100]))
+    qp._fill()
+    hess = 2.0 * (qp._gq @ qp._g) + qp._band + qp._curvature_hessian()
+
+    def merit(v: np.ndarray) -> float:
+        plan = v.reshape(4, m) * 100
+        return pr.merit(rollout(model, x0, plan)[1:], plan, u_prev)
+
+    v0, h, nv = (u / 100).ravel(), 1e-3, 4 * m
+    eye = np.eye(nv) * h
+    fd = np.array([[(merit(v0 + eye[i] + eye[j]) - merit(v0 + eye[i] - eye[j])
+                     - merit(v0 - eye[i] + eye[j]) + merit(v0 - eye[i] - eye[j])) / (4 * h * h)
+                    for j in range(nv)] for i in range(nv)])  # fmt: skip
+    scale = np.abs(fd).max()
+    np.testing.assert_allclose(hess, fd, atol=1e-4 * scale)
+    gauss_newton = 2.0 * (qp._gq @ qp._g) + qp._band
+    if model_name != "switching":  # its curvature is tiny at this point
+        assert np.abs(gauss_newton - fd).max() > 1e-3 * scale  # the curvature is not negligible
+
+
+@pytest.mark.parametrize("formulation", ["sparse", "condensed"])
+def test_exact_hessian_finds_the_same_optimum(formulation: str) -> None:
+    one = {"starts": (), "random_starts": 0, "tol_model": 1e-9, "tol_step": 1e-3}
+    for model, x0, u_prev in ((TwoStationModel(), [40.0, 35.0], [1500.0, 1500.0]),
+                              (glendale_like_model(seed=3), np.full(8, 40.0), np.full(6, 900.0))):
+        gn = SQPMPC(model, MPCConfig(formulation=formulation, **one)).solve(x0, u_prev)
+        ex = SQPMPC(model, MPCConfig(formulation=formulation, hessian="exact", **one))
+        res = ex.solve(x0, u_prev)
+        assert ex.curvature is not None and ex.curvature.kind == "constant"
+        assert res.status is MPCStatus.OPTIMAL, res.message
+        assert res.merit == pytest.approx(gn.merit, rel=1e-5)
+        _check_plan(res, ex.config, len(model.station_ids), len(model.meter_ids))
+
+
+def test_exact_hessian_on_a_large_sparse_model_keeps_the_sparsity() -> None:
+    model = corridor_model(30, seed=2)  # n + m = 60 > hessian_dense_max: diagonal shift
+    mpc = SQPMPC(model, MPCConfig(hessian="exact", hessian_dense_max=32))
+    assert not mpc._qp.curvature_mask.all()  # the model's pattern, not dense blocks
+    rng = np.random.default_rng(5)
+    res = mpc.solve(rng.uniform(15, 45, 30), np.full(30, 1000.0))
+    ref = SQPMPC(model).solve(res.x_pred[0], np.full(30, 1000.0))
+    assert res.ok and res.merit == pytest.approx(ref.merit, rel=1e-3)
+
+
+# -- multiple shooting, multi-start, trust region --------------------------------------------
+
+
+class ExplodingModel:
+    """x+ = x + 1 + 0.05 x² − 0.025 x w (w = u / 10): unstable unless the rates are high enough;
+    u_prev = 200 veh/h held blows up to ~1e7 % within four steps."""
+
+    station_ids = ("s1", "s2")
+    meter_ids = ("r1", "r2")
+
+    def predict(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+        w = np.asarray(u) / 10.0
+        return x + 1.0 + 0.05 * x**2 - 0.025 * x * w
+
+    def jacobians(self, x: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        w = np.asarray(u) / 10.0
+        return np.diag(1.0 + 0.1 * x - 0.025 * w), np.diag(-0.0025 * x)
+
+
+def test_multiple_shooting_when_the_rollout_leaves_the_physical_range() -> None:
+    model, x0, u_prev = ExplodingModel(), np.array([40.0, 30.0]), np.array([200.0, 200.0])
+    held = rollout(model, x0, np.tile(u_prev, (4, 1)))
+    assert held.max() > 1e6
+    one = {"starts": (), "random_starts": 0}
+    auto = SQPMPC(model, MPCConfig(**one)).solve(x0, u_prev)
+    assert auto.status is MPCStatus.OPTIMAL, auto.message
+    assert "multiple shooting" in auto.message
+    _check_plan(auto, MPCConfig(), 2, 2)
+    np.testing.assert_allclose(auto.x_pred, rollout(model, x0, auto.u_plan))  # its own rollout
+    assert auto.merit < 0.01  # the target is reachable: x1 = 15 % needs ~1060 veh/h at once
+    single = SQPMPC(model, MPCConfig(shooting="single", **one)).solve(x0, u_prev)
+    assert single.ok and "multiple shooting" not in single.message
+    assert auto.merit <= single.merit * (1 + 1e-3)
+    # a well-behaved start stays in single shooting
+    calm = SQPMPC(model, MPCConfig(**one)).solve([15.0, 14.0], [330.0, 330.0])  # ~ steady
+    assert calm.ok and "multiple shooting" not in calm.message
+
+
+def test_multistart_only_when_the_primary_run_struggles() -> None:
+    model = glendale_like_model(seed=6)
+    mpc = SQPMPC(model)
+    rng = np.random.default_rng(3)
+    x, u = rng.uniform(15, 45, 8), np.full(6, 1000.0)
+    for _ in range(5):  # well-behaved closed loop: one run, converged in a few QPs
+        res = mpc.solve(x, u)
+        assert res.status is MPCStatus.OPTIMAL and "best of" not in res.message
+        assert res.iterations <= 3
+        u = np.asarray(res.rates)
+        x = np.clip(model.predict(x, u) + rng.normal(0, 1.0, 8), 0, 100)
+    # forcing the multi-start (tight tolerances, primary cut after one iteration): the best of
+    # all runs wins
+    tight = {"tol_model": 1e-9, "tol_step": 1e-3}
+    cfg = MPCConfig(starts_after=1, **tight)
+    multi = SQPMPC(model, cfg).solve(x, u, warm=False)
+    assert multi.ok and "best of 8" in multi.message  # primary + r_min, mid, r_max + 4 random
+    assert multi.iterations > 8
+    single = SQPMPC(model, MPCConfig(starts=(), random_starts=0, **tight)).solve(x, u, warm=False)
+    assert multi.merit <= single.merit * (1 + 1e-4)
+    _check_plan(multi, cfg, 8, 6)
+    again = SQPMPC(model, cfg).solve(x, u, warm=False)  # deterministic (seeded random plans)
+    np.testing.assert_array_equal(again.u_plan, multi.u_plan)
+
+
+def test_trust_region_globalisation() -> None:
+    for model, x0, u_prev in ((TwoStationModel(), [40.0, 35.0], [1500.0, 1500.0]),
+                              (glendale_like_model(seed=4), np.full(8, 50.0), np.full(6, 300.0))):
+        ls = SQPMPC(model, MPCConfig(starts=(), random_starts=0)).solve(x0, u_prev)
+        cfg = MPCConfig(globalisation="trust_region", trust_radius=200.0, starts=(),
+                        random_starts=0)  # fmt: skip
+        tr = SQPMPC(model, cfg).solve(x0, u_prev)
+        assert tr.status is MPCStatus.OPTIMAL, tr.message
+        assert tr.merit == pytest.approx(ls.merit, rel=1e-3)
+        assert np.all(np.abs(tr.u_plan[0] - u_prev) <= 1800)  # sanity
+        _check_plan(tr, cfg, len(model.station_ids), len(model.meter_ids))
