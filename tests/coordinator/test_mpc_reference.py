@@ -94,3 +94,22 @@ def test_reference_needs_casadi_step() -> None:
 
     with pytest.raises(ConfigError, match="casadi_step"):
         IpoptMPC.from_model(NoStep())  # type: ignore[arg-type]
+
+
+def test_ipopt_from_a_given_plan_and_the_exact_hessian_sqp() -> None:
+    """IPOPT started at the SQP's plan stays there (a local optimum); the exact-Hessian SQP and
+    multiple shooting reach the same objective as IPOPT on a mildly nonlinear model."""
+    model = glendale_like_model(seed=3)
+    cfg = MPCConfig()
+    ipopt = IpoptMPC.from_model(model, cfg)
+    for x0, u_prev in _states(8, 6, 4, 5):
+        ref = ipopt.solve(x0, u_prev, warm=False)
+        for opts in ({}, {"hessian": "exact"}, {"shooting": "multiple"}):
+            res = SQPMPC(model, MPCConfig(**opts)).solve(x0, u_prev, warm=False)
+            assert res.ok, res.message
+            assert res.merit <= ref.merit * 1.001
+            _assert_bounds(res, cfg, ref)
+        polished = ipopt.solve(x0, u_prev, u_init=res.u_plan)
+        assert polished.merit == pytest.approx(res.merit, rel=1e-3)
+    with pytest.raises(ValueError):
+        ipopt.solve(x0, u_prev, u_init=np.zeros((2, 6)))
