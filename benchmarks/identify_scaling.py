@@ -11,11 +11,14 @@ seed, with the topology from the scenario::
 
     python benchmarks/identify_scaling.py --data results/glendale_alinea --scenario glendale
 
-For each network and model: fit wall time, library terms and non-zeros, held-out 1/4/7-step
-RMSE against persistence (mean over stations, %), accepted or not, and the time of one
-``predict`` and one ``jacobians`` call. Prints a Markdown table (for BENCHMARKS.md); ``--out``
-also writes JSON. The full library has C(2n+2, 2) terms per station at n stations and n
-meters (20301 at n = 100); ``--full-max`` skips it above that many stations.
+SINDYc uses the :class:`SINDYcConfig` defaults (tuned on glendale), or ``--study`` for the
+study's settings. For recorded data, ``benchmarks/identify_recorded.py`` compares both
+settings with a time limit on the full library. For each network and model: fit wall time,
+library terms and non-zeros, held-out 1/4/7-step RMSE against persistence (mean over stations,
+%), accepted or not, and the time of one ``predict`` and one ``jacobians`` call. Prints a
+Markdown table (for BENCHMARKS.md); ``--out`` also writes JSON. The full library has
+C(2n+2, 2) terms per station at n stations and n meters (20301 at n = 100); ``--full-max``
+skips it above that many stations.
 """
 
 from __future__ import annotations
@@ -68,18 +71,21 @@ def _run(train, test, topology, args) -> list[dict]:
     from coordinator.sindyc import SINDYcConfig, SINDYcModel
 
     n = len(train.station_ids)
-    base = SINDYcConfig(
-        neighbourhood=args.neighbourhood,
-        normalize_columns=args.normalize_columns,
-        **({"threshold": args.threshold} if args.threshold else {}),
-    )
+    changes = {}
+    if args.neighbourhood is not None:
+        changes["neighbourhood"] = args.neighbourhood
+    if args.threshold is not None:
+        changes["threshold"] = args.threshold
+    if args.normalize_columns:
+        changes["normalize_columns"] = True
+    base = SINDYcConfig.study(**changes) if args.study else SINDYcConfig(**changes)
     rows = []
     if n <= args.full_max:
         rows.append(_evaluate("sindyc-full", lambda: SINDYcModel.fit(train, base), test, n))
     local = SINDYcConfig(**{**base.to_dict(), "library": "local"})
     rows.append(
         _evaluate(
-            f"sindyc-local(k={args.neighbourhood})",
+            f"sindyc-local(k={local.neighbourhood})",
             lambda: SINDYcModel.fit(train, local, topology),
             test,
             n,
@@ -125,12 +131,18 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--steps", type=int, default=30, help="control steps per run")
     parser.add_argument("--data", nargs="*", type=Path, help="recorded trajectories instead")
     parser.add_argument("--scenario", help="scenario of --data (for the local topology)")
-    parser.add_argument("--neighbourhood", type=int, default=1, help="local library hops")
+    parser.add_argument("--neighbourhood", type=int, default=None,
+                        help="local library hops (default: the settings')")
     parser.add_argument("--threshold", type=float, default=None, help="STLSQ threshold")
+    parser.add_argument(
+        "--study",
+        action="store_true",
+        help="the study's SINDYc settings (SINDYcConfig.study()) instead of the defaults",
+    )
     parser.add_argument(
         "--normalize-columns",
         action="store_true",
-        help="STLSQ column normalisation (better local fits on synthetic data)",
+        help="STLSQ column normalisation (with --study; the defaults have it)",
     )
     parser.add_argument(
         "--full-max", type=int, default=100, help="skip the full library above this many stations"

@@ -21,11 +21,21 @@ difference straddles two trajectories.
 * ``differentiation="centered"``: pysindy's default ``FiniteDifference()`` (second-order,
   centred: (x[k+1] - x[k-1]) / 2), the study's choice. It smooths noise but mixes the responses
   to u[k-1] and u[k], which biases the discrete step x(k+1) = x(k) + f.
+* ``differentiation="smoothed"``: pysindy's ``SmoothedFiniteDifference(order=1)`` (Savitzky-Golay
+  window ``smoothing_window``, order 2, then forward differences); the library then sees the
+  smoothed states too, as in pysindy's SINDy. The model still predicts raw occupancy.
+
+Regression. Each regression is pysindy's ``PolynomialLibrary(degree)`` over its variables
+(optionally without the u u monomials, ``input_products=False``), evaluated on the variables
+optionally centred and scaled (``center``, ``x_scale``), then pysindy's ``STLSQ`` (or bagged
+STLSQs in an ``EnsembleOptimizer``, ``ensemble``). A fit on centred or scaled variables is
+expanded back into monomials of (x, s u), so every model has the same stored form.
 
 Libraries:
 
-* ``"full"``: one pysindy ``SINDy(PolynomialLibrary(degree), STLSQ)`` over all n + m variables;
-  C(n+m+degree, degree) terms per station (120 for the study's 8 stations and 6 meters).
+* ``"full"``: one multi-output STLSQ regression on the library over all n + m variables (with the
+  study's settings, coefficient for coefficient what ``SINDy(PolynomialLibrary(degree), STLSQ)``
+  gives); C(n+m+degree, degree) terms per station (120 for the study's 8 stations and 6 meters).
 * ``"local"``: station i's derivative may only use the stations and meters within
   ``neighbourhood`` hops of it (:mod:`coordinator.topology`). Each station is one small STLSQ
   regression on the pysindy ``PolynomialLibrary`` of its own variables, so the terms grow linearly
@@ -38,14 +48,17 @@ After fitting, prediction and Jacobians are plain numpy on the stored coefficien
 
 from __future__ import annotations
 
+import itertools
 import math
 import time
 import warnings
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterator, Mapping, Sequence
+from contextlib import contextmanager
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
 import numpy as np
+import scipy.sparse as sp
 
 from coordinator._threads import blas_limit
 from coordinator.dataset import Dataset, Trajectory
@@ -63,7 +76,7 @@ __all__ = [
 ]
 
 #: Accepted values of :attr:`SINDYcConfig.differentiation`.
-DIFFERENTIATION_METHODS = ("forward", "centered")
+DIFFERENTIATION_METHODS = ("forward", "centered", "smoothed")
 #: Accepted values of :attr:`SINDYcConfig.library`.
 LIBRARY_KINDS = ("full", "local")
 
@@ -85,19 +98,40 @@ def _integer(name: str, value: Any, low: int) -> int:
 
 @dataclass(frozen=True)
 class SINDYcConfig:
-    """Settings of a SINDYc fit (defaults: the study's).
+    """Settings of a SINDYc fit.
+
+    Defaults: tuned on glendale (leave-one-seed-out over five ALINEA + dither runs; BENCHMARKS.md,
+    issue 4). The study's settings are :meth:`study` (the defaults before tuning). With them, 60
+    samples and 120 terms per station, nearly every term survives the 2e-4 threshold and the
+    unregularised refit (``unbias``) interpolates the data: the model was rejected and its
+    rollouts ran off to 1e67 %. The tuned settings differ in four ways:
+
+    * ``normalize_columns=True``: STLSQ thresholds and shrinks the coefficients of unit-norm
+      library columns, so the ridge acts on x, u, x x and x u terms alike;
+    * ``unbias=False``: the ridge (``alpha=0.1``) is kept, it is what makes the rollouts stable;
+    * ``threshold=0.5``, on those normalised coefficients, prunes the weakest terms. On
+      glendale 0.25-2 fit equally well; 2 zeroed every coefficient of the full library on
+      25- and 50-station corridors (the ridge spreads the fit thinly over thousands of
+      correlated columns), 0.5 did not. Normalised coefficients grow like sqrt(samples);
+    * ``input_products=False`` (no u u terms) and ``neighbourhood=2`` for the local library.
+
+    The target stays the forward difference x(k+1) - x(k): this *is* the discrete-map fit (what
+    pysindy's ``DiscreteSINDy`` does, but with x(k+1) - x(k) as the target the ridge pulls
+    towards persistence, x(k+1) = x(k), instead of towards x(k+1) = 0, which was worse). Centred
+    columns, ``"centered"``/``"smoothed"`` derivatives and bagging were tried and were no better.
 
     Attributes
     ----------
     degree : int
         Polynomial degree of the library (>= 1).
     threshold : float
-        STLSQ threshold on coefficients in model units (% per step per feature unit), >= 0.
+        STLSQ threshold on coefficients (>= 0): in model units (% per step per feature unit),
+        or, with ``normalize_columns``, on the coefficients of the unit-norm library columns.
     alpha : float
         STLSQ ridge weight (>= 0); pysindy's default 0.05 (the study's "lambda = 0.05").
     u_scale : float
         Rates enter the library as ``u * u_scale`` (veh/h -> model units), > 0.
-    differentiation : {"forward", "centered"}
+    differentiation : {"forward", "centered", "smoothed"}
         Numerical derivative over control steps, see the module docstring.
     library : {"full", "local"}
         Full polynomial library, or the topology-restricted one.
@@ -108,19 +142,42 @@ class SINDYcConfig:
     normalize_columns : bool
         STLSQ's column normalisation before thresholding.
     unbias : bool
-        STLSQ's unregularised refit on the selected terms.
+        STLSQ's unregularised refit on the selected terms. With fewer samples than selected
+        terms this refit is an interpolation that undoes the ridge.
+    input_products : bool
+        Keep the monomials of degree >= 2 in the rates (u_j u_l, u_j^2); False keeps x, u, x x
+        and x u terms only.
+    center : bool
+        Fit on variables centred at the fitting data's mean (x - x̄, s u - s ū); the result is
+        expanded back to monomials of (x, s u), so the stored model is the same kind.
+    x_scale : float
+        Occupancy enters the regression as ``x * x_scale`` (e.g. 0.01 for a fraction), > 0;
+        expanded back like ``center``. Only matters without ``normalize_columns``.
+    ensemble : int
+        0 or 1: one STLSQ fit. >= 2: pysindy's ``EnsembleOptimizer`` with bagging, that many
+        bootstrap fits, median coefficients.
+    ensemble_seed : int
+        Seed of the bootstrap draws (numpy's global generator, restored afterwards).
+    smoothing_window : int
+        Savitzky-Golay window (odd, >= 3, polynomial order 2) of ``differentiation="smoothed"``.
     """
 
     degree: int = 2
-    threshold: float = 2e-4
-    alpha: float = 0.05
+    threshold: float = 0.5
+    alpha: float = 0.1
     u_scale: float = 0.1
     differentiation: str = "forward"
     library: str = "full"
-    neighbourhood: int = 1
+    neighbourhood: int = 2
     max_iter: int = 20
-    normalize_columns: bool = False
-    unbias: bool = True
+    normalize_columns: bool = True
+    unbias: bool = False
+    input_products: bool = False
+    center: bool = False
+    x_scale: float = 1.0
+    ensemble: int = 0
+    ensemble_seed: int = 0
+    smoothing_window: int = 5
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "degree", _integer("degree", self.degree, 1))
@@ -128,31 +185,58 @@ class SINDYcConfig:
                            _number("threshold", self.threshold, low=0.0, strict=False))
         object.__setattr__(self, "alpha", _number("alpha", self.alpha, low=0.0, strict=False))
         object.__setattr__(self, "u_scale", _number("u_scale", self.u_scale, low=0.0, strict=True))
+        object.__setattr__(self, "x_scale", _number("x_scale", self.x_scale, low=0.0, strict=True))
         object.__setattr__(self, "neighbourhood",
                            _integer("neighbourhood", self.neighbourhood, 0))
         object.__setattr__(self, "max_iter", _integer("max_iter", self.max_iter, 1))
+        object.__setattr__(self, "ensemble", _integer("ensemble", self.ensemble, 0))
+        object.__setattr__(self, "ensemble_seed", _integer("ensemble_seed", self.ensemble_seed, 0))
+        object.__setattr__(self, "smoothing_window",
+                           _integer("smoothing_window", self.smoothing_window, 3))
+        if self.smoothing_window % 2 == 0:
+            raise ConfigError(f"SINDYcConfig.smoothing_window must be odd, got "
+                              f"{self.smoothing_window!r}")
         if self.differentiation not in DIFFERENTIATION_METHODS:
             raise ConfigError(f"SINDYcConfig.differentiation must be one of "
                               f"{DIFFERENTIATION_METHODS}, got {self.differentiation!r}")
         if self.library not in LIBRARY_KINDS:
             raise ConfigError(f"SINDYcConfig.library must be one of {LIBRARY_KINDS}, got "
                               f"{self.library!r}")
-        for name in ("normalize_columns", "unbias"):
+        for name in ("normalize_columns", "unbias", "input_products", "center"):
             if not isinstance(getattr(self, name), bool):
                 raise ConfigError(f"SINDYcConfig.{name} must be true or false, got "
                                   f"{getattr(self, name)!r}")
+
+    @classmethod
+    def study(cls, **changes: Any) -> SINDYcConfig:
+        """The study's settings (and this module's defaults before tuning): degree-2 library
+        over [x, u/10] with every u u term, STLSQ threshold 2e-4 and ridge 0.05 followed by the
+        unregularised refit, raw (uncentred, unnormalised) columns, no ensemble, 1-hop local
+        library, forward differences (the study's code took pysindy's centred default:
+        ``study(differentiation="centered")``). ``changes`` override any of them."""
+        base = {
+            "degree": 2, "threshold": 2e-4, "alpha": 0.05, "u_scale": 0.1,
+            "differentiation": "forward", "max_iter": 20, "normalize_columns": False,
+            "unbias": True, "input_products": True, "center": False, "x_scale": 1.0,
+            "ensemble": 0, "neighbourhood": 1,
+        }  # fmt: skip
+        return cls(**{**base, **changes})
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any]) -> SINDYcConfig:
-        """Inverse of :meth:`to_dict` (unknown keys rejected)."""
+        """Inverse of :meth:`to_dict` (unknown keys rejected).
+
+        Missing keys take the study's values (:meth:`study`): model files written before an
+        option existed were fitted the study's way.
+        """
         known = set(cls.__dataclass_fields__)
         unknown = set(data) - known
         if unknown:
             raise ConfigError(f"SINDYcConfig: unknown key(s) {sorted(unknown)}")
-        return cls(**dict(data))
+        return cls.study(**dict(data))
 
 
 def variable_names(station_ids: Sequence[str], meter_ids: Sequence[str]) -> tuple[str, ...]:
@@ -163,80 +247,171 @@ def variable_names(station_ids: Sequence[str], meter_ids: Sequence[str]) -> tupl
     return tuple(f"x[{s}]" for s in station_ids) + tuple(f"u[{m}]" for m in meter_ids)
 
 
-def _differentiation(method: str) -> Any:
+def _differentiation(method: str, window: int = 5) -> Any:
     import pysindy as ps
 
-    return ps.FiniteDifference(order=1) if method == "forward" else ps.FiniteDifference()
+    if method == "forward":
+        return ps.FiniteDifference(order=1)
+    if method == "smoothed":
+        return ps.SmoothedFiniteDifference(
+            order=1, smoother_kws={"window_length": window, "polyorder": 2}, save_smooth=True
+        )
+    return ps.FiniteDifference()
 
 
-def differentiate(x: np.ndarray, method: str = "forward") -> np.ndarray:
+def differentiate(x: np.ndarray, method: str = "forward", *, window: int = 5) -> np.ndarray:
     """Numerical time derivative of one trajectory's states over control steps (h = 1).
 
     Parameters
     ----------
     x : ndarray, shape (T, n)
         Occupancy (%).
-    method : {"forward", "centered"}
+    method : {"forward", "centered", "smoothed"}
+    window : int
+        Savitzky-Golay window (odd, >= 3) of ``"smoothed"``; shorter trajectories are not
+        smoothed.
 
     Returns
     -------
     ndarray, shape (T, n)
         dx/dt (% per control step); row k pairs with (x[k], u[k]) for k < T-1.
     """
+    return _derivative_and_states(np.asarray(x, dtype=np.float64), method, window)[0]
+
+
+def _derivative_and_states(
+    x: np.ndarray, method: str, window: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """(dx/dt, the states the library sees): the smoothed states for ``"smoothed"``."""
     if method not in DIFFERENTIATION_METHODS:
         raise ConfigError(f"differentiation must be one of {DIFFERENTIATION_METHODS}, got "
                           f"{method!r}")
-    x = np.asarray(x, dtype=np.float64)
     if x.shape[0] < 2:
         raise ModelError("need at least 2 states to differentiate")
-    if x.shape[0] == 2 or method == "forward":
+    if x.shape[0] == 2 or method == "forward" or (method == "smoothed" and x.shape[0] < window):
         # FiniteDifference(order=1) is the forward difference; with 2 points the centred
         # stencil does not fit, and the forward difference is the only one.
-        return np.asarray(_differentiation("forward")(x, 1.0))
-    return np.asarray(_differentiation(method)(x, 1.0))
+        return np.asarray(_differentiation("forward")(x, 1.0)), x
+    diff = _differentiation(method, window)
+    x_dot = np.asarray(diff(x, 1.0))
+    if method == "smoothed":
+        return x_dot, np.asarray(diff.smoothed_x_)
+    return x_dot, x
 
 
 def _samples(
     traj: Trajectory, config: SINDYcConfig
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(x[:T-1], u * u_scale, x_dot[:T-1]) of one trajectory."""
-    x_dot = differentiate(traj.x, config.differentiation)
-    return traj.x[:-1], traj.u * config.u_scale, x_dot[:-1]
+    x_dot, x = _derivative_and_states(traj.x, config.differentiation, config.smoothing_window)
+    return x[:-1], traj.u * config.u_scale, x_dot[:-1]
 
 
-def _stlsq(config: SINDYcConfig) -> Any:
+def _optimizer(config: SINDYcConfig) -> Any:
     import pysindy as ps
 
-    return ps.STLSQ(
+    stlsq = ps.STLSQ(
         threshold=config.threshold,
         alpha=config.alpha,
         max_iter=config.max_iter,
         normalize_columns=config.normalize_columns,
         unbias=config.unbias,
     )
+    if config.ensemble <= 1:
+        return stlsq
+    # Bagging: n_models STLSQ fits on bootstrap resamples of the rows, median coefficients.
+    return ps.EnsembleOptimizer(stlsq, bagging=True, n_models=config.ensemble)
+
+
+@contextmanager
+def _seeded(seed: int) -> Iterator[None]:
+    """pysindy's EnsembleOptimizer draws from numpy's global generator: seed it, then restore."""
+    state = np.random.get_state()  # noqa: NPY002
+    np.random.seed(seed)  # noqa: NPY002
+    try:
+        yield
+    finally:
+        np.random.set_state(state)  # noqa: NPY002
+
+
+def _library(
+    z: np.ndarray, config: SINDYcConfig, is_input: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """(theta (K, F), powers (F, d)): pysindy's PolynomialLibrary over z, minus u u terms.
+
+    With ``config.input_products`` False, monomials of total degree >= 2 in the inputs (u_j u_l,
+    u_j^2) are dropped; the set stays closed under lowering exponents, so a model fitted on
+    centred variables is still a polynomial over this set (:func:`_to_raw`).
+    """
+    import pysindy as ps
+
+    library = ps.PolynomialLibrary(degree=config.degree)
+    theta = np.asarray(library.fit_transform(z))
+    powers = np.asarray(library.powers_, dtype=np.int64)
+    if not config.input_products:
+        keep = powers[:, is_input].sum(axis=1) <= 1
+        theta, powers = theta[:, keep], powers[keep]
+    return theta, powers
+
+
+def _to_raw(
+    coefficients: np.ndarray, powers: np.ndarray, mean: np.ndarray, weight: np.ndarray
+) -> np.ndarray:
+    """Coefficients over monomials of w (z - mean) -> over monomials of z, same powers set.
+
+    prod_k (w_k (z_k - mean_k))^p_k = sum over q <= p of
+    prod_k w_k^p_k C(p_k, q_k) (-mean_k)^(p_k - q_k) z^q; every such z^q must be in ``powers``.
+    """
+    index = {row.tobytes(): j for j, row in enumerate(powers)}
+    rows, cols, vals = [], [], []
+    used = np.flatnonzero(np.any(coefficients != 0.0, axis=0))
+    for j in used:
+        p = powers[j]
+        variables = np.flatnonzero(p)
+        scale = float(np.prod(weight[variables] ** p[variables]))
+        for lowered in itertools.product(*(range(p[k] + 1) for k in variables)):
+            q = p.copy()
+            factor = scale
+            for k, qk in zip(variables, lowered, strict=True):
+                q[k] = qk
+                factor *= math.comb(int(p[k]), qk) * (-mean[k]) ** (int(p[k]) - qk)
+            target = index.get(q.tobytes())
+            if target is None:  # pragma: no cover - the libraries here are closed
+                raise ModelError("library is not closed under lowering exponents")
+            rows.append(j)
+            cols.append(target)
+            vals.append(factor)
+    f = powers.shape[0]
+    change = sp.csr_matrix((vals, (rows, cols)), shape=(f, f))
+    return np.asarray((change.T @ coefficients.T).T)
+
+
+def _regress(
+    z: np.ndarray, y: np.ndarray, config: SINDYcConfig, is_input: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """One STLSQ regression of y (K, r) on the library over z (K, d): (coef (r, F), powers)."""
+    mean = z.mean(axis=0) if config.center else np.zeros(z.shape[1])
+    weight = np.where(is_input, 1.0, config.x_scale)
+    transformed = config.center or config.x_scale != 1.0
+    theta, powers = _library((z - mean) * weight, config, is_input)
+    optimizer = _optimizer(config)
+    with _seeded(config.ensemble_seed):
+        optimizer.fit(theta, y)
+    coefficients = np.asarray(optimizer.coef_, dtype=np.float64).reshape(y.shape[1], -1)
+    if transformed:
+        coefficients = _to_raw(coefficients, powers, mean, weight)
+    return coefficients, powers
 
 
 def _fit_full(
     samples: list[tuple[np.ndarray, np.ndarray, np.ndarray]],
     config: SINDYcConfig,
-    names: tuple[str, ...],
 ) -> tuple[np.ndarray, np.ndarray, int]:
-    import pysindy as ps
-
-    model = ps.SINDy(
-        optimizer=_stlsq(config),
-        feature_library=ps.PolynomialLibrary(degree=config.degree),
-        differentiation_method=_differentiation(config.differentiation),
-    )
-    model.fit(
-        [s[0] for s in samples],
-        t=1.0,
-        x_dot=[s[2] for s in samples],
-        u=[s[1] for s in samples],
-        feature_names=list(names),
-    )
-    coefficients = np.asarray(model.coefficients(), dtype=np.float64)
-    powers = np.asarray(model.feature_library.powers_, dtype=np.int64)
+    z = np.concatenate([np.hstack([s[0], s[1]]) for s in samples])  # rows already paired
+    y = np.concatenate([s[2] for s in samples])
+    n = y.shape[1]
+    is_input = np.arange(z.shape[1]) >= n
+    coefficients, powers = _regress(z, y, config, is_input)
     return coefficients, powers, powers.shape[0] * coefficients.shape[0]
 
 
@@ -245,8 +420,6 @@ def _fit_local(
     config: SINDYcConfig,
     neighbourhood: Any,
 ) -> tuple[np.ndarray, np.ndarray, int]:
-    import pysindy as ps
-
     z = np.concatenate([np.hstack([s[0], s[1]]) for s in samples])  # rows already paired
     y = np.concatenate([s[2] for s in samples])
     n = y.shape[1]
@@ -255,14 +428,10 @@ def _fit_local(
     candidates = 0
     for i in range(n):
         variables = neighbourhood.variables(i)
-        library = ps.PolynomialLibrary(degree=config.degree)
-        theta = np.asarray(library.fit_transform(z[:, variables]))
-        optimizer = _stlsq(config)
-        optimizer.fit(theta, y[:, i])
-        local = np.asarray(library.powers_, dtype=np.int64)
+        coef, local = _regress(z[:, variables], y[:, i : i + 1], config, variables >= n)
         full = np.zeros((local.shape[0], d), dtype=np.int64)
         full[:, variables] = local
-        rows.append((full, np.asarray(optimizer.coef_, dtype=np.float64).ravel()))
+        rows.append((full, coef.ravel()))
         candidates += local.shape[0]
     union: dict[bytes, int] = {}
     stacked = []
@@ -281,7 +450,6 @@ def _fit_local(
         cols = rank[[union[row.tobytes()] for row in full]]
         coefficients[i, cols] = coef
     return coefficients, powers[order], candidates
-
 
 @dataclass(frozen=True, eq=False)
 class SINDYcModel:
@@ -406,11 +574,10 @@ class SINDYcModel:
             dataset = Dataset(tuple(dataset))
         started = time.perf_counter()
         samples = [_samples(t, config) for t in dataset]
-        names = variable_names(dataset.station_ids, dataset.meter_ids)
         with warnings.catch_warnings(record=True) as caught, blas_limit(blas_threads):
             warnings.simplefilter("always")
             if config.library == "full":
-                coefficients, powers, candidates = _fit_full(samples, config, names)
+                coefficients, powers, candidates = _fit_full(samples, config)
             else:
                 if topology is None:
                     raise ConfigError("library='local' needs a Topology (the network graph)")

@@ -44,8 +44,7 @@ def test_identify_writes_model_report_and_figure(results_dir: Path, tmp_path: Pa
     report = json.loads(result.report_path.read_text())
     assert report["validation"]["horizons"] == [1, 4, 7]
     assert report["holdout_seeds"] == [12, 13]
-    if kind == "dmdc":
-        assert result.accepted, result.validation.reasons
+    assert result.accepted, result.validation.reasons  # default (tuned) settings, every kind
 
 
 def test_local_library_needs_a_network(results_dir: Path, tmp_path: Path) -> None:

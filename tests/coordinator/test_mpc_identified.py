@@ -18,7 +18,14 @@ def dataset():
 
 @pytest.fixture(scope="module")
 def sindyc(dataset) -> SINDYcModel:
-    return SINDYcModel.fit(dataset, SINDYcConfig(normalize_columns=True))
+    """The study's pipeline with normalised columns: a strongly nonlinear fitted model."""
+    return SINDYcModel.fit(dataset, SINDYcConfig.study(normalize_columns=True))
+
+
+@pytest.fixture(scope="module")
+def sindyc_default(dataset) -> SINDYcModel:
+    """The default (tuned, ridge-regularised) pipeline."""
+    return SINDYcModel.fit(dataset, SINDYcConfig())
 
 
 def _points(dataset, count: int, seed: int):
@@ -45,11 +52,20 @@ def test_casadi_step_equals_predict_and_sparsity_covers_jacobians(kind, dataset,
 
 @pytest.mark.xfail(
     strict=True,
-    reason="known shortfall (issue 5, open): on this strongly nonlinear fitted SINDYc model the "
-    "Gauss-Newton SQP stops in other local optima than IPOPT, up to 4.4x its objective on these "
-    "50 recorded states; the bar is 1 %",
+    reason="known shortfall (issue 5, open): this strongly nonlinear fitted SINDYc model has "
+    "many local optima; with multiple shooting and the multi-start the SQP is within 1 % of "
+    "IPOPT or lower on 38 of these 50 states (lower on 36), but up to 2.34x its objective on the "
+    "rest (IPOPT itself, started elsewhere, lands in other optima too); the bar is 1 % on all",
 )
 def test_sqp_on_sindyc_within_one_percent_of_ipopt(dataset, sindyc) -> None:
+    _sqp_within_one_percent_of_ipopt(dataset, sindyc)
+
+
+def test_sqp_on_default_sindyc_within_one_percent_of_ipopt(dataset, sindyc_default) -> None:
+    _sqp_within_one_percent_of_ipopt(dataset, sindyc_default)
+
+
+def _sqp_within_one_percent_of_ipopt(dataset, sindyc) -> None:
     pytest.importorskip("casadi", reason="CasADi (test extra) is not installed")
     from coordinator.mpc_reference import IpoptMPC
 

@@ -22,7 +22,7 @@ from tests.coordinator.helpers import (
     true_model,
 )
 
-EXACT = SINDYcConfig(threshold=1e-4, alpha=1e-6)
+EXACT = SINDYcConfig.study(threshold=1e-4, alpha=1e-6)
 
 
 def _assert_recovers(model: SINDYcModel, rtol: float, atol: float) -> None:
@@ -79,17 +79,20 @@ def test_local_library_recovers_and_respects_neighbourhood(known_data) -> None:
         SINDYcModel.fit(known_data, dataclasses.replace(EXACT, library="local"))
 
 
-def test_local_library_grows_linearly(corridor_data) -> None:
+@pytest.mark.parametrize(("hops", "sizes"), [(1, (6, 12)), (2, (12, 24))])
+def test_local_library_grows_linearly(hops, sizes) -> None:
     from coordinator.synthetic import CorridorConfig, corridor_dataset
 
     counts = {}
-    for n in (6, 12):
+    for n in sizes:
         data = corridor_dataset(CorridorConfig(n=n, steps=10), range(2))
-        local = SINDYcModel.fit(data, SINDYcConfig(library="local"), corridor_topology(n))
+        config = SINDYcConfig(library="local", neighbourhood=hops)
+        local = SINDYcModel.fit(data, config, corridor_topology(n))
         counts[n] = local.fit_info["n_candidate_terms"]
-    assert counts[12] < 2.3 * counts[6]
-    full_terms = {n: n * (2 * n + 1) * (2 * n + 2) // 2 for n in (6, 12)}
-    assert full_terms[12] > 7 * full_terms[6]
+    small, large = sizes
+    assert counts[large] < 2.3 * counts[small]
+    full_terms = {n: n * (2 * n + 1) * (2 * n + 2) // 2 for n in sizes}
+    assert full_terms[large] > 7 * full_terms[small]
 
 
 def test_trajectories_are_not_concatenated(known_data) -> None:
@@ -188,3 +191,94 @@ def test_cubic_library_jacobians(known_data, rng) -> None:
     a_fd, b_fd = finite_difference_jacobians(model, x, u)
     np.testing.assert_allclose(a, a_fd, rtol=1e-5, atol=1e-7)
     np.testing.assert_allclose(b, b_fd, rtol=1e-5, atol=1e-9)
+
+
+# ------------------------------------------------------------ pipeline options (tuning)
+STUDY_EXACT = SINDYcConfig.study(threshold=0.0, alpha=0.0)
+
+
+def test_study_settings_match_pysindy_sindy(known_data) -> None:
+    """The study's pipeline is pysindy's SINDy(PolynomialLibrary(2), STLSQ) on forward
+    differences, coefficient for coefficient."""
+    import pysindy as ps
+
+    config = SINDYcConfig.study()
+    model = SINDYcModel.fit(known_data, config)
+    reference = ps.SINDy(
+        optimizer=ps.STLSQ(threshold=config.threshold, alpha=config.alpha),
+        feature_library=ps.PolynomialLibrary(degree=2),
+    )
+    reference.fit([t.x[:-1] for t in known_data], t=1.0,
+                  x_dot=[np.diff(t.x, axis=0) for t in known_data],
+                  u=[t.u * config.u_scale for t in known_data])
+    np.testing.assert_array_equal(model.coefficients, reference.coefficients())
+    np.testing.assert_array_equal(model.powers, reference.feature_library.powers_)
+
+
+@pytest.mark.parametrize("library", ["full", "local"])
+@pytest.mark.parametrize(("center", "x_scale"), [(True, 1.0), (False, 0.01), (True, 0.01)])
+def test_centred_and_scaled_fits_expand_back_to_the_true_model(known_data, library, center,
+                                                                x_scale) -> None:
+    config = dataclasses.replace(STUDY_EXACT, center=center, x_scale=x_scale, library=library)
+    model = SINDYcModel.fit(known_data, config, Topology.chain(STATIONS, METERS))
+    truth = true_model()
+    est = {tuple(p): model.coefficients[:, j] for j, p in enumerate(model.powers)}
+    for j, key in enumerate(map(tuple, truth.powers)):
+        np.testing.assert_allclose(est[key], truth.coefficients[:, j], rtol=1e-6, atol=1e-8)
+    x, u = known_data[0].x[:-1], known_data[0].u
+    np.testing.assert_allclose(model.predict_many(x, u), known_data[0].x[1:], atol=1e-8)
+
+
+@pytest.mark.parametrize("library", ["full", "local"])
+def test_without_input_products(corridor_data, library) -> None:
+    train, _ = corridor_data
+    config = SINDYcConfig.study(input_products=False, library=library)
+    model = SINDYcModel.fit(train, config, corridor_topology(6))
+    n = model.n_stations
+    u_degree = model.powers[:, n:].sum(axis=1)
+    assert u_degree.max() == 1
+    assert np.any(model.powers[:, :n].sum(axis=1) == 2)  # x x terms kept
+    assert np.any((u_degree == 1) & (model.powers[:, :n].sum(axis=1) == 1))  # x u terms kept
+    full = SINDYcModel.fit(train, SINDYcConfig.study(library=library), corridor_topology(6))
+    assert model.fit_info["n_candidate_terms"] < full.fit_info["n_candidate_terms"]
+
+
+def test_ensemble_is_reproducible_and_leaves_numpy_state(corridor_data) -> None:
+    train, _ = corridor_data
+    config = SINDYcConfig.study(ensemble=5, normalize_columns=True, unbias=False)
+    np.random.seed(7)  # noqa: NPY002 - the global generator pysindy's bagging uses
+    before = np.random.random()  # noqa: NPY002
+    np.random.seed(7)  # noqa: NPY002
+    first = SINDYcModel.fit(train, config)
+    assert np.random.random() == before  # noqa: NPY002
+    again = SINDYcModel.fit(train, config)
+    np.testing.assert_array_equal(first.coefficients, again.coefficients)
+    other = SINDYcModel.fit(train, dataclasses.replace(config, ensemble_seed=1))
+    assert not np.array_equal(first.coefficients, other.coefficients)
+    single = SINDYcModel.fit(train, dataclasses.replace(config, ensemble=0))
+    assert not np.array_equal(first.coefficients, single.coefficients)
+
+
+def test_smoothed_differentiation(known_data) -> None:
+    from scipy.signal import savgol_filter
+
+    x = known_data[0].x
+    smooth = savgol_filter(x, 5, 2, axis=0)
+    np.testing.assert_allclose(differentiate(x, "smoothed")[:-1], np.diff(smooth, axis=0))
+    np.testing.assert_allclose(differentiate(x[:4], "smoothed"), differentiate(x[:4]))
+    model = SINDYcModel.fit(known_data, SINDYcConfig(differentiation="smoothed"))
+    assert model.config.differentiation == "smoothed"
+    with pytest.raises(ConfigError, match="smoothing_window must be odd"):
+        SINDYcConfig(smoothing_window=4)
+
+
+def test_config_round_trip_and_older_files() -> None:
+    config = SINDYcConfig(center=True, ensemble=3)
+    assert SINDYcConfig.from_dict(config.to_dict()) == config
+    # a file written before the pipeline options existed: the missing ones are the study's
+    old = {k: v for k, v in SINDYcConfig.study().to_dict().items()
+           if k in ("degree", "threshold", "alpha", "u_scale", "differentiation", "library",
+                    "neighbourhood", "max_iter", "normalize_columns", "unbias")}
+    assert SINDYcConfig.from_dict(old) == SINDYcConfig.study()
+    with pytest.raises(ConfigError, match="unknown key"):
+        SINDYcConfig.from_dict({"lambda": 1.0})
