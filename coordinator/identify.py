@@ -163,7 +163,8 @@ def identify(
     library : {"full", "local"}
         SINDYc library (ignored for DMDc).
     threshold : float, optional
-        STLSQ threshold (default: the config's, the study's 2e-4).
+        STLSQ threshold (default: the config's; :class:`SINDYcConfig`'s default is 0.1 on
+        normalised columns, :meth:`SINDYcConfig.study` has 2e-4 on raw columns).
     kind : {"sindyc", "dmdc"}
     holdout_seeds : None, fraction or sequence of int
         See :func:`choose_holdout`.

@@ -11,9 +11,9 @@ Time is measured in control steps, so f is in % per control step.
 Pairing of x and u for pysindy. A trajectory has T states and T-1 rates, u[k] applied between
 x[k] and x[k+1]. The derivative is computed by the configured pysindy differentiation method on
 the full state sequence x[0..T-1] of each trajectory separately, then the T-1 samples
-(x[k], u[k]) -> x_dot[k], k = 0..T-2, are handed to pysindy as one list entry per trajectory
-(x[:T-1], u, x_dot[:T-1]); x[T-1] only enters through the differences. Nothing is padded and no
-difference straddles two trajectories.
+(x[k], u[k]) -> x_dot[k], k = 0..T-2, of every trajectory are stacked as rows of one regression;
+x[T-1] only enters through the differences. Nothing is padded and no difference straddles two
+trajectories.
 
 * ``differentiation="forward"`` (default): pysindy ``FiniteDifference(order=1)``, i.e.
   x_dot[k] = x[k+1] - x[k]. Then the regression is exactly the one-step-ahead fit of the discrete
@@ -109,16 +109,22 @@ class SINDYcConfig:
     * ``normalize_columns=True``: STLSQ thresholds and shrinks the coefficients of unit-norm
       library columns, so the ridge acts on x, u, x x and x u terms alike;
     * ``unbias=False``: the ridge (``alpha=0.1``) is kept, it is what makes the rollouts stable;
-    * ``threshold=0.5``, on those normalised coefficients, prunes the weakest terms. On
-      glendale 0.25-2 fit equally well; 2 zeroed every coefficient of the full library on
-      25- and 50-station corridors (the ridge spreads the fit thinly over thousands of
-      correlated columns), 0.5 did not. Normalised coefficients grow like sqrt(samples);
+    * ``threshold=0.1``, on those normalised coefficients, prunes the weakest terms. On
+      glendale anything from 0.05 to 2 fits equally well, and the local library hardly depends
+      on it. The full library does: the ridge spreads the fit thinly over its thousands of
+      correlated columns. With 60 samples, 2 zeroed every coefficient on synthetic 25- and
+      50-station corridors, and on the recorded 100-station corridor 0.5 left 21 (a persistence
+      model, rejected) where 0.1 gave an accepted one (at 50 stations 4-step RMSE 1.79 % with
+      0.5, 1.33 % with 0.1). Normalised coefficients grow like sqrt(samples);
     * ``input_products=False`` (no u u terms) and ``neighbourhood=2`` for the local library.
 
     The target stays the forward difference x(k+1) - x(k): this *is* the discrete-map fit (what
     pysindy's ``DiscreteSINDy`` does, but with x(k+1) - x(k) as the target the ridge pulls
-    towards persistence, x(k+1) = x(k), instead of towards x(k+1) = 0, which was worse). Centred
-    columns, ``"centered"``/``"smoothed"`` derivatives and bagging were tried and were no better.
+    towards persistence, x(k+1) = x(k), instead of towards x(k+1) = 0, which was worse). Also
+    tried on glendale: centred columns (worse, unstable unless alpha >= 3), ``"centered"`` and
+    ``"smoothed"`` derivatives (worse), degree 1 (worse), rescaling x and u (no effect with
+    normalised columns), bagging with 20 models (within 0.04 % of the single fit at 4 steps,
+    for 5-10 times the fit time).
 
     Attributes
     ----------
@@ -163,7 +169,7 @@ class SINDYcConfig:
     """
 
     degree: int = 2
-    threshold: float = 0.5
+    threshold: float = 0.1
     alpha: float = 0.1
     u_scale: float = 0.1
     differentiation: str = "forward"

@@ -155,7 +155,12 @@ def build_parser() -> argparse.ArgumentParser:
         default="full",
         help="SINDYc library: full, or restricted to network neighbours",
     )
-    p.add_argument("--threshold", type=float, help="STLSQ threshold (default: the study's 2e-4)")
+    p.add_argument(
+        "--threshold",
+        type=float,
+        help="STLSQ threshold on normalised library columns (default: the tuned pipeline's 0.1; "
+        "the study used 2e-4 without normalisation)",
+    )
     p.add_argument("--scenario", help="scenario for the network topology (default: the data's)")
     p.set_defaults(func=_cmd_identify)  # fmt: skip
 
