@@ -102,3 +102,34 @@ def test_learn_online_collects_fits_validates_and_controls(tmp_path, single_mode
     assert (tmp_path / "run" / "coordinator" / "model.json").is_file()
     sources = [s[0] for s in out.result.sources]
     assert sources[first + 1] == "mpc" and "hold" not in sources
+
+
+def test_ctrl_c_stops_every_child(tmp_path) -> None:
+    """SIGINT to the launcher (Ctrl-C) mid-run: it exits and leaves no process behind."""
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    out = tmp_path / "run"
+    launcher = subprocess.Popen(
+        [sys.executable, "-m", "rampnet.cli", "launch", "--scenario", "corridor:3",
+         "--duration", "2400", "--burn-in", "240", "--pace", "1", "--out", str(out),
+         "--no-progress"],
+        stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+    )  # fmt: skip
+
+    def children() -> list[str]:
+        found = subprocess.run(["pgrep", "-f", str(out)], capture_output=True, text=True)
+        return [p for p in found.stdout.split() if int(p) != launcher.pid]
+
+    deadline = time.monotonic() + 120
+    while not (out / "bridge" / "steps.jsonl").exists() and time.monotonic() < deadline:
+        time.sleep(0.5)
+    time.sleep(2.0)
+    assert len(children()) >= 4  # bridge and three agents running
+    launcher.send_signal(signal.SIGINT)
+    launcher.wait(timeout=60)
+    assert launcher.returncode != 0
+    time.sleep(1.0)
+    assert children() == []
