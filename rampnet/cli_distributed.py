@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import argparse
 import logging
+import signal
 import sys
 from pathlib import Path
 from typing import Any
@@ -202,6 +203,11 @@ def _cmd_launch(args: argparse.Namespace) -> int:
         pace_s=args.pace,
         bridge_grace_s=args.bridge_grace,
     )
+    def stop(signum: int, frame: object) -> None:
+        raise KeyboardInterrupt(f"signal {signum}")
+
+    # SIGTERM (a supervisor stopping the run) stops every child as Ctrl-C does.
+    signal.signal(signal.SIGTERM, stop)
     output = launch(scenario, config, Path(args.out), progress=not args.no_progress)
     d = output.distributed
     print(output.summary.to_string(index=False))

@@ -117,6 +117,9 @@ def test_ctrl_c_stops_every_child(tmp_path) -> None:
          "--duration", "2400", "--burn-in", "240", "--pace", "1", "--out", str(out),
          "--no-progress"],
         stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+        # A shell running the tests in the background may have SIGINT ignored; a terminal's
+        # Ctrl-C is not.
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
     )  # fmt: skip
 
     def children() -> list[str]:
