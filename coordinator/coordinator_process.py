@@ -5,9 +5,12 @@ Life cycle (:class:`Phase`):
 * ``COLLECTING``: every :class:`~agents.protocol.NetworkState` is recorded as (x(k), u(k)) while
   the agents run their local laws; the coordinator answers each step with a ``no_plan`` so the
   agents need not wait for their deadline.
-* ``FITTING`` → ``VALIDATING``: once ``min_steps`` are recorded, a background thread fits the
-  model (:func:`coordinator.identify.identify`) on the recorded data cut into chunks, the last
-  ones held out, and validates it; recording and answering go on meanwhile.
+* ``FITTING`` (fit, then validation): once ``min_steps`` are recorded, a background thread fits
+  the model (:func:`coordinator.identify.identify`) on the recorded data cut into chunks and
+  validates it on the last ones, held out; recording and answering go on meanwhile. The
+  validation verdict takes the coordinator to ``CONTROLLING`` (accepted) or back to
+  ``COLLECTING`` (rejected, reasons logged); both steps run in the one thread, so the solve log
+  shows ``fitting`` for the whole time.
 * ``CONTROLLING``: an accepted model drives the MPC, which plans every step. With
   ``refit_every`` the model is refitted on the data collected since, and replaced when the new
   one is accepted.
@@ -73,7 +76,6 @@ _LOG_FIELDS = (
 class Phase(enum.Enum):
     COLLECTING = "collecting"
     FITTING = "fitting"
-    VALIDATING = "validating"
     CONTROLLING = "controlling"
 
 
@@ -468,7 +470,7 @@ def _start_fit(
 def _take_fit(
     fitter: _Fitter, phase: Phase, model_file: Path, load: Callable[[Path], None]
 ) -> tuple[Phase, int]:
-    """VALIDATING: take the fit thread's validated model if accepted; the next phase."""
+    """Take the fit thread's model if its validation accepted it; the next phase."""
     steps = fitter.steps
     if fitter.error is not None or fitter.result is None:
         log.warning("coordinator: fit failed: %s", fitter.error)

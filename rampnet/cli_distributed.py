@@ -5,12 +5,14 @@ from __future__ import annotations
 
 import argparse
 import logging
+import re
 import signal
 import sys
 from pathlib import Path
 from typing import Any
 
 from rampnet.cli_args import positive_seconds, scenario_from_args
+from rampnet.errors import ConfigError
 
 __all__ = ["add_distributed_commands"]
 
@@ -128,10 +130,12 @@ def _cmd_coordinator(args: argparse.Namespace) -> int:
     _logging()
     scenario = scenario_from_args(args)
     bus, key, faults = _bus(args)
-    slow = ()
+    slow: tuple[int, ...] = ()
     if args.slow_steps:
-        lo, _, hi = args.slow_steps.partition("-")
-        slow = tuple(range(int(lo), int(hi or lo) + 1))
+        m = re.fullmatch(r"(-?\d+)(?:-(-?\d+))?", args.slow_steps.strip())
+        if m is None:
+            raise ConfigError(f"--slow-steps {args.slow_steps!r} is not K or K1-K2")
+        slow = tuple(range(int(m.group(1)), int(m.group(2) or m.group(1)) + 1))
     config = CoordinatorConfig(
         kind=args.kind,
         model_path=args.model,
