@@ -5,6 +5,8 @@ Stable-Baselines3 PPO policy: SuperSuit turns the ParallelEnv into a vector env 
 agent (``pettingzoo_env_to_vec_env_v1``) and hands it to SB3 (``concat_vec_envs_v1``)::
 
     python examples/train_marl.py --scenario corridor:3 --timesteps 6000 --out results/marl
+    python examples/train_marl.py --scenario glendale --budget-s 3600 --timesteps 1000000 \
+        --out results/marl_glendale    # about an hour of training, whole episodes
 
 Files written into ``--out``:
 
@@ -13,17 +15,20 @@ Files written into ``--out``:
 * ``training_log.csv``: one row per episode: SUMO seed, timesteps so far, wall time (s) and the
   agents' undiscounted returns (mean, min, max; with ``shared_tts`` the return is −TTS of the
   analysis window in veh·h);
-* ``training.json``: settings, timesteps, episodes and training wall time (s).
+* ``training.json``: settings, timesteps, episodes, training wall time (s), the wall-time
+  budget (``--budget-s``) and whether it ended the run before ``--timesteps``.
 
 One env step is one control interval for every agent at once, and SB3 counts one timestep per
 agent: timesteps = intervals × meters. libsumo runs one SUMO per process, so the vector env holds
 one copy of the environment, in this process.
 
-The policy acts in [−2, 0], mapped onto the scenario's [r_min, r_max] by SuperSuit's
+The policy acts in a box mapped onto the scenario's [r_min, r_max] by SuperSuit's
 ``action_lambda_v1`` with :func:`rampnet.policy_controller.rate_from_action` (the map the
-``policy`` controller applies). SB3's Gaussian policy starts at mean 0, so training starts from
-r_max, i.e. no metering (with the bundled scenarios' r_max × green_s = 3600 s/h a meter at r_max
-shows green throughout), and explores metering from there.
+``policy`` controller applies). SB3's Gaussian policy starts at mean 0, so the box sets where
+training starts (``--start``): ``open`` ([−2, 0], the default) starts from r_max, i.e. no
+metering (with the bundled scenarios' r_max × green_s = 3600 s/h a meter at r_max shows green
+throughout), and explores metering from there; ``mid`` ([−1, 1]) starts from the middle of the
+rate range (1000 veh/h for [200, 1800]).
 
 Every episode ends by truncation at the end of the analysis window (the environment never
 terminates), and the observation has no clock. The ends are handed to SB3 as time limits, so PPO
@@ -51,7 +56,7 @@ import supersuit as ss
 import torch
 from gymnasium import spaces
 from stable_baselines3 import PPO
-from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 from stable_baselines3.common.utils import set_random_seed
 from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper, VecMonitor, VecNormalize
 from stable_baselines3.common.vec_env.base_vec_env import VecEnvStepReturn
@@ -60,7 +65,11 @@ import sim
 from rampnet.policy_controller import rate_from_action
 from sim.rewards import REWARDS
 
-_ACTION_BOX = spaces.Box(-2.0, 0.0, shape=(1,), dtype=np.float32)
+#: Action box of the policy by ``--start``: its mean 0 is r_max (``open``) or mid-range (``mid``).
+ACTION_BOXES = {
+    "open": spaces.Box(-2.0, 0.0, shape=(1,), dtype=np.float32),
+    "mid": spaces.Box(-1.0, 1.0, shape=(1,), dtype=np.float32),
+}
 _LOG_COLUMNS = ["episode", "sumo_seed", "timesteps", "wall_s", "return_mean", "return_min",
                 "return_max"]  # fmt: skip
 
@@ -108,6 +117,40 @@ class EpisodeLog(BaseCallback):
         self._file.close()
 
 
+class WallClockBudget(BaseCallback):
+    """Stop training at the end of the episode after which the next one would overrun a budget.
+
+    The next episode is assumed to take as long as the longest one so far, so a run stops at
+    whole episodes and stays within ``budget_s`` (unless a single episode is longer than it).
+
+    Parameters
+    ----------
+    budget_s : float
+        Training wall-time budget (s).
+    """
+
+    def __init__(self, budget_s: float) -> None:
+        super().__init__()
+        self.budget_s = budget_s
+        self.stopped_early = False
+        self._started = self._episode_started = time.perf_counter()
+        self._longest_s = 0.0
+
+    def _on_training_start(self) -> None:
+        self._started = self._episode_started = time.perf_counter()
+
+    def _on_step(self) -> bool:
+        if not self.locals["dones"].all():
+            return True
+        now = time.perf_counter()
+        self._longest_s = max(self._longest_s, now - self._episode_started)
+        self._episode_started = now
+        if now - self._started + self._longest_s > self.budget_s:
+            self.stopped_early = True
+            return False
+        return True
+
+
 class TimeLimitEnds(VecEnvWrapper):
     """Mark every episode end as a time limit, and hand SB3 ``dones`` as bool.
 
@@ -136,6 +179,7 @@ def make_vec_env(
     gamma: float,
     duration_s: float | None = None,
     burn_in_s: float | None = None,
+    start: str = "open",
 ) -> VecEnv:
     """The ParallelEnv as an SB3 vector env, one slot per agent, its SUMO seeds from ``seed``.
 
@@ -151,6 +195,8 @@ def make_vec_env(
         Discount of the return whose running std scales the rewards.
     duration_s, burn_in_s : float, optional
         Override the scenario's analysis window and burn-in (s).
+    start : {"open", "mid"}
+        The policy's action box, a key of :data:`ACTION_BOXES`.
 
     Returns
     -------
@@ -159,11 +205,12 @@ def make_vec_env(
         SuperSuit's vector env.
     """
     env = sim.parallel_env(scenario, reward=reward, duration_s=duration_s, burn_in_s=burn_in_s)
-    low, high = float(_ACTION_BOX.low[0]), float(_ACTION_BOX.high[0])
+    box = ACTION_BOXES[start]
+    low, high = float(box.low[0]), float(box.high[0])
     env = ss.action_lambda_v1(
         env,
         lambda action, space: rate_from_action(action, low, high, space.low, space.high),
-        lambda space: _ACTION_BOX,
+        lambda space: box,
     )
     vec = ss.pettingzoo_env_to_vec_env_v1(env)
     # concat_vec_envs_v1 works on a pickled copy of ``env``; that copy is the one that runs.
@@ -182,6 +229,8 @@ def _parse_args(argv: list[str] | None) -> argparse.Namespace:
     parser.add_argument("--seed", type=int, default=1000,
                         help="torch/numpy seed; SUMO seeds of training: seed+1, ...")  # fmt: skip
     parser.add_argument("--reward", default="shared_tts", choices=sorted(REWARDS))
+    parser.add_argument("--start", default="open", choices=sorted(ACTION_BOXES),
+                        help="where training starts: open = r_max, mid = mid-range rate")
     parser.add_argument("--duration", type=float, help="analysis window (s)")
     parser.add_argument("--burn-in", type=float, help="burn-in (s)")
     parser.add_argument("--n-steps", type=int, default=120, help="rollout intervals per update")
@@ -191,6 +240,8 @@ def _parse_args(argv: list[str] | None) -> argparse.Namespace:
     parser.add_argument("--gamma", type=float, default=0.97)
     parser.add_argument("--log-std-init", type=float, default=-1.0,
                         help="initial log std of the actions (box of width 2)")  # fmt: skip
+    parser.add_argument("--budget-s", type=float,
+                        help="training wall-time budget (s): stop at whole episodes within it")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     return parser.parse_args(argv)
 
@@ -198,11 +249,14 @@ def _parse_args(argv: list[str] | None) -> argparse.Namespace:
 def main(argv: list[str] | None = None) -> int:
     """Train, save ``policy.zip``, ``training_log.csv`` and ``training.json``; return 0."""
     args = _parse_args(argv)
+    if args.budget_s is not None and not args.budget_s > 0:
+        raise SystemExit(f"--budget-s must be > 0 s, got {args.budget_s}")
     args.out.mkdir(parents=True, exist_ok=True)
     torch.set_num_threads(1)  # a small MLP; SUMO runs in this process between updates
     set_random_seed(args.seed)
     vec = make_vec_env(args.scenario, reward=args.reward, seed=args.seed, gamma=args.gamma,
-                       duration_s=args.duration, burn_in_s=args.burn_in)  # fmt: skip
+                       duration_s=args.duration, burn_in_s=args.burn_in,
+                       start=args.start)  # fmt: skip
     model = PPO(
         "MlpPolicy",
         vec,
@@ -215,8 +269,13 @@ def main(argv: list[str] | None = None) -> int:
         device="cpu",
     )
     log = EpisodeLog(args.out / "training_log.csv", first_seed=args.seed + 1)
+    callbacks: list[BaseCallback] = [log]
+    budget = None if args.budget_s is None else WallClockBudget(args.budget_s)
+    if budget is not None:
+        callbacks.append(budget)
     started = time.perf_counter()
-    model.learn(total_timesteps=args.timesteps, callback=log, progress_bar=not args.no_progress)
+    model.learn(total_timesteps=args.timesteps, callback=CallbackList(callbacks),
+                progress_bar=not args.no_progress)  # fmt: skip
     wall_s = time.perf_counter() - started
     model.save(args.out / "policy.zip")
     vec.close()
@@ -228,6 +287,8 @@ def main(argv: list[str] | None = None) -> int:
         "episodes": log.episodes,
         "training_sumo_seeds": [args.seed + 1, args.seed + log.episodes] if log.episodes else [],
         "train_wall_s": round(wall_s, 1),
+        "budget_s": args.budget_s,
+        "stopped_by_budget": bool(budget and budget.stopped_early),
         "policy": str(args.out / "policy.zip"),
         "python": platform.python_version(),
         "torch": torch.__version__,

@@ -5,6 +5,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import multiprocessing
+import re
 import time
 from collections.abc import Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
@@ -130,7 +131,9 @@ def save_run_trajectory(result: EpisodeResult, out: Path, dither_veh_h: float) -
     from coordinator.dataset import save_trajectory, trajectory_from_measurements
 
     scenario = result.scenario
-    path = out / "trajectories" / f"{result.controller}_seed{result.seed}.npz"
+    # A label may hold a path (``policy:runs/a/policy.zip``): one flat file name per run.
+    stem = re.sub(r"[^\w.+:-]", "_", result.controller)
+    path = out / "trajectories" / f"{stem}_seed{result.seed}.npz"
     path.parent.mkdir(parents=True, exist_ok=True)
     trajectory = trajectory_from_measurements(
         [m for m in result.measurements if m.k >= -1],
@@ -185,7 +188,8 @@ def run_comparison(
     Runs go to worker processes (libsumo holds one simulation per process); ``jobs`` of them at
     once. Files written: ``summary.csv``, ``stations.csv``, ``meters.csv``,
     ``timeseries.parquet``, ``tables.md``, ``runs.json``, PNG plots, and each run's (x, u)
-    trajectory as ``trajectories/<controller>_seed<seed>.npz`` (written as soon as the run ends).
+    trajectory as ``trajectories/<controller>_seed<seed>.npz`` (written as soon as the run ends;
+    characters of the label other than letters, digits and ``. + : -`` become ``_``).
     MPC controllers without a model file get one identified first (``models/``) from ALINEA runs
     on ``train_seeds``.
 

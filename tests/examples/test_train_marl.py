@@ -56,3 +56,39 @@ def test_policy_runs_in_compare(trained: Path, tmp_path: Path) -> None:
     meter = ts[(ts["controller"] == specs[1].label) & (ts["element"] == "meter") & (ts["k"] >= 0)]
     assert len(meter) == 5 and set(meter["source"]) == {"policy"}
     assert meter["rate_veh_h"].between(200.0, 1800.0).all()
+    # The label holds a path; its trajectory is still one flat file in trajectories/.
+    files = sorted(p.name for p in (tmp_path / "trajectories").iterdir())
+    assert len(files) == 2 and all(p.is_file() for p in (tmp_path / "trajectories").iterdir())
+    assert files[0] == "none_seed1.npz" and files[1].startswith("policy:_")
+
+
+def test_budget_stops_at_whole_episodes_and_mid_start_begins_mid_range(tmp_path: Path) -> None:
+    subprocess.run(
+        [sys.executable, str(_SCRIPT), "--scenario", "single", "--duration", "480",
+         "--burn-in", "120", "--timesteps", "400", "--n-steps", "20", "--batch-size", "20",
+         "--budget-s", "0.001", "--start", "mid", "--out", str(tmp_path), "--no-progress"],
+        check=True, timeout=300,
+    )  # fmt: skip
+    info = json.loads((tmp_path / "training.json").read_text())
+    # The budget ends the run at the first episode end, long before 400 timesteps.
+    assert info["stopped_by_budget"] is True and info["budget_s"] == 0.001
+    assert info["episodes"] == 1 and info["timesteps"] == 4
+    assert len(pd.read_csv(tmp_path / "training_log.csv")) == 1
+    model = load_policy(tmp_path / "policy.zip")
+    assert (model.action_space.low[0], model.action_space.high[0]) == (-1.0, 1.0)
+    # No update yet: the policy's mean is still about 0, the middle of [200, 1800] veh/h.
+    scenario = load_scenario("single").with_control(duration_s=360, burn_in_s=120)
+    specs = parse_controllers(f"policy:{tmp_path / 'policy.zip'}")
+    run_comparison(scenario, specs, [1], tmp_path / "cmp", progress=False)
+    ts = pd.read_parquet(tmp_path / "cmp" / "timeseries.parquet")
+    rates = ts[(ts["element"] == "meter") & (ts["k"] >= 0)]["rate_veh_h"]
+    assert len(rates) == 3 and rates.between(900.0, 1100.0).all()
+
+
+def test_budget_must_be_positive(tmp_path: Path) -> None:
+    result = subprocess.run(
+        [sys.executable, str(_SCRIPT), "--scenario", "single", "--budget-s", "0",
+         "--out", str(tmp_path), "--no-progress"],
+        capture_output=True, text=True, timeout=300,
+    )  # fmt: skip
+    assert result.returncode != 0 and "--budget-s must be > 0 s, got 0.0" in result.stderr
