@@ -191,8 +191,11 @@ def _run_set(name: str, data: Any, args: argparse.Namespace) -> list[dict]:
     train, test = data.split_by_seed(held)
     topology = topology_from_scenario(load_scenario(args.scenario or data.scenarios[0]))
     n, m = len(data.station_ids), len(data.meter_ids)
-    print(f"{name}: {n} stations, {m} meters; fit seeds {list(train.seeds)} ({train.n_pairs} "
-          f"samples), held-out seeds {list(held)} ({test.n_pairs} samples)", file=sys.stderr)
+    print(
+        f"{name}: {n} stations, {m} meters; fit seeds {list(train.seeds)} ({train.n_pairs} "
+        f"samples), held-out seeds {list(held)} ({test.n_pairs} samples)",
+        file=sys.stderr,
+    )
     configs = {"study": SINDYcConfig.study(), "tuned": SINDYcConfig()}
     rows = []
     for settings in args.configs:
@@ -202,8 +205,9 @@ def _run_set(name: str, data: Any, args: argparse.Namespace) -> list[dict]:
             if args.neighbourhood is not None:
                 changes["neighbourhood"] = args.neighbourhood
             config = SINDYcConfig(**{**base.to_dict(), **changes})
-            label = f"sindyc-{library}" + (f"(k={config.neighbourhood})" if library == "local"
-                                            else "")
+            label = f"sindyc-{library}" + (
+                f"(k={config.neighbourhood})" if library == "local" else ""
+            )
             if library == "full":
                 mb = train.n_pairs * _full_terms(n, m, config.degree) * 8 / 1e6
                 if args.full_max_mb and mb > args.full_max_mb:
@@ -232,8 +236,10 @@ def _run_set(name: str, data: Any, args: argparse.Namespace) -> list[dict]:
 def _log(row: dict) -> None:
     if "fit_s" in row:
         verdict = "ACCEPTED" if row["accepted"] else "rejected: " + "; ".join(row["reasons"])
-        text = (f"fit {row['fit_s']:8.2f} s  4-step {row['rmse_4']:.3g} vs "
-                f"{row['persistence_4']:.3g} %  {verdict}")
+        text = (
+            f"fit {row['fit_s']:8.2f} s  4-step {row['rmse_4']:.3g} vs "
+            f"{row['persistence_4']:.3g} %  {verdict}"
+        )
     else:
         text = row.get("skipped") or row.get("error", "?")
     print(f"  {row['data']:<14} {row['model']:<13} {row['settings']:<6} {text}", file=sys.stderr)
@@ -291,16 +297,35 @@ def main(argv: list[str] | None = None) -> int:
                         help="leave-one-seed-out: every seed held out in turn, rows averaged "
                              "over the folds (accepted: in every fold)")  # fmt: skip
     parser.add_argument("--scenario", help="scenario of the data (default: the data's own)")
-    parser.add_argument("--configs", default="study,tuned",
-                        help="comma-separated: study (the study's settings), tuned (defaults)")
-    parser.add_argument("--neighbourhood", type=int, default=None,
-                        help="local library hops (default: the settings': study 1, tuned 2)")
-    parser.add_argument("--full-timeout", type=float, default=900.0,
-                        help="stop a full-library fit after this many seconds")
-    parser.add_argument("--full-max-mb", type=float, default=4000.0,
-                        help="skip a full-library fit whose library matrix exceeds this (MB)")
-    parser.add_argument("--repeat", type=int, default=1,
-                        help="fit each model this many times; the median wall time is reported")
+    parser.add_argument(
+        "--configs",
+        default="study,tuned",
+        help="comma-separated: study (the study's settings), tuned (defaults)",
+    )
+    parser.add_argument(
+        "--neighbourhood",
+        type=int,
+        default=None,
+        help="local library hops (default: the settings': study 1, tuned 2)",
+    )
+    parser.add_argument(
+        "--full-timeout",
+        type=float,
+        default=900.0,
+        help="stop a full-library fit after this many seconds",
+    )
+    parser.add_argument(
+        "--full-max-mb",
+        type=float,
+        default=4000.0,
+        help="skip a full-library fit whose library matrix exceeds this (MB)",
+    )
+    parser.add_argument(
+        "--repeat",
+        type=int,
+        default=1,
+        help="fit each model this many times; the median wall time is reported",
+    )
     parser.add_argument("--blas-threads", type=int, default=1)
     parser.add_argument("--out", type=Path, help="JSON results file")
     args = parser.parse_args(argv)

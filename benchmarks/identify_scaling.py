@@ -131,8 +131,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--steps", type=int, default=30, help="control steps per run")
     parser.add_argument("--data", nargs="*", type=Path, help="recorded trajectories instead")
     parser.add_argument("--scenario", help="scenario of --data (for the local topology)")
-    parser.add_argument("--neighbourhood", type=int, default=None,
-                        help="local library hops (default: the settings')")
+    parser.add_argument(
+        "--neighbourhood",
+        type=int,
+        default=None,
+        help="local library hops (default: the settings')",
+    )
     parser.add_argument("--threshold", type=float, default=None, help="STLSQ threshold")
     parser.add_argument(
         "--study",

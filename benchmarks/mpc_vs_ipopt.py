@@ -183,7 +183,8 @@ def summarise(records: list[dict]) -> list[dict]:
             summary["within_1pct_of_ipopt_multistart"] = float(np.mean(ms <= 1.01))
             summary["ipopt_default_within_1pct_of_its_multistart"] = float(np.mean(default <= 1.01))
             summary["ipopt_multistart_median_ms"] = float(
-                np.median([r["ipopt_multistart_s"] for r in rows]) * 1e3)
+                np.median([r["ipopt_multistart_s"] for r in rows]) * 1e3
+            )
         if "polish_gain" in rows[0]:
             gain = np.array([r["polish_gain"] for r in rows])
             summary["polish_gain_over_1pct"] = int(np.sum(gain > 0.01))
@@ -230,16 +231,31 @@ def markdown(summary: list[dict]) -> str:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--trajectories", default=_TRAJECTORIES, help="glob of trajectory npz")
-    parser.add_argument("--models", nargs="*", default=None,
-                        help=f"model files (default: {', '.join(_MODELS)} and {_TUNED})")
+    parser.add_argument(
+        "--models",
+        nargs="*",
+        default=None,
+        help=f"model files (default: {', '.join(_MODELS)} and {_TUNED})",
+    )
     parser.add_argument("--horizon", type=int, default=4)
     parser.add_argument("--target", default="15", help='ô in %%, or "auto" (model\'s targets)')
-    parser.add_argument("--sqp-option", action="append", default=[], metavar="NAME=VALUE",
-                        help="MPCConfig override for the SQP only (JSON value)")
-    parser.add_argument("--ipopt-starts", action="store_true",
-                        help="also IPOPT from the SQP's alternative plans (best kept)")
-    parser.add_argument("--polish", action="store_true",
-                        help="also IPOPT started at the SQP's plan (local-optimality check)")
+    parser.add_argument(
+        "--sqp-option",
+        action="append",
+        default=[],
+        metavar="NAME=VALUE",
+        help="MPCConfig override for the SQP only (JSON value)",
+    )
+    parser.add_argument(
+        "--ipopt-starts",
+        action="store_true",
+        help="also IPOPT from the SQP's alternative plans (best kept)",
+    )
+    parser.add_argument(
+        "--polish",
+        action="store_true",
+        help="also IPOPT started at the SQP's plan (local-optimality check)",
+    )
     parser.add_argument("--limit", type=int, default=0, help="use the first N states only")
     parser.add_argument("--out", type=Path, default=Path("results/mpc_vs_ipopt"))
     args = parser.parse_args()

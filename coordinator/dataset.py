@@ -75,7 +75,13 @@ def _array(where: str, name: str, value: Any, shape: tuple[int, int]) -> np.ndar
 
 
 def _check_range(
-    where: str, name: str, arr: np.ndarray, low: float, high: float, unit: str, *,
+    where: str,
+    name: str,
+    arr: np.ndarray,
+    low: float,
+    high: float,
+    unit: str,
+    *,
     strict_low: bool = False,
 ) -> None:
     below = arr <= low if strict_low else arr < low
@@ -147,8 +153,7 @@ class Trajectory:
         object.__setattr__(self, "seed", int(self.seed))
         for name in ("scenario", "controller"):
             if not isinstance(getattr(self, name), str):
-                raise DatasetError(f"{where}: {name} must be a string, got "
-                                   f"{getattr(self, name)!r}")
+                raise DatasetError(f"{where}: {name} must be a string, got {getattr(self, name)!r}")
         interval = self.interval_s
         if (
             isinstance(interval, bool)
@@ -156,8 +161,9 @@ class Trajectory:
             or not math.isfinite(interval)
             or interval <= 0
         ):
-            raise DatasetError(f"{where}: interval_s must be a finite number > 0 s, got "
-                               f"{interval!r}")
+            raise DatasetError(
+                f"{where}: interval_s must be a finite number > 0 s, got {interval!r}"
+            )
         object.__setattr__(self, "interval_s", float(interval))
         x_shape = np.shape(self.x)
         if len(x_shape) != 2 or x_shape[0] < 2:
@@ -284,8 +290,9 @@ class Dataset:
         wanted = set(seeds)
         chosen = tuple(t for t in self.trajectories if t.seed in wanted)
         if not chosen:
-            raise DatasetError(f"no trajectory has a seed in {sorted(wanted)}; seeds are "
-                               f"{list(self.seeds)}")
+            raise DatasetError(
+                f"no trajectory has a seed in {sorted(wanted)}; seeds are {list(self.seeds)}"
+            )
         return Dataset(chosen)
 
     def split_by_seed(self, holdout: Iterable[int]) -> tuple[Dataset, Dataset]:
@@ -299,8 +306,9 @@ class Dataset:
         held = set(holdout)
         missing = held - set(self.seeds)
         if missing:
-            raise DatasetError(f"held-out seed(s) {sorted(missing)} not in the data (seeds: "
-                               f"{list(self.seeds)})")
+            raise DatasetError(
+                f"held-out seed(s) {sorted(missing)} not in the data (seeds: {list(self.seeds)})"
+            )
         fit = [t for t in self.trajectories if t.seed not in held]
         test = [t for t in self.trajectories if t.seed in held]
         if not fit:

@@ -44,19 +44,22 @@ class DMDcConfig:
 
     def __post_init__(self) -> None:
         if self.rank is not None and (
-            isinstance(self.rank, bool) or not isinstance(self.rank, (int, np.integer))
+            isinstance(self.rank, bool)
+            or not isinstance(self.rank, (int, np.integer))
             or self.rank < 1
         ):
-            raise ConfigError(f"DMDcConfig.rank must be None or an integer >= 1, got "
-                              f"{self.rank!r}")
+            raise ConfigError(f"DMDcConfig.rank must be None or an integer >= 1, got {self.rank!r}")
         if not isinstance(self.affine, bool):
             raise ConfigError(f"DMDcConfig.affine must be true or false, got {self.affine!r}")
         if (
-            isinstance(self.u_scale, bool) or not isinstance(self.u_scale, (int, float))
-            or not math.isfinite(self.u_scale) or self.u_scale <= 0
+            isinstance(self.u_scale, bool)
+            or not isinstance(self.u_scale, (int, float))
+            or not math.isfinite(self.u_scale)
+            or self.u_scale <= 0
         ):
-            raise ConfigError(f"DMDcConfig.u_scale must be a finite number > 0, got "
-                              f"{self.u_scale!r}")
+            raise ConfigError(
+                f"DMDcConfig.u_scale must be a finite number > 0, got {self.u_scale!r}"
+            )
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -201,8 +204,10 @@ class DMDcModel:
         u = np.asarray(u, dtype=np.float64)
         n, m = len(self.station_ids), len(self.meter_ids)
         if x.shape[-1:] != (n,) or u.shape[-1:] != (m,) or x.shape[:-1] != u.shape[:-1]:
-            raise ModelError(f"expected x of shape (..., {n}) and u of shape (..., {m}) with the "
-                             f"same leading shape, got {x.shape} and {u.shape}")
+            raise ModelError(
+                f"expected x of shape (..., {n}) and u of shape (..., {m}) with the "
+                f"same leading shape, got {x.shape} and {u.shape}"
+            )
         return x, u
 
     def jacobian_sparsity(self) -> tuple[np.ndarray, np.ndarray]:

@@ -72,8 +72,9 @@ class IdentifyResult:
         return self.validation.accepted
 
 
-def choose_holdout(seeds: Sequence[int], holdout: Sequence[int] | float | int | None) -> tuple[
-        int, ...]:
+def choose_holdout(
+    seeds: Sequence[int], holdout: Sequence[int] | float | int | None
+) -> tuple[int, ...]:
     """Seeds to hold out for validation.
 
     Parameters
@@ -249,8 +250,9 @@ def identify(
         "targets": [t.to_dict() for t in targets],
         "figure": str(figure_path),
     }
-    report_path.write_text(json.dumps(json_ready(report_doc), indent=1, allow_nan=False) + "\n",
-                           encoding="utf-8")
+    report_path.write_text(
+        json.dumps(json_ready(report_doc), indent=1, allow_nan=False) + "\n", encoding="utf-8"
+    )
     return IdentifyResult(
         model=model,
         validation=report,

@@ -83,8 +83,9 @@ class PolynomialTerms:
     def __post_init__(self) -> None:
         raw = np.asarray(self.powers)
         if raw.ndim != 2:
-            raise ModelError(f"powers must be a 2-D array (features, variables), got shape "
-                             f"{raw.shape}")
+            raise ModelError(
+                f"powers must be a 2-D array (features, variables), got shape {raw.shape}"
+            )
         if raw.size and (not np.all(np.isfinite(raw)) or np.any(raw != np.round(raw))):
             raise ModelError("powers must be integers")
         powers = raw.astype(np.int64)

@@ -44,7 +44,9 @@ __all__ = [
     "json_ready",
     "load_model",
     "read_model_file",
-    "save_model", "station_targets"]
+    "save_model",
+    "station_targets",
+]
 
 MODEL_SCHEMA = "rampnet.model"
 MODEL_SCHEMA_VERSION = 1
@@ -179,9 +181,7 @@ def _matrix(value: Any, where: str, shape: tuple[int, ...]) -> np.ndarray:
 
 
 def _ids(value: Any, where: str) -> tuple[str, ...]:
-    if not isinstance(value, list) or not value or not all(
-        isinstance(v, str) and v for v in value
-    ):
+    if not isinstance(value, list) or not value or not all(isinstance(v, str) and v for v in value):
         raise ModelError(f"{where} must be a non-empty list of ids, got {value!r}")
     return tuple(value)
 
@@ -212,8 +212,9 @@ def _build(doc: Mapping[str, Any], where: str) -> SINDYcModel | DMDcModel:
         features = _field(body, "features", sub)
         if not isinstance(features, list):
             raise ModelError(f"{sub}.features must be a list")
-        coefficients = _matrix(_field(body, "coefficients", sub), f"{sub}.coefficients",
-                               (n, len(features)))
+        coefficients = _matrix(
+            _field(body, "coefficients", sub), f"{sub}.coefficients", (n, len(features))
+        )
         powers = np.zeros((len(features), n + m), dtype=np.int64)
         for j, feat in enumerate(features):
             try:
@@ -233,19 +234,30 @@ def _build(doc: Mapping[str, Any], where: str) -> SINDYcModel | DMDcModel:
             raise ModelError(f"{sub}.u_scale must be a number, got {u_scale!r}")
         variables = body.get("variables")
         if variables is not None and list(variables) != list(variable_names(stations, meters)):
-            raise ModelError(f"{sub}.variables {variables!r} do not match the station and meter "
-                             f"ids")
+            raise ModelError(
+                f"{sub}.variables {variables!r} do not match the station and meter ids"
+            )
         return SINDYcModel(
-            station_ids=stations, meter_ids=meters, coefficients=coefficients, powers=powers,
-            u_scale=float(u_scale), config=config, interval_s=interval, scenario=scenario,
+            station_ids=stations,
+            meter_ids=meters,
+            coefficients=coefficients,
+            powers=powers,
+            u_scale=float(u_scale),
+            config=config,
+            interval_s=interval,
+            scenario=scenario,
             fit_info=fit_info,
         )
     return DMDcModel(
-        station_ids=stations, meter_ids=meters,
+        station_ids=stations,
+        meter_ids=meters,
         a=_matrix(_field(body, "a", sub), f"{sub}.a", (n, n)),
         b=_matrix(_field(body, "b", sub), f"{sub}.b", (n, m)),
         c=_matrix(_field(body, "c", sub), f"{sub}.c", (n,)),
-        config=config, interval_s=interval, scenario=scenario, fit_info=fit_info,
+        config=config,
+        interval_s=interval,
+        scenario=scenario,
+        fit_info=fit_info,
     )
 
 
@@ -287,22 +299,26 @@ def read_model_file(
     if not isinstance(doc, dict):
         raise ModelError(f"{where} must hold a JSON object")
     if doc.get("schema") != MODEL_SCHEMA:
-        raise ModelError(f"{where}: field 'schema' is {doc.get('schema')!r}, expected "
-                         f"{MODEL_SCHEMA!r}")
+        raise ModelError(
+            f"{where}: field 'schema' is {doc.get('schema')!r}, expected {MODEL_SCHEMA!r}"
+        )
     if doc.get("schema_version") != MODEL_SCHEMA_VERSION:
-        raise ModelError(f"{where}: field 'schema_version' is {doc.get('schema_version')!r}, "
-                         f"this version reads {MODEL_SCHEMA_VERSION}")
+        raise ModelError(
+            f"{where}: field 'schema_version' is {doc.get('schema_version')!r}, "
+            f"this version reads {MODEL_SCHEMA_VERSION}"
+        )
     if expect_kind is not None and doc.get("kind") != expect_kind:
-        raise ModelError(f"{where}: field 'kind' is {doc.get('kind')!r}, expected "
-                         f"{expect_kind!r}")
+        raise ModelError(f"{where}: field 'kind' is {doc.get('kind')!r}, expected {expect_kind!r}")
     model = _build(doc, where)
     for name, expected, actual in (
         ("station_ids", expect_stations, model.station_ids),
         ("meter_ids", expect_meters, model.meter_ids),
     ):
         if expected is not None and tuple(expected) != actual:
-            raise ModelError(f"{where}: field {name!r} is {list(actual)}, but the caller expects "
-                             f"{list(expected)}")
+            raise ModelError(
+                f"{where}: field {name!r} is {list(actual)}, but the caller expects "
+                f"{list(expected)}"
+            )
     raw_targets = doc.get("targets")
     targets = None
     if raw_targets is not None:
@@ -310,9 +326,11 @@ def read_model_file(
             raise ModelError(f"{where}: field 'targets' must be a list")
         targets = targets_from_dicts(raw_targets)
         if tuple(t.station_id for t in targets) != model.station_ids:
-            raise ModelError(f"{where}: field 'targets' covers stations "
-                             f"{[t.station_id for t in targets]}, not the model's "
-                             f"{list(model.station_ids)}")
+            raise ModelError(
+                f"{where}: field 'targets' covers stations "
+                f"{[t.station_id for t in targets]}, not the model's "
+                f"{list(model.station_ids)}"
+            )
     validation = doc.get("validation")
     if validation is not None and not isinstance(validation, dict):
         raise ModelError(f"{where}: field 'validation' must be an object")
@@ -345,12 +363,15 @@ def load_model(
     ------
     ModelError
     """
-    saved = read_model_file(path, expect_stations=expect_stations, expect_meters=expect_meters,
-                            expect_kind=expect_kind)
+    saved = read_model_file(
+        path, expect_stations=expect_stations, expect_meters=expect_meters, expect_kind=expect_kind
+    )
     if require_accepted and not saved.accepted:
         reasons = (saved.validation or {}).get("reasons") or ["no validation in the file"]
-        raise ModelError(f"model file {str(saved.path)!r} was not accepted by validation: "
-                         + "; ".join(map(str, reasons)))
+        raise ModelError(
+            f"model file {str(saved.path)!r} was not accepted by validation: "
+            + "; ".join(map(str, reasons))
+        )
     return saved.model
 
 

@@ -532,6 +532,7 @@ class SparseQP(LinearisedQP):
         n_base = sum(v.size for v in p_vals)
         if self.curvature_mask is not None:
             st, ka, kb, _ = self._stage_gather()
+
             # local index a < n: x_stage (column block stage - 1); a >= n: v_stage
             def glob(stage: np.ndarray, a: np.ndarray) -> np.ndarray:
                 return np.where(a < n, ox + (stage - 1) * n + a, ov + stage * m + (a - n))

@@ -454,8 +454,15 @@ class SQPMPC:
         """The multi-start's alternative plans, without those already ``tried``."""
         pr, cfg = self.problem, self.config
         constant = {"r_min": cfg.r_min, "r_max": cfg.r_max, "mid": 0.5 * (cfg.r_min + cfg.r_max)}
-        plans = [(name, np.tile(u_prev, (pr.horizon, 1)) if name == "held"
-                  else np.full((pr.horizon, pr.m), constant[name])) for name in cfg.starts]
+        plans = [
+            (
+                name,
+                np.tile(u_prev, (pr.horizon, 1))
+                if name == "held"
+                else np.full((pr.horizon, pr.m), constant[name]),
+            )
+            for name in cfg.starts
+        ]
         plans += [(f"random{k}", plan) for k, plan in enumerate(self._random_plans)]
         out: list[tuple[str, np.ndarray]] = []
         for name, plan in plans:
@@ -770,8 +777,11 @@ class SQPMPC:
                 if consistent and predicted <= noise * (1.0 + abs(merit)):
                     run.stop(MPCStatus.OPTIMAL, "converged to the QP's accuracy")
                     break
-                if (curvature and not trust
-                        and run.prox < _PROX_START * _PROX_GROWTH ** (_PROX_TRIES - 1)):
+                if (
+                    curvature
+                    and not trust
+                    and run.prox < _PROX_START * _PROX_GROWTH ** (_PROX_TRIES - 1)
+                ):
                     run.prox = _PROX_START if run.prox == 0 else run.prox * _PROX_GROWTH
                     continue  # same linearisation, a shorter (proximal) step
                 what = "the trust region collapsed" if trust else "line search found no decrease"
@@ -782,8 +792,10 @@ class SQPMPC:
             run.mu = mu_qp
             run.lin = None
             # a full step that the trust region did not cut: the QP's own answer
-            full = alpha == 1.0 and run.prox == 0.0 and (
-                not trust or step_size / su < 0.99 * radius_used
+            full = (
+                alpha == 1.0
+                and run.prox == 0.0
+                and (not trust or step_size / su < 0.99 * radius_used)
             )
             run.prox = 0.0
             if ms:
@@ -792,8 +804,11 @@ class SQPMPC:
             if consistent and alpha * step_size <= cfg.tol_step:
                 run.stop(MPCStatus.OPTIMAL, "converged (step size)")
                 break
-            if (consistent and full
-                    and abs(run.merit - model_merit) <= cfg.tol_model * (1.0 + abs(run.merit))):
+            if (
+                consistent
+                and full
+                and abs(run.merit - model_merit) <= cfg.tol_model * (1.0 + abs(run.merit))
+            ):
                 run.stop(MPCStatus.OPTIMAL, "converged (model agrees with the step)")
                 break
         if not run.done and run.iterations >= cfg.max_iter:

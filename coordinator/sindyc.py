@@ -85,8 +85,9 @@ def _number(name: str, value: Any, *, low: float, strict: bool) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
         raise ConfigError(f"SINDYcConfig.{name} must be a finite number, got {value!r}")
     if value < low or (strict and value == low):
-        raise ConfigError(f"SINDYcConfig.{name} must be {'>' if strict else '>='} {low:g}, got "
-                          f"{value!r}")
+        raise ConfigError(
+            f"SINDYcConfig.{name} must be {'>' if strict else '>='} {low:g}, got {value!r}"
+        )
     return float(value)
 
 
@@ -187,31 +188,37 @@ class SINDYcConfig:
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "degree", _integer("degree", self.degree, 1))
-        object.__setattr__(self, "threshold",
-                           _number("threshold", self.threshold, low=0.0, strict=False))
+        object.__setattr__(
+            self, "threshold", _number("threshold", self.threshold, low=0.0, strict=False)
+        )
         object.__setattr__(self, "alpha", _number("alpha", self.alpha, low=0.0, strict=False))
         object.__setattr__(self, "u_scale", _number("u_scale", self.u_scale, low=0.0, strict=True))
         object.__setattr__(self, "x_scale", _number("x_scale", self.x_scale, low=0.0, strict=True))
-        object.__setattr__(self, "neighbourhood",
-                           _integer("neighbourhood", self.neighbourhood, 0))
+        object.__setattr__(self, "neighbourhood", _integer("neighbourhood", self.neighbourhood, 0))
         object.__setattr__(self, "max_iter", _integer("max_iter", self.max_iter, 1))
         object.__setattr__(self, "ensemble", _integer("ensemble", self.ensemble, 0))
         object.__setattr__(self, "ensemble_seed", _integer("ensemble_seed", self.ensemble_seed, 0))
-        object.__setattr__(self, "smoothing_window",
-                           _integer("smoothing_window", self.smoothing_window, 3))
+        object.__setattr__(
+            self, "smoothing_window", _integer("smoothing_window", self.smoothing_window, 3)
+        )
         if self.smoothing_window % 2 == 0:
-            raise ConfigError(f"SINDYcConfig.smoothing_window must be odd, got "
-                              f"{self.smoothing_window!r}")
+            raise ConfigError(
+                f"SINDYcConfig.smoothing_window must be odd, got {self.smoothing_window!r}"
+            )
         if self.differentiation not in DIFFERENTIATION_METHODS:
-            raise ConfigError(f"SINDYcConfig.differentiation must be one of "
-                              f"{DIFFERENTIATION_METHODS}, got {self.differentiation!r}")
+            raise ConfigError(
+                f"SINDYcConfig.differentiation must be one of "
+                f"{DIFFERENTIATION_METHODS}, got {self.differentiation!r}"
+            )
         if self.library not in LIBRARY_KINDS:
-            raise ConfigError(f"SINDYcConfig.library must be one of {LIBRARY_KINDS}, got "
-                              f"{self.library!r}")
+            raise ConfigError(
+                f"SINDYcConfig.library must be one of {LIBRARY_KINDS}, got {self.library!r}"
+            )
         for name in ("normalize_columns", "unbias", "input_products", "center"):
             if not isinstance(getattr(self, name), bool):
-                raise ConfigError(f"SINDYcConfig.{name} must be true or false, got "
-                                  f"{getattr(self, name)!r}")
+                raise ConfigError(
+                    f"SINDYcConfig.{name} must be true or false, got {getattr(self, name)!r}"
+                )
 
     @classmethod
     def study(cls, **changes: Any) -> SINDYcConfig:
@@ -290,8 +297,9 @@ def _derivative_and_states(
 ) -> tuple[np.ndarray, np.ndarray]:
     """(dx/dt, the states the library sees): the smoothed states for ``"smoothed"``."""
     if method not in DIFFERENTIATION_METHODS:
-        raise ConfigError(f"differentiation must be one of {DIFFERENTIATION_METHODS}, got "
-                          f"{method!r}")
+        raise ConfigError(
+            f"differentiation must be one of {DIFFERENTIATION_METHODS}, got {method!r}"
+        )
     if x.shape[0] < 2:
         raise ModelError("need at least 2 states to differentiate")
     if x.shape[0] == 2 or method == "forward" or (method == "smoothed" and x.shape[0] < window):
@@ -305,9 +313,7 @@ def _derivative_and_states(
     return x_dot, x
 
 
-def _samples(
-    traj: Trajectory, config: SINDYcConfig
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def _samples(traj: Trajectory, config: SINDYcConfig) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(x[:T-1], u * u_scale, x_dot[:T-1]) of one trajectory."""
     x_dot, x = _derivative_and_states(traj.x, config.differentiation, config.smoothing_window)
     return x[:-1], traj.u * config.u_scale, x_dot[:-1]
@@ -457,6 +463,7 @@ def _fit_local(
         coefficients[i, cols] = coef
     return coefficients, powers[order], candidates
 
+
 @dataclass(frozen=True, eq=False)
 class SINDYcModel:
     """A fitted (or loaded) SINDYc model; implements :class:`coordinator.model.DynamicsModel`.
@@ -514,11 +521,15 @@ class SINDYcModel:
         coefficients = np.array(self.coefficients, dtype=np.float64, order="C")
         terms = PolynomialTerms(self.powers)
         if terms.n_variables != n + m:
-            raise ModelError(f"powers has {terms.n_variables} variables, expected n + m = "
-                             f"{n + m} ({n} stations, {m} meters)")
+            raise ModelError(
+                f"powers has {terms.n_variables} variables, expected n + m = "
+                f"{n + m} ({n} stations, {m} meters)"
+            )
         if coefficients.shape != (n, terms.n_features):
-            raise ModelError(f"coefficients has shape {coefficients.shape}, expected "
-                             f"({n}, {terms.n_features}) (stations, features)")
+            raise ModelError(
+                f"coefficients has shape {coefficients.shape}, expected "
+                f"({n}, {terms.n_features}) (stations, features)"
+            )
         if not np.all(np.isfinite(coefficients)):
             raise ModelError("coefficients contain non-finite values")
         if not (math.isfinite(self.u_scale) and self.u_scale > 0):
@@ -537,9 +548,7 @@ class SINDYcModel:
         scale = np.concatenate([np.ones(n), np.full(m, float(self.u_scale))])
         object.__setattr__(self, "_scale", scale)
         terms_active = self._terms
-        hessian = (
-            terms_active.linear_jacobian(active_coef) if terms_active.degree <= 2 else None
-        )
+        hessian = terms_active.linear_jacobian(active_coef) if terms_active.degree <= 2 else None
         object.__setattr__(self, "_hessian", hessian)
         object.__setattr__(self, "fit_info", dict(self.fit_info))
 
@@ -657,8 +666,10 @@ class SINDYcModel:
         u = np.asarray(u, dtype=np.float64)
         n, m = len(self.station_ids), len(self.meter_ids)
         if x.shape[-1:] != (n,) or u.shape[-1:] != (m,) or x.shape[:-1] != u.shape[:-1]:
-            raise ModelError(f"expected x of shape (..., {n}) and u of shape (..., {m}) with the "
-                             f"same leading shape, got {x.shape} and {u.shape}")
+            raise ModelError(
+                f"expected x of shape (..., {n}) and u of shape (..., {m}) with the "
+                f"same leading shape, got {x.shape} and {u.shape}"
+            )
         return np.concatenate([x, u * self.u_scale], axis=-1)
 
     def jacobian_sparsity(self) -> tuple[np.ndarray, np.ndarray]:

@@ -87,8 +87,9 @@ class CorridorConfig:
         if self.v_free_km_h * self.substep_s / 3600.0 > self.cell_km:
             raise ConfigError("CorridorConfig: substep too long for the cell (CFL condition)")
         if self.controller not in ("alinea", "random"):
-            raise ConfigError(f"CorridorConfig.controller must be 'alinea' or 'random', got "
-                              f"{self.controller!r}")
+            raise ConfigError(
+                f"CorridorConfig.controller must be 'alinea' or 'random', got {self.controller!r}"
+            )
         if not 0 <= self.exit_share < 1 or not 0 < self.bottleneck_share <= 1:
             raise ConfigError("CorridorConfig: exit_share in [0, 1), bottleneck_share in (0, 1]")
 
@@ -181,11 +182,15 @@ def simulate_corridor(config: CorridorConfig, seed: int) -> Trajectory:
         meter_ids=tuple(f"M{i}" for i in range(1, n + 1)),
         interval_s=c.interval_s,
         scenario=f"synthetic-corridor:{n}",
-        controller=c.controller if c.controller == "random" else
-        ("alinea+dither" if c.dither_veh_h > 0 else "alinea"),
+        controller=c.controller
+        if c.controller == "random"
+        else ("alinea+dither" if c.dither_veh_h > 0 else "alinea"),
         seed=seed,
-        extra={"generator": "coordinator.synthetic", "demand_level": level,
-               "dither_veh_h": c.dither_veh_h},
+        extra={
+            "generator": "coordinator.synthetic",
+            "demand_level": level,
+            "dither_veh_h": c.dither_veh_h,
+        },
     )
 
 

@@ -41,15 +41,23 @@ __all__ = [
 ]
 
 
-def _check(name: str, value: Any, *, low: float | None = None, high: float | None = None,
-           integer: bool = False, strict_low: bool = False) -> None:
+def _check(
+    name: str,
+    value: Any,
+    *,
+    low: float | None = None,
+    high: float | None = None,
+    integer: bool = False,
+    strict_low: bool = False,
+) -> None:
     ok_type = (int, np.integer) if integer else (int, float)
     if isinstance(value, bool) or not isinstance(value, ok_type) or not math.isfinite(value):
         kind = "an integer" if integer else "a finite number"
         raise ConfigError(f"TargetConfig.{name} must be {kind}, got {value!r}")
     if low is not None and (value < low or (strict_low and value == low)):
-        raise ConfigError(f"TargetConfig.{name} must be {'>' if strict_low else '>='} {low:g}, "
-                          f"got {value!r}")
+        raise ConfigError(
+            f"TargetConfig.{name} must be {'>' if strict_low else '>='} {low:g}, got {value!r}"
+        )
     if high is not None and value > high:
         raise ConfigError(f"TargetConfig.{name} must be <= {high:g}, got {value!r}")
 
@@ -174,21 +182,24 @@ def targets_from_dicts(items: Iterable[Mapping[str, Any]]) -> tuple[StationTarge
     for i, item in enumerate(items):
         try:
             fd = item.get("fd")
-            out.append(StationTarget(
-                station_id=str(item["station_id"]),
-                target_pct=float(item["target_pct"]),
-                ci_low_pct=None if item["ci_low_pct"] is None else float(item["ci_low_pct"]),
-                ci_high_pct=None if item["ci_high_pct"] is None else float(item["ci_high_pct"]),
-                source=str(item["source"]),
-                reason=str(item["reason"]),
-                n_samples=int(item["n_samples"]),
-                fd=FDFit(**fd) if fd is not None else None,
-            ))
+            out.append(
+                StationTarget(
+                    station_id=str(item["station_id"]),
+                    target_pct=float(item["target_pct"]),
+                    ci_low_pct=None if item["ci_low_pct"] is None else float(item["ci_low_pct"]),
+                    ci_high_pct=None if item["ci_high_pct"] is None else float(item["ci_high_pct"]),
+                    source=str(item["source"]),
+                    reason=str(item["reason"]),
+                    n_samples=int(item["n_samples"]),
+                    fd=FDFit(**fd) if fd is not None else None,
+                )
+            )
         except (KeyError, TypeError, ValueError, AttributeError) as exc:
             raise ModelError(f"targets[{i}] is malformed: {exc!r}") from None
         if out[-1].source not in ("fd", "fallback"):
-            raise ModelError(f"targets[{i}].source must be 'fd' or 'fallback', got "
-                             f"{out[-1].source!r}")
+            raise ModelError(
+                f"targets[{i}].source must be 'fd' or 'fallback', got {out[-1].source!r}"
+            )
     return tuple(out)
 
 
@@ -231,8 +242,9 @@ def _solve(weights: np.ndarray, occ: np.ndarray, flow: np.ndarray, grid: np.ndar
     return grid[best], v[rows, best], w[rows, best], sse[rows, best]
 
 
-def fit_triangular_fd(occupancy: np.ndarray, flow: np.ndarray,
-                      grid_step_pct: float = 0.25) -> FDFit:
+def fit_triangular_fd(
+    occupancy: np.ndarray, flow: np.ndarray, grid_step_pct: float = 0.25
+) -> FDFit:
     """Least-squares triangular fundamental diagram through the origin.
 
     Parameters
@@ -251,8 +263,9 @@ def fit_triangular_fd(occupancy: np.ndarray, flow: np.ndarray,
     occ = np.asarray(occupancy, dtype=float).ravel()
     q = np.asarray(flow, dtype=float).ravel()
     if occ.shape != q.shape or occ.size < 3:
-        raise ModelError(f"need matching occupancy and flow samples (>= 3), got {occ.shape} and "
-                         f"{q.shape}")
+        raise ModelError(
+            f"need matching occupancy and flow samples (>= 3), got {occ.shape} and {q.shape}"
+        )
     oc, v, w, sse = _solve(np.ones((1, occ.size)), occ, q, _grid(occ, grid_step_pct))
     return FDFit(
         critical_pct=float(oc[0]),
@@ -263,49 +276,87 @@ def fit_triangular_fd(occupancy: np.ndarray, flow: np.ndarray,
     )
 
 
-def _station_target(sid: str, occ: np.ndarray, flow: np.ndarray, config: TargetConfig,
-                    rng: np.random.Generator) -> StationTarget:
+def _station_target(
+    sid: str, occ: np.ndarray, flow: np.ndarray, config: TargetConfig, rng: np.random.Generator
+) -> StationTarget:
     fallback = config.fallback_pct
     n = occ.size
     if n < config.min_samples:
-        return StationTarget(sid, fallback, None, None, "fallback",
-                             f"only {n} samples (need {config.min_samples})", n)
+        return StationTarget(
+            sid,
+            fallback,
+            None,
+            None,
+            "fallback",
+            f"only {n} samples (need {config.min_samples})",
+            n,
+        )
     if float(occ.max() - occ.min()) <= config.grid_step_pct:
-        return StationTarget(sid, fallback, None, None, "fallback",
-                             "occupancy does not vary in the data", n)
+        return StationTarget(
+            sid, fallback, None, None, "fallback", "occupancy does not vary in the data", n
+        )
     fd = fit_triangular_fd(occ, flow, config.grid_step_pct)
     past = int(np.sum(occ > fd.critical_pct + config.congested_margin_pct))
     if past < config.min_congested:
         return StationTarget(
-            sid, fallback, None, None, "fallback",
+            sid,
+            fallback,
+            None,
+            None,
+            "fallback",
             f"data do not reach congestion: {past} samples above "
             f"{fd.critical_pct + config.congested_margin_pct:.1f} % (fitted peak "
             f"{fd.critical_pct:.1f} % + {config.congested_margin_pct:g}), need "
-            f"{config.min_congested}", n, fd)
+            f"{config.min_congested}",
+            n,
+            fd,
+        )
     drop = fd.congested_slope * (float(occ.max()) - fd.critical_pct)
     if fd.congested_slope <= 0 or drop < config.min_drop_pct / 100.0 * fd.capacity_veh_h:
-        return StationTarget(sid, fallback, None, None, "fallback",
-                             f"flow does not fall past the fitted peak at "
-                             f"{fd.critical_pct:.1f} % (fitted drop {drop:.0f} veh/h, need "
-                             f"{config.min_drop_pct:g} % of {fd.capacity_veh_h:.0f} veh/h)",
-                             n, fd)
+        return StationTarget(
+            sid,
+            fallback,
+            None,
+            None,
+            "fallback",
+            f"flow does not fall past the fitted peak at "
+            f"{fd.critical_pct:.1f} % (fitted drop {drop:.0f} veh/h, need "
+            f"{config.min_drop_pct:g} % of {fd.capacity_veh_h:.0f} veh/h)",
+            n,
+            fd,
+        )
     counts = rng.multinomial(n, np.full(n, 1.0 / n), size=config.n_bootstrap).astype(float)
     boot, _, _, _ = _solve(counts, occ, flow, _grid(occ, config.grid_step_pct))
     tail = (1.0 - config.ci_level) / 2.0
     low, high = (float(v) for v in np.quantile(boot, [tail, 1.0 - tail]))
     if high - low > config.max_ci_width_pct:
         return StationTarget(
-            sid, fallback, low, high, "fallback",
+            sid,
+            fallback,
+            low,
+            high,
+            "fallback",
             f"{100 * config.ci_level:g} % interval [{low:.1f}, {high:.1f}] % is wider than "
-            f"{config.max_ci_width_pct:g} %", n, fd)
+            f"{config.max_ci_width_pct:g} %",
+            n,
+            fd,
+        )
     return StationTarget(
-        sid, fd.critical_pct, low, high, "fd",
+        sid,
+        fd.critical_pct,
+        low,
+        high,
+        "fd",
         f"triangular FD: peak {fd.capacity_veh_h:.0f} veh/h at {fd.critical_pct:.2f} %, "
-        f"{past} samples past it", n, fd)
+        f"{past} samples past it",
+        n,
+        fd,
+    )
 
 
-def estimate_targets(dataset: Dataset, config: TargetConfig | None = None
-                     ) -> tuple[StationTarget, ...]:
+def estimate_targets(
+    dataset: Dataset, config: TargetConfig | None = None
+) -> tuple[StationTarget, ...]:
     """Target occupancy of every station from all of a dataset's (occupancy, flow) samples.
 
     Parameters

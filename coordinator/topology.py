@@ -117,8 +117,9 @@ class Topology:
             attach[mid] = tuple(dict.fromkeys(targets))
         unknown_meters = set(dict(self.meter_stations)) - set(meters)
         if unknown_meters:
-            raise ConfigError(f"topology: attachment given for unknown meter(s) "
-                              f"{sorted(unknown_meters)}")
+            raise ConfigError(
+                f"topology: attachment given for unknown meter(s) {sorted(unknown_meters)}"
+            )
         object.__setattr__(self, "station_ids", stations)
         object.__setattr__(self, "meter_ids", meters)
         object.__setattr__(self, "downstream", down)
@@ -133,11 +134,13 @@ class Topology:
         meter_stations: Mapping[str, Iterable[str] | str],
     ) -> Topology:
         """Build from adjacency lists (a meter may map to a single station id)."""
-        attach = {
-            k: (v,) if isinstance(v, str) else tuple(v) for k, v in meter_stations.items()
-        }
-        return cls(tuple(station_ids), tuple(meter_ids),
-                   {k: tuple(v) for k, v in downstream.items()}, attach)
+        attach = {k: (v,) if isinstance(v, str) else tuple(v) for k, v in meter_stations.items()}
+        return cls(
+            tuple(station_ids),
+            tuple(meter_ids),
+            {k: tuple(v) for k, v in downstream.items()},
+            attach,
+        )
 
     @classmethod
     def chain(cls, station_ids: Sequence[str], meter_ids: Sequence[str] | None = None) -> Topology:
@@ -147,8 +150,10 @@ class Topology:
         ``S`` replaced by ``M``; if given, it must not be longer than ``station_ids``.
         """
         stations = tuple(station_ids)
-        meters = tuple(meter_ids) if meter_ids is not None else tuple(
-            "M" + s[1:] if s.startswith("S") else f"M_{s}" for s in stations
+        meters = (
+            tuple(meter_ids)
+            if meter_ids is not None
+            else tuple("M" + s[1:] if s.startswith("S") else f"M_{s}" for s in stations)
         )
         if len(meters) > len(stations):
             raise ConfigError("chain topology: more meters than stations")
@@ -204,11 +209,14 @@ class Topology:
         ConfigError
             On a negative distance or an id the topology does not know.
         """
-        if isinstance(distance, bool) or not isinstance(distance, (int, np.integer)) or (
-            distance < 0
+        if (
+            isinstance(distance, bool)
+            or not isinstance(distance, (int, np.integer))
+            or (distance < 0)
         ):
-            raise ConfigError(f"neighbourhood distance must be an integer >= 0 hops, got "
-                              f"{distance!r}")
+            raise ConfigError(
+                f"neighbourhood distance must be an integer >= 0 hops, got {distance!r}"
+            )
         stations = tuple(station_ids) if station_ids is not None else self.station_ids
         meters = tuple(meter_ids) if meter_ids is not None else self.meter_ids
         for kind, ids, known in (
@@ -313,7 +321,9 @@ def topology_from_scenario(scenario: Scenario) -> Topology:
         for lane in meter.lanes:
             fed.extend(first_stations(lane_edge(lane, f"meter {meter.id!r}"), -np.inf, None))
         if not fed:
-            raise ConfigError(f"meter {meter.id!r}: no station is reachable downstream of its "
-                              f"lanes {list(meter.lanes)}")
+            raise ConfigError(
+                f"meter {meter.id!r}: no station is reachable downstream of its "
+                f"lanes {list(meter.lanes)}"
+            )
         attach[meter.id] = tuple(dict.fromkeys(fed))
     return Topology(scenario.station_ids, scenario.meter_ids, downstream, attach)

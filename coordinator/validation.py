@@ -66,24 +66,31 @@ class ValidationConfig:
         if not horizons or any(
             isinstance(h, bool) or not isinstance(h, (int, np.integer)) or h < 1 for h in horizons
         ):
-            raise ConfigError(f"ValidationConfig.horizons must be integers >= 1, got "
-                              f"{self.horizons!r}")
+            raise ConfigError(
+                f"ValidationConfig.horizons must be integers >= 1, got {self.horizons!r}"
+            )
         horizons = tuple(sorted({int(h) for h in horizons}))
         object.__setattr__(self, "horizons", horizons)
         if self.reject_horizon not in horizons:
-            raise ConfigError(f"ValidationConfig.reject_horizon ({self.reject_horizon!r}) must be "
-                              f"one of the horizons {horizons}")
+            raise ConfigError(
+                f"ValidationConfig.reject_horizon ({self.reject_horizon!r}) must be "
+                f"one of the horizons {horizons}"
+            )
         low, high = self.bounds_pct
         if not (math.isfinite(low) and math.isfinite(high) and low < high):
-            raise ConfigError(f"ValidationConfig.bounds_pct must be finite (low, high), got "
-                              f"{self.bounds_pct!r}")
+            raise ConfigError(
+                f"ValidationConfig.bounds_pct must be finite (low, high), got {self.bounds_pct!r}"
+            )
         object.__setattr__(self, "bounds_pct", (float(low), float(high)))
         if not (math.isfinite(self.bound_tolerance_pct) and self.bound_tolerance_pct >= 0):
-            raise ConfigError(f"ValidationConfig.bound_tolerance_pct must be >= 0, got "
-                              f"{self.bound_tolerance_pct!r}")
+            raise ConfigError(
+                f"ValidationConfig.bound_tolerance_pct must be >= 0, got "
+                f"{self.bound_tolerance_pct!r}"
+            )
         if not (0.0 <= self.min_improvement < 1.0):
-            raise ConfigError(f"ValidationConfig.min_improvement must be in [0, 1), got "
-                              f"{self.min_improvement!r}")
+            raise ConfigError(
+                f"ValidationConfig.min_improvement must be in [0, 1), got {self.min_improvement!r}"
+            )
 
     def to_dict(self) -> dict[str, Any]:
         data = asdict(self)
@@ -184,8 +191,9 @@ class ValidationReport:
     def summary(self) -> str:
         """A few lines for a terminal: verdict, reasons and mean errors per horizon."""
         verdict = "ACCEPTED" if self.accepted else "REJECTED"
-        lines = [f"{self.model_kind} model {verdict} on {len(self.trajectories)} held-out "
-                 f"trajectories"]
+        lines = [
+            f"{self.model_kind} model {verdict} on {len(self.trajectories)} held-out trajectories"
+        ]
         lines += [f"  - {r}" for r in self.reasons]
         for h in self.horizons:
             lines.append(
@@ -289,7 +297,7 @@ def validate(
         base_err = float(np.mean(rmse_p[h]))
         needed = (1.0 - config.min_improvement) * base_err
         if not math.isfinite(model_err) or model_err >= needed:
-            extra = (f" by {100 * config.min_improvement:g} %" if config.min_improvement else "")
+            extra = f" by {100 * config.min_improvement:g} %" if config.min_improvement else ""
             reasons.append(
                 f"does not beat persistence{extra} at {h} steps: mean RMSE {model_err:.3g} % vs "
                 f"persistence {base_err:.3g} %"
@@ -341,8 +349,9 @@ def plot_derivative_fit(
 
     from coordinator.sindyc import differentiate
 
-    method = differentiation or getattr(getattr(model, "config", None), "differentiation",
-                                        "forward")
+    method = differentiation or getattr(
+        getattr(model, "config", None), "differentiation", "forward"
+    )
     x, u = trajectory.x, trajectory.u
     data_dot = differentiate(x, method)[:-1]
     with np.errstate(all="ignore"):

@@ -229,8 +229,12 @@ def _parse_args(argv: list[str] | None) -> argparse.Namespace:
     parser.add_argument("--seed", type=int, default=1000,
                         help="torch/numpy seed; SUMO seeds of training: seed+1, ...")  # fmt: skip
     parser.add_argument("--reward", default="shared_tts", choices=sorted(REWARDS))
-    parser.add_argument("--start", default="open", choices=sorted(ACTION_BOXES),
-                        help="where training starts: open = r_max, mid = mid-range rate")
+    parser.add_argument(
+        "--start",
+        default="open",
+        choices=sorted(ACTION_BOXES),
+        help="where training starts: open = r_max, mid = mid-range rate",
+    )
     parser.add_argument("--duration", type=float, help="analysis window (s)")
     parser.add_argument("--burn-in", type=float, help="burn-in (s)")
     parser.add_argument("--n-steps", type=int, default=120, help="rollout intervals per update")
@@ -240,8 +244,11 @@ def _parse_args(argv: list[str] | None) -> argparse.Namespace:
     parser.add_argument("--gamma", type=float, default=0.97)
     parser.add_argument("--log-std-init", type=float, default=-1.0,
                         help="initial log std of the actions (box of width 2)")  # fmt: skip
-    parser.add_argument("--budget-s", type=float,
-                        help="training wall-time budget (s): stop at whole episodes within it")
+    parser.add_argument(
+        "--budget-s",
+        type=float,
+        help="training wall-time budget (s): stop at whole episodes within it",
+    )
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     return parser.parse_args(argv)
 

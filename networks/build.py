@@ -97,10 +97,14 @@ def build_net(design: Design, out_dir: Path) -> Path:
     net_name = f"{stem}.net.xml"
     run_netconvert(
         [
-            "--node-files", f"{stem}.nod.xml",
-            "--edge-files", f"{stem}.edg.xml",
-            "--connection-files", f"{stem}.con.xml",
-            "--output-file", net_name,
+            "--node-files",
+            f"{stem}.nod.xml",
+            "--edge-files",
+            f"{stem}.edg.xml",
+            "--connection-files",
+            f"{stem}.con.xml",
+            "--output-file",
+            net_name,
             *NETCONVERT_OPTIONS,
         ],
         out_dir,

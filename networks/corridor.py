@@ -65,14 +65,16 @@ def design(n: int) -> Design:
     stations, meters, loops = [], [], []
     for i, ramp in enumerate(ids.ramps, start=1):
         half = ramp_demand(i) / 2.0
-        flows.append(Flow(f"ramp{i}_a", ramp.in_edge, ids.off_ramps[i - 1], half,
-                          RAMP_DEPART_SPEED))
+        flows.append(
+            Flow(f"ramp{i}_a", ramp.in_edge, ids.off_ramps[i - 1], half, RAMP_DEPART_SPEED)
+        )
         nxt = ids.off_ramps[i] if i < n else ids.exit_edge
         flows.append(Flow(f"ramp{i}_b", ramp.in_edge, nxt, half, RAMP_DEPART_SPEED))
         stations.append(Station(f"S{i}", tuple(loop.id for loop in ramp.loops)))
         meters.append(
-            Meter(f"M{i}", f"M{i}", (ramp.stop_lane,), ramp.queue_edges, f"S{i}",
-                  ramp.queue_limit_veh)
+            Meter(
+                f"M{i}", f"M{i}", (ramp.stop_lane,), ramp.queue_edges, f"S{i}", ramp.queue_limit_veh
+            )
         )
         loops.extend(ramp.loops)
     return Design(

@@ -319,16 +319,27 @@ def _add_on_ramp(
     into_merge = (fw.point(p - RAMP_MERGE_M, side + RAMP_GAP_M), fw.point(p, side))
     if at_merge:
         shape = (fw.point(signal_pos - approach_m, side + RAMP_GAP_M), *into_merge)
-        net.edge(Edge(meter_edge, queue, merge_node, 1, RAMP_SPEED_MS, approach_m,
-                      _RAMP_PRIORITY, shape))
+        net.edge(
+            Edge(meter_edge, queue, merge_node, 1, RAMP_SPEED_MS, approach_m, _RAMP_PRIORITY, shape)
+        )
         return in_edge, meter_edge, meter_edge, RAMP_STORAGE_M + approach_m
     signal = ramp.tls if ramp.tls is not None else f"{ramp.prefix}_n2"
     node_type = "traffic_light" if ramp.tls is not None else "priority"
     net.node(Node(signal, *fw.point(signal_pos, side + RAMP_GAP_M), type=node_type, tl=ramp.tls))
     net.edge(Edge(meter_edge, queue, signal, 1, RAMP_SPEED_MS, approach_m, _RAMP_PRIORITY))
     merge_edge = f"{ramp.prefix}_merge"
-    net.edge(Edge(merge_edge, signal, merge_node, 1, RAMP_SPEED_MS, RAMP_MERGE_M,
-                  _RAMP_PRIORITY, into_merge))
+    net.edge(
+        Edge(
+            merge_edge,
+            signal,
+            merge_node,
+            1,
+            RAMP_SPEED_MS,
+            RAMP_MERGE_M,
+            _RAMP_PRIORITY,
+            into_merge,
+        )
+    )
     net.connect(meter_edge, 0, merge_edge, 0)
     return in_edge, meter_edge, merge_edge, RAMP_STORAGE_M + approach_m
 
@@ -396,8 +407,11 @@ def lay_out(net: NetBuilder, fw: Freeway) -> FreewayIds:
                 fw.point(brk.pos + 50.0, side - LANE_WIDTH_M + 2.0),
                 fw.point(brk.pos + OFF_RAMP_M, side + 40.0),
             )
-            net.edge(Edge(feature.edge, brk.node, end, 1, RAMP_SPEED_MS, OFF_RAMP_M,
-                          _RAMP_PRIORITY, shape))
+            net.edge(
+                Edge(
+                    feature.edge, brk.node, end, 1, RAMP_SPEED_MS, OFF_RAMP_M, _RAMP_PRIORITY, shape
+                )
+            )
             net.connect_straight(up, down)
             net.connect(up, 0, feature.edge, 0)
             off_ramps.append(feature.edge)

@@ -92,22 +92,52 @@ class _Road:
 
 
 ROADS = (
-    _Road("134E", "CA-134E", 8200.0, 5, 3250.0,
-          (_Ramp(2600.0, 1, True), _Ramp(4400.0, 2, True), _Ramp(5600.0, 3, True)),
-          (2200.0, 3600.0, 5100.0),
-          (Section(2000.0, lanes=6), Section(5900.0, lanes=7)),
-          1700.0, 6300.0, 5),
-    _Road("2S", "CA-2S", 8400.0, 5, 3400.0,
-          (_Ramp(2500.0, 1, True), _Ramp(4500.0, 2, True), _Ramp(6200.0, 3, False)),
-          (1200.0, 3500.0, 5400.0, 7800.0),
-          (Section(1600.0, lanes=4), Section(2300.0, lanes=4), Section(2900.0, lanes=5),
-           Section(5000.0, lanes=6), Section(7000.0, lanes=4), Section(7400.0, lanes=5)),
-          2000.0, 6700.0, 5),
-    _Road("5N", "I-5N", 9500.0, 5, 4200.0,
-          (_Ramp(5100.0, 1, False), _Ramp(7000.0, 2, True)),
-          (1200.0, 3500.0, 4500.0, 6300.0),
-          (Section(2600.0, lanes=5), Section(7400.0, lanes=6)),
-          2200.0, 7700.0, 5),
+    _Road(
+        "134E",
+        "CA-134E",
+        8200.0,
+        5,
+        3250.0,
+        (_Ramp(2600.0, 1, True), _Ramp(4400.0, 2, True), _Ramp(5600.0, 3, True)),
+        (2200.0, 3600.0, 5100.0),
+        (Section(2000.0, lanes=6), Section(5900.0, lanes=7)),
+        1700.0,
+        6300.0,
+        5,
+    ),
+    _Road(
+        "2S",
+        "CA-2S",
+        8400.0,
+        5,
+        3400.0,
+        (_Ramp(2500.0, 1, True), _Ramp(4500.0, 2, True), _Ramp(6200.0, 3, False)),
+        (1200.0, 3500.0, 5400.0, 7800.0),
+        (
+            Section(1600.0, lanes=4),
+            Section(2300.0, lanes=4),
+            Section(2900.0, lanes=5),
+            Section(5000.0, lanes=6),
+            Section(7000.0, lanes=4),
+            Section(7400.0, lanes=5),
+        ),
+        2000.0,
+        6700.0,
+        5,
+    ),
+    _Road(
+        "5N",
+        "I-5N",
+        9500.0,
+        5,
+        4200.0,
+        (_Ramp(5100.0, 1, False), _Ramp(7000.0, 2, True)),
+        (1200.0, 3500.0, 4500.0, 6300.0),
+        (Section(2600.0, lanes=5), Section(7400.0, lanes=6)),
+        2200.0,
+        7700.0,
+        5,
+    ),
 )
 #: Station and meter order of the scenario file (the study's).
 STATION_ORDER = ("134E", "5N", "2S")
@@ -153,8 +183,9 @@ def _corners() -> dict[str, tuple[tuple[float, float], float]]:
     y = math.sqrt(max(c * c - x * x, 0.0))
     v_west, v_east, v_south = (0.0, 0.0), (a, 0.0), (x, -y)
     out = {}
-    for road, (p, q) in zip(ROADS, ((v_west, v_east), (v_east, v_south), (v_south, v_west)),
-                            strict=True):
+    for road, (p, q) in zip(
+        ROADS, ((v_west, v_east), (v_east, v_south), (v_south, v_west)), strict=True
+    ):
         heading = math.atan2(q[1] - p[1], q[0] - p[0])
         back = road.join_m - _CORNER_M
         origin = (p[0] - back * math.cos(heading), p[1] - back * math.sin(heading))
@@ -165,14 +196,28 @@ def _corners() -> dict[str, tuple[tuple[float, float], float]]:
 def _freeway(i: int, road: _Road, origin: tuple[float, float], heading: float) -> Freeway:
     prev, nxt = ROADS[(i + 2) % 3], ROADS[(i + 1) % 3]
     features: list[Feature] = [*road.sections]
-    features.append(Join(road.join_m, f"{_connector(prev, road)}_to", _connector(prev, road),
-                         CONNECTOR_LANES))
-    features.append(Diverge(road.leave_m, f"{_connector(road, nxt)}_from",
-                            _connector(road, nxt), CONNECTOR_LANES, road.leave_keep_lanes))
+    features.append(
+        Join(road.join_m, f"{_connector(prev, road)}_to", _connector(prev, road), CONNECTOR_LANES)
+    )
+    features.append(
+        Diverge(
+            road.leave_m,
+            f"{_connector(road, nxt)}_from",
+            _connector(road, nxt),
+            CONNECTOR_LANES,
+            road.leave_keep_lanes,
+        )
+    )
     for ramp in road.ramps:
         tls = f"meter_{road.key}_{ramp.number}" if ramp.metered else None
-        features.append(OnRamp(ramp.pos_m, prefix=f"ramp_{road.key}_{ramp.number}",
-                               loop_prefix=f"det_{road.key}_{ramp.number}", tls=tls))
+        features.append(
+            OnRamp(
+                ramp.pos_m,
+                prefix=f"ramp_{road.key}_{ramp.number}",
+                loop_prefix=f"det_{road.key}_{ramp.number}",
+                tls=tls,
+            )
+        )
     for n, pos in enumerate(road.off_ramps_m, start=1):
         features.append(OffRamp(pos, edge=f"off_{road.key}_{n}"))
     return Freeway(road.key, origin, heading, road.length_m, road.lanes, tuple(features))
@@ -181,18 +226,39 @@ def _freeway(i: int, road: _Road, origin: tuple[float, float], heading: float) -
 def _flows(i: int, road: _Road, ids: FreewayIds, exits: dict[str, str]) -> list[Flow]:
     nxt = ROADS[(i + 1) % 3]
     through = road.entry_veh_h - OFF_RAMP_VEH_H * len(ids.off_ramps)
-    flows = [Flow(f"{road.key}_main", ids.entry_edge, ids.exit_edge,
-                  through * (1.0 - ENTRY_CONNECTOR_SHARE))]
-    flows.append(Flow(f"{road.key}_next", ids.entry_edge, exits[nxt.key],
-                      through * ENTRY_CONNECTOR_SHARE))
+    flows = [
+        Flow(
+            f"{road.key}_main",
+            ids.entry_edge,
+            ids.exit_edge,
+            through * (1.0 - ENTRY_CONNECTOR_SHARE),
+        )
+    ]
+    flows.append(
+        Flow(f"{road.key}_next", ids.entry_edge, exits[nxt.key], through * ENTRY_CONNECTOR_SHARE)
+    )
     for n, off in enumerate(ids.off_ramps, start=1):
         flows.append(Flow(f"{road.key}_off{n}", ids.entry_edge, off, OFF_RAMP_VEH_H))
     for ramp, spec in zip(ids.ramps, road.ramps, strict=True):
         name = f"ramp_{road.key}_{spec.number}"
-        flows.append(Flow(f"{name}_stay", ramp.in_edge, ids.exit_edge,
-                          RAMP_VEH_H * (1.0 - CONNECTOR_SHARE), RAMP_DEPART_SPEED))
-        flows.append(Flow(f"{name}_next", ramp.in_edge, exits[nxt.key],
-                          RAMP_VEH_H * CONNECTOR_SHARE, RAMP_DEPART_SPEED))
+        flows.append(
+            Flow(
+                f"{name}_stay",
+                ramp.in_edge,
+                ids.exit_edge,
+                RAMP_VEH_H * (1.0 - CONNECTOR_SHARE),
+                RAMP_DEPART_SPEED,
+            )
+        )
+        flows.append(
+            Flow(
+                f"{name}_next",
+                ramp.in_edge,
+                exits[nxt.key],
+                RAMP_VEH_H * CONNECTOR_SHARE,
+                RAMP_DEPART_SPEED,
+            )
+        )
     return flows
 
 
@@ -207,8 +273,18 @@ def design() -> Design:
         nxt = ROADS[(i + 1) % 3]
         conn = _connector(road, nxt)
         shape, length = _curve(laid[road.key].anchors[conn], laid[nxt.key].anchors[conn])
-        net.edge(Edge(conn, f"{conn}_from", f"{conn}_to", CONNECTOR_LANES, CONNECTOR_SPEED_MS,
-                      length, 2, shape))
+        net.edge(
+            Edge(
+                conn,
+                f"{conn}_from",
+                f"{conn}_to",
+                CONNECTOR_LANES,
+                CONNECTOR_SPEED_MS,
+                length,
+                2,
+                shape,
+            )
+        )
     exits = {key: ids.exit_edge for key, ids in laid.items()}
     flows: list[Flow] = []
     for i, road in enumerate(ROADS):
@@ -222,9 +298,16 @@ def design() -> Design:
             stations.append(Station(station, tuple(loop.id for loop in ramp.loops)))
             loops.extend(ramp.loops)
             if ramp.tls is not None:
-                meters.append(Meter(f"{road.label} OR #{spec.number}", ramp.tls,
-                                    (ramp.stop_lane,), ramp.queue_edges, station,
-                                    ramp.queue_limit_veh))
+                meters.append(
+                    Meter(
+                        f"{road.label} OR #{spec.number}",
+                        ramp.tls,
+                        (ramp.stop_lane,),
+                        ramp.queue_edges,
+                        station,
+                        ramp.queue_limit_veh,
+                    )
+                )
     return Design(
         name="glendale",
         stem="glendale",

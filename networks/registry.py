@@ -34,7 +34,8 @@ class BundledScenario:
 
 _BUNDLED = (
     BundledScenario(
-        "single", "One 3-lane freeway, one metered on-ramp, one station (small, for tests)",
+        "single",
+        "One 3-lane freeway, one metered on-ramp, one station (small, for tests)",
         "single",
     ),
     BundledScenario(

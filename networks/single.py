@@ -63,9 +63,7 @@ def design(variant: str = "") -> Design:
     return Design(
         name="single:merge" if at_merge else "single",
         stem="single",
-        description=(
-            f"One 3-lane freeway, one metered on-ramp (signal {where}), one station"
-        ),
+        description=(f"One 3-lane freeway, one metered on-ramp (signal {where}), one station"),
         net=net.freeze(),
         flows=(
             Flow("main", ids.entry_edge, ids.exit_edge, MAINLINE_VEH_H),

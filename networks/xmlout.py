@@ -80,8 +80,12 @@ def connections_xml(net: PlainNet) -> str:
     lines = (
         _element(
             "connection",
-            [("from", c.from_edge), ("to", c.to_edge), ("fromLane", c.from_lane),
-             ("toLane", c.to_lane)],
+            [
+                ("from", c.from_edge),
+                ("to", c.to_edge),
+                ("fromLane", c.from_lane),
+                ("toLane", c.to_lane),
+            ],
         )
         for c in net.connections
     )
@@ -117,8 +121,13 @@ def routes_xml(design: Design) -> str:
 def _loop(loop: Loop, period_s: int) -> str:
     return _element(
         "inductionLoop",
-        [("id", loop.id), ("lane", loop.lane), ("pos", _num(loop.pos)), ("period", period_s),
-         ("file", "NUL")],
+        [
+            ("id", loop.id),
+            ("lane", loop.lane),
+            ("pos", _num(loop.pos)),
+            ("period", period_s),
+            ("file", "NUL"),
+        ],
     )
 
 

@@ -207,6 +207,7 @@ def _cmd_launch(args: argparse.Namespace) -> int:
         pace_s=args.pace,
         bridge_grace_s=args.bridge_grace,
     )
+
     def stop(signum: int, frame: object) -> None:
         raise KeyboardInterrupt(f"signal {signum}")
 

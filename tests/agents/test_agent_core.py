@@ -17,14 +17,30 @@ def core() -> AgentCore:
 
 
 def meas(k: int, occ: float = 20.0, rate: float = 1000.0, meter: str = "M1") -> RampMeasurement:
-    return RampMeasurement(k=k, t_s=120.0 * (k + 10), sender="bridge", meter=meter,
-                           occupancy_pct=occ, flow_veh_h=4000.0, queue_veh=3.0, rate_veh_h=rate)
+    return RampMeasurement(
+        k=k,
+        t_s=120.0 * (k + 10),
+        sender="bridge",
+        meter=meter,
+        occupancy_pct=occ,
+        flow_veh_h=4000.0,
+        queue_veh=3.0,
+        rate_veh_h=rate,
+    )
 
 
 def plan(k: int, seq: int, rate: float = 700.0, status: str = "ok") -> Plan:
     rates = (rate, 900.0) if status == "ok" else ()
-    return Plan(k=k, t_s=0.0, sender="coordinator", seq=seq, status=status,
-                meter_ids=("M1", "M2"), rates_veh_h=rates, detail="test")
+    return Plan(
+        k=k,
+        t_s=0.0,
+        sender="coordinator",
+        seq=seq,
+        status=status,
+        meter_ids=("M1", "M2"),
+        rates_veh_h=rates,
+        detail="test",
+    )
 
 
 def test_local_rate_is_alinea_from_the_applied_rate() -> None:
@@ -67,8 +83,15 @@ def test_replayed_stale_and_out_of_range_plans_are_refused() -> None:
 def test_a_plan_without_this_meter_or_a_no_plan_falls_back() -> None:
     agent = core()
     agent.on_measurement(meas(0))
-    other = Plan(k=0, t_s=0.0, sender="coordinator", seq=1, status="ok", meter_ids=("M2",),
-                 rates_veh_h=(900.0,))
+    other = Plan(
+        k=0,
+        t_s=0.0,
+        sender="coordinator",
+        seq=1,
+        status="ok",
+        meter_ids=("M2",),
+        rates_veh_h=(900.0,),
+    )
     with pytest.raises(ProtocolError) as info:
         agent.check_plan(other)
     assert info.value.reason == "meter"

@@ -63,8 +63,15 @@ def simulate(seed: int, steps: int = 40, noise_pct: float = 0.0) -> Trajectory:
     if noise_pct:
         x = np.clip(x + rng.normal(0.0, noise_pct, x.shape), 0.0, 100.0)
     return Trajectory(
-        x=x, u=u, flow=np.full_like(x, 1500.0), station_ids=STATIONS, meter_ids=METERS,
-        interval_s=120.0, scenario="known", controller="random", seed=seed,
+        x=x,
+        u=u,
+        flow=np.full_like(x, 1500.0),
+        station_ids=STATIONS,
+        meter_ids=METERS,
+        interval_s=120.0,
+        scenario="known",
+        controller="random",
+        seed=seed,
     )
 
 
@@ -72,16 +79,21 @@ def known_dataset(seeds, steps: int = 40, noise_pct: float = 0.0) -> Dataset:
     return Dataset(tuple(simulate(s, steps, noise_pct) for s in seeds))
 
 
-def finite_difference_jacobians(model, x: np.ndarray, u: np.ndarray,
-                                hx: float = 1e-5, hu: float = 1e-3):
+def finite_difference_jacobians(
+    model, x: np.ndarray, u: np.ndarray, hx: float = 1e-5, hu: float = 1e-3
+):
     """Central finite differences of model.predict: (A (n, n), B (n, m))."""
     n, m = x.size, u.size
-    a = np.column_stack([
-        (model.predict(x + hx * e, u) - model.predict(x - hx * e, u)) / (2 * hx)
-        for e in np.eye(n)
-    ])
-    b = np.column_stack([
-        (model.predict(x, u + hu * e) - model.predict(x, u - hu * e)) / (2 * hu)
-        for e in np.eye(m)
-    ])
+    a = np.column_stack(
+        [
+            (model.predict(x + hx * e, u) - model.predict(x - hx * e, u)) / (2 * hx)
+            for e in np.eye(n)
+        ]
+    )
+    b = np.column_stack(
+        [
+            (model.predict(x, u + hu * e) - model.predict(x, u - hu * e)) / (2 * hu)
+            for e in np.eye(m)
+        ]
+    )
     return a, b

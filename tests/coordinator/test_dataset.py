@@ -143,8 +143,15 @@ def test_bad_files_name_the_problem(tmp_path: Path) -> None:
     with pytest.raises(DatasetError, match="not a readable .npz"):
         load_trajectory(junk)
     traj = _traj()
-    meta = {"schema": "rampnet.trajectory", "schema_version": 1, "station_ids": ["S1", "S2"],
-            "meter_ids": ["M1"], "interval_s": 120.0, "scenario": "s", "controller": "c"}
+    meta = {
+        "schema": "rampnet.trajectory",
+        "schema_version": 1,
+        "station_ids": ["S1", "S2"],
+        "meter_ids": ["M1"],
+        "interval_s": 120.0,
+        "scenario": "s",
+        "controller": "c",
+    }
     path = tmp_path / "noseed.npz"
     np.savez(path, x=traj.x, u=traj.u, flow=traj.flow, meta=np.array(json.dumps(meta)))
     with pytest.raises(DatasetError, match="meta is missing 'seed'"):
@@ -170,21 +177,41 @@ def test_bad_files_name_the_problem(tmp_path: Path) -> None:
 def _measurement(k: int, occ: float, rate: float) -> IntervalMeasurement:
     a = np.asarray
     return IntervalMeasurement(
-        k=k, t_start_s=120.0 * k, t_end_s=120.0 * (k + 1), occupancy_pct=a([occ, occ + 1]),
-        flow_veh_h=a([3000.0, 3100.0]), speed_m_s=a([20.0, 20.0]), rate_veh_h=a([rate]),
-        dark=a([k < 0]), green_share_pct=a([rate * 2 / 36]), queue_veh=a([0.0]),
-        max_queue_veh=a([0.0]), backlog_veh=a([0.0]), discharged_veh=a([10.0]),
-        ramp_time_veh_s=a([0.0]), tts_veh_h=1.0, arrived_veh=1, running_veh=1, waiting_veh=0,
+        k=k,
+        t_start_s=120.0 * k,
+        t_end_s=120.0 * (k + 1),
+        occupancy_pct=a([occ, occ + 1]),
+        flow_veh_h=a([3000.0, 3100.0]),
+        speed_m_s=a([20.0, 20.0]),
+        rate_veh_h=a([rate]),
+        dark=a([k < 0]),
+        green_share_pct=a([rate * 2 / 36]),
+        queue_veh=a([0.0]),
+        max_queue_veh=a([0.0]),
+        backlog_veh=a([0.0]),
+        discharged_veh=a([10.0]),
+        ramp_time_veh_s=a([0.0]),
+        tts_veh_h=1.0,
+        arrived_veh=1,
+        running_veh=1,
+        waiting_veh=0,
         teleports=0,
     )
 
 
 def test_trajectory_from_measurements_pairs_rate_with_previous_state() -> None:
-    ms = [_measurement(-1, 10.0, 1800.0), _measurement(0, 12.0, 700.0),
-          _measurement(1, 14.0, 800.0)]
+    ms = [
+        _measurement(-1, 10.0, 1800.0),
+        _measurement(0, 12.0, 700.0),
+        _measurement(1, 14.0, 800.0),
+    ]
     traj = trajectory_from_measurements(
-        ms, station_ids=("S1", "S2"), meter_ids=("M1",), scenario="single",
-        controller="alinea", seed=4,
+        ms,
+        station_ids=("S1", "S2"),
+        meter_ids=("M1",),
+        scenario="single",
+        controller="alinea",
+        seed=4,
     )
     assert traj.x[:, 0].tolist() == [10.0, 12.0, 14.0]
     # u[k] is the rate applied during interval k+1, chosen after seeing x[k]
@@ -192,6 +219,10 @@ def test_trajectory_from_measurements_pairs_rate_with_previous_state() -> None:
     assert traj.interval_s == 120.0
     with pytest.raises(DatasetError, match="not consecutive"):
         trajectory_from_measurements(
-            [ms[0], ms[2]], station_ids=("S1", "S2"), meter_ids=("M1",), scenario="s",
-            controller="c", seed=0,
+            [ms[0], ms[2]],
+            station_ids=("S1", "S2"),
+            meter_ids=("M1",),
+            scenario="s",
+            controller="c",
+            seed=0,
         )

@@ -25,9 +25,19 @@ def _linear_data(seeds, steps: int = 30, affine: bool = True) -> Dataset:
         u = rng.uniform(200, 1800, (steps - 1, 2))
         for k in range(steps - 1):
             x[k + 1] = A @ x[k] + B @ u[k] + (C if affine else 0.0)
-        trajs.append(Trajectory(x=x, u=u, flow=np.ones_like(x), station_ids=("S1", "S2", "S3"),
-                                meter_ids=("M1", "M2"), interval_s=120.0, scenario="lin",
-                                controller="random", seed=seed))
+        trajs.append(
+            Trajectory(
+                x=x,
+                u=u,
+                flow=np.ones_like(x),
+                station_ids=("S1", "S2", "S3"),
+                meter_ids=("M1", "M2"),
+                interval_s=120.0,
+                scenario="lin",
+                controller="random",
+                seed=seed,
+            )
+        )
     return Dataset(tuple(trajs))
 
 

@@ -23,13 +23,21 @@ def results_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return root
 
 
-@pytest.mark.parametrize(("kind", "library"), [("sindyc", "full"), ("sindyc", "local"),
-                                               ("dmdc", "full")])
-def test_identify_writes_model_report_and_figure(results_dir: Path, tmp_path: Path, kind: str,
-                                                 library: str) -> None:
+@pytest.mark.parametrize(
+    ("kind", "library"), [("sindyc", "full"), ("sindyc", "local"), ("dmdc", "full")]
+)
+def test_identify_writes_model_report_and_figure(
+    results_dir: Path, tmp_path: Path, kind: str, library: str
+) -> None:
     out = tmp_path / "out" / "model.json"
-    result = identify([results_dir], out, kind=kind, library=library,
-                      topology=corridor_topology(5), holdout_seeds=[12, 13])
+    result = identify(
+        [results_dir],
+        out,
+        kind=kind,
+        library=library,
+        topology=corridor_topology(5),
+        holdout_seeds=[12, 13],
+    )
     assert result.model_path == out and out.is_file()
     assert result.report_path == tmp_path / "out" / "model.validation.json"
     assert result.figure_path.read_bytes()[:4] == b"\x89PNG"

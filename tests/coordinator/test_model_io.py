@@ -33,10 +33,19 @@ def test_round_trip_is_bitwise(models, corridor_data, tmp_path: Path, name: str,
     train, test = corridor_data
     targets = estimate_targets(train)
     report = validate(model, test)
-    path = save_model(model, tmp_path / "m.json", targets=targets, validation=report,
-                      provenance=train.provenance())
-    saved = read_model_file(path, expect_stations=model.station_ids,
-                            expect_meters=model.meter_ids, expect_kind=model.kind)
+    path = save_model(
+        model,
+        tmp_path / "m.json",
+        targets=targets,
+        validation=report,
+        provenance=train.provenance(),
+    )
+    saved = read_model_file(
+        path,
+        expect_stations=model.station_ids,
+        expect_meters=model.meter_ids,
+        expect_kind=model.kind,
+    )
     back = saved.model
     assert type(back) is type(model) and back.config == model.config
     assert back.station_ids == model.station_ids and back.interval_s == model.interval_s

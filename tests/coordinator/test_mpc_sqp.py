@@ -404,8 +404,10 @@ def test_exact_hessian_is_the_reduced_objectives_hessian(model_name: str) -> Non
 @pytest.mark.parametrize("formulation", ["sparse", "condensed"])
 def test_exact_hessian_finds_the_same_optimum(formulation: str) -> None:
     one = {"starts": (), "random_starts": 0, "tol_model": 1e-9, "tol_step": 1e-3}
-    for model, x0, u_prev in ((TwoStationModel(), [40.0, 35.0], [1500.0, 1500.0]),
-                              (glendale_like_model(seed=3), np.full(8, 40.0), np.full(6, 900.0))):
+    for model, x0, u_prev in (
+        (TwoStationModel(), [40.0, 35.0], [1500.0, 1500.0]),
+        (glendale_like_model(seed=3), np.full(8, 40.0), np.full(6, 900.0)),
+    ):
         gn = SQPMPC(model, MPCConfig(formulation=formulation, **one)).solve(x0, u_prev)
         ex = SQPMPC(model, MPCConfig(formulation=formulation, hessian="exact", **one))
         res = ex.solve(x0, u_prev)
@@ -489,8 +491,10 @@ def test_multistart_only_when_the_primary_run_struggles() -> None:
 
 
 def test_trust_region_globalisation() -> None:
-    for model, x0, u_prev in ((TwoStationModel(), [40.0, 35.0], [1500.0, 1500.0]),
-                              (glendale_like_model(seed=4), np.full(8, 50.0), np.full(6, 300.0))):
+    for model, x0, u_prev in (
+        (TwoStationModel(), [40.0, 35.0], [1500.0, 1500.0]),
+        (glendale_like_model(seed=4), np.full(8, 50.0), np.full(6, 300.0)),
+    ):
         ls = SQPMPC(model, MPCConfig(starts=(), random_starts=0)).solve(x0, u_prev)
         cfg = MPCConfig(globalisation="trust_region", trust_radius=200.0, starts=(),
                         random_starts=0)  # fmt: skip

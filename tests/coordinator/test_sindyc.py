@@ -57,16 +57,20 @@ def test_recovers_with_measurement_noise() -> None:
         for i in np.flatnonzero(truth.coefficients[:, j]):
             assert est[key][i] == pytest.approx(truth.coefficients[i, j], rel=0.02), (i, key)
     for key, col in est.items():
-        spurious = [i for i in np.flatnonzero(col)
-                    if key not in set(map(tuple, truth.powers))
-                    or truth.coefficients[i, [tuple(p) for p in truth.powers].index(key)] == 0]
+        spurious = [
+            i
+            for i in np.flatnonzero(col)
+            if key not in set(map(tuple, truth.powers))
+            or truth.coefficients[i, [tuple(p) for p in truth.powers].index(key)] == 0
+        ]
         assert all(abs(col[i]) < 1e-3 for i in spurious), (key, col)
 
 
 def test_local_library_recovers_and_respects_neighbourhood(known_data) -> None:
     topo = Topology.chain(STATIONS, METERS)
-    model = SINDYcModel.fit(known_data, dataclasses.replace(EXACT, library="local",
-                                                            neighbourhood=1), topo)
+    model = SINDYcModel.fit(
+        known_data, dataclasses.replace(EXACT, library="local", neighbourhood=1), topo
+    )
     _assert_recovers(model, rtol=1e-6, atol=1e-9)
     # station S3 may not use meter M1 (attached to S1, two hops away)
     hood = topo.neighbourhood(1)
@@ -208,17 +212,21 @@ def test_study_settings_match_pysindy_sindy(known_data) -> None:
         optimizer=ps.STLSQ(threshold=config.threshold, alpha=config.alpha),
         feature_library=ps.PolynomialLibrary(degree=2),
     )
-    reference.fit([t.x[:-1] for t in known_data], t=1.0,
-                  x_dot=[np.diff(t.x, axis=0) for t in known_data],
-                  u=[t.u * config.u_scale for t in known_data])
+    reference.fit(
+        [t.x[:-1] for t in known_data],
+        t=1.0,
+        x_dot=[np.diff(t.x, axis=0) for t in known_data],
+        u=[t.u * config.u_scale for t in known_data],
+    )
     np.testing.assert_array_equal(model.coefficients, reference.coefficients())
     np.testing.assert_array_equal(model.powers, reference.feature_library.powers_)
 
 
 @pytest.mark.parametrize("library", ["full", "local"])
 @pytest.mark.parametrize(("center", "x_scale"), [(True, 1.0), (False, 0.01), (True, 0.01)])
-def test_centred_and_scaled_fits_expand_back_to_the_true_model(known_data, library, center,
-                                                                x_scale) -> None:
+def test_centred_and_scaled_fits_expand_back_to_the_true_model(
+    known_data, library, center, x_scale
+) -> None:
     config = dataclasses.replace(STUDY_EXACT, center=center, x_scale=x_scale, library=library)
     model = SINDYcModel.fit(known_data, config, Topology.chain(STATIONS, METERS))
     truth = true_model()
@@ -276,9 +284,23 @@ def test_config_round_trip_and_older_files() -> None:
     config = SINDYcConfig(center=True, ensemble=3)
     assert SINDYcConfig.from_dict(config.to_dict()) == config
     # a file written before the pipeline options existed: the missing ones are the study's
-    old = {k: v for k, v in SINDYcConfig.study().to_dict().items()
-           if k in ("degree", "threshold", "alpha", "u_scale", "differentiation", "library",
-                    "neighbourhood", "max_iter", "normalize_columns", "unbias")}
+    old = {
+        k: v
+        for k, v in SINDYcConfig.study().to_dict().items()
+        if k
+        in (
+            "degree",
+            "threshold",
+            "alpha",
+            "u_scale",
+            "differentiation",
+            "library",
+            "neighbourhood",
+            "max_iter",
+            "normalize_columns",
+            "unbias",
+        )
+    }
     assert SINDYcConfig.from_dict(old) == SINDYcConfig.study()
     with pytest.raises(ConfigError, match="unknown key"):
         SINDYcConfig.from_dict({"lambda": 1.0})

@@ -17,8 +17,11 @@ from rampnet.errors import ConfigError, ModelError
 
 
 def _fd(occ: np.ndarray, critical: float, capacity: float = 6000.0, jam: float = 85.0):
-    return np.where(occ <= critical, capacity / critical * occ,
-                    capacity - capacity / (jam - critical) * (occ - critical))
+    return np.where(
+        occ <= critical,
+        capacity / critical * occ,
+        capacity - capacity / (jam - critical) * (occ - critical),
+    )
 
 
 def _dataset(occ: np.ndarray, flow: np.ndarray, runs: int = 3) -> Dataset:
@@ -26,11 +29,19 @@ def _dataset(occ: np.ndarray, flow: np.ndarray, runs: int = 3) -> Dataset:
     per = occ.shape[0] // runs
     for r in range(runs):
         sl = slice(r * per, (r + 1) * per)
-        trajs.append(Trajectory(
-            x=occ[sl], u=np.full((per - 1, 1), 600.0), flow=flow[sl],
-            station_ids=tuple(f"S{i + 1}" for i in range(occ.shape[1])), meter_ids=("M1",),
-            interval_s=120.0, scenario="fd", controller="alinea", seed=r,
-        ))
+        trajs.append(
+            Trajectory(
+                x=occ[sl],
+                u=np.full((per - 1, 1), 600.0),
+                flow=flow[sl],
+                station_ids=tuple(f"S{i + 1}" for i in range(occ.shape[1])),
+                meter_ids=("M1",),
+                interval_s=120.0,
+                scenario="fd",
+                controller="alinea",
+                seed=r,
+            )
+        )
     return Dataset(tuple(trajs))
 
 
@@ -47,8 +58,9 @@ def test_recovers_critical_occupancy_with_noise() -> None:
         assert target.ci_low_pct <= truth + 0.3 and truth - 0.3 <= target.ci_high_pct
         assert target.ci_high_pct - target.ci_low_pct < 3.0
         assert target.fd.capacity_veh_h == pytest.approx(6000.0, rel=0.05)
-    np.testing.assert_allclose(target_vector(targets, ["S2", "S1"]),
-                               [targets[1].target_pct, targets[0].target_pct])
+    np.testing.assert_allclose(
+        target_vector(targets, ["S2", "S1"]), [targets[1].target_pct, targets[0].target_pct]
+    )
     back = targets_from_dicts([t.to_dict() for t in targets])
     assert back == targets
 
@@ -79,7 +91,7 @@ def test_falls_back_on_few_samples_or_wide_interval() -> None:
 
 
 def test_fit_and_config_errors() -> None:
-    fd = fit_triangular_fd(np.array([5.0, 10.0, 20.0, 30.0]), np.array([1000., 2000, 1800, 900]))
+    fd = fit_triangular_fd(np.array([5.0, 10.0, 20.0, 30.0]), np.array([1000.0, 2000, 1800, 900]))
     assert 9.0 <= fd.critical_pct <= 20.0 and fd.congested_slope > 0
     with pytest.raises(ModelError, match=">= 3"):
         fit_triangular_fd(np.array([1.0]), np.array([1.0]))

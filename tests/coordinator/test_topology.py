@@ -45,7 +45,8 @@ def test_reordered_subset_and_errors() -> None:
 def test_diverge_and_merge_from_adjacency() -> None:
     # S1 -> S2 -> {S3, S4}; S3 and S4 both -> S5 (a merge)
     topo = Topology.from_adjacency(
-        ["S1", "S2", "S3", "S4", "S5"], ["M1", "M5"],
+        ["S1", "S2", "S3", "S4", "S5"],
+        ["M1", "M5"],
         {"S1": ["S2"], "S2": ["S3", "S4"], "S3": ["S5"], "S4": ["S5"]},
         {"M1": "S1", "M5": ["S5"]},
     )
@@ -71,8 +72,14 @@ _EDGES = """<edges>
   <edge id="ramp2" from="r2" to="n2" numLanes="1" speed="20"/>
 </edges>
 """
-_LOOPS = [("S0_0", "m0_0"), ("S1_0", "m1_0"), ("S1_1", "m1_1"), ("S2_0", "m2_0"),
-          ("S3_0", "m3_0"), ("S4_0", "off_0")]
+_LOOPS = [
+    ("S0_0", "m0_0"),
+    ("S1_0", "m1_0"),
+    ("S1_1", "m1_1"),
+    ("S2_0", "m2_0"),
+    ("S3_0", "m3_0"),
+    ("S4_0", "off_0"),
+]
 _SCENARIO = """name = "tiny"
 [sumo]
 net = "tiny.net.xml"
@@ -116,8 +123,19 @@ def tiny_scenario(tmp_path_factory: pytest.TempPathFactory):
     d = tmp_path_factory.mktemp("tiny")
     (d / "tiny.nod.xml").write_text(_NODES)
     (d / "tiny.edg.xml").write_text(_EDGES)
-    run_netconvert(["-n", "tiny.nod.xml", "-e", "tiny.edg.xml", "-o", "tiny.net.xml",
-                    "--no-turnarounds", "true"], d)
+    run_netconvert(
+        [
+            "-n",
+            "tiny.nod.xml",
+            "-e",
+            "tiny.edg.xml",
+            "-o",
+            "tiny.net.xml",
+            "--no-turnarounds",
+            "true",
+        ],
+        d,
+    )
     loops = "\n".join(
         f'  <inductionLoop id="{lid}" lane="{lane}" pos="100" period="60" file="NUL"/>'
         for lid, lane in _LOOPS
@@ -131,8 +149,7 @@ def tiny_scenario(tmp_path_factory: pytest.TempPathFactory):
 def test_topology_from_sumo_network(tiny_scenario) -> None:
     topo = topology_from_scenario(tiny_scenario)
     assert topo.station_ids == ("S0", "S1", "S2", "S3", "S4")
-    assert topo.downstream == {"S0": ("S1",), "S1": ("S2",), "S2": ("S3", "S4"), "S3": (),
-                               "S4": ()}
+    assert topo.downstream == {"S0": ("S1",), "S1": ("S2",), "S2": ("S3", "S4"), "S3": (), "S4": ()}
     assert topo.meter_stations == {"M1": ("S1",), "M2": ("S2",)}
     hood = topo.neighbourhood(1)
     assert hood.stations[0].tolist() == [True, True, False, False, False]

@@ -43,8 +43,15 @@ def test_accepts_the_true_model(held_out) -> None:
     assert report.skill(4) > 0.5
     rows = report.station_table()
     assert [r["station"] for r in rows] == ["S1", "S2", "S3"]
-    assert set(rows[0]) == {"station", "rmse_1", "persistence_1", "rmse_4", "persistence_4",
-                            "rmse_7", "persistence_7"}
+    assert set(rows[0]) == {
+        "station",
+        "rmse_1",
+        "persistence_1",
+        "rmse_4",
+        "persistence_4",
+        "rmse_7",
+        "persistence_7",
+    }
     json.dumps(report.to_dict(), allow_nan=False)
     assert "ACCEPTED" in report.summary()
 
@@ -62,8 +69,9 @@ def test_rejects_a_wrong_sign_model(held_out) -> None:
 
 def test_rejects_non_finite_rollouts(held_out) -> None:
     model = true_model()
-    exploding = type(model)(model.station_ids, model.meter_ids, model.coefficients * 1e6,
-                            model.powers, model.u_scale)
+    exploding = type(model)(
+        model.station_ids, model.meter_ids, model.coefficients * 1e6, model.powers, model.u_scale
+    )
     report = validate(exploding, held_out)
     assert not report.accepted
     assert any("not finite" in r for r in report.reasons)

@@ -67,7 +67,10 @@ def probe(scenario: Path, *args: str, timeout: float = 900.0) -> dict:
 
     proc = subprocess.run(
         [sys.executable, str(PROBE), str(scenario), *args],
-        capture_output=True, text=True, timeout=timeout, check=False,
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+        check=False,
     )
     assert proc.returncode == 0, proc.stderr
     return json.loads(proc.stdout)

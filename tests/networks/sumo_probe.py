@@ -34,16 +34,26 @@ def main(argv: list[str]) -> int:
     sc = tomllib.loads(opts.scenario.read_text())
     ctl, files = sc["control"], sc["sumo"]
     end = opts.end or ctl["burn_in_s"] + ctl["duration_s"]
-    libsumo.start([
-        os.path.join(sumo.SUMO_HOME, "bin", "sumo"),
-        "-n", str(base / files["net"]),
-        "-r", ",".join(str(base / f) for f in files["routes"]),
-        "-a", ",".join(str(base / f) for f in files["additional"]),
-        "--step-length", str(files["step_length_s"]),
-        "--seed", str(opts.seed),
-        "--no-step-log", "true", "--no-warnings", "true",
-        *files["extra_args"],
-    ])
+    libsumo.start(
+        [
+            os.path.join(sumo.SUMO_HOME, "bin", "sumo"),
+            "-n",
+            str(base / files["net"]),
+            "-r",
+            ",".join(str(base / f) for f in files["routes"]),
+            "-a",
+            ",".join(str(base / f) for f in files["additional"]),
+            "--step-length",
+            str(files["step_length_s"]),
+            "--seed",
+            str(opts.seed),
+            "--no-step-log",
+            "true",
+            "--no-warnings",
+            "true",
+            *files["extra_args"],
+        ]
+    )
     try:
         ramp_links = {}
         for meter in sc["meters"]:
@@ -54,8 +64,13 @@ def main(argv: list[str]) -> int:
         cycle = 3600.0 / opts.rate
         inside = {m["id"]: set() for m in sc["meters"]}
         passed = {m["id"]: 0 for m in sc["meters"]}
-        out = {"t": [], "vehicles": [], "occupancy": {s["id"]: [] for s in sc["stations"]},
-               "flow": {s["id"]: [] for s in sc["stations"]}, "departed": 0}
+        out = {
+            "t": [],
+            "vehicles": [],
+            "occupancy": {s["id"]: [] for s in sc["stations"]},
+            "flow": {s["id"]: [] for s in sc["stations"]},
+            "departed": 0,
+        }
         for step in range(end):
             if opts.mode == "fixed":
                 green = (step % cycle) < ctl["green_s"]
@@ -79,8 +94,9 @@ def main(argv: list[str]) -> int:
                 out["vehicles"].append(libsumo.vehicle.getIDCount())
                 for st in sc["stations"]:
                     occ = [libsumo.inductionloop.getLastIntervalOccupancy(x) for x in st["loops"]]
-                    cnt = [libsumo.inductionloop.getLastIntervalVehicleNumber(x)
-                           for x in st["loops"]]
+                    cnt = [
+                        libsumo.inductionloop.getLastIntervalVehicleNumber(x) for x in st["loops"]
+                    ]
                     out["occupancy"][st["id"]].append(sum(occ) / len(occ))
                     out["flow"][st["id"]].append(sum(cnt) * 3600.0 / ctl["interval_s"])
         span = max(end - ctl["burn_in_s"], 1)

@@ -7,7 +7,12 @@ import pytest
 from .conftest import SPECS, Built
 
 CONTROL_KEYS = {
-    "interval_s", "burn_in_s", "duration_s", "r_min_veh_h", "r_max_veh_h", "green_s",
+    "interval_s",
+    "burn_in_s",
+    "duration_s",
+    "r_min_veh_h",
+    "r_max_veh_h",
+    "green_s",
     "target_occupancy_pct",
 }
 
@@ -108,15 +113,30 @@ def test_stations_sit_on_29_1_m_s_mainline(built, spec):
 def test_glendale_ids_and_order(built):
     toml = built["glendale"].toml
     assert [s["id"] for s in toml["stations"]] == [
-        "CA-134E #1", "CA-134E #2", "CA-134E #3", "I-5N #1", "I-5N #2",
-        "CA-2S #1", "CA-2S #2", "CA-2S #3",
+        "CA-134E #1",
+        "CA-134E #2",
+        "CA-134E #3",
+        "I-5N #1",
+        "I-5N #2",
+        "CA-2S #1",
+        "CA-2S #2",
+        "CA-2S #3",
     ]
     assert [m["id"] for m in toml["meters"]] == [
-        "CA-134E OR #1", "CA-134E OR #2", "CA-134E OR #3", "I-5N OR #2",
-        "CA-2S OR #1", "CA-2S OR #2",
+        "CA-134E OR #1",
+        "CA-134E OR #2",
+        "CA-134E OR #3",
+        "I-5N OR #2",
+        "CA-2S OR #1",
+        "CA-2S OR #2",
     ]
     assert [m["station"] for m in toml["meters"]] == [
-        "CA-134E #1", "CA-134E #2", "CA-134E #3", "I-5N #2", "CA-2S #1", "CA-2S #2",
+        "CA-134E #1",
+        "CA-134E #2",
+        "CA-134E #3",
+        "I-5N #2",
+        "CA-2S #1",
+        "CA-2S #2",
     ]
     for s in toml["stations"]:
         assert all(" " not in loop and "#" not in loop for loop in s["loops"])
@@ -126,9 +146,12 @@ def test_glendale_ids_and_order(built):
 
 def _mainline_positions(net, prefix: str) -> tuple[float, dict[str, float]]:
     """Length of freeway ``prefix`` and the distance of each of its nodes from its entry."""
-    edges = [e for e in net.getEdges() if e.getID().startswith(f"{prefix}_")
-             and e.getID()[len(prefix) + 1:].isdigit()]
-    edges.sort(key=lambda e: int(e.getID()[len(prefix) + 1:]))
+    edges = [
+        e
+        for e in net.getEdges()
+        if e.getID().startswith(f"{prefix}_") and e.getID()[len(prefix) + 1 :].isdigit()
+    ]
+    edges.sort(key=lambda e: int(e.getID()[len(prefix) + 1 :]))
     pos, at = 0.0, {}
     for edge in edges:
         at[edge.getFromNode().getID()] = pos
@@ -140,10 +163,20 @@ def _mainline_positions(net, prefix: str) -> tuple[float, dict[str, float]]:
 @pytest.mark.parametrize(
     ("key", "length", "ramps", "leave", "join"),
     [
-        ("134E", 8200.0, {1: 2600.0, 2: 4400.0, 3: 5600.0}, ("134E_to_2S", 6300.0),
-         ("5N_to_134E", 1700.0)),
-        ("2S", 8400.0, {1: 2500.0, 2: 4500.0, 3: 6200.0}, ("2S_to_5N", 6700.0),
-         ("134E_to_2S", 2000.0)),
+        (
+            "134E",
+            8200.0,
+            {1: 2600.0, 2: 4400.0, 3: 5600.0},
+            ("134E_to_2S", 6300.0),
+            ("5N_to_134E", 1700.0),
+        ),
+        (
+            "2S",
+            8400.0,
+            {1: 2500.0, 2: 4500.0, 3: 6200.0},
+            ("2S_to_5N", 6700.0),
+            ("134E_to_2S", 2000.0),
+        ),
         ("5N", 9500.0, {1: 5100.0, 2: 7000.0}, ("5N_to_134E", 7700.0), ("2S_to_5N", 2200.0)),
     ],
 )
@@ -163,8 +196,14 @@ def test_glendale_geometry_matches_the_table(built, key, length, ramps, leave, j
 def test_glendale_meters_and_unmetered_ramps(built):
     net = built["glendale"].net
     tls = {t.getID() for t in net.getTrafficLights()}
-    assert tls == {"meter_134E_1", "meter_134E_2", "meter_134E_3", "meter_5N_2", "meter_2S_1",
-                   "meter_2S_2"}
+    assert tls == {
+        "meter_134E_1",
+        "meter_134E_2",
+        "meter_134E_3",
+        "meter_5N_2",
+        "meter_2S_1",
+        "meter_2S_2",
+    }
     for ramp in ("ramp_2S_3", "ramp_5N_1"):
         assert net.hasEdge(f"{ramp}_in") and net.hasEdge(f"{ramp}_merge")
         assert net.getEdge(f"{ramp}_meter").getToNode().getType() != "traffic_light"
@@ -181,7 +220,11 @@ def test_no_turning_speed_limits_inside_junctions(built):
     for spec in ("single", "glendale"):
         b = built[spec]
         net = sumolib.net.readNet(str(b.path.parent / b.toml["sumo"]["net"]), withInternal=True)
-        slow = [lane.getID() for e in net.getEdges(withInternal=True)
-                if e.getFunction() == "internal" for lane in e.getLanes()
-                if lane.getSpeed() < 19.9]
+        slow = [
+            lane.getID()
+            for e in net.getEdges(withInternal=True)
+            if e.getFunction() == "internal"
+            for lane in e.getLanes()
+            if lane.getSpeed() < 19.9
+        ]
         assert not slow, slow

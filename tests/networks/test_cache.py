@@ -13,8 +13,12 @@ from rampnet.errors import NetworkBuildError
 
 def _files(scenario) -> dict[str, bytes]:
     toml = tomllib.loads(scenario.read_text())
-    names = [toml["sumo"]["net"], *toml["sumo"]["routes"], *toml["sumo"]["additional"],
-             scenario.name]
+    names = [
+        toml["sumo"]["net"],
+        *toml["sumo"]["routes"],
+        *toml["sumo"]["additional"],
+        scenario.name,
+    ]
     return {name: (scenario.parent / name).read_bytes() for name in names}
 
 

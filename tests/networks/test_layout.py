@@ -38,8 +38,11 @@ def test_lanes_and_speeds_follow_the_features():
     # The acceleration lane (f_1_0) ends: no connection leaves it.
     assert not [c for c in frozen.connections if c.from_edge == "f_1" and c.from_lane == 0]
     # The 3 -> 2 drop ends the rightmost lane.
-    assert sorted((c.from_lane, c.to_lane) for c in frozen.connections
-                  if c.from_edge == "f_2" and c.to_edge == "f_3") == [(1, 0), (2, 1)]
+    assert sorted(
+        (c.from_lane, c.to_lane)
+        for c in frozen.connections
+        if c.from_edge == "f_2" and c.to_edge == "f_3"
+    ) == [(1, 0), (2, 1)]
 
 
 @pytest.mark.parametrize(

@@ -20,8 +20,21 @@ def test_bundled_lists_every_family():
 
 @pytest.mark.parametrize(
     "spec",
-    ["corridor:0", "corridor:abc", "corridor:201", "corridor:-3", "corridor:", "corridor",
-     "nosuch", "glendale:2", "single:nope", "Single", "", "missing.toml", "no/such/dir"],
+    [
+        "corridor:0",
+        "corridor:abc",
+        "corridor:201",
+        "corridor:-3",
+        "corridor:",
+        "corridor",
+        "nosuch",
+        "glendale:2",
+        "single:nope",
+        "Single",
+        "",
+        "missing.toml",
+        "no/such/dir",
+    ],
 )
 def test_bad_specs_raise_config_error_naming_the_spec(spec, cache):
     with pytest.raises(ConfigError) as info:

@@ -36,8 +36,16 @@ def test_distributed_alinea_reproduces_the_in_process_run(tmp_path) -> None:
     assert d["sources"] == {"mpc": 0, "local": 8 * 3, "hold": 0} and d["misses"] == {}
     assert set(d["exit_codes"].values()) == {0}  # every child stopped by itself
     assert d["latency_s"]["p99"] < 3.0
-    for name in ("summary.csv", "stations.csv", "meters.csv", "timeseries.parquet", "tables.md",
-                 "runs.json", "distributed.json", "bridge/steps.jsonl"):
+    for name in (
+        "summary.csv",
+        "stations.csv",
+        "meters.csv",
+        "timeseries.parquet",
+        "tables.md",
+        "runs.json",
+        "distributed.json",
+        "bridge/steps.jsonl",
+    ):
         assert (tmp_path / "run" / name).is_file(), name
     ts = pd.read_parquet(tmp_path / "run" / "timeseries.parquet")
     meters = ts[(ts.element == "meter") & (ts.k >= 0)]
