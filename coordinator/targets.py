@@ -279,50 +279,34 @@ def fit_triangular_fd(
 def _station_target(
     sid: str, occ: np.ndarray, flow: np.ndarray, config: TargetConfig, rng: np.random.Generator
 ) -> StationTarget:
-    fallback = config.fallback_pct
     n = occ.size
+
+    def fallback(
+        reason: str, fd: FDFit | None = None, ci: tuple[float, float] | None = None
+    ) -> StationTarget:
+        low, high = ci if ci is not None else (None, None)
+        return StationTarget(sid, config.fallback_pct, low, high, "fallback", reason, n, fd)
+
     if n < config.min_samples:
-        return StationTarget(
-            sid,
-            fallback,
-            None,
-            None,
-            "fallback",
-            f"only {n} samples (need {config.min_samples})",
-            n,
-        )
+        return fallback(f"only {n} samples (need {config.min_samples})")
     if float(occ.max() - occ.min()) <= config.grid_step_pct:
-        return StationTarget(
-            sid, fallback, None, None, "fallback", "occupancy does not vary in the data", n
-        )
+        return fallback("occupancy does not vary in the data")
     fd = fit_triangular_fd(occ, flow, config.grid_step_pct)
     past = int(np.sum(occ > fd.critical_pct + config.congested_margin_pct))
     if past < config.min_congested:
-        return StationTarget(
-            sid,
-            fallback,
-            None,
-            None,
-            "fallback",
+        return fallback(
             f"data do not reach congestion: {past} samples above "
             f"{fd.critical_pct + config.congested_margin_pct:.1f} % (fitted peak "
             f"{fd.critical_pct:.1f} % + {config.congested_margin_pct:g}), need "
             f"{config.min_congested}",
-            n,
             fd,
         )
     drop = fd.congested_slope * (float(occ.max()) - fd.critical_pct)
     if fd.congested_slope <= 0 or drop < config.min_drop_pct / 100.0 * fd.capacity_veh_h:
-        return StationTarget(
-            sid,
-            fallback,
-            None,
-            None,
-            "fallback",
+        return fallback(
             f"flow does not fall past the fitted peak at "
             f"{fd.critical_pct:.1f} % (fitted drop {drop:.0f} veh/h, need "
             f"{config.min_drop_pct:g} % of {fd.capacity_veh_h:.0f} veh/h)",
-            n,
             fd,
         )
     counts = rng.multinomial(n, np.full(n, 1.0 / n), size=config.n_bootstrap).astype(float)
@@ -330,16 +314,11 @@ def _station_target(
     tail = (1.0 - config.ci_level) / 2.0
     low, high = (float(v) for v in np.quantile(boot, [tail, 1.0 - tail]))
     if high - low > config.max_ci_width_pct:
-        return StationTarget(
-            sid,
-            fallback,
-            low,
-            high,
-            "fallback",
+        return fallback(
             f"{100 * config.ci_level:g} % interval [{low:.1f}, {high:.1f}] % is wider than "
             f"{config.max_ci_width_pct:g} %",
-            n,
             fd,
+            (low, high),
         )
     return StationTarget(
         sid,
