@@ -25,10 +25,7 @@ left out of the median / p99. Usage::
 from __future__ import annotations
 
 import argparse
-import csv
 import json
-import os
-import platform
 import statistics
 import time
 from collections import Counter
@@ -36,6 +33,7 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
+from mpc_bench_output import machine_info, write_results
 
 _CASES = "glendale:4,glendale:5,glendale:7,corridor:25:4,corridor:50:4,corridor:100:4"
 
@@ -77,32 +75,6 @@ def _linearised(model, x: np.ndarray, u: np.ndarray):  # noqa: ANN001, ANN202
     a, b = model.jacobians(x, u)
     c = model.predict(x, u) - a @ x - b @ u
     return AffineModel(a, b, c, station_ids=model.station_ids, meter_ids=model.meter_ids)
-
-
-def _machine() -> dict[str, str]:
-    cpu = platform.processor() or "unknown"
-    try:
-        with open("/proc/cpuinfo", encoding="utf-8") as fh:
-            for line in fh:
-                if line.startswith("model name"):
-                    cpu = line.split(":", 1)[1].strip()
-                    break
-    except OSError:
-        pass
-    import casadi
-    import osqp
-
-    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
-    return {
-        "platform": platform.platform(),
-        "cpu": cpu,
-        "cpus": str(os.cpu_count()),
-        "python": platform.python_version(),
-        "numpy": np.__version__,
-        "osqp": osqp.__version__,
-        "casadi": casadi.__version__,
-        "load_1min_at_start": f"{load:.2f}",
-    }
 
 
 def _timed(solver, x0: np.ndarray, u_prev: np.ndarray):  # noqa: ANN001, ANN202
@@ -197,7 +169,7 @@ def main() -> None:
 
     cases = _parse_cases(args.cases)
     formulations = [f for f in args.formulations.split(",") if f]
-    machine = _machine()
+    machine = machine_info()
     machine["sqp_options"] = json.dumps(sqp_options)
     print("machine:", ", ".join(f"{k}={v}" for k, v in machine.items()))
     records: list[dict] = []
@@ -206,14 +178,7 @@ def main() -> None:
             bar.set_description(f"{case.name} N={case.horizon}")
             records += run_case(case, args.steps, formulations, args.seed, bar, sqp_options)
     summary = summarise(records)
-    args.out.mkdir(parents=True, exist_ok=True)
-    for name, rows in (("mpc_speed.csv", summary), ("mpc_speed_steps.csv", records)):
-        with open(args.out / name, "w", newline="", encoding="utf-8") as fh:
-            writer = csv.DictWriter(fh, fieldnames=list(rows[0]))
-            writer.writeheader()
-            writer.writerows(rows)
-    with open(args.out / "machine.txt", "w", encoding="utf-8") as fh:
-        fh.writelines(f"{k}: {v}\n" for k, v in machine.items())
+    write_results(args.out, {"mpc_speed.csv": summary, "mpc_speed_steps.csv": records}, machine)
     ipopt = {(s["case"], s["N"]): s for s in summary if s["solver"] == "ipopt"}
     header = (f"{'case':13s} {'N':>2s} {'solver':16s} {'median ms':>9s} {'p99 ms':>8s} "
               f"{'cpu med':>8s} {'first ms':>8s} {'iters':>5s} {'x IPOPT':>8s} "

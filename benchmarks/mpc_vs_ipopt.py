@@ -33,17 +33,15 @@ Usage::
 from __future__ import annotations
 
 import argparse
-import csv
 import glob
 import json
-import os
-import platform
 import time
 from collections import Counter
 from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
+from mpc_bench_output import machine_info, write_results
 
 _RESULTS = Path("/work/results/glendale_mpc")
 _TRAJECTORIES = str(_RESULTS / "training" / "trajectories" / "*.npz")
@@ -71,24 +69,6 @@ def recorded_states(paths: list[str]) -> list[tuple[str, int, np.ndarray, np.nda
         label = f"{traj.scenario}/{traj.controller}/seed{traj.seed}"
         states += [(label, k, traj.x[k], traj.u[k - 1]) for k in range(1, traj.x.shape[0])]
     return states
-
-
-def _machine() -> dict[str, str]:
-    import casadi
-    import osqp
-
-    cpu = platform.processor() or "unknown"
-    try:
-        with open("/proc/cpuinfo", encoding="utf-8") as fh:
-            cpu = next((ln.split(":", 1)[1].strip() for ln in fh if ln.startswith("model name")),
-                       cpu)  # fmt: skip
-    except OSError:
-        pass
-    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
-    return {"platform": platform.platform(), "cpu": cpu, "cpus": str(os.cpu_count()),
-            "python": platform.python_version(), "numpy": np.__version__,
-            "osqp": osqp.__version__, "casadi": casadi.__version__,
-            "load_1min_at_start": f"{load:.2f}"}  # fmt: skip
 
 
 def _rate_violation(u: np.ndarray, r_min: float, r_max: float) -> float:
@@ -275,7 +255,7 @@ def main() -> None:
         states = states[: args.limit]
     from tqdm import tqdm
 
-    machine = _machine()
+    machine = machine_info()
     machine["sqp_options"] = json.dumps({k: list(v) if isinstance(v, tuple) else v
                                          for k, v in sqp_options.items()})  # fmt: skip
     print("machine:", ", ".join(f"{k}={v}" for k, v in machine.items()))
@@ -287,14 +267,8 @@ def main() -> None:
             records += run_model(path, states, args.horizon, args.target, sqp_options,
                                  args.ipopt_starts, args.polish, bar)  # fmt: skip
     summary = summarise(records)
-    args.out.mkdir(parents=True, exist_ok=True)
-    for name, rows in (("mpc_vs_ipopt.csv", summary), ("mpc_vs_ipopt_states.csv", records)):
-        with open(args.out / name, "w", newline="", encoding="utf-8") as fh:
-            writer = csv.DictWriter(fh, fieldnames=list(rows[0]))
-            writer.writeheader()
-            writer.writerows(rows)
-    with open(args.out / "machine.txt", "w", encoding="utf-8") as fh:
-        fh.writelines(f"{k}: {v}\n" for k, v in machine.items())
+    tables = {"mpc_vs_ipopt.csv": summary, "mpc_vs_ipopt_states.csv": records}
+    write_results(args.out, tables, machine)
     table = markdown(summary)
     (args.out / "mpc_vs_ipopt.md").write_text(table + "\n", encoding="utf-8")
     print(table)
