@@ -199,6 +199,21 @@ class DMDcModel:
     def n_meters(self) -> int:
         return len(self.meter_ids)
 
+    #: What :meth:`parameter_counts` counts, for messages.
+    parameter_name = "free parameters"
+
+    def parameter_counts(self) -> np.ndarray:
+        """Free parameters of each station's row of [A, B, c], shape (n,).
+
+        A rank-r fit puts every row in the span of r right singular vectors, so a row has at
+        most r free parameters (``fit_info["rank"]``), and never more than its nonzero entries.
+        """
+        entries = np.count_nonzero(np.hstack([self.a, self.b, self.c[:, None]]), axis=1)
+        rank = self.fit_info.get("rank")
+        if isinstance(rank, int) and not isinstance(rank, bool):
+            return np.minimum(entries, rank)
+        return entries
+
     def _check(self, x: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         x = np.asarray(x, dtype=np.float64)
         u = np.asarray(u, dtype=np.float64)

@@ -648,6 +648,13 @@ class SINDYcModel:
         """Number of non-zero coefficients."""
         return int(np.count_nonzero(self.coefficients))
 
+    #: What :meth:`parameter_counts` counts, for messages.
+    parameter_name = "nonzero coefficients"
+
+    def parameter_counts(self) -> np.ndarray:
+        """Free parameters of each station's equation: its nonzero coefficients, shape (n,)."""
+        return np.count_nonzero(self.coefficients, axis=1)
+
     def equations(self, precision: int = 4) -> list[str]:
         """Human-readable right-hand sides, one per station: ``x[S1]' = +0.1 1 ...``."""
         names = self.variable_names

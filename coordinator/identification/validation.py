@@ -5,9 +5,20 @@ recorded rates, x̂(k+l) = F(x̂(k+l-1), u(k+l-1)), and compared with the record
 The baseline is persistence, x̂(k+l) = x(k). Errors are RMSE per station (%), pooled over all
 windows of all held-out trajectories.
 
-A model is rejected, with the reasons, if any rollout value is non-finite, leaves
-``bounds_pct`` (by more than ``bound_tolerance_pct``), or if its mean over stations of the
-``reject_horizon``-step RMSE does not beat persistence's (by the fraction ``min_improvement``).
+A model is rejected, with the reasons, if it has more terms than its data can carry (see
+below), if any rollout value is non-finite, leaves ``bounds_pct`` (by more than
+``bound_tolerance_pct``), or if its mean over stations of the ``reject_horizon``-step RMSE does
+not beat persistence's (by the fraction ``min_improvement``).
+
+The capacity rule: every station's equation is one regression over the model's N fitting
+samples (``fit_info["n_samples"]``, transitions pooled over the fitting trajectories), so no
+station may have more than ``max_parameter_share`` · N free parameters (default: half its
+fitting samples; SINDYc: its nonzero coefficients, DMDc: the truncation rank, see the models'
+``parameter_counts``). A model whose fit_info does not say how many samples it was fitted on
+(one built by hand) is not checked.
+
+:func:`closed_loop_error` scores the predictions an MPC made along its own run (the plans'
+predicted states against what followed), next to these open-loop rollouts.
 
 :func:`plot_derivative_fit` draws the study's figure: x_dot from the data (numerical
 differentiation) against the model's f(x, u), per station.
@@ -28,8 +39,11 @@ from coordinator.identification.dataset import Dataset, Trajectory
 from coordinator.model import DynamicsModel
 
 __all__ = [
+    "ClosedLoopError",
     "ValidationConfig",
     "ValidationReport",
+    "capacity_reason",
+    "closed_loop_error",
     "plot_derivative_fit",
     "predict_batch",
     "validate",
@@ -53,6 +67,9 @@ class ValidationConfig:
         road is harmless (the MPC bounds x anyway); a rollout that runs away is not.
     min_improvement : float
         Required relative improvement over persistence at ``reject_horizon``, in [0, 1).
+    max_parameter_share : float or None
+        Capacity rule: at most this share of the fitting samples as free parameters per
+        station, in (0, 1] (None: not checked).
     """
 
     horizons: tuple[int, ...] = (1, 4, 7)
@@ -60,6 +77,7 @@ class ValidationConfig:
     bounds_pct: tuple[float, float] = (0.0, 100.0)
     bound_tolerance_pct: float = 0.5
     min_improvement: float = 0.0
+    max_parameter_share: float | None = 0.5
 
     def __post_init__(self) -> None:
         horizons = tuple(self.horizons)
@@ -90,6 +108,13 @@ class ValidationConfig:
         if not (0.0 <= self.min_improvement < 1.0):
             raise ConfigError(
                 f"ValidationConfig.min_improvement must be in [0, 1), got {self.min_improvement!r}"
+            )
+        share = self.max_parameter_share
+        if share is not None and (
+            isinstance(share, bool) or not isinstance(share, (int, float)) or not 0.0 < share <= 1.0
+        ):
+            raise ConfigError(
+                f"ValidationConfig.max_parameter_share must be None or in (0, 1], got {share!r}"
             )
 
     def to_dict(self) -> dict[str, Any]:
@@ -214,6 +239,52 @@ def predict_batch(model: DynamicsModel, x: np.ndarray, u: np.ndarray) -> np.ndar
     return np.array([model.predict(xi, ui) for xi, ui in zip(x, u, strict=True)], dtype=float)
 
 
+def _fitting_samples(model: DynamicsModel) -> int | None:
+    samples = dict(getattr(model, "fit_info", None) or {}).get("n_samples")
+    if isinstance(samples, bool) or not isinstance(samples, (int, np.integer)) or samples < 1:
+        return None
+    return int(samples)
+
+
+def capacity_reason(model: DynamicsModel, config: ValidationConfig | None = None) -> str | None:
+    """Why ``model`` has more terms than its fitting data can carry, or None if it has not.
+
+    See the module docstring for the rule. The reason names the model's total free parameters
+    and data values (samples × stations), and the stations over the limit.
+
+    Parameters
+    ----------
+    model : DynamicsModel
+        With ``parameter_counts()`` and ``fit_info["n_samples"]``; otherwise not checked.
+    config : ValidationConfig, optional
+
+    Returns
+    -------
+    str or None
+    """
+    config = config or ValidationConfig()
+    counts_of = getattr(model, "parameter_counts", None)
+    samples = _fitting_samples(model)
+    if config.max_parameter_share is None or samples is None or not callable(counts_of):
+        return None
+    counts = np.asarray(counts_of(), dtype=int)
+    allowed = math.floor(config.max_parameter_share * samples)
+    over = np.flatnonzero(counts > allowed)
+    if not over.size:
+        return None
+    n = counts.size
+    name = str(getattr(model, "parameter_name", "free parameters"))
+    worst = int(over[np.argmax(counts[over])])
+    share = config.max_parameter_share
+    limit = "half" if share == 0.5 else f"{share:g} times the number"
+    return (
+        f"more terms than the data can carry: {int(counts.sum())} {name} from "
+        f"{samples * n} data values ({samples} fitting samples x {n} stations); "
+        f"{over.size} of {n} stations have more than {allowed} ({limit} of their {samples} "
+        f"samples), most {model.station_ids[worst]} with {int(counts[worst])}"
+    )
+
+
 def _as_trajectories(data: Dataset | Iterable[Trajectory]) -> list[Trajectory]:
     trajs = list(data)
     if not trajs:
@@ -280,6 +351,9 @@ def validate(
     rmse = {h: np.sqrt(sq[h] / count[h]) if count[h] else np.full(n, np.nan) for h in sq}
     rmse_p = {h: np.sqrt(sq_p[h] / count[h]) if count[h] else np.full(n, np.nan) for h in sq}
     reasons = []
+    capacity = capacity_reason(model, config)
+    if capacity:
+        reasons.append(capacity)
     if nonfinite:
         reasons.append(f"{nonfinite} predicted values are not finite (the rollouts diverge)")
     b_low, b_high = config.bounds_pct
@@ -316,6 +390,128 @@ def validate(
         trajectories=[t.label() for t in trajs],
         config=config,
     )
+
+
+@dataclass(frozen=True)
+class ClosedLoopError:
+    """Prediction error of an MPC along its own run (:func:`closed_loop_error`).
+
+    Attributes
+    ----------
+    station_ids : tuple of str, shape (n,)
+    rmse_pct : ndarray, shape (N, n)
+        RMSE per station of the predictions l = 1..N steps ahead (row l-1), pooled over the
+        steps whose plan predicted that far inside the recorded run (%); NaN where none did.
+    persistence_rmse_pct : ndarray, shape (N, n)
+        Persistence, x̂(k+l) = x(k), on the same windows (%).
+    n_windows : ndarray of int, shape (N,)
+        Predictions scored at each lead.
+    """
+
+    station_ids: tuple[str, ...]
+    rmse_pct: np.ndarray
+    persistence_rmse_pct: np.ndarray
+    n_windows: np.ndarray
+
+    @property
+    def horizon(self) -> int:
+        """N, the longest lead predicted."""
+        return int(self.rmse_pct.shape[0])
+
+    @property
+    def one_step_pct(self) -> np.ndarray:
+        """1-step RMSE per station (%), shape (n,)."""
+        return self.rmse_pct[0]
+
+    @property
+    def n_step_pct(self) -> np.ndarray:
+        """N-step RMSE per station (%), shape (n,)."""
+        return self.rmse_pct[-1]
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready: per lead (``"1"`` .. ``"N"``) the per-station lists; NaN becomes None."""
+
+        def by_lead(values: np.ndarray) -> dict[str, list[float | None]]:
+            return {str(i + 1): [_finite_or_none(v) for v in row] for i, row in enumerate(values)}
+
+        return {
+            "station_ids": list(self.station_ids),
+            "horizon": self.horizon,
+            "rmse_pct": by_lead(self.rmse_pct),
+            "persistence_rmse_pct": by_lead(self.persistence_rmse_pct),
+            "n_windows": {str(i + 1): int(c) for i, c in enumerate(self.n_windows)},
+        }
+
+
+def closed_loop_error(
+    x: np.ndarray | Trajectory,
+    x_pred: Sequence[np.ndarray | None],
+    station_ids: Sequence[str] | None = None,
+) -> ClosedLoopError:
+    """1- to N-step RMSE of the predictions an MPC made along a recorded closed-loop run.
+
+    Parameters
+    ----------
+    x : ndarray, shape (T, n), or Trajectory
+        The recorded states x(0..T-1) (%).
+    x_pred : sequence of ndarray, shape (N_k, n), or None
+        ``x_pred[k]``: the states the plan made at step k predicted for k+1..k+N_k (%) (a
+        planner's ``x_pred[1:, :n]``), None where no plan was made; at most T entries.
+        Predictions past T-1 are not scored.
+    station_ids : sequence of str, optional
+        Labels (default: the trajectory's, or ``S0..S{n-1}``).
+
+    Returns
+    -------
+    ClosedLoopError
+        N = the longest N_k; ``one_step_pct`` and ``n_step_pct`` per station.
+
+    Raises
+    ------
+    ModelError
+        On a prediction of the wrong shape or with non-finite values, more predictions than
+        steps, or no prediction at all.
+    """
+    if isinstance(x, Trajectory):
+        station_ids = x.station_ids if station_ids is None else station_ids
+        x = x.x
+    states = np.asarray(x, dtype=float)
+    if states.ndim != 2 or not np.all(np.isfinite(states)):
+        raise ModelError(f"x must be a finite (T, n) array of states, got shape {states.shape}")
+    t_len, n = states.shape
+    ids = tuple(station_ids) if station_ids is not None else tuple(f"S{i}" for i in range(n))
+    if len(ids) != n:
+        raise ModelError(f"{len(ids)} station ids for {n} states")
+    if len(x_pred) > t_len:
+        raise ModelError(f"{len(x_pred)} predictions for a run of {t_len} steps")
+    preds: list[tuple[int, np.ndarray]] = []
+    for k, pred in enumerate(x_pred):
+        if pred is None:
+            continue
+        arr = np.asarray(pred, dtype=float)
+        if arr.ndim != 2 or arr.shape[0] < 1 or arr.shape[1] != n:
+            raise ModelError(f"x_pred[{k}] has shape {arr.shape}, expected (N, {n})")
+        if not np.all(np.isfinite(arr)):
+            raise ModelError(f"x_pred[{k}] contains non-finite values")
+        preds.append((k, arr))
+    if not preds:
+        raise ModelError("no prediction to score (every x_pred entry is None)")
+    horizon = max(arr.shape[0] for _, arr in preds)
+    sq = np.zeros((horizon, n))
+    sq_p = np.zeros((horizon, n))
+    count = np.zeros(horizon, dtype=int)
+    for k, arr in preds:
+        leads = min(arr.shape[0], t_len - 1 - k)
+        if leads < 1:
+            continue
+        truth = states[k + 1 : k + 1 + leads]
+        sq[:leads] += (arr[:leads] - truth) ** 2
+        sq_p[:leads] += (states[k] - truth) ** 2
+        count[:leads] += 1
+    with np.errstate(invalid="ignore", divide="ignore"):
+        rmse = np.sqrt(sq / count[:, None])
+        rmse_p = np.sqrt(sq_p / count[:, None])
+    return ClosedLoopError(ids, rmse, rmse_p, count)
 
 
 def plot_derivative_fit(

@@ -9,8 +9,15 @@ import numpy as np
 import pytest
 
 from common.errors import ConfigError, ModelError
-from coordinator.identification.dmdc import DMDcModel
-from coordinator.identification.validation import ValidationConfig, plot_derivative_fit, validate
+from coordinator.identification.dmdc import DMDcConfig, DMDcModel
+from coordinator.identification.sindyc import SINDYcConfig, SINDYcModel
+from coordinator.identification.validation import (
+    ValidationConfig,
+    capacity_reason,
+    closed_loop_error,
+    plot_derivative_fit,
+    validate,
+)
 from tests.coordinator.helpers import known_dataset, true_model
 
 
@@ -108,3 +115,68 @@ def test_short_trajectories_and_mismatch(held_out) -> None:
 def test_derivative_fit_png(held_out, tmp_path: Path) -> None:
     path = plot_derivative_fit(true_model(), held_out[0], tmp_path / "fig" / "fit.png")
     assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_refuses_more_terms_than_the_data_can_carry(held_out) -> None:
+    """2 runs of 5 states: 8 samples; 3 stations x 18 library terms, none pruned at threshold 0."""
+    tiny = known_dataset(seeds=[1, 2], steps=5, noise_pct=0.05)
+    model = SINDYcModel.fit(tiny, SINDYcConfig(threshold=0.0))
+    assert model.fit_info["n_samples"] == 8
+    assert list(model.parameter_counts()) == [18, 18, 18]
+    report = validate(model, held_out)
+    assert not report.accepted
+    assert report.reasons[0] == (
+        "more terms than the data can carry: 54 nonzero coefficients from 24 data values "
+        "(8 fitting samples x 3 stations); 3 of 3 stations have more than 4 (half of their 8 "
+        "samples), most S1 with 18"
+    )
+    # the rule is the share of samples: 18 terms pass from 36 samples, and without the rule
+    assert capacity_reason(model, ValidationConfig(max_parameter_share=None)) is None
+    more = SINDYcModel.fit(known_dataset(seeds=range(1, 10), steps=5), SINDYcConfig(threshold=0))
+    assert more.fit_info["n_samples"] == 36 and capacity_reason(more) is None
+    with pytest.raises(ConfigError, match="max_parameter_share"):
+        ValidationConfig(max_parameter_share=0.0)
+
+
+def test_dmdc_counts_its_rank_as_parameters() -> None:
+    data = known_dataset(seeds=[1, 2], steps=5)
+    full = DMDcModel.fit(data)
+    assert list(full.parameter_counts()) == [6, 6, 6]  # [A | B | c]: 3 + 2 + 1, rank 6
+    assert "18 free parameters from 24 data values" in capacity_reason(full)
+    assert list(DMDcModel.fit(data, DMDcConfig(rank=2)).parameter_counts()) == [2, 2, 2]
+    assert capacity_reason(DMDcModel.fit(data, DMDcConfig(rank=4))) is None
+    # a model without fit_info (built by hand) is not checked
+    assert capacity_reason(true_model()) is None
+
+
+def test_closed_loop_error_by_hand() -> None:
+    x = np.array([[10.0, 20.0], [11.0, 19.0], [12.0, 18.0], [14.0, 18.0], [15.0, 17.0]])
+    off = np.array([[1.0, -2.0], [3.0, 0.0]])  # prediction error at leads 1 and 2
+    x_pred = [x[k + 1 : k + 3] + off[: len(x[k + 1 : k + 3])] for k in range(4)]
+    x_pred[1] = None  # no plan at step 1 (local fallback)
+    x_pred.append(np.full((2, 2), 15.0))  # last step: nothing left to score
+    err = closed_loop_error(x, x_pred, ["A", "B"])
+    assert err.horizon == 2
+    # lead 1 scored at k = 0, 2, 3; lead 2 at k = 0, 2 (k = 3 reaches past the run)
+    assert list(err.n_windows) == [3, 2]
+    np.testing.assert_allclose(err.one_step_pct, [1.0, 2.0])
+    np.testing.assert_allclose(err.n_step_pct, [3.0, 0.0])
+    # persistence on the same windows: x(k+l) - x(k)
+    p1 = np.sqrt(np.mean(np.array([[1.0, -1.0], [2.0, 0.0], [1.0, -1.0]]) ** 2, axis=0))
+    p2 = np.sqrt(np.mean(np.array([[2.0, -2.0], [3.0, -1.0]]) ** 2, axis=0))
+    np.testing.assert_allclose(err.persistence_rmse_pct, [p1, p2])
+    doc = err.to_dict()
+    json.dumps(doc, allow_nan=False)
+    assert doc["rmse_pct"]["2"] == [3.0, 0.0] and doc["n_windows"] == {"1": 3, "2": 2}
+
+
+def test_closed_loop_error_rejects_bad_predictions() -> None:
+    x = np.zeros((4, 2))
+    with pytest.raises(ModelError, match=r"x_pred\[1\] has shape \(3,\)"):
+        closed_loop_error(x, [np.zeros((2, 2)), np.zeros(3)])
+    with pytest.raises(ModelError, match="non-finite"):
+        closed_loop_error(x, [np.full((2, 2), np.nan)])
+    with pytest.raises(ModelError, match="no prediction"):
+        closed_loop_error(x, [None, None])
+    with pytest.raises(ModelError, match="5 predictions for a run of 4"):
+        closed_loop_error(x, [np.zeros((1, 2))] * 5)
