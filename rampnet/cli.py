@@ -67,6 +67,15 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     return 1 if output.failures else 0
 
 
+def _cv_or_number(text: str) -> str | float:
+    if text in ("cv", "full"):
+        return text
+    try:
+        return int(text) if text.isdigit() else float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected cv or a number, got {text!r}") from None
+
+
 def _cmd_identify(args: argparse.Namespace) -> int:
     from coordinator.identification.identify import identify
 
@@ -75,10 +84,11 @@ def _cmd_identify(args: argparse.Namespace) -> int:
         Path(args.out),
         library=args.library,
         threshold=args.threshold,
+        rank=args.rank,
         kind=args.kind,
         scenario=args.scenario,
     )
-    print(result.validation.summary())
+    print(result.summary())
     print(f"model written to {result.model_path} (validation: {result.report_path})")
     return 0 if result.validation.accepted else 1
 
@@ -157,9 +167,16 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument(
         "--threshold",
-        type=float,
-        help="STLSQ threshold on normalised library columns (default: the tuned pipeline's 0.1; "
-        "the study used 2e-4 without normalisation)",
+        type=_cv_or_number,
+        default="cv",
+        help="SINDYc's STLSQ threshold on normalised library columns, or cv (default): chosen "
+        "by leave-one-seed-out cross-validation over the fitting seeds",
+    )
+    p.add_argument(
+        "--rank",
+        type=_cv_or_number,
+        default="cv",
+        help="DMDc's truncation rank, full, or cv (default, cross-validated)",
     )
     p.add_argument("--scenario", help="scenario for the network topology (default: the data's)")
     p.set_defaults(func=_cmd_identify)  # fmt: skip

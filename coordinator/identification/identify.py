@@ -3,12 +3,16 @@
 1. Load every trajectory under the given paths
    (:func:`coordinator.identification.dataset.load_dataset`).
 2. Split by seed: every trajectory of a held-out seed is kept for validation and never used for
-   fitting (default: the largest seed).
-3. Fit a SINDYc (full or local library) or DMDc model on the rest; estimate per-station target
-   occupancies from the same fitting data.
-4. Validate on the held-out trajectories (:func:`coordinator.identification.validation.validate`).
+   fitting (default: the two largest seeds).
+3. Fit a SINDYc (full or local library) or DMDc model on the rest, by default with its STLSQ
+   threshold or rank chosen by leave-one-seed-out cross-validation over the fitting seeds
+   (:mod:`coordinator.identification.selection`); estimate per-station target occupancies from
+   the same fitting data.
+4. Validate on the held-out trajectories (:func:`coordinator.identification.validation.validate`,
+   which also refuses a model with more terms than its data can carry).
 5. Write the model JSON to ``out`` and, next to it, ``<stem>.validation.json`` and
-   ``<stem>.derivative_fit.png``. A rejected model is written too (for diagnosis) with its
+   ``<stem>.derivative_fit.png``; both carry the selection (chosen value and CV table) in
+   ``fit_info["selection"]``. A rejected model is written too (for diagnosis) with its
    validation saying so; consumers load it with ``require_accepted=True``.
 """
 
@@ -17,6 +21,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
+import numbers
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -27,6 +32,12 @@ from common.errors import ConfigError, DatasetError
 from coordinator.identification.dataset import Dataset, load_dataset
 from coordinator.identification.dmdc import DMDcConfig, DMDcModel
 from coordinator.identification.model_io import json_ready, save_model
+from coordinator.identification.selection import (
+    Selection,
+    SelectionConfig,
+    select_rank,
+    select_threshold,
+)
 from coordinator.identification.sindyc import SINDYcConfig, SINDYcModel
 from coordinator.identification.targets import StationTarget, TargetConfig, estimate_targets
 from coordinator.identification.topology import Topology, topology_from_scenario
@@ -60,7 +71,9 @@ class IdentifyResult:
         Derivative-fit PNG (on the first held-out trajectory).
     fit_seeds, holdout_seeds : tuple of int
     fit_time_s : float
-        Wall time of the model fit alone (s).
+        Wall time of the fit, cross-validation included (s).
+    selection : Selection or None
+        How the threshold or rank was chosen (None when it was given).
     """
 
     model: SINDYcModel | DMDcModel
@@ -72,10 +85,17 @@ class IdentifyResult:
     fit_seeds: tuple[int, ...]
     holdout_seeds: tuple[int, ...]
     fit_time_s: float
+    selection: Selection | None = None
 
     @property
     def accepted(self) -> bool:
         return self.validation.accepted
+
+    def summary(self) -> str:
+        """The selection's note and CV table (if any), then the validation's summary."""
+        if self.selection is None:
+            return self.validation.summary()
+        return f"{self.selection.note}\n{self.selection.table()}\n{self.validation.summary()}"
 
 
 def choose_holdout(
@@ -88,8 +108,9 @@ def choose_holdout(
     seeds : sequence of int
         The data's distinct seeds.
     holdout : None, float in (0, 1), or sequence of int
-        None: the largest seed. A fraction: that share of the seeds (at least one, at most all
-        but one), the largest ones. A sequence: exactly those seeds.
+        None: the two largest seeds (at least three seeds needed). A fraction: that share of
+        the seeds (at least one, at most all but one), the largest ones. A sequence: exactly
+        those seeds.
 
     Returns
     -------
@@ -98,7 +119,8 @@ def choose_holdout(
     Raises
     ------
     DatasetError
-        If fewer than two seeds are available or a requested seed is not in the data.
+        If fewer than two seeds are available (three for the default), or a requested seed is
+        not in the data.
     ConfigError
         On a fraction outside (0, 1).
     """
@@ -109,7 +131,12 @@ def choose_holdout(
             f"seeds {ordered}"
         )
     if holdout is None:
-        return (ordered[-1],)
+        if len(ordered) < 3:
+            raise DatasetError(
+                f"need trajectories from at least three seeds to hold out two for validation "
+                f"and fit on the rest, got seeds {ordered} (or name the held-out seeds)"
+            )
+        return tuple(ordered[-2:])
     if isinstance(holdout, float):
         if not 0.0 < holdout < 1.0:
             raise ConfigError(f"holdout fraction must be in (0, 1), got {holdout!r}")
@@ -149,7 +176,8 @@ def identify(
     out: str | Path,
     *,
     library: str = "full",
-    threshold: float | None = None,
+    threshold: float | str | None = "cv",
+    rank: int | str | None = "cv",
     kind: str = "sindyc",
     holdout_seeds: Sequence[int] | float | None = None,
     scenario: Scenario | str | Path | None = None,
@@ -159,6 +187,7 @@ def identify(
     dmdc_config: DMDcConfig | None = None,
     target_config: TargetConfig | None = None,
     validation_config: ValidationConfig | None = None,
+    selection_config: SelectionConfig | None = None,
 ) -> IdentifyResult:
     """Fit, validate and save a model from recorded trajectories.
 
@@ -170,9 +199,15 @@ def identify(
         Model JSON to write; the report and figure go next to it.
     library : {"full", "local"}
         SINDYc library (ignored for DMDc).
-    threshold : float, optional
-        STLSQ threshold (default: the config's; :class:`SINDYcConfig`'s default is 0.1 on
-        normalised columns, :meth:`SINDYcConfig.study` has 2e-4 on raw columns).
+    threshold : "cv", float or None
+        SINDYc's STLSQ threshold: ``"cv"`` (default) chooses it from ``selection_config``'s grid
+        by leave-one-seed-out cross-validation over the fitting seeds (the configured value
+        when there is only one); a number is used as given; None takes the config's
+        (:class:`SINDYcConfig`'s default is 0.1 on normalised columns,
+        :meth:`SINDYcConfig.study` has 2e-4 on raw columns).
+    rank : "cv", int, "full" or None
+        DMDc's truncation rank, likewise: ``"cv"`` (default, ranks 1 .. n + m + 1), a number,
+        ``"full"`` (no truncation), or None for the config's.
     kind : {"sindyc", "dmdc"}
     holdout_seeds : None, fraction or sequence of int
         See :func:`choose_holdout`.
@@ -183,8 +218,9 @@ def identify(
         Used instead of the scenario's network (e.g. for synthetic data).
     neighbourhood : int, optional
         Station hops of the local library (default: the config's).
-    sindyc_config, dmdc_config, target_config, validation_config : optional
-        Full settings; ``library``, ``threshold`` and ``neighbourhood`` override the SINDYc one.
+    sindyc_config, dmdc_config, target_config, validation_config, selection_config : optional
+        Full settings; ``library``, ``threshold`` and ``neighbourhood`` override the SINDYc
+        one, ``rank`` the DMDc one. The validation's horizons also score the cross-validation.
 
     Returns
     -------
@@ -206,11 +242,12 @@ def identify(
     scen = _scenario(scenario, dataset)
 
     started = time.perf_counter()
+    selection: Selection | None = None
     if kind == "sindyc":
         config = sindyc_config or SINDYcConfig()
         changes: dict[str, Any] = {"library": library}
-        if threshold is not None:
-            changes["threshold"] = threshold
+        if threshold is not None and threshold != "cv":
+            changes["threshold"] = _number_option("threshold", threshold)
         if neighbourhood is not None:
             changes["neighbourhood"] = neighbourhood
         config = dataclasses.replace(config, **changes)
@@ -222,9 +259,28 @@ def identify(
                     f"data's scenario {list(dataset.scenarios)} did not resolve"
                 )
             topo = topology_from_scenario(scen)
-        model: SINDYcModel | DMDcModel = SINDYcModel.fit(fit_data, config, topo)
+        if threshold == "cv":
+            model, selection = select_threshold(
+                fit_data, config, topo, selection=selection_config, validation=validation_config
+            )
+        else:
+            model = SINDYcModel.fit(fit_data, config, topo)
     else:
-        model = DMDcModel.fit(fit_data, dmdc_config)
+        config_d = dmdc_config or DMDcConfig()
+        if rank is not None and rank != "cv":
+            full = rank == "full"
+            value = None if full else int(_number_option("rank", rank, integer=True))
+            config_d = dataclasses.replace(config_d, rank=value)
+        if rank == "cv":
+            model, selection = select_rank(
+                fit_data, config_d, selection=selection_config, validation=validation_config
+            )
+        else:
+            model = DMDcModel.fit(fit_data, config_d)
+    if selection is not None:
+        model = dataclasses.replace(
+            model, fit_info={**model.fit_info, "selection": selection.to_dict()}
+        )
     fit_time = time.perf_counter() - started
 
     if target_config is None:
@@ -270,4 +326,14 @@ def identify(
         fit_seeds=fit_data.seeds,
         holdout_seeds=held,
         fit_time_s=fit_time,
+        selection=selection,
     )
+
+
+def _number_option(name: str, value: Any, *, integer: bool = False) -> float:
+    """A numeric ``threshold`` / ``rank`` option; the configs check its range."""
+    kind = numbers.Integral if integer else numbers.Real
+    if isinstance(value, bool) or not isinstance(value, kind):
+        allowed = '"cv", "full" or an integer' if integer else '"cv" or a number'
+        raise ConfigError(f"{name} must be {allowed}, got {value!r}")
+    return value

@@ -12,6 +12,7 @@ from coordinator.identification.dataset import save_trajectory
 from coordinator.identification.identify import choose_holdout, identify
 from coordinator.identification.model_io import read_model_file
 from coordinator.identification.synthetic import CorridorConfig, corridor_dataset, corridor_topology
+from tests.coordinator.helpers import known_dataset
 
 
 @pytest.fixture(scope="module")
@@ -24,10 +25,11 @@ def results_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 
 @pytest.mark.parametrize(
-    ("kind", "library"), [("sindyc", "full"), ("sindyc", "local"), ("dmdc", "full")]
+    ("kind", "library", "parameter"),
+    [("sindyc", "full", "threshold"), ("sindyc", "local", "threshold"), ("dmdc", "full", "rank")],
 )
 def test_identify_writes_model_report_and_figure(
-    results_dir: Path, tmp_path: Path, kind: str, library: str
+    results_dir: Path, tmp_path: Path, kind: str, library: str, parameter: str
 ) -> None:
     out = tmp_path / "out" / "model.json"
     result = identify(
@@ -53,6 +55,15 @@ def test_identify_writes_model_report_and_figure(
     assert report["validation"]["horizons"] == [1, 4, 7]
     assert report["holdout_seeds"] == [12, 13]
     assert result.accepted, result.validation.reasons  # default (tuned) settings, every kind
+    # the sparsity was cross-validated over the fitting seeds only (10 groups of the 12)
+    selection = saved.model.fit_info["selection"]
+    assert selection == report["fit_info"]["selection"] == result.selection.to_dict()
+    assert selection["method"] == "cv" and selection["parameter"] == parameter
+    assert sorted(s for fold in selection["folds"] for s in fold) == list(range(12))
+    assert len(selection["table"]) == (9 if kind == "sindyc" else 11)  # ranks 1 .. 5 + 5 + 1
+    value = saved.model.config.threshold if kind == "sindyc" else saved.model.config.rank
+    assert selection["chosen"] == value
+    assert result.selection.table() in result.summary()
 
 
 def test_local_library_needs_a_network(results_dir: Path, tmp_path: Path) -> None:
@@ -60,19 +71,42 @@ def test_local_library_needs_a_network(results_dir: Path, tmp_path: Path) -> Non
         identify([results_dir], tmp_path / "m.json", library="local")
 
 
-def test_threshold_and_default_holdout(results_dir: Path, tmp_path: Path) -> None:
+def test_given_threshold_rank_and_default_holdout(results_dir: Path, tmp_path: Path) -> None:
     result = identify([results_dir], tmp_path / "m.json", threshold=1e-3)
-    assert result.model.config.threshold == 1e-3
-    assert result.holdout_seeds == (13,)
+    assert result.model.config.threshold == 1e-3 and result.selection is None
+    assert "selection" not in result.model.fit_info
+    assert result.holdout_seeds == (12, 13)
+    assert identify([results_dir], tmp_path / "d.json", kind="dmdc", rank=3).model.config.rank == 3
+    full = identify([results_dir], tmp_path / "f.json", kind="dmdc", rank="full")
+    assert full.model.config.rank is None and full.model.fit_info["rank"] == 11
+    with pytest.raises(ConfigError, match="threshold must be"):
+        identify([results_dir], tmp_path / "m.json", threshold="auto")
+    with pytest.raises(ConfigError, match="rank must be"):
+        identify([results_dir], tmp_path / "m.json", kind="dmdc", rank=2.5)
+
+
+def test_a_model_the_data_cannot_carry_is_rejected(tmp_path: Path) -> None:
+    """Two fitting runs of 4 transitions: 8 samples for 18 terms per station at threshold 0."""
+    for traj in known_dataset(seeds=[1, 2], steps=5, noise_pct=0.05):
+        save_trajectory(traj, tmp_path / "data" / f"fit{traj.seed}.npz")
+    for traj in known_dataset(seeds=[8, 9], steps=30, noise_pct=0.05):
+        save_trajectory(traj, tmp_path / "data" / f"test{traj.seed}.npz")
+    result = identify([tmp_path / "data"], tmp_path / "m.json", threshold=0.0)
+    assert result.holdout_seeds == (8, 9) and not result.accepted
+    reason = "54 nonzero coefficients from 24 data values (8 fitting samples x 3 stations)"
+    assert reason in result.validation.reasons[0]
+    assert reason in read_model_file(tmp_path / "m.json").validation["reasons"][0]
 
 
 def test_choose_holdout() -> None:
-    assert choose_holdout([3, 1, 2], None) == (3,)
+    assert choose_holdout([3, 1, 2], None) == (2, 3)
     assert choose_holdout(range(10), 0.2) == (8, 9)
     assert choose_holdout([1, 2], 0.9) == (2,)
     assert choose_holdout([1, 2, 3], [1]) == (1,)
     with pytest.raises(DatasetError, match="at least two seeds"):
         choose_holdout([4], None)
+    with pytest.raises(DatasetError, match="at least three seeds"):
+        choose_holdout([4, 5], None)
     with pytest.raises(DatasetError, match="not in the data"):
         choose_holdout([1, 2], [5])
     with pytest.raises(DatasetError, match="nothing left"):
