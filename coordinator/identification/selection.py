@@ -333,9 +333,10 @@ def _cross_validate(
     pool = [i for i in pool if rows[i].folds_accepted == most]
     best = min(pool, key=lambda i: (rows[i].score_pct, rows[i].n_parameters))
     chosen = rows[best].value
+    left_out = "seed" if len(folds) == len(data.seeds) else "group"
     note = (
-        f"{parameter} {chosen:g} chosen by leave-one-out cross-validation over {len(folds)} "
-        f"folds of the fitting seeds {list(data.seeds)}: lowest mean "
+        f"{parameter} {chosen:g} chosen by leave-one-{left_out}-out cross-validation over "
+        f"{len(folds)} folds of the fitting seeds {list(data.seeds)}: lowest mean "
         f"{'/'.join(map(str, horizons))}-step RMSE ({rows[best].score_pct:.3f} %) of the "
         f"candidates accepted in {most}/{len(folds)} folds"
         + ("" if admissible else "; no candidate passes the capacity rule")

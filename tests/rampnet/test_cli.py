@@ -29,7 +29,7 @@ def test_identify_cross_validates_by_default(data: Path, tmp_path: Path, capsys)
     assert selection["method"] == "cv" and selection["folds"] == [[0], [1], [2]]
     assert saved.provenance["holdout_seeds"] == [3, 4]
     out = capsys.readouterr().out
-    assert f"rank {selection['chosen']} chosen by leave-one-out cross-validation" in out
+    assert f"rank {selection['chosen']} chosen by leave-one-seed-out cross-validation" in out
     assert "| rank | score 1/4/7 (%) |" in out
 
 

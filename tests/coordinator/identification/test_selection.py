@@ -122,6 +122,7 @@ def test_many_seeds_are_grouped_into_contiguous_folds() -> None:
     many = known_dataset(seeds=range(10, 17), steps=12)
     _, selection = select_rank(many, selection=SelectionConfig(ranks=(2, 4), max_folds=3))
     assert selection.folds == ((10, 11, 12), (13, 14), (15, 16))
+    assert "leave-one-group-out cross-validation over 3 folds" in selection.note
     assert [r.value for r in selection.rows] == [2, 4]
 
 
