@@ -276,7 +276,7 @@ def capacity_reason(model: DynamicsModel, config: ValidationConfig | None = None
     name = str(getattr(model, "parameter_name", "free parameters"))
     worst = int(over[np.argmax(counts[over])])
     share = config.max_parameter_share
-    limit = "half" if share == 0.5 else f"{share:g} times the number"
+    limit = "half" if share == 0.5 else f"{share:g}"
     return (
         f"more terms than the data can carry: {int(counts.sum())} {name} from "
         f"{samples * n} data values ({samples} fitting samples x {n} stations); "

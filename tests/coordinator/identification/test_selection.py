@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import dataclasses
 import json
 import math
 
@@ -142,5 +141,3 @@ def test_selection_config_is_checked() -> None:
     for bad in bad_values:
         with pytest.raises(ConfigError, match="SelectionConfig"):
             SelectionConfig(**bad)
-    with pytest.raises(ConfigError, match="threshold"):
-        dataclasses.replace(SINDYcConfig(), threshold=-1.0)

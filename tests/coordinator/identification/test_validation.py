@@ -170,6 +170,19 @@ def test_closed_loop_error_by_hand() -> None:
     assert doc["rmse_pct"]["2"] == [3.0, 0.0] and doc["n_windows"] == {"1": 3, "2": 2}
 
 
+def test_closed_loop_error_on_a_trajectory(held_out) -> None:
+    """The true model's own one-step predictions along a noisy run: the error is the noise."""
+    traj = held_out[0]
+    model = true_model()
+    x_pred = [model.predict(traj.x[k], traj.u[k])[None, :] for k in range(traj.n_pairs)]
+    err = closed_loop_error(traj, x_pred)
+    assert err.station_ids == traj.station_ids and err.horizon == 1
+    assert err.n_windows[0] == traj.n_pairs
+    assert np.all(err.one_step_pct < err.persistence_rmse_pct[0])
+    expected = np.sqrt(np.mean((np.vstack(x_pred) - traj.x[1:]) ** 2, axis=0))
+    np.testing.assert_allclose(err.one_step_pct, expected)
+
+
 def test_closed_loop_error_rejects_bad_predictions() -> None:
     x = np.zeros((4, 2))
     with pytest.raises(ModelError, match=r"x_pred\[1\] has shape \(3,\)"):
