@@ -12,7 +12,8 @@ A scenario file looks like this (paths are relative to the file)::
     extra_args = []
     [control]
     interval_s = 120            # control interval (s)
-    burn_in_s = 300             # meters dark before the analysis window (s)
+    burn_in_s = 300             # before the analysis window (s)
+    burn_in = "dark"            # meters dark during the burn-in, or "law": the controller runs
     duration_s = 1800           # analysis window (s)
     r_min_veh_h = 200
     r_max_veh_h = 1800
@@ -29,6 +30,11 @@ A scenario file looks like this (paths are relative to the file)::
     station = "S1"              # station its local law reads
     queue_limit_veh = 40        # optional, for queue override
 
+Instead of ``net`` and ``routes``, ``[sumo]`` may name the user's own SUMO configuration,
+``config = "my.sumocfg"`` (see :mod:`common.sumocfg`): network, routes, additional files, step
+length and every other option come from it; ``routes`` and ``additional`` given beside it are
+loaded after the configuration's, and ``extra_args`` are SUMO options on top of it.
+
 :func:`load_scenario` parses and checks the file on its own; :func:`networks.check.check_network`
 then checks every id against the SUMO files before a simulation starts.
 """
@@ -44,6 +50,7 @@ from pathlib import Path
 from typing import Any
 
 from common.errors import ScenarioError
+from common.sumocfg import read_sumo_config
 
 __all__ = [
     "ControlSettings",
@@ -79,13 +86,30 @@ def _ids(where: str, name: str, value: Any) -> tuple[str, ...]:
 
 @dataclass(frozen=True)
 class SumoFiles:
-    """The SUMO inputs of a scenario (absolute paths)."""
+    """The SUMO inputs of a scenario (absolute paths).
+
+    Attributes
+    ----------
+    net : Path
+    routes, additional : tuple of Path
+    step_length_s : float
+        SUMO step (s).
+    extra_args : tuple of str
+        SUMO command-line options, applied on top of the configuration's.
+    config : Path or None
+        The user's SUMO configuration the files came from.
+    config_options : tuple of (str, str)
+        The configuration's other options as written (name, value); relative file names in them
+        are relative to ``config``'s folder.
+    """
 
     net: Path
     routes: tuple[Path, ...]
     additional: tuple[Path, ...] = ()
     step_length_s: float = 1.0
     extra_args: tuple[str, ...] = ()
+    config: Path | None = None
+    config_options: tuple[tuple[str, str], ...] = ()
 
     def __post_init__(self) -> None:
         for path in (self.net, *self.routes, *self.additional):
@@ -96,6 +120,11 @@ class SumoFiles:
         _positive("[sumo]", "step_length_s", self.step_length_s)
         if any(not isinstance(a, str) for a in self.extra_args):
             raise ScenarioError(f"[sumo]: extra_args must be strings, got {self.extra_args!r}")
+        for kind, paths in (("routes", self.routes), ("additional", self.additional)):
+            if len(set(paths)) != len(paths):
+                raise ScenarioError(f"[sumo]: {kind} lists a file twice: {[str(p) for p in paths]}")
+        if self.config_options and self.config is None:
+            raise ScenarioError("[sumo]: config_options need the config file they came from")
 
 
 @dataclass(frozen=True)
@@ -107,7 +136,10 @@ class ControlSettings:
     interval_s : float
         Control interval t_c (s); a whole multiple of the SUMO step.
     burn_in_s : float
-        Time before the analysis window during which meters are dark (s).
+        Time before the analysis window (s), excluded from every metric.
+    burn_in : {"dark", "law"}
+        ``dark``: meters show green throughout the burn-in; ``law``: the controller meters from
+        the second burn-in interval on (the first one gives its first measurement).
     duration_s : float
         Length of the analysis window (s); a whole number of control intervals.
     r_min_veh_h, r_max_veh_h : float
@@ -133,9 +165,12 @@ class ControlSettings:
     target_occupancy_pct: float = 15.0
     target: str = "fixed"
     targets_file: str | None = None
+    burn_in: str = "dark"
 
     def __post_init__(self) -> None:
         where = "[control]"
+        if self.burn_in not in ("dark", "law"):
+            raise ScenarioError(f'{where}: burn_in must be "dark" or "law", got {self.burn_in!r}')
         if self.target not in ("fixed", "auto"):
             raise ScenarioError(f'{where}: target must be "fixed" or "auto", got {self.target!r}')
         if self.targets_file is not None and not isinstance(self.targets_file, str):
@@ -280,7 +315,7 @@ def _disjoint(kind: str, owners: list[tuple[str, tuple[str, ...]]], owner_kind: 
 
 
 _TOP_KEYS = {"name", "description", "sumo", "control", "stations", "meters"}
-_SUMO_KEYS = {"net", "routes", "additional", "step_length_s", "extra_args"}
+_SUMO_KEYS = {"net", "routes", "additional", "step_length_s", "extra_args", "config"}
 _STATION_KEYS = {"id", "loops"}
 _METER_KEYS = {"id", "tls", "lanes", "queue_edges", "station", "queue_limit_veh"}
 
@@ -338,22 +373,56 @@ def _paths(base: Path, where: str, value: Any) -> tuple[Path, ...]:
     return tuple((base / v).resolve() for v in value)
 
 
+def _parse_sumo(base: Path, raw: Any) -> SumoFiles:
+    sumo_table = _check_keys("[sumo]", raw, _SUMO_KEYS, set())
+    extra_args = sumo_table.get("extra_args", [])
+    if not isinstance(extra_args, list):
+        raise ScenarioError(f"[sumo]: extra_args must be a list of strings, got {extra_args!r}")
+    routes = _paths(base, "[sumo] routes", sumo_table.get("routes", []))
+    additional = _paths(base, "[sumo] additional", sumo_table.get("additional", []))
+    if "config" not in sumo_table:
+        missing = sorted({"net", "routes"} - set(sumo_table))
+        if missing:
+            raise ScenarioError(f"[sumo]: missing key(s) {missing} (or a SUMO config = ...)")
+        (net,) = _paths(base, "[sumo] net", sumo_table["net"])
+        return SumoFiles(
+            net=net,
+            routes=routes,
+            additional=additional,
+            step_length_s=sumo_table.get("step_length_s", 1.0),
+            extra_args=tuple(extra_args),
+        )
+    value = sumo_table["config"]
+    if not isinstance(value, str) or not value:
+        raise ScenarioError(f"[sumo]: config must be the path of a .sumocfg file, got {value!r}")
+    config = read_sumo_config(base / value)
+    where = f"[sumo] with config {str(config.path)!r}"
+    if "net" in sumo_table:
+        raise ScenarioError(f"{where}: give the network in [sumo] net or in the config, not both")
+    if config.net is None:
+        raise ScenarioError(f"{where}: the config names no net-file, and [sumo] has no net")
+    step = sumo_table.get("step_length_s", config.step_length_s)
+    if config.step_length_s is not None and step != config.step_length_s:
+        raise ScenarioError(
+            f"{where}: step_length_s = {step} differs from the config's step-length "
+            f"{config.step_length_s}"
+        )
+    return SumoFiles(
+        net=config.net,
+        routes=(*config.routes, *routes),
+        additional=(*config.additional, *additional),
+        step_length_s=1.0 if step is None else step,
+        extra_args=tuple(extra_args),
+        config=config.path,
+        config_options=config.options,
+    )
+
+
 def parse_scenario(data: Mapping[str, Any], path: Path) -> Scenario:
     """Build a :class:`Scenario` from a parsed TOML mapping; paths resolve against ``path``."""
     table = _check_keys(f"scenario {str(path)!r}", dict(data), _TOP_KEYS, {"sumo", "stations"})
     base = path.parent
-    sumo_table = _check_keys("[sumo]", table["sumo"], _SUMO_KEYS, {"net", "routes"})
-    (net,) = _paths(base, "[sumo] net", sumo_table["net"])
-    extra_args = sumo_table.get("extra_args", [])
-    if not isinstance(extra_args, list):
-        raise ScenarioError(f"[sumo]: extra_args must be a list of strings, got {extra_args!r}")
-    sumo = SumoFiles(
-        net=net,
-        routes=_paths(base, "[sumo] routes", sumo_table["routes"]),
-        additional=_paths(base, "[sumo] additional", sumo_table.get("additional", [])),
-        step_length_s=sumo_table.get("step_length_s", 1.0),
-        extra_args=tuple(extra_args),
-    )
+    sumo = _parse_sumo(base, table["sumo"])
     control_raw = table.get("control", {})
     allowed = {f.name for f in dataclasses.fields(ControlSettings)}
     _check_keys("[control]", control_raw, allowed, set())

@@ -12,6 +12,7 @@ from pathlib import Path
 
 from common.errors import ScenarioError
 from common.scenario import Scenario
+from networks.sumo_options import OptionSetting, scenario_settings
 
 __all__ = ["InductionLoop", "MeterLinks", "NetworkIndex", "check_network"]
 
@@ -68,6 +69,9 @@ class NetworkIndex:
         Length of each meter's ramp lane (m).
     station_speed_limit_m_s : tuple of float, shape (n,)
         Highest speed limit over each station's loop lanes (m/s), for normalising speeds.
+    sumo_options : tuple of OptionSetting
+        The scenario's own SUMO options (its configuration's, then ``extra_args``), checked
+        against SUMO's option table (:func:`networks.sumo_options.scenario_settings`).
     """
 
     meters: tuple[MeterLinks, ...]
@@ -75,6 +79,7 @@ class NetworkIndex:
     loops: dict[str, InductionLoop]
     lane_lengths_m: dict[str, float]
     station_speed_limit_m_s: tuple[float, ...]
+    sumo_options: tuple[OptionSetting, ...] = ()
 
 
 def read_induction_loops(paths: tuple[Path, ...]) -> dict[str, InductionLoop]:
@@ -119,10 +124,12 @@ def check_network(scenario: Scenario) -> NetworkIndex:
     ------
     ScenarioError
         On an unreadable network, an unknown traffic light, lane, edge or loop id, a meter whose
-        lanes have no link at its light, or two meters sharing a link (the message names the entry
-        and the id).
+        lanes have no link at its light, two meters sharing a link, or a SUMO option that SUMO
+        does not have or rampnet sets itself (the message names the entry and the id).
     """
     import sumolib
+
+    sumo_options = scenario_settings(scenario.sumo)
 
     try:
         net = sumolib.net.readNet(str(scenario.sumo.net), withPrograms=True)
@@ -214,6 +221,7 @@ def check_network(scenario: Scenario) -> NetworkIndex:
         station_speed_limit_m_s=tuple(
             max(lanes[loops[lid].lane].getSpeed() for lid in s.loops) for s in scenario.stations
         ),
+        sumo_options=sumo_options,
     )
 
 

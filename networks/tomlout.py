@@ -11,7 +11,7 @@ from .model import Design
 SCENARIO_FILE = "scenario.toml"
 
 
-def _value(value: object) -> str:
+def toml_value(value: object) -> str:
     """A TOML literal for a str, bool, int, float or sequence of those."""
     if isinstance(value, bool):
         return "true" if value else "false"
@@ -23,18 +23,22 @@ def _value(value: object) -> str:
     if isinstance(value, float):
         return repr(value)
     if isinstance(value, Sequence):
-        return "[" + ", ".join(_value(v) for v in value) + "]"
+        return "[" + ", ".join(toml_value(v) for v in value) + "]"
     raise TypeError(f"no TOML form for {value!r}")
 
 
 def _table(header: str, items: Sequence[tuple[str, object]]) -> list[str]:
-    return [header, *(f"{key} = {_value(val)}" for key, val in items), ""]
+    return [header, *(f"{key} = {toml_value(val)}" for key, val in items), ""]
 
 
 def scenario_toml(design: Design) -> str:
     """The scenario file; every path in it is relative to the file itself."""
     stem, ctl = design.stem, design.control
-    lines = [f"name = {_value(design.name)}", f"description = {_value(design.description)}", ""]
+    lines = [
+        f"name = {toml_value(design.name)}",
+        f"description = {toml_value(design.description)}",
+        "",
+    ]
     lines += _table(
         "[sumo]",
         [

@@ -44,6 +44,51 @@ def _cmd_scenarios(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_inspect(args: argparse.Namespace) -> int:
+    from networks import load_scenario
+    from networks.inspect import draft_scenario, format_inspection, inspect_files
+
+    target = Path(args.target)
+    extra = tuple(Path(p) for p in args.additional)
+    if target.suffix in ("", ".toml"):  # a bundled spec or a scenario file
+        scenario = load_scenario(args.target)
+        found, source = inspect_files(scenario.path, extra, scenario=scenario)
+        name = scenario.name
+    else:  # a .sumocfg or a network file
+        found, source = inspect_files(target, extra)
+        name = target.name.split(".")[0]
+    print(draft_scenario(found, source, name) if args.toml else format_inspection(found), end="")
+    return 0
+
+
+def _cmd_check(args: argparse.Namespace) -> int:
+    from networks import load_scenario
+    from networks.check import check_network
+
+    scenario = load_scenario(args.scenario)
+    index = check_network(scenario)
+    c = scenario.control
+    print(f"scenario {scenario.name!r} ({scenario.path}): OK")
+    print(
+        f"  network {scenario.sumo.net}"
+        + (f" (from {scenario.sumo.config})" if scenario.sumo.config else "")
+    )
+    print(
+        f"  {len(scenario.stations)} stations, "
+        f"{sum(len(s.loops) for s in scenario.stations)} loops; {len(scenario.meters)} meters"
+    )
+    for meter, links in zip(scenario.meters, index.meters, strict=True):
+        print(
+            f"    {meter.id}: light {links.tls}, links {list(links.ramp_links)}, "
+            f"reads {meter.station}"
+        )
+    for setting in index.sumo_options:
+        print(f"  SUMO option --{setting.option.name}={setting.value} ({setting.source})")
+    print(f"  window: burn-in {c.burn_in_s:g} s ({c.burn_in}), analysis {c.duration_s:g} s "
+          f"in {c.steps} steps of {c.interval_s:g} s")  # fmt: skip
+    return 0
+
+
 def _cmd_compare(args: argparse.Namespace) -> int:
     from rampnet.compare import run_comparison
     from rampnet.controllers import parse_controllers
@@ -56,6 +101,7 @@ def _cmd_compare(args: argparse.Namespace) -> int:
         scenario, controllers, args.seeds, Path(args.out), jobs=args.jobs,
         dither_veh_h=args.dither, train_seeds=args.train_seeds,
         train_dither_veh_h=args.train_dither, progress=not args.no_progress,
+        resume=args.resume,
     )  # fmt: skip
     import pandas as pd
 
@@ -100,6 +146,36 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.set_defaults(func=_cmd_scenarios)
 
+    p = sub.add_parser(
+        "inspect",
+        help="list a network's traffic lights, ramp candidates, queue edges and loop groups",
+    )
+    p.add_argument(
+        "target",
+        help="a .sumocfg, a .net.xml, a scenario .toml or a bundled scenario name",
+    )
+    p.add_argument(
+        "--additional",
+        nargs="+",
+        default=[],
+        metavar="FILE",
+        help="more additional files to read induction loops from",
+    )
+    p.add_argument(
+        "--toml",
+        action="store_true",
+        help="print a draft scenario file to edit instead of the listing",
+    )
+    p.set_defaults(func=_cmd_inspect)
+
+    p = sub.add_parser(
+        "check",
+        help="check a scenario against its network (ids, lanes, links, loops, SUMO options) "
+        "without simulating",
+    )
+    p.add_argument("scenario", help="a scenario .toml or a bundled scenario name")
+    p.set_defaults(func=_cmd_check)
+
     p = sub.add_parser("compare", help="run controllers over seeds and write result files")
     p.add_argument(
         "--scenario",
@@ -138,6 +214,12 @@ def build_parser() -> argparse.ArgumentParser:
         help="dither of those training runs (veh/h, default 100)",
     )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument(
+        "--resume",
+        action="store_true",
+        help="keep the runs already in OUT/runs/ (same scenario and options) and run only the "
+        "missing ones; with none missing, rewrite the tables from them",
+    )
     p.set_defaults(func=_cmd_compare)  # fmt: skip
 
     p = sub.add_parser("identify", help="fit, validate and save a SINDYc or DMDc model")

@@ -5,7 +5,6 @@ from __future__ import annotations
 import dataclasses
 import json
 import multiprocessing
-import re
 import time
 from collections.abc import Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
@@ -16,9 +15,11 @@ import pandas as pd
 
 from common.errors import ConfigError, SimulationError
 from common.scenario import Scenario
+from networks.check import check_network
 from rampnet.controllers import MPC_KINDS, ControllerSpec
 from rampnet.plots import write_plots
 from rampnet.results import meters_frame, stations_frame, summary_frame, timeseries_frame
+from rampnet.run_records import read_run, run_stem, sumo_dir, write_run
 from rampnet.runner import EpisodeResult, run_episode
 from rampnet.tables import comparison_tables
 
@@ -37,9 +38,9 @@ class CompareOutput:
 
 
 def _run_one(
-    scenario: Scenario, controller: ControllerSpec, seed: int, dither_veh_h: float
+    scenario: Scenario, controller: ControllerSpec, seed: int, dither_veh_h: float, sumo_out: Path
 ) -> EpisodeResult:
-    return run_episode(scenario, controller, seed, dither_veh_h=dither_veh_h)
+    return run_episode(scenario, controller, seed, dither_veh_h=dither_veh_h, output_dir=sumo_out)
 
 
 def _run_batch(
@@ -51,22 +52,38 @@ def _run_batch(
     dither_veh_h: float,
     progress: bool,
     desc: str,
+    resume: bool = False,
 ) -> tuple[list[EpisodeResult], dict[tuple[str, int], str]]:
-    """Run (controller, seed) tasks in worker processes; save each trajectory as it ends."""
+    """Run (controller, seed) tasks in worker processes; save each run as it ends.
+
+    Each run's SUMO outputs go to ``out/sumo/<label>_seed<k>/`` (:func:`sumo_dir`); its run file
+    (:mod:`rampnet.run_records`) and trajectory are written as soon as it ends. With ``resume``,
+    tasks whose run file exists are read from it instead of run.
+    """
     from tqdm import tqdm
 
     results: dict[tuple[str, int], EpisodeResult] = {}
     failures: dict[tuple[str, int], str] = {}
+    if resume:
+        for c, s in tasks:
+            done = read_run(out, scenario, c.label, s, dither_veh_h)
+            if done is not None:
+                results[(c.label, s)] = done
+    todo = [(c, s) for c, s in tasks if (c.label, s) not in results]
     context = multiprocessing.get_context("spawn")
     with ProcessPoolExecutor(max_workers=max(1, jobs), mp_context=context) as pool:
         futures = {
-            pool.submit(_run_one, scenario, c, s, dither_veh_h): (c.label, s) for c, s in tasks
-        }
-        bar = tqdm(total=len(tasks), desc=desc, unit="run", disable=not progress)
+            pool.submit(_run_one, scenario, c, s, dither_veh_h,
+                        sumo_dir(out, c.label, s)): (c.label, s)
+            for c, s in todo
+        }  # fmt: skip
+        bar = tqdm(total=len(tasks), initial=len(tasks) - len(todo), desc=desc, unit="run",
+                   disable=not progress)  # fmt: skip
         for future in as_completed(futures):
             key = futures[future]
             try:
                 results[key] = future.result()
+                write_run(results[key], out, dither_veh_h)
                 save_run_trajectory(results[key], out, dither_veh_h)
             except Exception as exc:  # noqa: BLE001 - one failed run must not lose the others
                 failures[key] = f"{type(exc).__name__}: {exc}"
@@ -86,6 +103,7 @@ def _identify_missing_models(
     train_dither_veh_h: float,
     jobs: int,
     progress: bool,
+    resume: bool,
 ) -> tuple[list[ControllerSpec], dict[str, object]]:
     """Give every MPC controller without a model file one identified from ALINEA runs.
 
@@ -105,6 +123,7 @@ def _identify_missing_models(
     _, failures = _run_batch(
         scenario, [(alinea, s) for s in train_seeds], training, jobs=jobs,
         dither_veh_h=train_dither_veh_h, progress=progress, desc="training runs (alinea)",
+        resume=resume,
     )  # fmt: skip
     if failures:
         raise SimulationError(f"training runs failed: {failures}")
@@ -131,9 +150,7 @@ def save_run_trajectory(result: EpisodeResult, out: Path, dither_veh_h: float) -
     from coordinator.identification.dataset import save_trajectory, trajectory_from_measurements
 
     scenario = result.scenario
-    # A label may hold a path (``policy:runs/a/policy.zip``): one flat file name per run.
-    stem = re.sub(r"[^\w.+:-]", "_", result.controller)
-    path = out / "trajectories" / f"{stem}_seed{result.seed}.npz"
+    path = out / "trajectories" / f"{run_stem(result.controller, result.seed)}.npz"
     path.parent.mkdir(parents=True, exist_ok=True)
     trajectory = trajectory_from_measurements(
         [m for m in result.measurements if m.k >= -1],
@@ -182,16 +199,19 @@ def run_comparison(
     train_seeds: Sequence[int] = (101, 102, 103, 104, 105),
     train_dither_veh_h: float = 100.0,
     progress: bool = True,
+    resume: bool = False,
 ) -> CompareOutput:
     """Run each controller on each seed and write the result files into ``out``.
 
     Runs go to worker processes (libsumo holds one simulation per process); ``jobs`` of them at
     once. Files written: ``summary.csv``, ``stations.csv``, ``meters.csv``,
-    ``timeseries.parquet``, ``tables.md``, ``runs.json``, PNG plots, and each run's (x, u)
-    trajectory as ``trajectories/<controller>_seed<seed>.npz`` (written as soon as the run ends;
-    characters of the label other than letters, digits and ``. + : -`` become ``_``).
-    MPC controllers without a model file get one identified first (``models/``) from ALINEA runs
-    on ``train_seeds``.
+    ``timeseries.parquet``, ``tables.md``, ``runs.json``, PNG plots; and as soon as each run
+    ends, its run file ``runs/<controller>_seed<seed>.json`` (:mod:`rampnet.run_records`) and
+    its (x, u) trajectory ``trajectories/<controller>_seed<seed>.npz`` (characters of the label
+    other than letters, digits and ``. + : -`` become ``_``). Each run's SUMO outputs (the
+    stations' E1 file, the scenario's detector files and output options) go to
+    ``sumo/<controller>_seed<seed>/`` (``:`` in the label written as ``_`` there). MPC controllers without a model file get one identified
+    first (``models/``) from ALINEA runs on ``train_seeds`` (under ``training/``).
 
     Parameters
     ----------
@@ -211,17 +231,26 @@ def run_comparison(
         Dither of the training runs (veh/h).
     progress : bool
         Show a progress bar over the runs.
+    resume : bool
+        Read the runs whose run file is in ``out`` already instead of running them again (the
+        file must come from the same scenario, control settings and dither).
+
+    Raises
+    ------
+    ScenarioError
+        If the scenario does not fit its network (checked before any run).
     """
+    check_network(scenario)
     out.mkdir(parents=True, exist_ok=True)
     started = time.perf_counter()
     controllers, identification = _identify_missing_models(
         scenario, controllers, seeds, out, train_seeds=train_seeds,
-        train_dither_veh_h=train_dither_veh_h, jobs=jobs, progress=progress,
+        train_dither_veh_h=train_dither_veh_h, jobs=jobs, progress=progress, resume=resume,
     )  # fmt: skip
     tasks = [(c, s) for c in controllers for s in seeds]
     ordered, failures = _run_batch(
         scenario, tasks, out, jobs=jobs, dither_veh_h=dither_veh_h, progress=progress,
-        desc=f"compare {scenario.name}",
+        desc=f"compare {scenario.name}", resume=resume,
     )  # fmt: skip
     if not ordered:
         raise SimulationError(f"every run failed: {failures}")

@@ -422,10 +422,11 @@ def _assemble(
     if not records or records[0]["k"] is not None:
         raise SimulationError(f"{out / 'bridge' / STEPS_FILE} has no initial measurement")
     steps = records[1:]
-    if len(steps) != scenario.control.steps:
+    window = sum(r["measurement"].k >= 0 for r in steps)  # a "law" burn-in has steps k < 0
+    if window != scenario.control.steps:
         raise SimulationError(
-            f"the bridge recorded {len(steps)} of {scenario.control.steps} "
-            f"steps; see {out / 'logs' / 'bridge.log'}"
+            f"the bridge recorded {window} of {scenario.control.steps} "
+            f"analysis steps; see {out / 'logs' / 'bridge.log'}"
         )
     solver = _solver_rows(out / "coordinator" / "solve_log.csv")
     result = EpisodeResult(

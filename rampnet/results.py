@@ -32,6 +32,8 @@ SUMMARY_COLUMNS = [
     "mean_green_share_pct",
     "max_ramp_queue_veh",
     "mean_ramp_delay_s",
+    "teleports",
+    "backlog_end_veh",
 ]
 STATION_COLUMNS = ["controller", "seed", "station", "occ_dev_pct", "flow_veh_h"]
 METER_COLUMNS = [
@@ -41,6 +43,7 @@ METER_COLUMNS = [
     "green_share_pct",
     "mean_rate_veh_h",
     "max_queue_veh",
+    "backlog_end_veh",
 ]
 
 
@@ -82,15 +85,17 @@ def meters_frame(results: Sequence[EpisodeResult]) -> pd.DataFrame:
                     "green_share_pct": float(m.green_share_pct[i]),
                     "mean_rate_veh_h": float(m.mean_rate_veh_h[i]),
                     "max_queue_veh": float(m.max_queue_veh[i]),
+                    "backlog_end_veh": float(m.backlog_end_veh[i]),
                 }
             )
     return pd.DataFrame(rows, columns=METER_COLUMNS)
 
 
-def _solver_columns(result: EpisodeResult, k: int) -> dict[str, object]:
-    if k < 0 or not result.solver or not result.solver[k]:
+def _solver_columns(result: EpisodeResult, j: int) -> dict[str, object]:
+    """The solver record of ``result.measurements[j]`` (none for the first, dark one)."""
+    if j < 1 or j > len(result.solver) or not result.solver[j - 1]:
         return {}
-    info = result.solver[k]
+    info = result.solver[j - 1]
     return {
         "mpc_status": str(info.get("status", "")),
         "mpc_solve_ms": 1e3 * float(info.get("solve_time_s", float("nan"))),
@@ -109,7 +114,7 @@ def timeseries_frame(results: Sequence[EpisodeResult]) -> pd.DataFrame:
     rows = []
     for r in results:
         stations, meters = r.scenario.station_ids, r.scenario.meter_ids
-        for m in r.measurements:
+        for j, m in enumerate(r.measurements):
             base = {
                 "controller": r.controller,
                 "seed": r.seed,
@@ -140,7 +145,7 @@ def timeseries_frame(results: Sequence[EpisodeResult]) -> pd.DataFrame:
                         "backlog_veh": float(m.backlog_veh[i]),
                         "discharged_veh": float(m.discharged_veh[i]),
                         "green_share_pct": float(m.green_share_pct[i]),
-                        "source": "dark" if m.dark[i] else r.sources[m.k][i],
+                        "source": "dark" if m.dark[i] else r.sources[j - 1][i],
                     }
                 )
             rows.append(
@@ -153,7 +158,7 @@ def timeseries_frame(results: Sequence[EpisodeResult]) -> pd.DataFrame:
                     "running_veh": float(m.running_veh),
                     "waiting_veh": float(m.waiting_veh),
                     "teleports": float(m.teleports),
-                    **_solver_columns(r, m.k),
+                    **_solver_columns(r, j),
                 }
             )
     return pd.DataFrame(rows)

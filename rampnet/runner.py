@@ -5,6 +5,7 @@ from __future__ import annotations
 import functools
 import time
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 
@@ -30,13 +31,17 @@ class EpisodeResult:
     scenario : Scenario
         The scenario as run (with any duration / burn-in override).
     measurements : list of IntervalMeasurement
-        Every interval, burn-in (k < 0) included.
+        The intervals the run kept: the last dark burn-in interval, then every metered one
+        (with ``[control] burn_in = "law"`` those of the burn-in too, k < 0).
     notes : list of (k, meter id, note)
-        What the laws reported (held rates on bad measurements, active queue overrides).
+        What the laws reported (held rates on bad measurements, active queue overrides), with
+        the step k of the interval the rate ran.
     sources : list of tuple of str
-        Per analysis step k, where each meter's rate came from (``local`` or ``mpc``).
+        Where each meter's rate came from (``local`` or ``mpc``), one entry per metered
+        interval: ``sources[j]`` ran ``measurements[j + 1]``.
     solver : list of dict
-        Per analysis step k, the MPC's status, solve time (s), iterations (empty for laws).
+        Per metered interval as ``sources``, the MPC's status, solve time (s), iterations
+        (empty for laws).
     wall_s : float
         Wall time of the run (s).
     """
@@ -69,8 +74,12 @@ def run_episode(
     dither_veh_h: float = 0.0,
     dither_seed: int | None = None,
     progress: bool = False,
+    output_dir: Path | None = None,
 ) -> EpisodeResult:
     """Run ``controller`` over ``scenario``'s burn-in and analysis window with SUMO seed ``seed``.
+
+    The meters are dark during the burn-in, or with ``[control] burn_in = "law"`` metered by
+    the controller from the burn-in's second interval on.
 
     Parameters
     ----------
@@ -85,6 +94,8 @@ def run_episode(
         Seed of the dither sequence (default: ``seed``).
     progress : bool
         Show a per-step progress bar (tqdm).
+    output_dir : Path, optional
+        Folder for SUMO's outputs of the run (see :class:`sim.world.World`); None keeps none.
 
     Returns
     -------
@@ -99,10 +110,10 @@ def run_episode(
     notes: list[tuple[int, str, str]] = []
     sources: list[tuple[str, ...]] = []
     solver: list[dict[str, object]] = []
-    with World(scenario) as world:
-        measurement = world.reset(seed=seed)
+    with World(scenario, output_dir=output_dir) as world:
+        measurement = world.reset(seed=seed, burn_in=control.burn_in)
         history = [measurement]
-        steps = range(scenario.control.steps)
+        steps = range(world.k, control.steps)
         if progress:
             from tqdm import tqdm
 

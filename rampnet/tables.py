@@ -110,14 +110,17 @@ def totals_table(summary: pd.DataFrame, controllers: Sequence[str]) -> pd.DataFr
     Returns
     -------
     DataFrame
-        Index ``controller``; columns TTS (veh·h), throughput (veh), mean ramp delay (s) and
-        max ramp queue (veh).
+        Index ``controller``; columns TTS (veh·h), throughput (veh), mean ramp delay (s), max
+        ramp queue (veh), SUMO's teleports in the window and the insertion backlog at its end
+        (veh waiting to enter the network).
     """
     columns = {
         "TTS (veh·h)": ("tts_veh_h", 1),
         "throughput (veh)": ("throughput_veh", 0),
         "mean ramp delay (s)": ("mean_ramp_delay_s", 1),
         "max ramp queue (veh)": ("max_ramp_queue_veh", 0),
+        "teleports": ("teleports", 0),
+        "insertion backlog at end (veh)": ("backlog_end_veh", 0),
     }
     rows = []
     for c in controllers:

@@ -100,10 +100,12 @@ class _StepLog:
 def read_steps(path: Path) -> list[dict[str, Any]]:
     """The records of a bridge's ``steps.jsonl``; a torn last line (a killed bridge) is skipped.
 
-    The first record (``k`` None) holds the last burn-in interval's measurement, measured before
-    any agent acted; each later one a step: ``k`` of the measurement answered, per meter the
-    applied rate's ``sources`` (``mpc``/``local``/``hold``), ``notes``, ``latency_s`` (publish →
-    applied, s; None for a miss) and the ``measurement`` of the interval those rates ran.
+    The first record (``k`` None) holds the last dark burn-in interval's measurement, measured
+    before any agent acted (with ``[control] burn_in = "law"`` the burn-in's first interval, and
+    the steps that follow include the burn-in's, k < 0); each later one a step: ``k`` of the
+    measurement answered, per meter the applied rate's ``sources`` (``mpc``/``local``/``hold``),
+    ``notes``, ``latency_s`` (publish → applied, s; None for a miss) and the ``measurement`` of
+    the interval those rates ran.
     """
     records = []
     for line in path.read_text(encoding="utf-8").splitlines():
@@ -165,7 +167,7 @@ def run_bridge(
     config : BridgeConfig
     bus : BusConfig
     out : Path
-        Folder for ``steps.jsonl`` and ``bridge.json`` (counters).
+        Folder for ``steps.jsonl``, ``bridge.json`` (counters) and SUMO's outputs (``sumo/``).
     key : bytes, optional
         Deployment key (sign and check every message).
     faults : FaultSpec, optional
@@ -209,10 +211,10 @@ def run_bridge(
         _wait_for_peers(inbox, agents, coordinators, list(chunks), config)
         step_log = _StepLog(steps_path)
         try:
-            with World(scenario) as world:
-                measurement = world.reset(seed=config.seed)
+            with World(scenario, output_dir=out / "sumo") as world:
+                measurement = world.reset(seed=config.seed, burn_in=control.burn_in)
                 step_log.append({"k": None, "measurement": measurement.to_record()})
-                steps = range(control.steps)
+                steps = range(world.k, control.steps)
                 if progress:
                     from tqdm import tqdm
 

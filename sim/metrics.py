@@ -11,9 +11,13 @@ Per meter
     ``max_queue_veh``: largest number of vehicles on the meter's queue edges at any SUMO step;
     ``mean_ramp_delay_s``: time spent on the ramp's queue edges or waiting to be inserted there,
     per vehicle served by the meter (s) — Little's law over the window.
+    ``backlog_end_veh``: vehicles waiting to be inserted on the meter's queue edges at the end
+    of the window.
 Network
     ``tts_veh_h``: total time spent, vehicles in the network plus those waiting to be inserted,
-    integrated over the window (veh·h); ``throughput_veh``: vehicles that finished their trips.
+    integrated over the window (veh·h); ``throughput_veh``: vehicles that finished their trips;
+    ``teleports``: vehicles SUMO teleported (jam resolution) during the window;
+    ``backlog_end_veh``: vehicles waiting to be inserted anywhere at the end of the window.
 """
 
 from __future__ import annotations
@@ -39,8 +43,13 @@ class RunMetrics:
     meter_ids : tuple of str, shape (m,)
     occ_dev_pct, flow_veh_h : ndarray, shape (n,)
     green_share_pct, mean_rate_veh_h, max_queue_veh, mean_ramp_delay_s : ndarray, shape (m,)
+    backlog_end_veh : ndarray, shape (m,)
+        Vehicles waiting for insertion on each meter's queue edges at the end of the window.
     tts_veh_h : float
     throughput_veh : int
+    teleports : int
+    network_backlog_end_veh : int
+        Vehicles waiting for insertion in the whole network at the end of the window.
     steps : int
         Control steps in the window.
     """
@@ -53,8 +62,11 @@ class RunMetrics:
     mean_rate_veh_h: np.ndarray
     max_queue_veh: np.ndarray
     mean_ramp_delay_s: np.ndarray
+    backlog_end_veh: np.ndarray
     tts_veh_h: float
     throughput_veh: int
+    teleports: int
+    network_backlog_end_veh: int
     steps: int
     ramp_time_veh_s: float
     served_veh: float
@@ -71,6 +83,8 @@ class RunMetrics:
             "mean_ramp_delay_s": (
                 self.ramp_time_veh_s / self.served_veh if self.served_veh > 0 else float("nan")
             ),
+            "teleports": float(self.teleports),
+            "backlog_end_veh": float(self.network_backlog_end_veh),
         }
 
 
@@ -117,8 +131,11 @@ def run_metrics(
         mean_rate_veh_h=np.stack([m.rate_veh_h for m in window]).mean(axis=0),
         max_queue_veh=np.stack([m.max_queue_veh for m in window]).max(axis=0),
         mean_ramp_delay_s=delay,
+        backlog_end_veh=window[-1].backlog_veh.astype(float),
         tts_veh_h=float(sum(m.tts_veh_h for m in window)),
         throughput_veh=int(sum(m.arrived_veh for m in window)),
+        teleports=int(sum(m.teleports for m in window)),
+        network_backlog_end_veh=int(window[-1].waiting_veh),
         steps=len(window),
         ramp_time_veh_s=float(ramp_time.sum()),
         served_veh=float(served.sum()),

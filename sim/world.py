@@ -16,10 +16,11 @@ from pathlib import Path
 
 import numpy as np
 
-from common.errors import RateOutOfRangeError, SimulationError
+from common.errors import ConfigError, RateOutOfRangeError, SimulationError
 from common.scenario import Scenario
 from networks import load_scenario
 from networks.check import NetworkIndex, check_network
+from networks.sumo_options import command_line, parse_args
 from sim.backend import Backend, BackendName
 from sim.loop_reading import LoopIntervalReader, LoopReadings
 from sim.measurement import IntervalMeasurement
@@ -34,6 +35,9 @@ _VAR_PENDING_VEHICLES = 0x94
 _VAR_ARRIVED_VEHICLES_NUMBER = 0x79
 _VAR_TELEPORT_STARTING_VEHICLES_NUMBER = 0x75
 _PROGRAM_ID = "rampnet"
+#: SUMO options every run gets unless the scenario sets them.
+_SUMO_DEFAULTS = (("no-step-log", "true"), ("no-warnings", "true"),
+                  ("duration-log.disable", "true"))  # fmt: skip
 
 
 class World:
@@ -48,11 +52,12 @@ class World:
     gui : bool
         Show ``sumo-gui`` (needs ``backend="traci"``).
     sumo_args : sequence of str
-        Extra SUMO options appended after the scenario's own.
+        Extra SUMO options on top of the scenario's own (its configuration's and
+        ``extra_args``).
     output_dir : Path, optional
         Folder for SUMO's own outputs of each run (the stations' E1 file
-        ``e1_stations.xml`` and the scenario's other detector files); created if missing.
-        None (default) keeps none.
+        ``e1_stations.xml``, the scenario's other detector files, and every output an option
+        names, such as ``--statistic-output``); created if missing. None (default) keeps none.
 
     Notes
     -----
@@ -71,10 +76,15 @@ class World:
         self.scenario = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
         self.index: NetworkIndex = check_network(self.scenario)
         self._backend = Backend(backend, gui)
-        self._sumo_args = tuple(sumo_args)
+        self._sumo_args = parse_args(tuple(sumo_args), "World sumo_args") if sumo_args else []
         self._workdir = Path(tempfile.mkdtemp(prefix="rampnet-world-"))
-        self.output_dir = None if output_dir is None else Path(output_dir)
+        self.output_dir = None if output_dir is None else Path(output_dir).resolve()
         if self.output_dir is not None:
+            if ":" in str(self.output_dir):
+                raise ConfigError(
+                    f"output_dir {str(self.output_dir)!r} has a ':', which SUMO reads as a "
+                    f"host:port socket address; choose a folder without one"
+                )
             self.output_dir.mkdir(parents=True, exist_ok=True)
         self._additional = write_run_files(
             self.scenario, self.index, self._workdir, self.output_dir
@@ -127,20 +137,27 @@ class World:
         """Current simulation time (s)."""
         return self._step * self._dt
 
-    def reset(self, seed: int = 0) -> IntervalMeasurement:
-        """Start a fresh simulation with SUMO's ``--seed`` and run the burn-in with meters dark.
+    def reset(self, seed: int = 0, *, burn_in: str = "dark") -> IntervalMeasurement:
+        """Start a fresh simulation with SUMO's ``--seed`` and run the burn-in's dark part.
 
         Parameters
         ----------
         seed : int
             SUMO random seed (arrivals, driver imperfection).
+        burn_in : {"dark", "law"}
+            ``dark``: run the whole burn-in with the meters dark; ``law``: only its first
+            interval, so that the caller meters the rest with :meth:`step` (k < 0), as a
+            scenario's ``[control] burn_in = "law"`` asks.
 
         Returns
         -------
         IntervalMeasurement
-            The last burn-in interval (k = -1), so that local laws have a first measurement.
+            The last interval run: k = -1 for a dark burn-in, k = -burn_in_steps for ``law``;
+            either way the first measurement a law acts on.
         """
         control = self.scenario.control
+        if burn_in not in ("dark", "law"):
+            raise ConfigError(f'burn_in must be "dark" or "law", got {burn_in!r}')
         if control.burn_in_steps < 1:
             raise SimulationError(
                 f"scenario {self.scenario.name!r}: burn_in_s must be at least one control "
@@ -156,11 +173,8 @@ class World:
             "--begin", "0",
             "--end", f"{end_s:g}",
             "--seed", str(int(seed)),
-            "--no-step-log", "true",
-            "--no-warnings", "true",
-            "--duration-log.disable", "true",
-            *sumo.extra_args,
-            *self._sumo_args,
+            *command_line([*self.index.sumo_options, *self._sumo_args], self.output_dir,
+                          defaults=_SUMO_DEFAULTS),
         ]  # fmt: skip
         api = self._backend.start(args)
         self._step = 0
@@ -171,10 +185,11 @@ class World:
             [_VAR_ARRIVED_VEHICLES_NUMBER, _VAR_TELEPORT_STARTING_VEHICLES_NUMBER]
         )
         self._loops.subscribe(api)
+        dark_steps = control.burn_in_steps if burn_in == "dark" else 1
         last = None
-        for b in range(control.burn_in_steps):
+        for b in range(dark_steps):
             last = self._run_interval(k=b - control.burn_in_steps, rates=None)
-        self.k = 0
+        self.k = dark_steps - control.burn_in_steps
         assert last is not None  # burn_in_steps >= 1 checked above
         return last
 

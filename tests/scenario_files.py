@@ -43,3 +43,73 @@ def _dump_toml(data: dict) -> str:
                 lines.append(f"[[{key}]]")
                 lines += [f"{k} = {value(v)}" for k, v in item.items()]
     return "\n".join(lines) + "\n"
+
+
+#: Demand of ``single`` written with junction ids (trips from and to junctions need SUMO's
+#: ``junction-taz``, which :func:`sumocfg_scenario` sets only in the .sumocfg).
+JUNCTION_ROUTES = """<routes>
+    <vType id="car" vClass="passenger" lcAssertive="2"/>
+    <flow id="main" type="car" begin="0" end="7200" period="exp(1.083333)"
+          fromJunction="main_n0" toJunction="main_n5" departLane="best" departSpeed="max"/>
+    <flow id="ramp" type="car" begin="0" end="7200" period="exp(0.388889)"
+          fromJunction="ramp_n0" toJunction="main_n5" departLane="best" departSpeed="avg"/>
+</routes>
+"""
+
+
+def sumocfg_scenario(
+    tmp_path: Path,
+    spec: str = "single",
+    options: str = "",
+    control: str = "",
+    detector_file: str = "out.xml",
+) -> Path:
+    """A user's folder made from a ``single`` scenario: its network and detectors under
+    ``net/``, ``JUNCTION_ROUTES`` and a ``.sumocfg`` naming them (relative paths) under
+    ``cfg/``, and a scenario TOML beside them with ``[sumo] config = "cfg/my.sumocfg"`` and the
+    bundled scenario's stations and meters.
+
+    ``options`` is XML put into the .sumocfg (``junction-taz`` is always there); ``control``
+    lines go into the TOML's ``[control]``. Every loop of the detector file writes to
+    ``detector_file``, and one more loop, ``extra_0`` on ``main_4_0``, too.
+    """
+    import shutil
+    import tomllib
+
+    import networks
+
+    source = networks.resolve(spec)
+    data = tomllib.loads(source.read_text())
+    (tmp_path / "net").mkdir()
+    (tmp_path / "cfg").mkdir()
+    net = shutil.copy(source.parent / data["sumo"]["net"], tmp_path / "net")
+    add = tmp_path / "net" / Path(data["sumo"]["additional"][0]).name
+    text = (source.parent / data["sumo"]["additional"][0]).read_text()
+    loop = '<inductionLoop id="extra_0" lane="main_4_0" pos="20" period="60" file="NUL"/>'
+    text = text.replace("</additional>", f"    {loop}\n</additional>")
+    add.write_text(text.replace('file="NUL"', f'file="{detector_file}"'))
+    (tmp_path / "cfg" / "junction.rou.xml").write_text(JUNCTION_ROUTES)
+    (tmp_path / "cfg" / "my.sumocfg").write_text(f"""<?xml version="1.0" encoding="UTF-8"?>
+<configuration>
+    <input>
+        <net-file value="../net/{Path(net).name}"/>
+        <route-files value="junction.rou.xml"/>
+        <additional-files value="../net/{Path(add).name}"/>
+    </input>
+    <time>
+        <begin value="0"/>
+        <end value="99999"/>
+        <step-length value="1"/>
+    </time>
+    <processing>
+        <junction-taz value="true"/>
+    </processing>
+    {options}
+</configuration>
+""")
+    data["sumo"] = {"config": "cfg/my.sumocfg"}
+    data["control"] = {}
+    text = _dump_toml(data).replace("[control]\n", f"[control]\n{control}\n")
+    path = tmp_path / "scenario.toml"
+    path.write_text(text)
+    return path

@@ -117,12 +117,13 @@ def test_tables_hold_mean_and_std_over_seeds(results: Path) -> None:
     fixed["gain"] = fixed["flow_veh_h"].to_numpy() - base.loc[
         list(zip(fixed["seed"], fixed["station"], strict=True))].to_numpy()  # fmt: skip
     totals = [["controller", "TTS (veh·h)", "throughput (veh)", "mean ramp delay (s)",
-               "max ramp queue (veh)"]]  # fmt: skip
+               "max ramp queue (veh)", "teleports", "insertion backlog at end (veh)"]]  # fmt: skip
     for c in controllers:
         runs = summary[summary["controller"] == c]
         totals.append([c, _ms(runs["tts_veh_h"], 1), _ms(runs["throughput_veh"], 0),
                        _ms(runs["mean_ramp_delay_s"], 1),
-                       _ms(runs["max_ramp_queue_veh"], 0)])  # fmt: skip
+                       _ms(runs["max_ramp_queue_veh"], 0), _ms(runs["teleports"], 0),
+                       _ms(runs["backlog_end_veh"], 0)])  # fmt: skip
     expected = {
         OCC: _expected(stations, "station", "occ_dev_pct", controllers, 2),
         GAIN: _expected(fixed, "station", "gain", ["fixed:600"], 0),
@@ -234,11 +235,12 @@ def _fake_folder(path: Path, scenario: str | None, tables_title: str | None = No
     summary, stations, meters = [], [], []
     for i, c in enumerate(controllers):
         for seed in (1, 2):
-            summary.append([c, seed, 100.0 + i, 1000.0 + seed, 5.0, 6000.0, 50.0, 10.0, 60.0])
+            summary.append([c, seed, 100.0 + i, 1000.0 + seed, 5.0, 6000.0, 50.0, 10.0, 60.0,
+                            float(i), 2.0])  # fmt: skip
             for j, s in enumerate(station_ids):
                 stations.append([c, seed, s, 10.0 - i + seed, 6000.0 + 100 * i + 10 * j + seed])
             for s in meter_ids:
-                meters.append([c, seed, s, 100.0 - 10 * i, 1800.0 - 100 * i, 5.0])
+                meters.append([c, seed, s, 100.0 - 10 * i, 1800.0 - 100 * i, 5.0, 1.0])
     path.mkdir(parents=True)
     pd.DataFrame(summary, columns=SUMMARY_COLUMNS).to_csv(path / "summary.csv", index=False)
     pd.DataFrame(stations, columns=STATION_COLUMNS).to_csv(path / "stations.csv", index=False)

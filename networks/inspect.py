@@ -1,0 +1,440 @@
+"""Read a SUMO network for what a scenario file needs: lights, ramps, queues and stations.
+
+:func:`inspect_network` lists
+
+* every traffic light with its controlled links (incoming lane → outgoing lane, link index);
+* the ramp candidates: at a node where two roads flow into one edge, the narrower one (fewer
+  lanes) joining the wider; for each, the traffic light on it or upstream of it (walking up
+  a chain of single predecessors), its queue edges (the metered edge and its chain of single
+  predecessors) and the first loop group downstream on the wider road;
+* the induction loops of the additional files, grouped by a common prefix (``S1_0``, ``S1_1``
+  → ``S1``) and edge: the station candidates.
+
+:func:`draft_scenario` turns that into a scenario TOML for the user to edit.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from common.errors import ScenarioError
+from common.scenario import ControlSettings, Scenario
+from common.sumocfg import read_sumo_config
+
+from .check import read_induction_loops
+from .tomlout import toml_value
+
+__all__ = [
+    "ControlledLink",
+    "LoopGroup",
+    "NetworkInspection",
+    "RampCandidate",
+    "TrafficLight",
+    "draft_scenario",
+    "format_inspection",
+    "inspect_files",
+    "inspect_network",
+]
+
+#: How far up a ramp the meter's light may be, and how far down the road its station (m).
+MAX_METER_UPSTREAM_M = 1000.0
+MAX_STATION_DOWNSTREAM_M = 2000.0
+#: Longest chain of queue edges (m).
+MAX_QUEUE_M = 3000.0
+_LANE_SUFFIX = re.compile(r"[_.:-]?\d+$")
+
+
+@dataclass(frozen=True)
+class ControlledLink:
+    """One link of a traffic light: ``index`` in its signal string."""
+
+    index: int
+    from_lane: str
+    to_lane: str
+
+
+@dataclass(frozen=True)
+class TrafficLight:
+    """A traffic light and its links, by link index."""
+
+    id: str
+    links: tuple[ControlledLink, ...]
+
+
+@dataclass(frozen=True)
+class LoopGroup:
+    """Induction loops that share an id prefix and an edge: a station candidate.
+
+    Attributes
+    ----------
+    id : str
+        The prefix (``S1``), or ``prefix@edge`` when the prefix spans several edges.
+    edge : str
+    loops : tuple of str
+        Loop ids in lane order.
+    pos_m : float
+        Mean position of the loops on their lanes (m).
+    """
+
+    id: str
+    edge: str
+    loops: tuple[str, ...]
+    pos_m: float
+
+
+@dataclass(frozen=True)
+class RampCandidate:
+    """A narrower road joining a wider one.
+
+    Attributes
+    ----------
+    edge : str
+        The joining edge.
+    lanes : int
+        Its lane count.
+    joins : str
+        The wider edge it joins.
+    into : str
+        The edge both flow into.
+    node : str
+        The node where they meet.
+    tls : str or None
+        The traffic light on the ramp (at ``node`` or up to :data:`MAX_METER_UPSTREAM_M`
+        upstream), if any.
+    meter_lanes : tuple of str
+        Lanes of the ramp whose links ``tls`` switches.
+    queue_edges : tuple of str
+        The metered edge (``edge`` without a light) and its chain of single predecessors,
+        upstream first.
+    station : str or None
+        The first loop group downstream of the merge on the wider road.
+    """
+
+    edge: str
+    lanes: int
+    joins: str
+    into: str
+    node: str
+    tls: str | None
+    meter_lanes: tuple[str, ...]
+    queue_edges: tuple[str, ...]
+    station: str | None
+
+
+@dataclass(frozen=True)
+class NetworkInspection:
+    """What :func:`inspect_network` found."""
+
+    net: Path
+    additional: tuple[Path, ...]
+    lights: tuple[TrafficLight, ...]
+    ramps: tuple[RampCandidate, ...]
+    loop_groups: tuple[LoopGroup, ...]
+    stray_loops: tuple[str, ...]
+
+
+def _read_net(path: Path) -> Any:
+    import sumolib
+
+    if not path.is_file():
+        raise ScenarioError(f"SUMO network {str(path)!r} does not exist")
+    try:
+        return sumolib.net.readNet(str(path), withPrograms=True)
+    except Exception as exc:  # sumolib raises bare SAX / Key / Value errors on broken files
+        raise ScenarioError(f"SUMO network {str(path)!r} cannot be read: {exc}") from exc
+
+
+def _natural(text: str) -> list[object]:
+    """Sort key that orders ``n2`` before ``n10``."""
+    return [int(p) if p.isdigit() else p for p in re.split(r"(\d+)", text)]
+
+
+def _drivable(edge: Any) -> bool:
+    return any(lane.allows("passenger") for lane in edge.getLanes())
+
+
+def _lights(net: Any) -> tuple[TrafficLight, ...]:
+    lights = []
+    for tls in sorted(net.getTrafficLights(), key=lambda t: t.getID()):
+        links = sorted(
+            {ControlledLink(int(i), a.getID(), b.getID()) for a, b, i in tls.getConnections()},
+            key=lambda link: (link.index, link.from_lane, link.to_lane),
+        )
+        lights.append(TrafficLight(tls.getID(), tuple(links)))
+    return tuple(lights)
+
+
+def _loop_groups(net: Any, additional: tuple[Path, ...]) -> tuple[list[LoopGroup], list[str]]:
+    loops = read_induction_loops(additional)
+    lanes = {lane.getID(): lane for edge in net.getEdges() for lane in edge.getLanes()}
+    grouped: dict[tuple[str, str], list[tuple[int, str, float]]] = {}
+    stray = []
+    for lid, loop in loops.items():
+        lane = lanes.get(loop.lane)
+        if lane is None:
+            stray.append(lid)
+            continue
+        prefix = _LANE_SUFFIX.sub("", lid) or lid
+        key = (prefix, lane.getEdge().getID())
+        grouped.setdefault(key, []).append((lane.getIndex(), lid, loop.pos_m))
+    edges_per_prefix: dict[str, int] = {}
+    for prefix, _ in grouped:
+        edges_per_prefix[prefix] = edges_per_prefix.get(prefix, 0) + 1
+    groups = []
+    for (prefix, edge), items in grouped.items():
+        items.sort()
+        name = prefix if edges_per_prefix[prefix] == 1 else f"{prefix}@{edge}"
+        pos = sum(p for _, _, p in items) / len(items)
+        groups.append(LoopGroup(name, edge, tuple(lid for _, lid, _ in items), pos))
+    groups.sort(key=lambda g: g.id)
+    return groups, sorted(stray)
+
+
+def _light_on(edge: Any) -> tuple[str, tuple[str, ...]] | None:
+    """The traffic light switching links out of ``edge``, with the lanes it switches."""
+    found: dict[str, set[str]] = {}
+    for connections in edge.getOutgoing().values():
+        for c in connections:
+            if c.getTLSID():
+                found.setdefault(c.getTLSID(), set()).add(c.getFromLane().getID())
+    if not found:
+        return None
+    tls = sorted(found)[0]
+    return tls, tuple(sorted(found[tls]))
+
+
+def _single_predecessor(edge: Any) -> Any | None:
+    preds = [e for e in edge.getIncoming() if _drivable(e)]
+    return preds[0] if len(preds) == 1 else None
+
+
+def _meter_upstream(edge: Any) -> tuple[Any, str, tuple[str, ...]] | None:
+    current, walked = edge, 0.0
+    while current is not None and walked <= MAX_METER_UPSTREAM_M:
+        light = _light_on(current)
+        if light is not None:
+            return current, *light
+        current = _single_predecessor(current)
+        walked += 0.0 if current is None else current.getLength()
+    return None
+
+
+def _queue_chain(edge: Any) -> tuple[str, ...]:
+    chain, seen = [edge], {edge.getID()}
+    length = edge.getLength()
+    pred = _single_predecessor(edge)
+    while pred is not None and pred.getID() not in seen and length < MAX_QUEUE_M:
+        chain.insert(0, pred)
+        seen.add(pred.getID())
+        length += pred.getLength()
+        pred = _single_predecessor(pred)
+    return tuple(e.getID() for e in chain)
+
+
+def _station_downstream(edge: Any, by_edge: dict[str, list[LoopGroup]]) -> str | None:
+    current, walked, seen = edge, 0.0, set()
+    while current is not None and walked <= MAX_STATION_DOWNSTREAM_M:
+        if current.getID() in seen:
+            return None
+        seen.add(current.getID())
+        groups = by_edge.get(current.getID())
+        if groups:
+            return min(groups, key=lambda g: g.pos_m).id
+        walked += current.getLength()
+        nexts = [e for e in current.getOutgoing() if _drivable(e)]
+        current = max(nexts, key=lambda e: e.getLaneNumber(), default=None)
+    return None
+
+
+def _ramps(net: Any, groups: list[LoopGroup]) -> tuple[RampCandidate, ...]:
+    by_edge: dict[str, list[LoopGroup]] = {}
+    for group in groups:
+        by_edge.setdefault(group.edge, []).append(group)
+    ramps = []
+    for node in sorted(net.getNodes(), key=lambda n: _natural(n.getID())):
+        incoming = [e for e in node.getIncoming() if _drivable(e)]
+        for out in sorted({o for e in incoming for o in e.getOutgoing()}, key=lambda e: e.getID()):
+            feeding = [e for e in incoming if out in e.getOutgoing()]
+            if len(feeding) < 2:
+                continue
+            widest = max(feeding, key=lambda e: (e.getLaneNumber(), e.getSpeed()))
+            for edge in sorted(feeding, key=lambda e: e.getID()):
+                if edge.getLaneNumber() >= widest.getLaneNumber():
+                    continue
+                meter = _meter_upstream(edge)
+                metered_edge, tls, lanes = meter if meter is not None else (edge, None, ())
+                ramps.append(
+                    RampCandidate(
+                        edge=edge.getID(),
+                        lanes=edge.getLaneNumber(),
+                        joins=widest.getID(),
+                        into=out.getID(),
+                        node=node.getID(),
+                        tls=tls,
+                        meter_lanes=lanes,
+                        queue_edges=_queue_chain(metered_edge),
+                        station=_station_downstream(out, by_edge),
+                    )
+                )
+    return tuple(ramps)
+
+
+def inspect_network(net_file: Path, additional: tuple[Path, ...] = ()) -> NetworkInspection:
+    """Traffic lights, ramp candidates and loop groups of a SUMO network.
+
+    Parameters
+    ----------
+    net_file : Path
+    additional : tuple of Path
+        Additional files whose induction loops are grouped into station candidates.
+
+    Raises
+    ------
+    ScenarioError
+        If the network or an additional file cannot be read.
+    """
+    net = _read_net(Path(net_file))
+    groups, stray = _loop_groups(net, tuple(additional))
+    return NetworkInspection(
+        net=Path(net_file),
+        additional=tuple(additional),
+        lights=_lights(net),
+        ramps=_ramps(net, groups),
+        loop_groups=tuple(groups),
+        stray_loops=tuple(stray),
+    )
+
+
+@dataclass(frozen=True)
+class _Source:
+    """Where the inspected files came from, and the ``[sumo]`` table a draft points at them."""
+
+    base: Path
+    sumo: dict[str, object]
+
+
+def inspect_files(
+    target: Path, additional: tuple[Path, ...] = (), scenario: Scenario | None = None
+) -> tuple[NetworkInspection, _Source]:
+    """Inspect a ``.sumocfg`` (its network and additional files), a scenario or a network file.
+
+    Parameters
+    ----------
+    target : Path
+        A SUMO configuration, a network file, or (with ``scenario``) the scenario file.
+    additional : tuple of Path
+        More additional files to read loops from.
+    scenario : Scenario, optional
+        A loaded scenario whose SUMO files to inspect.
+    """
+    target = Path(target).resolve()
+    base = target.parent
+
+    def rel(paths: tuple[Path, ...]) -> list[str]:
+        return [os.path.relpath(p, base) for p in paths]
+
+    extra = tuple(Path(p).resolve() for p in additional)
+    if scenario is not None:
+        files = scenario.sumo
+        sumo: dict[str, object] = (
+            {"config": os.path.relpath(files.config, base)}
+            if files.config is not None
+            else {"net": os.path.relpath(files.net, base), "routes": rel(files.routes)}
+        )
+        config_add = set(read_sumo_config(files.config).additional) if files.config else set()
+        own = tuple(p for p in files.additional if p not in config_add)
+        sumo["additional"] = rel(own + extra)
+        return inspect_network(files.net, files.additional + extra), _Source(base, sumo)
+    if target.suffix == ".sumocfg" or target.name.endswith(".sumocfg.xml"):
+        config = read_sumo_config(target)
+        if config.net is None:
+            raise ScenarioError(f"SUMO configuration {str(target)!r} names no net-file")
+        sumo = {"config": target.name, "additional": rel(extra)}
+        return inspect_network(config.net, config.additional + extra), _Source(base, sumo)
+    sumo = {"net": target.name, "routes": ["EDIT-ME.rou.xml"], "additional": rel(extra)}
+    return inspect_network(target, extra), _Source(base, sumo)
+
+
+def format_inspection(found: NetworkInspection) -> str:
+    """A plain-text listing of an inspection."""
+    lines = [f"network: {found.net}"]
+    if found.additional:
+        lines.append(f"additional files: {', '.join(str(p) for p in found.additional)}")
+    lines += [
+        "",
+        f"traffic lights ({len(found.lights)}): link index, incoming lane -> outgoing lane",
+    ]
+    for light in found.lights:
+        lines.append(f"  {light.id}")
+        lines += [f"    {k.index:3d}  {k.from_lane} -> {k.to_lane}" for k in light.links]
+    lines += ["", f"ramp candidates ({len(found.ramps)}): a narrower road joining a wider one"]
+    for r in found.ramps:
+        lines.append(
+            f"  {r.edge} ({r.lanes} lane{'s' if r.lanes != 1 else ''}) joins {r.joins} into "
+            f"{r.into} at node {r.node}"
+        )
+        light = f"{r.tls} on {', '.join(r.meter_lanes)}" if r.tls else "none"
+        lines.append(f"    meter light: {light}")
+        lines.append(f"    queue edges: {', '.join(r.queue_edges)}")
+        lines.append(f"    station downstream: {r.station or 'none found'}")
+    lines += ["", f"induction loop groups by prefix and edge ({len(found.loop_groups)}): "
+              f"station candidates"]  # fmt: skip
+    for g in found.loop_groups:
+        lines.append(f"  {g.id}: {', '.join(g.loops)} on edge {g.edge} at {g.pos_m:.1f} m")
+    if not found.additional:
+        lines.append("  (no additional files: pass a .sumocfg or --additional to see loops)")
+    if found.stray_loops:
+        lines.append(f"  loops on lanes the network lacks: {', '.join(found.stray_loops)}")
+    return "\n".join(lines) + "\n"
+
+
+def _table(header: str, items: list[tuple[str, object]]) -> list[str]:
+    return [header, *(f"{k} = {toml_value(v)}" for k, v in items), ""]
+
+
+def draft_scenario(found: NetworkInspection, source: _Source, name: str) -> str:
+    """A draft scenario TOML from an inspection: every loop group a station, every ramp
+    candidate with a light a meter; paths relative to ``source.base``."""
+    c = ControlSettings()
+    lines = [
+        "# Draft scenario written by `rampnet inspect --toml`. Paths are relative to",
+        f"# {source.base}: save it there, check every id and number, then run",
+        "# `rampnet check FILE`.",
+        f"name = {toml_value(name)}",
+        "",
+    ]
+    lines += _table("[sumo]", [(k, v) for k, v in source.sumo.items() if v != []])
+    lines += _table("[control]", [
+        ("interval_s", c.interval_s), ("burn_in_s", c.burn_in_s), ("burn_in", c.burn_in),
+        ("duration_s", c.duration_s), ("r_min_veh_h", c.r_min_veh_h),
+        ("r_max_veh_h", c.r_max_veh_h), ("green_s", c.green_s),
+        ("target_occupancy_pct", c.target_occupancy_pct),
+    ])  # fmt: skip
+    for g in found.loop_groups:
+        lines += _table("[[stations]]", [("id", g.id), ("loops", list(g.loops))])
+    metered = [r for r in found.ramps if r.tls is not None]
+    per_light = {r.tls: sum(x.tls == r.tls for x in metered) for r in metered}
+    for r in metered:
+        assert r.tls is not None
+        items: list[tuple[str, object]] = [
+            ("id", r.tls if per_light[r.tls] == 1 else f"{r.tls}:{r.edge}"),
+            ("tls", r.tls),
+            ("lanes", list(r.meter_lanes)),
+            ("queue_edges", list(r.queue_edges)),
+        ]
+        if r.station is not None:
+            items.append(("station", r.station))
+        lines += _table("[[meters]]", items)
+        if r.station is None:
+            lines.insert(-1, "# station = ...  (no loop group found downstream)")
+    unmetered = [r for r in found.ramps if r.tls is None]
+    if unmetered:
+        lines.append("# Ramp candidates without a traffic light (give one a light to meter it):")
+        lines += [f"#   {r.edge} joins {r.joins} into {r.into}" for r in unmetered]
+    if not found.loop_groups:
+        lines.append("# No induction loops found: add stations' loops in an additional file.")
+    return "\n".join(lines).rstrip("\n") + "\n"
