@@ -10,7 +10,7 @@
 * the induction loops of the additional files, grouped by a common prefix (``S1_0``, ``S1_1``
   → ``S1``) and edge: the station candidates.
 
-:func:`draft_scenario` turns that into a scenario TOML for the user to edit.
+:mod:`networks.draft` lists it as text and turns it into a scenario TOML for the user to edit.
 """
 
 from __future__ import annotations
@@ -22,20 +22,18 @@ from pathlib import Path
 from typing import Any
 
 from common.errors import ScenarioError
-from common.scenario import ControlSettings, Scenario
+from common.scenario import Scenario
 from common.sumocfg import read_sumo_config
 
 from .check import read_induction_loops
-from .tomlout import toml_value
 
 __all__ = [
     "ControlledLink",
+    "DraftSumo",
     "LoopGroup",
     "NetworkInspection",
     "RampCandidate",
     "TrafficLight",
-    "draft_scenario",
-    "format_inspection",
     "inspect_files",
     "inspect_network",
 ]
@@ -310,8 +308,9 @@ def inspect_network(net_file: Path, additional: tuple[Path, ...] = ()) -> Networ
 
 
 @dataclass(frozen=True)
-class _Source:
-    """Where the inspected files came from, and the ``[sumo]`` table a draft points at them."""
+class DraftSumo:
+    """Where inspected files came from: the folder a draft scenario is written for, and the
+    ``[sumo]`` table (paths relative to it) that points the draft at them."""
 
     base: Path
     sumo: dict[str, object]
@@ -319,7 +318,7 @@ class _Source:
 
 def inspect_files(
     target: Path, additional: tuple[Path, ...] = (), scenario: Scenario | None = None
-) -> tuple[NetworkInspection, _Source]:
+) -> tuple[NetworkInspection, DraftSumo]:
     """Inspect a ``.sumocfg`` (its network and additional files), a scenario or a network file.
 
     Parameters
@@ -348,93 +347,12 @@ def inspect_files(
         config_add = set(read_sumo_config(files.config).additional) if files.config else set()
         own = tuple(p for p in files.additional if p not in config_add)
         sumo["additional"] = rel(own + extra)
-        return inspect_network(files.net, files.additional + extra), _Source(base, sumo)
+        return inspect_network(files.net, files.additional + extra), DraftSumo(base, sumo)
     if target.suffix == ".sumocfg" or target.name.endswith(".sumocfg.xml"):
         config = read_sumo_config(target)
         if config.net is None:
             raise ScenarioError(f"SUMO configuration {str(target)!r} names no net-file")
         sumo = {"config": target.name, "additional": rel(extra)}
-        return inspect_network(config.net, config.additional + extra), _Source(base, sumo)
+        return inspect_network(config.net, config.additional + extra), DraftSumo(base, sumo)
     sumo = {"net": target.name, "routes": ["EDIT-ME.rou.xml"], "additional": rel(extra)}
-    return inspect_network(target, extra), _Source(base, sumo)
-
-
-def format_inspection(found: NetworkInspection) -> str:
-    """A plain-text listing of an inspection."""
-    lines = [f"network: {found.net}"]
-    if found.additional:
-        lines.append(f"additional files: {', '.join(str(p) for p in found.additional)}")
-    lines += [
-        "",
-        f"traffic lights ({len(found.lights)}): link index, incoming lane -> outgoing lane",
-    ]
-    for light in found.lights:
-        lines.append(f"  {light.id}")
-        lines += [f"    {k.index:3d}  {k.from_lane} -> {k.to_lane}" for k in light.links]
-    lines += ["", f"ramp candidates ({len(found.ramps)}): a narrower road joining a wider one"]
-    for r in found.ramps:
-        lines.append(
-            f"  {r.edge} ({r.lanes} lane{'s' if r.lanes != 1 else ''}) joins {r.joins} into "
-            f"{r.into} at node {r.node}"
-        )
-        light = f"{r.tls} on {', '.join(r.meter_lanes)}" if r.tls else "none"
-        lines.append(f"    meter light: {light}")
-        lines.append(f"    queue edges: {', '.join(r.queue_edges)}")
-        lines.append(f"    station downstream: {r.station or 'none found'}")
-    lines += ["", f"induction loop groups by prefix and edge ({len(found.loop_groups)}): "
-              f"station candidates"]  # fmt: skip
-    for g in found.loop_groups:
-        lines.append(f"  {g.id}: {', '.join(g.loops)} on edge {g.edge} at {g.pos_m:.1f} m")
-    if not found.additional:
-        lines.append("  (no additional files: pass a .sumocfg or --additional to see loops)")
-    if found.stray_loops:
-        lines.append(f"  loops on lanes the network lacks: {', '.join(found.stray_loops)}")
-    return "\n".join(lines) + "\n"
-
-
-def _table(header: str, items: list[tuple[str, object]]) -> list[str]:
-    return [header, *(f"{k} = {toml_value(v)}" for k, v in items), ""]
-
-
-def draft_scenario(found: NetworkInspection, source: _Source, name: str) -> str:
-    """A draft scenario TOML from an inspection: every loop group a station, every ramp
-    candidate with a light a meter; paths relative to ``source.base``."""
-    c = ControlSettings()
-    lines = [
-        "# Draft scenario written by `rampnet inspect --toml`. Paths are relative to",
-        f"# {source.base}: save it there, check every id and number, then run",
-        "# `rampnet check FILE`.",
-        f"name = {toml_value(name)}",
-        "",
-    ]
-    lines += _table("[sumo]", [(k, v) for k, v in source.sumo.items() if v != []])
-    lines += _table("[control]", [
-        ("interval_s", c.interval_s), ("burn_in_s", c.burn_in_s), ("burn_in", c.burn_in),
-        ("duration_s", c.duration_s), ("r_min_veh_h", c.r_min_veh_h),
-        ("r_max_veh_h", c.r_max_veh_h), ("green_s", c.green_s),
-        ("target_occupancy_pct", c.target_occupancy_pct),
-    ])  # fmt: skip
-    for g in found.loop_groups:
-        lines += _table("[[stations]]", [("id", g.id), ("loops", list(g.loops))])
-    metered = [r for r in found.ramps if r.tls is not None]
-    per_light = {r.tls: sum(x.tls == r.tls for x in metered) for r in metered}
-    for r in metered:
-        assert r.tls is not None
-        items: list[tuple[str, object]] = [
-            ("id", r.tls if per_light[r.tls] == 1 else f"{r.tls}:{r.edge}"),
-            ("tls", r.tls),
-            ("lanes", list(r.meter_lanes)),
-            ("queue_edges", list(r.queue_edges)),
-        ]
-        if r.station is not None:
-            items.append(("station", r.station))
-        lines += _table("[[meters]]", items)
-        if r.station is None:
-            lines.insert(-1, "# station = ...  (no loop group found downstream)")
-    unmetered = [r for r in found.ramps if r.tls is None]
-    if unmetered:
-        lines.append("# Ramp candidates without a traffic light (give one a light to meter it):")
-        lines += [f"#   {r.edge} joins {r.joins} into {r.into}" for r in unmetered]
-    if not found.loop_groups:
-        lines.append("# No induction loops found: add stations' loops in an additional file.")
-    return "\n".join(lines).rstrip("\n") + "\n"
+    return inspect_network(target, extra), DraftSumo(base, sumo)

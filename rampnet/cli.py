@@ -34,7 +34,7 @@ def _cmd_scenarios(args: argparse.Namespace) -> int:
         scenario = load_scenario(bundled.example_spec)
         c = scenario.control
         print(f"{bundled.example_spec}: {bundled.description}")
-        print(f"  control interval {c.interval_s:g} s, burn-in {c.burn_in_s:g} s, "
+        print(f"  control interval {c.interval_s:g} s, burn-in {c.burn_in_s:g} s ({c.burn_in}), "
               f"analysis {c.duration_s:g} s, rates [{c.r_min_veh_h:g}, {c.r_max_veh_h:g}] veh/h, "
               f"target {c.target_occupancy_pct:g} %")  # fmt: skip
         print(f"  stations ({len(scenario.stations)}): {', '.join(scenario.station_ids)}")
@@ -46,7 +46,8 @@ def _cmd_scenarios(args: argparse.Namespace) -> int:
 
 def _cmd_inspect(args: argparse.Namespace) -> int:
     from networks import load_scenario
-    from networks.inspect import draft_scenario, format_inspection, inspect_files
+    from networks.draft import draft_scenario, format_inspection
+    from networks.inspect import inspect_files
 
     target = Path(args.target)
     extra = tuple(Path(p) for p in args.additional)

@@ -210,8 +210,9 @@ def run_comparison(
     its (x, u) trajectory ``trajectories/<controller>_seed<seed>.npz`` (characters of the label
     other than letters, digits and ``. + : -`` become ``_``). Each run's SUMO outputs (the
     stations' E1 file, the scenario's detector files and output options) go to
-    ``sumo/<controller>_seed<seed>/`` (``:`` in the label written as ``_`` there). MPC controllers without a model file get one identified
-    first (``models/``) from ALINEA runs on ``train_seeds`` (under ``training/``).
+    ``sumo/<controller>_seed<seed>/`` (``:`` in the label written as ``_`` there). MPC
+    controllers without a model file get one identified first (``models/``) from ALINEA runs on
+    ``train_seeds`` (under ``training/``).
 
     Parameters
     ----------

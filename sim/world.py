@@ -77,7 +77,6 @@ class World:
         self.index: NetworkIndex = check_network(self.scenario)
         self._backend = Backend(backend, gui)
         self._sumo_args = parse_args(tuple(sumo_args), "World sumo_args") if sumo_args else []
-        self._workdir = Path(tempfile.mkdtemp(prefix="rampnet-world-"))
         self.output_dir = None if output_dir is None else Path(output_dir).resolve()
         if self.output_dir is not None:
             if ":" in str(self.output_dir):
@@ -86,6 +85,7 @@ class World:
                     f"host:port socket address; choose a folder without one"
                 )
             self.output_dir.mkdir(parents=True, exist_ok=True)
+        self._workdir = Path(tempfile.mkdtemp(prefix="rampnet-world-"))
         self._additional = write_run_files(
             self.scenario, self.index, self._workdir, self.output_dir
         )

@@ -13,7 +13,7 @@ from common.errors import ScenarioError
 from networks import load_scenario
 from sim.runfiles import STATION_E1_FILE
 from sim.world import World
-from tests.scenario_files import sumocfg_scenario
+from tests.scenario_files import JUNCTION_ROUTES, scenario_copy, sumocfg_scenario
 
 #: Outputs the user's configuration asks for, under relative names (its own folder).
 OUTPUTS = """<output>
@@ -101,3 +101,18 @@ def test_a_broken_config_names_itself(tmp_path: Path) -> None:
     (tmp_path / "cfg" / "junction.rou.xml").unlink()
     with pytest.raises(ScenarioError, match=r"route-files names 'junction.rou.xml'"):
         World(path)
+
+
+def test_a_plain_scenario_with_junction_trips_runs(tmp_path: Path) -> None:
+    routes = tmp_path / "junction.rou.xml"
+    routes.write_text(JUNCTION_ROUTES)
+
+    def edit(data: dict) -> None:
+        data["sumo"]["routes"] = [str(routes)]
+        data["control"].update(burn_in_s=240, duration_s=240)
+
+    with World(scenario_copy(tmp_path, "single", edit)) as world:
+        assert [s.option.name for s in world.index.sumo_options] == ["junction-taz"]
+        world.reset(seed=1)
+        m = world.step([900.0])
+    assert m.flow_veh_h[0] > 1000 and m.arrived_veh > 0
