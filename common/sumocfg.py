@@ -27,7 +27,8 @@ _ADDITIONAL = {"additional-files", "a", "additional"}
 _STEP = {"step-length"}
 _BEGIN = {"begin", "b"}
 #: Options the world sets per run, dropped from the configuration.
-_SET_PER_RUN = {"end", "e", "seed", "random", "configuration-file", "c", "configuration"}
+_SET_PER_RUN = {"end", "e", "seed", "srand", "random", "abs-rand", "configuration-file", "c",
+                "configuration"}  # fmt: skip
 
 
 @dataclass(frozen=True)

@@ -39,7 +39,7 @@ CONFIG = """<?xml version="1.0"?>
         <end value="3600"/>
         <step-length value="0.5"/>
     </time>
-    <random_number><seed value="42"/></random_number>
+    <random_number><seed value="42"/><abs-rand value="true"/></random_number>
     <processing>
         <time-to-teleport value="300"/>
     </processing>

@@ -8,7 +8,9 @@ import pytest
 
 from common.errors import ScenarioError
 from common.scenario import SumoFiles
+from common.sumocfg import read_sumo_config
 from networks.sumo_options import (
+    SET_BY_RAMPNET,
     command_line,
     parse_args,
     scenario_settings,
@@ -125,3 +127,15 @@ def test_config_input_files_resolve_against_the_config(tmp_path: Path) -> None:
     bad = _files(tmp_path, "<routes/>", config=cfg, config_options=(("colour", "red"),))
     with pytest.raises(ScenarioError, match=r"SUMO configuration '.*my.sumocfg': 'colour' is not"):
         scenario_settings(bad)
+
+
+def test_a_config_keeps_none_of_the_options_rampnet_sets(tmp_path: Path) -> None:
+    """Every name and synonym SUMO has for them is used or dropped by ``read_sumo_config``."""
+    (tmp_path / "f.xml").write_text("<x/>")
+    values = {"FILE": "f.xml", "BOOL": "false", "TIME": "1"}
+    table = sumo_option_table()
+    for name in sorted(n for n, o in table.items() if o.name in SET_BY_RAMPNET):
+        value = "0" if table[name].name == "begin" else values.get(table[name].type, "1")
+        cfg = tmp_path / "c.sumocfg"
+        cfg.write_text(f'<configuration><{name} value="{value}"/></configuration>')
+        assert read_sumo_config(cfg).options == (), name
