@@ -245,6 +245,7 @@ def identify(
 
     started = time.perf_counter()
     selection: Selection | None = None
+    model: SINDYcModel | DMDcModel
     if kind == "sindyc":
         config = sindyc_config or SINDYcConfig()
         changes: dict[str, Any] = {"library": library}
@@ -338,4 +339,4 @@ def _number_option(name: str, value: Any, *, integer: bool = False) -> float:
     if isinstance(value, bool) or not isinstance(value, kind):
         allowed = '"cv", "full" or an integer' if integer else '"cv" or a number'
         raise ConfigError(f"{name} must be {allowed}, got {value!r}")
-    return value
+    return float(value)

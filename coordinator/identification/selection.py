@@ -297,9 +297,11 @@ def _cross_validate(
     folds = _folds(data.seeds, config.max_folds)
     splits = [data.split_by_seed(fold) for fold in folds]
     rows, models = [], []
-    persistence = []
+    persistence: list[float] = []
     for value in candidates:
-        scores, per_h, accepted = [], {h: [] for h in validation.horizons}, 0
+        scores: list[float] = []
+        per_h: dict[int, list[float]] = {h: [] for h in validation.horizons}
+        accepted = 0
         for train, test in splits:
             report = validate(fit(train, value), test, validation)
             score, by_h = _score(report, horizons)
