@@ -6,14 +6,16 @@ entry. :func:`lay_out` turns it into nodes, edges and explicit lane connections 
 
 Conventions (SUMO drives on the right; lane 0 is the rightmost lane):
 
-- An on-ramp at ``pos_m`` is a single-lane ramp ``<prefix>_in`` (queue storage) ->
-  ``<prefix>_meter`` (stop-line approach) -> signal node ``<tls>`` -> ``<prefix>_merge`` ->
+- An on-ramp at ``pos_m`` is a single-lane ramp ``<prefix>_in`` (queue storage, ``storage_m``
+  long) -> ``<prefix>_meter`` (stop-line approach) -> signal node ``<tls>`` -> ``<prefix>_merge`` ->
   merge node on the mainline, followed by a ``ACCEL_LANE_M`` long acceleration lane (an extra
   lane 0 with no continuation, so ramp vehicles must merge before its end). With
   ``tls_at_merge`` the signal is the merge node itself and ``<prefix>_meter`` ends there.
   Unmetered ramps have the same edges with a priority node instead of the signal.
 - The ramp's detector station (one E1 loop per mainline lane, ids ``<loop_prefix>_<lane>``)
   is ``STATION_OFFSET_M`` downstream of the merge, past the acceleration lane.
+- A :class:`Detector` is a station of its own (one loop per mainline lane) anywhere on the
+  mainline, e.g. at a bottleneck; it adds no node.
 - An off-ramp is a single-lane edge leaving from mainline lane 0.
 - Lanes are aligned on the median side: lanes added appear on the right, lanes dropped are
   the rightmost ones (see :meth:`NetBuilder.connect_straight`).
@@ -39,7 +41,7 @@ LANE_WIDTH_M = 3.2
 ACCEL_LANE_M = 200.0
 #: Distance (m) from a merge to its detector station.
 STATION_OFFSET_M = 250.0
-#: Queue-storage edge length (m) of an on-ramp.
+#: Default queue-storage edge length (m) of an on-ramp.
 RAMP_STORAGE_M = 400.0
 #: Stop-line approach edge length (m) of an on-ramp.
 RAMP_APPROACH_M = 50.0
@@ -92,6 +94,8 @@ class OnRamp:
         Traffic-light id of its meter; ``None`` for an unmetered ramp.
     tls_at_merge : bool
         Put the signal at the merge node (it then also controls the mainline links).
+    storage_m : float
+        Length (m) of its queue-storage edge ``<prefix>_in``.
     """
 
     pos_m: float
@@ -99,6 +103,7 @@ class OnRamp:
     loop_prefix: str
     tls: str | None = None
     tls_at_merge: bool = False
+    storage_m: float = RAMP_STORAGE_M
 
 
 @dataclass(frozen=True)
@@ -138,7 +143,15 @@ class Join:
     lanes: int
 
 
-Feature = Section | OnRamp | OffRamp | Diverge | Join
+@dataclass(frozen=True)
+class Detector:
+    """A station at ``pos_m`` (m): one loop per mainline lane, ids ``<loop_prefix>_<lane>``."""
+
+    pos_m: float
+    loop_prefix: str
+
+
+Feature = Section | OnRamp | OffRamp | Diverge | Join | Detector
 
 
 @dataclass(frozen=True)
@@ -231,6 +244,8 @@ class FreewayIds:
         where its left border meets this freeway's lanes, and this freeway's heading (rad);
         a connector drawn from its diverge anchor to its join anchor needs no lateral shift in
         either junction.
+    detectors : tuple of tuple of Loop
+        Each :class:`Detector`'s loops (lane 0 first), in the order of their position.
     """
 
     entry_edge: str
@@ -238,6 +253,7 @@ class FreewayIds:
     ramps: tuple[RampIds, ...]
     off_ramps: tuple[str, ...]
     anchors: dict[str, tuple[tuple[float, float], float]]
+    detectors: tuple[tuple[Loop, ...], ...] = ()
 
 
 @dataclass(frozen=True)
@@ -254,6 +270,8 @@ def _breaks(fw: Freeway) -> list[_Break]:
     """Mainline nodes in order, with the lane count downstream of each."""
     events: list[tuple[float, str, Feature]] = []
     for feature in fw.features:
+        if isinstance(feature, Detector):
+            continue  # no node: placed on the edge it falls on, after the layout
         if isinstance(feature, OnRamp):
             events.append((feature.pos_m, "merge", feature))
             events.append((feature.pos_m + ACCEL_LANE_M, "accend", feature))
@@ -311,10 +329,16 @@ def _add_on_ramp(
     approach_m = RAMP_APPROACH_M + (RAMP_MERGE_M if at_merge else 0.0)
     signal_pos = p - (0.0 if at_merge else RAMP_MERGE_M)
     start, queue = f"{ramp.prefix}_n0", f"{ramp.prefix}_n1"
-    net.node(Node(start, *fw.point(signal_pos - approach_m - RAMP_STORAGE_M, side + 40.0)))
+    if ramp.storage_m < MIN_SPACING_M:
+        raise NetworkBuildError(
+            f"on-ramp {ramp.prefix}: storage_m = {ramp.storage_m} m is shorter than "
+            f"{MIN_SPACING_M} m"
+        )
+    storage = ramp.storage_m
+    net.node(Node(start, *fw.point(signal_pos - approach_m - storage, side + 40.0)))
     net.node(Node(queue, *fw.point(signal_pos - approach_m, side + RAMP_GAP_M)))
     in_edge, meter_edge = f"{ramp.prefix}_in", f"{ramp.prefix}_meter"
-    net.edge(Edge(in_edge, start, queue, 1, RAMP_SPEED_MS, RAMP_STORAGE_M, _RAMP_PRIORITY))
+    net.edge(Edge(in_edge, start, queue, 1, RAMP_SPEED_MS, storage, _RAMP_PRIORITY))
     net.connect(in_edge, 0, meter_edge, 0)
     into_merge = (fw.point(p - RAMP_MERGE_M, side + RAMP_GAP_M), fw.point(p, side))
     if at_merge:
@@ -322,7 +346,7 @@ def _add_on_ramp(
         net.edge(
             Edge(meter_edge, queue, merge_node, 1, RAMP_SPEED_MS, approach_m, _RAMP_PRIORITY, shape)
         )
-        return in_edge, meter_edge, meter_edge, RAMP_STORAGE_M + approach_m
+        return in_edge, meter_edge, meter_edge, storage + approach_m
     signal = ramp.tls if ramp.tls is not None else f"{ramp.prefix}_n2"
     node_type = "traffic_light" if ramp.tls is not None else "priority"
     net.node(Node(signal, *fw.point(signal_pos, side + RAMP_GAP_M), type=node_type, tl=ramp.tls))
@@ -341,7 +365,7 @@ def _add_on_ramp(
         )
     )
     net.connect(meter_edge, 0, merge_edge, 0)
-    return in_edge, meter_edge, merge_edge, RAMP_STORAGE_M + approach_m
+    return in_edge, meter_edge, merge_edge, storage + approach_m
 
 
 def _mainline_node(fw: Freeway, brk: _Break) -> Node:
@@ -395,7 +419,13 @@ def lay_out(net: NetBuilder, fw: Freeway) -> FreewayIds:
             for lane in range(net.lanes(up)):
                 net.connect(up, lane, down, lane + 1)
             net.connect(last, 0, down, 0)
-            loops = _station_loops(net, mains, feature)
+            loops = _station_loops(
+                net,
+                mains,
+                feature.pos_m + STATION_OFFSET_M,
+                feature.loop_prefix,
+                f"on-ramp {feature.prefix}",
+            )
             ramps.append(RampIds(in_edge, meter_edge, feature.tls, loops, storage))
         elif isinstance(feature, OffRamp):
             end = f"{feature.edge}_end"
@@ -431,18 +461,25 @@ def lay_out(net: NetBuilder, fw: Freeway) -> FreewayIds:
             anchors[feature.edge] = (fw.point(brk.pos, net.lanes(up) * LANE_WIDTH_M), fw.heading)
         else:
             net.connect_straight(up, down)
-    return FreewayIds(mains[0][0], mains[-1][0], tuple(ramps), tuple(off_ramps), anchors)
+    detectors = tuple(
+        _station_loops(net, mains, d.pos_m, d.loop_prefix, f"detector {d.loop_prefix}")
+        for d in sorted((f for f in fw.features if isinstance(f, Detector)), key=lambda d: d.pos_m)
+    )
+    return FreewayIds(mains[0][0], mains[-1][0], tuple(ramps), tuple(off_ramps), anchors, detectors)
 
 
 def _station_loops(
-    net: NetBuilder, mains: list[tuple[str, float, float]], ramp: OnRamp
+    net: NetBuilder,
+    mains: list[tuple[str, float, float]],
+    at: float,
+    loop_prefix: str,
+    owner: str,
 ) -> tuple[Loop, ...]:
-    """Loops on every lane of the mainline edge ``STATION_OFFSET_M`` past the ramp's merge."""
-    at = ramp.pos_m + STATION_OFFSET_M
+    """Loops ``<loop_prefix>_<lane>`` on every lane of the mainline edge at ``at`` (m)."""
     for edge_id, start, end in mains:
         if start + 5.0 <= at <= end - 5.0:
             return tuple(
-                Loop(f"{ramp.loop_prefix}_{lane}", f"{edge_id}_{lane}", round(at - start, 2))
+                Loop(f"{loop_prefix}_{lane}", f"{edge_id}_{lane}", round(at - start, 2))
                 for lane in range(net.lanes(edge_id))
             )
-    raise NetworkBuildError(f"on-ramp {ramp.prefix}: no room for its station at {at} m")
+    raise NetworkBuildError(f"{owner}: no room for its station at {at} m")

@@ -91,6 +91,10 @@ class Flow:
         a single lane caps insertion near 1660 veh/h; ``"avg"`` (ramps) inserts at the speed
         of the traffic already on the lane and so lets a single-lane ramp take about
         2000 veh/h.
+    begin_s : float
+        Start of the flow (s).
+    end_s : float or None
+        End of the flow (s); ``None`` for the end of the run (``burn_in_s + duration_s``).
     """
 
     id: str
@@ -98,6 +102,8 @@ class Flow:
     to_edge: str
     veh_per_h: float
     depart_speed: str = "max"
+    begin_s: float = 0.0
+    end_s: float | None = None
 
 
 @dataclass(frozen=True)
@@ -169,7 +175,7 @@ class Design:
     net : PlainNet
         Network source.
     flows : tuple of Flow
-        Demand, all flows active over ``[0, burn_in_s + duration_s)``.
+        Demand; each flow is active over its own ``[begin_s, end_s)``.
     loops : tuple of Loop
         Every induction loop.
     stations, meters : tuple
@@ -178,6 +184,9 @@ class Design:
         Controller defaults.
     extra_args : tuple of str
         Extra SUMO command-line arguments.
+    vtype_attrs : tuple of (str, str), or None
+        Attributes of the one vehicle type every flow uses (besides its id); ``None`` for
+        :data:`networks.xmlout.VTYPE_ATTRS`.
     """
 
     name: str
@@ -190,3 +199,4 @@ class Design:
     meters: tuple[Meter, ...]
     control: Control
     extra_args: tuple[str, ...] = field(default_factory=tuple)
+    vtype_attrs: tuple[tuple[str, str], ...] | None = None

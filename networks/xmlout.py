@@ -99,8 +99,8 @@ def _flow(flow: Flow, end_s: int) -> str:
         [
             ("id", flow.id),
             ("type", VTYPE_ID),
-            ("begin", 0),
-            ("end", end_s),
+            ("begin", f"{flow.begin_s:g}"),
+            ("end", f"{end_s if flow.end_s is None else flow.end_s:g}"),
             ("period", f"exp({rate:.6f})"),
             ("from", flow.from_edge),
             ("to", flow.to_edge),
@@ -111,10 +111,12 @@ def _flow(flow: Flow, end_s: int) -> str:
 
 
 def routes_xml(design: Design) -> str:
-    """The ``<routes>`` document: one vehicle type and Poisson flows over the whole run."""
+    """The ``<routes>`` document: one vehicle type and Poisson flows (by default over the run)."""
     end_s = design.control.burn_in_s + design.control.duration_s
-    lines = [_element("vType", [("id", VTYPE_ID), *VTYPE_ATTRS])]
-    lines += [_flow(flow, end_s) for flow in design.flows]
+    vtype = VTYPE_ATTRS if design.vtype_attrs is None else design.vtype_attrs
+    lines = [_element("vType", [("id", VTYPE_ID), *vtype])]
+    # SUMO reads route files incrementally and needs them sorted by departure time.
+    lines += [_flow(flow, end_s) for flow in sorted(design.flows, key=lambda f: f.begin_s)]
     return _document("routes", "routes_file.xsd", lines)
 
 
