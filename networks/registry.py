@@ -9,7 +9,7 @@ from pathlib import Path
 
 from common.errors import ConfigError
 
-from . import cache, corridor, glendale, single
+from . import bottleneck, cache, corridor, glendale, single
 from .model import Design
 
 
@@ -57,11 +57,17 @@ _BUNDLED = (
         "The study's Glendale network: 3 freeways, 8 on-ramps and stations, 6 meters",
         "glendale",
     ),
+    BundledScenario(
+        "bottleneck",
+        "4 closely spaced metered on-ramps with short storage upstream of a lane drop "
+        "(capacity drop; a peak the nearest ramp cannot hold alone)",
+        "bottleneck",
+    ),
 )
 
 _VALID = (
     "valid: single, single:merge, single:jam, "
-    f"corridor:N (1 <= N <= {corridor.MAX_RAMPS}), glendale, "
+    f"corridor:N (1 <= N <= {corridor.MAX_RAMPS}), glendale, bottleneck, "
     "or the path of an existing .toml scenario file"
 )
 
@@ -85,6 +91,8 @@ def _plan(spec: str) -> _Plan:
         return _Plan(spec, {"variant": variant}, lambda: single.design(variant))
     if name == "glendale" and not colon:
         return _Plan(spec, {}, glendale.design)
+    if name == "bottleneck" and not colon:
+        return _Plan(spec, {}, bottleneck.design)
     if name == "corridor" and colon:
         if not re.fullmatch(r"[0-9]{1,6}", arg) or not 1 <= int(arg) <= corridor.MAX_RAMPS:
             raise ConfigError(
@@ -107,7 +115,7 @@ def resolve(spec: str) -> Path:
     ----------
     spec : str
         A bundled scenario (``"single"``, ``"single:merge"``, ``"corridor:25"``,
-        ``"glendale"``) or the path of an existing ``.toml`` file.
+        ``"glendale"``, ``"bottleneck"``) or the path of an existing ``.toml`` file.
 
     Returns
     -------

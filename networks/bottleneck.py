@@ -1,0 +1,237 @@
+"""``bottleneck``: four closely spaced metered on-ramps with short storage upstream of a lane drop.
+
+The textbook case for coordinated metering. Layout (m from the mainline entry; 3 lanes at
+29.1 m/s)::
+
+    ramp1 merges at 1000 (storage 350 m), ramp2 at 1600 (300 m), ramp3 at 2200 (250 m),
+    ramp4 at 2800 (150 m); each with a 200 m acceleration lane and its station S<i> 250 m
+    past the merge (signals M1..M4, loops S<i>_0..2)
+    lane drop 3 -> 2 at 3400 (lane 0 ends), bottleneck station SB at 3550 (loops SB_0..1),
+    end at 4600
+
+A ramp's storage is its ``ramp<i>_in`` edge plus the 50 m stop-line approach; its
+``queue_limit_veh`` is 60 % of that at 7.5 m per vehicle (32, 28, 24, 16 vehicles). The ramp
+nearest the bottleneck has the shortest storage and the highest demand, so it cannot hold the
+excess of the peak alone: at its limit it must be helped by the ramps upstream.
+
+Demand (Poisson, veh/h, everything to the end): mainline 2500, ramps 400 / 450 / 550 / 850
+(all below r_max = 1800), scaled over time by :data:`PROFILE`: 0.8 until 600 s (the burn-in),
+0.95 until 1200 s (4510 veh/h at the drop: about what the two lanes carry in free flow), 1.0
+until 3000 s (4750 veh/h: the peak), then 0.6 until the end of the run at 4200 s.
+
+Drivers: SUMO's passenger car with ``lcAssertive`` 2 (as every bundled scenario) and a maximum
+acceleration of 1.5 m/s² instead of SUMO's 2.6. The lane drop's queue discharges at the rate
+vehicles accelerate out of it, so a bounded acceleration is what makes the discharge lower than
+the free-flow capacity (the capacity drop; with 2.6 m/s² SUMO shows almost none there). See
+BENCHMARKS.md, "The bottleneck scenario", for the measured drop and the controllers.
+
+:class:`BottleneckLayout` holds every number above; :func:`design` with a changed layout gives
+the variants the tuning tried.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from common.errors import ConfigError
+
+from .freeway import (
+    RAMP_DEPART_SPEED,
+    STATION_OFFSET_M,
+    Detector,
+    Freeway,
+    OnRamp,
+    Section,
+    lay_out,
+)
+from .model import Control, Design, Flow, Meter, Station
+from .plain import NetBuilder
+
+#: Demand over time: (start (s), factor on every flow) from each start to the next (or the end).
+PROFILE: tuple[tuple[float, float], ...] = ((0.0, 0.8), (600.0, 0.95), (1200.0, 1.0), (3000.0, 0.6))
+#: Vehicle-type attributes: SUMO's passenger car, assertive lane changes, bounded acceleration.
+VTYPE_ATTRS: tuple[tuple[str, str], ...] = (
+    ("vClass", "passenger"),
+    ("lcAssertive", "2"),
+    ("accel", "1.5"),
+)
+#: Station id of the loops just downstream of the lane drop.
+BOTTLENECK_STATION = "SB"
+#: Highest admissible ramp demand (veh/h): the scenario's r_max, so metering can always serve it.
+MAX_RAMP_VEH_H = 1800.0
+
+
+@dataclass(frozen=True)
+class BottleneckLayout:
+    """Geometry, demand and drivers of the ``bottleneck`` scenario (defaults: the bundled one).
+
+    Parameters
+    ----------
+    ramp_pos_m : tuple of float, shape (m,)
+        Merge positions (m from the entry), increasing.
+    storage_m : tuple of float, shape (m,)
+        Length (m) of each ramp's storage edge (the 50 m stop-line approach comes on top).
+    ramp_veh_h : tuple of float, shape (m,)
+        Peak demand of each ramp (veh/h), in (0, 1800).
+    mainline_veh_h : float
+        Peak mainline demand (veh/h).
+    lanes, drop_lanes : int
+        Mainline lanes upstream and downstream of the lane drop.
+    drop_m : float
+        Lane-drop position (m), downstream of the last ramp's station.
+    station_after_drop_m : float
+        Distance (m) from the lane drop to the bottleneck station.
+    length_m : float
+        Freeway length (m).
+    profile : tuple of (float, float)
+        Demand factor over time: (start (s), factor >= 0), the first start 0, starts increasing.
+    vtype_attrs : tuple of (str, str)
+        SUMO vehicle-type attributes of every flow.
+    burn_in_s, duration_s : int
+        Burn-in and analysis window (s).
+
+    Raises
+    ------
+    ConfigError
+        If a value is out of range or the ramp tuples differ in length (the message names it).
+    """
+
+    ramp_pos_m: tuple[float, ...] = (1000.0, 1600.0, 2200.0, 2800.0)
+    storage_m: tuple[float, ...] = (350.0, 300.0, 250.0, 150.0)
+    ramp_veh_h: tuple[float, ...] = (400.0, 450.0, 550.0, 850.0)
+    mainline_veh_h: float = 2500.0
+    lanes: int = 3
+    drop_lanes: int = 2
+    drop_m: float = 3400.0
+    station_after_drop_m: float = 150.0
+    length_m: float = 4600.0
+    profile: tuple[tuple[float, float], ...] = PROFILE
+    vtype_attrs: tuple[tuple[str, str], ...] = VTYPE_ATTRS
+    burn_in_s: int = 600
+    duration_s: int = 3600
+
+    def __post_init__(self) -> None:
+        m = len(self.ramp_pos_m)
+        if m < 1 or len(self.storage_m) != m or len(self.ramp_veh_h) != m:
+            raise ConfigError(
+                "BottleneckLayout: ramp_pos_m, storage_m and ramp_veh_h need the same number "
+                f"(>= 1) of entries, got {len(self.ramp_pos_m)}, {len(self.storage_m)}, "
+                f"{len(self.ramp_veh_h)}"
+            )
+        if any(b <= a for a, b in zip(self.ramp_pos_m, self.ramp_pos_m[1:], strict=False)):
+            raise ConfigError(f"BottleneckLayout: ramp_pos_m must increase, got {self.ramp_pos_m}")
+        for name in ("storage_m", "ramp_veh_h"):
+            values = getattr(self, name)
+            if not all(math.isfinite(v) and v > 0 for v in values):
+                raise ConfigError(f"BottleneckLayout: {name} must be positive, got {values}")
+        if max(self.ramp_veh_h) >= MAX_RAMP_VEH_H:
+            raise ConfigError(
+                f"BottleneckLayout: ramp_veh_h must stay below r_max = {MAX_RAMP_VEH_H:g} veh/h, "
+                f"got {self.ramp_veh_h}"
+            )
+        if not (math.isfinite(self.mainline_veh_h) and self.mainline_veh_h > 0):
+            raise ConfigError(
+                f"BottleneckLayout: mainline_veh_h must be positive, got {self.mainline_veh_h!r}"
+            )
+        if not 1 <= self.drop_lanes < self.lanes:
+            raise ConfigError(
+                f"BottleneckLayout: need 1 <= drop_lanes < lanes, got drop_lanes = "
+                f"{self.drop_lanes}, lanes = {self.lanes}"
+            )
+        last_station = self.ramp_pos_m[-1] + STATION_OFFSET_M
+        if not self.drop_m > last_station:
+            raise ConfigError(
+                f"BottleneckLayout: drop_m = {self.drop_m} m must lie downstream of the last "
+                f"ramp's station at {last_station} m"
+            )
+        if not 0 < self.station_after_drop_m < self.length_m - self.drop_m:
+            raise ConfigError(
+                f"BottleneckLayout: station_after_drop_m = {self.station_after_drop_m} m must "
+                f"put the bottleneck station between the drop and the end ({self.length_m} m)"
+            )
+        starts = [t for t, _ in self.profile]
+        end = self.burn_in_s + self.duration_s
+        if (
+            not starts
+            or starts[0] != 0.0
+            or any(b <= a for a, b in zip(starts, starts[1:], strict=False))
+            or starts[-1] >= end
+            or not all(math.isfinite(f) and f >= 0 for _, f in self.profile)
+        ):
+            raise ConfigError(
+                "BottleneckLayout: profile must be (start s, factor >= 0) pairs starting at 0 s "
+                f"with increasing starts before the end of the run ({end} s), got {self.profile}"
+            )
+
+
+def _flows(
+    layout: BottleneckLayout, entry: str, exit_edge: str, ramp_edges: list[str]
+) -> tuple[Flow, ...]:
+    """One flow per origin and profile period, all to the freeway's end."""
+    end = layout.burn_in_s + layout.duration_s
+    flows = []
+    starts = [t for t, _ in layout.profile]
+    for k, (begin, factor) in enumerate(layout.profile):
+        until = starts[k + 1] if k + 1 < len(starts) else float(end)
+        if factor == 0:
+            continue
+        flows.append(
+            Flow(f"main_p{k}", entry, exit_edge, layout.mainline_veh_h * factor,
+                 begin_s=begin, end_s=until)
+        )  # fmt: skip
+        for i, (edge, veh_h) in enumerate(zip(ramp_edges, layout.ramp_veh_h, strict=True), 1):
+            flows.append(
+                Flow(f"ramp{i}_p{k}", edge, exit_edge, veh_h * factor, RAMP_DEPART_SPEED,
+                     begin_s=begin, end_s=until)
+            )  # fmt: skip
+    return tuple(flows)
+
+
+def design(layout: BottleneckLayout | None = None) -> Design:
+    """The ``bottleneck`` scenario (or a variant of it).
+
+    Parameters
+    ----------
+    layout : BottleneckLayout, optional
+        Geometry, demand and drivers; the bundled scenario's by default.
+    """
+    layout = BottleneckLayout() if layout is None else layout
+    features: list[OnRamp | Section | Detector] = [
+        OnRamp(pos, prefix=f"ramp{i}", loop_prefix=f"S{i}", tls=f"M{i}", storage_m=storage)
+        for i, (pos, storage) in enumerate(zip(layout.ramp_pos_m, layout.storage_m, strict=True), 1)
+    ]
+    features.append(Section(layout.drop_m, lanes=layout.drop_lanes))
+    features.append(Detector(layout.drop_m + layout.station_after_drop_m, BOTTLENECK_STATION))
+    net = NetBuilder()
+    ids = lay_out(
+        net, Freeway("main", (0.0, 0.0), 0.0, layout.length_m, layout.lanes, tuple(features))
+    )
+    stations, meters, loops = [], [], []
+    for i, ramp in enumerate(ids.ramps, start=1):
+        stations.append(Station(f"S{i}", tuple(loop.id for loop in ramp.loops)))
+        meters.append(
+            Meter(f"M{i}", f"M{i}", (ramp.stop_lane,), ramp.queue_edges, f"S{i}",
+                  ramp.queue_limit_veh)
+        )  # fmt: skip
+        loops.extend(ramp.loops)
+    (bottleneck_loops,) = ids.detectors
+    stations.append(Station(BOTTLENECK_STATION, tuple(loop.id for loop in bottleneck_loops)))
+    loops.extend(bottleneck_loops)
+    m = len(ids.ramps)
+    return Design(
+        name="bottleneck",
+        stem="bottleneck",
+        description=(
+            f"A {layout.lanes}-lane freeway, {m} closely spaced metered on-ramps with short "
+            f"storage, a lane drop to {layout.drop_lanes} lanes downstream with station "
+            f"{BOTTLENECK_STATION}"
+        ),
+        net=net.freeze(),
+        flows=_flows(layout, ids.entry_edge, ids.exit_edge, [r.in_edge for r in ids.ramps]),
+        loops=tuple(loops),
+        stations=tuple(stations),
+        meters=tuple(meters),
+        control=Control(burn_in_s=layout.burn_in_s, duration_s=layout.duration_s),
+        vtype_attrs=layout.vtype_attrs,
+    )
