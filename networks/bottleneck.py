@@ -164,6 +164,18 @@ class BottleneckLayout:
                 f"with increasing starts before the end of the run ({end} s), got {self.profile}"
             )
 
+    @property
+    def peak_s(self) -> tuple[float, float]:
+        """Start and end (s) of the profile's first period with the highest factor."""
+        factors = [f for _, f in self.profile]
+        k = factors.index(max(factors))
+        end = (
+            self.profile[k + 1][0]
+            if k + 1 < len(self.profile)
+            else self.burn_in_s + self.duration_s
+        )
+        return self.profile[k][0], float(end)
+
 
 def _flows(
     layout: BottleneckLayout, entry: str, exit_edge: str, ramp_edges: list[str]

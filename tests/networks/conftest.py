@@ -13,7 +13,7 @@ import pytest
 
 import networks
 
-SPECS = ("single", "single:merge", "corridor:1", "corridor:3", "glendale")
+SPECS = ("single", "single:merge", "corridor:1", "corridor:3", "glendale", "bottleneck")
 PROBE = Path(__file__).with_name("sumo_probe.py")
 
 

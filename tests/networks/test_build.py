@@ -70,7 +70,7 @@ def test_meters_name_existing_tls_lanes_edges_and_stations(built, spec):
         for edge_id in meter["queue_edges"]:
             assert b.net.hasEdge(edge_id), edge_id
             storage += b.net.getEdge(edge_id).getLength()
-        assert 300.0 <= storage <= 600.0
+        assert 200.0 <= storage <= 600.0  # bottleneck's nearest ramp: 150 m + 50 m approach
         assert 0 < meter["queue_limit_veh"] < storage / 7.5
         # The stop-line lane is the last queue edge's.
         assert meter["lanes"][0].rsplit("_", 1)[0] == meter["queue_edges"][-1]
@@ -101,7 +101,7 @@ def test_single_ids(built):
         assert toml["control"]["burn_in_s"] == 360 and toml["control"]["duration_s"] == 1800
 
 
-@pytest.mark.parametrize("spec", ["single", "single:merge", "corridor:3", "glendale"])
+@pytest.mark.parametrize("spec", ["single", "single:merge", "corridor:3", "glendale", "bottleneck"])
 def test_stations_sit_on_29_1_m_s_mainline(built, spec):
     b: Built = built[spec]
     for station in b.toml["stations"]:
@@ -217,7 +217,7 @@ def test_no_turning_speed_limits_inside_junctions(built):
     """Ramps, off-ramps and connectors join without a sharp kink that netconvert slows down."""
     import sumolib
 
-    for spec in ("single", "glendale"):
+    for spec in ("single", "glendale", "bottleneck"):
         b = built[spec]
         net = sumolib.net.readNet(str(b.path.parent / b.toml["sumo"]["net"]), withInternal=True)
         slow = [

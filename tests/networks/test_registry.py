@@ -13,7 +13,7 @@ from common.errors import ConfigError
 def test_bundled_lists_every_family():
     items = networks.bundled()
     names = [b.name for b in items]
-    assert names == ["single", "single:merge", "single:jam", "corridor", "glendale"]
+    assert names == ["single", "single:merge", "single:jam", "corridor", "glendale", "bottleneck"]
     assert all(b.description and b.example_spec for b in items)
     with pytest.raises(AttributeError):
         items[0].name = "x"  # frozen
@@ -30,6 +30,7 @@ def test_bundled_lists_every_family():
         "corridor",
         "nosuch",
         "glendale:2",
+        "bottleneck:2",
         "single:nope",
         "Single",
         "",
