@@ -6,7 +6,8 @@ for the coordinator's plan for step ``k`` until ``plan_timeout_s`` after the mea
 it applies the plan's rate if the plan is valid and fresh (step ``k``, from the coordinator
 incarnation it follows with a sequence number above the last accepted one, a rate within bounds,
 signed when the deployment has a key), else its local rate; and it publishes what it applied and
-where it came from (``mpc`` or ``local``).
+where it came from (``local``, or the source the plan gives for its meter: ``mpc``, ``metaline``,
+``hero-master`` …).
 
 Invalid messages are counted by reason and logged, never raised out of the loop.
 """
@@ -110,7 +111,7 @@ class AgentStats:
     steps : int
         Measurements answered.
     sources : Counter
-        Applied rates by source (``mpc``, ``local``).
+        Applied rates by source (``local`` and the plans' sources, e.g. ``mpc``).
     rejected : Counter
         Refused messages by reason (``signature``, ``schema``, ``value``, ``stale``,
         ``replay``, ``range``, ``meter`` …).
@@ -287,9 +288,10 @@ class AgentCore:
         m, local = self.current, self.local
         note = local.note or ""
         planned = plan.rate_for(self.meter_id) if plan is not None else None
+        planned_by = plan.source_for(self.meter_id) if plan is not None else None
         source: Source
-        if planned is not None:
-            rate, source = planned, "mpc"
+        if planned is not None and planned_by is not None:
+            rate, source = planned, planned_by
             self.stats.plan_wait_s.append(plan_wait_s)
         else:
             rate, source = local.rate_veh_h, "local"

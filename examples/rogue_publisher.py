@@ -36,7 +36,8 @@ def attacks(k: int, meters: list[str], rng: random.Random) -> list[tuple[str, st
     meter = rng.choice(meters)
     plain, forged = Codec(), Codec(os.urandom(32))
     low_plan = Plan(k=k, t_s=0.0, sender="coordinator", incarnation="rogue", seq=2**52, status="ok",
-                    meter_ids=tuple(meters), rates_veh_h=tuple(200.0 for _ in meters))  # fmt: skip
+                    meter_ids=tuple(meters), rates_veh_h=tuple(200.0 for _ in meters),
+                    sources=tuple("mpc" for _ in meters))  # fmt: skip
     good_measurement = RampMeasurement(k=k + 1, t_s=0.0, sender="bridge", meter=meter,
                                        occupancy_pct=99.0, flow_veh_h=0.0, queue_veh=0.0,
                                        rate_veh_h=200.0)  # fmt: skip

@@ -64,6 +64,7 @@ __all__ = [
     "MessageType",
     "NetworkState",
     "Plan",
+    "PLAN_SOURCES",
     "PlanStatus",
     "RampMeasurement",
     "Source",
@@ -71,19 +72,23 @@ __all__ = [
 ]
 
 #: Version of the message schema; a message with another version is rejected.
-SCHEMA_VERSION = 2
+SCHEMA_VERSION = 3
 #: Roles that declare liveliness tokens.
 ROLES: tuple[str, ...] = ("agent", "coordinator", "bridge", "launcher")
 #: A message's ``type`` on the wire (each :class:`Message` subclass's ``TYPE``).
 MessageType = Literal["measurement", "state", "plan", "applied", "end"]
-#: Where an agent's applied rate came from.
-Source = Literal["mpc", "local"]
+#: Where an agent's applied rate came from: ``local`` (its own law) or the law that made the
+#: coordinator's plan: ``mpc``, ``metaline``, or HERO with the ramp's role (``hero-master``,
+#: ``hero-slave``, ``hero`` for a ramp with no role). A plan says it per meter.
+Source = Literal["mpc", "local", "hero", "hero-master", "hero-slave", "metaline"]
 #: A plan's status; only ``ok`` carries rates.
 PlanStatus = Literal["ok", "no_plan"]
 #: The ``type`` of each message class.
 MESSAGE_TYPES: tuple[MessageType, ...] = get_args(MessageType)
 #: Where an agent's applied rate came from.
 SOURCES: tuple[Source, ...] = get_args(Source)
+#: The sources that mean a coordinator's plan was applied.
+PLAN_SOURCES: tuple[Source, ...] = tuple(s for s in SOURCES if s != "local")
 #: Plan statuses; only ``ok`` carries rates.
 PLAN_STATUSES: tuple[PlanStatus, ...] = get_args(PlanStatus)
 
@@ -387,6 +392,10 @@ class Plan(Message):
         Rates for interval ``k + 1`` (veh/h); empty unless ``status`` is ``ok``.
     detail : str
         Solver status, solve time or the reason for ``no_plan``, for logs.
+    sources : tuple of str, shape (m,)
+        The law that made each rate (one of :data:`SOURCES`: ``mpc``, ``metaline``, HERO's
+        ``hero-master`` …), which an agent applying it reports; empty unless ``status`` is
+        ``ok``.
     """
 
     TYPE: ClassVar[str] = "plan"
@@ -398,6 +407,7 @@ class Plan(Message):
         "meter_ids": _array(_ident),
         "rates_veh_h": _array(_rate),
         "detail": _text,
+        "sources": _array(_one_of(SOURCES)),
     }
 
     incarnation: str
@@ -406,17 +416,20 @@ class Plan(Message):
     meter_ids: tuple[str, ...]
     rates_veh_h: tuple[float, ...]
     detail: str = ""
+    sources: tuple[Source, ...] = ()
 
     def __post_init__(self) -> None:
         super().__post_init__()
         expected = len(self.meter_ids) if self.status == "ok" else 0
-        if len(self.rates_veh_h) != expected:
-            raise _bad(
-                "rates_veh_h",
-                self.rates_veh_h,
-                f"must have {expected} entries for status {self.status!r} and "
-                f"{len(self.meter_ids)} meters",
-            )
+        for name in ("rates_veh_h", "sources"):
+            value = getattr(self, name)
+            if len(value) != expected:
+                raise _bad(
+                    name,
+                    value,
+                    f"must have {expected} entries for status {self.status!r} and "
+                    f"{len(self.meter_ids)} meters",
+                )
         if len(set(self.meter_ids)) != len(self.meter_ids):
             raise _bad("meter_ids", self.meter_ids, "names a meter twice")
 
@@ -425,6 +438,12 @@ class Plan(Message):
         if self.status != "ok" or meter_id not in self.meter_ids:
             return None
         return self.rates_veh_h[self.meter_ids.index(meter_id)]
+
+    def source_for(self, meter_id: str) -> Source | None:
+        """The law that made the plan's rate for ``meter_id``, or None if it has no rate."""
+        if self.status != "ok" or meter_id not in self.meter_ids:
+            return None
+        return self.sources[self.meter_ids.index(meter_id)]
 
 
 @dataclass(frozen=True)
@@ -437,7 +456,8 @@ class Applied(Message):
     rate_veh_h : float
         Within the meter's bounds (the bridge checks it against the scenario's).
     source : str
-        ``mpc`` (the coordinator's plan) or ``local`` (the agent's own law).
+        ``local`` (the agent's own law), or the plan's source for this meter (``mpc``,
+        ``metaline``, ``hero-master`` …; see :data:`Source`) when it applied a plan.
     note : str
         What the local law reported (held rate, queue override), or why a plan was refused.
     plan_wait_s : float

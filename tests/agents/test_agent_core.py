@@ -31,9 +31,15 @@ def meas(k: int, occ: float = 20.0, rate: float = 1000.0, meter: str = "M1") -> 
 
 
 def plan(
-    k: int, seq: int, rate: float = 700.0, status: str = "ok", incarnation: str = "a1"
+    k: int,
+    seq: int,
+    rate: float = 700.0,
+    status: str = "ok",
+    incarnation: str = "a1",
+    sources: tuple[str, str] = ("mpc", "mpc"),
 ) -> Plan:
     rates = (rate, 900.0) if status == "ok" else ()
+    sources = sources if status == "ok" else ()
     return Plan(
         k=k,
         t_s=0.0,
@@ -44,6 +50,7 @@ def plan(
         meter_ids=("M1", "M2"),
         rates_veh_h=rates,
         detail="test",
+        sources=sources,
     )
 
 
@@ -63,6 +70,17 @@ def test_a_valid_fresh_plan_is_applied() -> None:
     applied = agent.answer(accepted, plan_wait_s=0.01)
     assert (applied.source, applied.rate_veh_h, applied.plan_wait_s) == ("mpc", 444.0, 0.01)
     assert agent.stats.sources == {"mpc": 1}
+
+
+def test_the_agent_reports_the_law_its_plan_names_for_its_meter() -> None:
+    agent = core()
+    for k, sources in enumerate([("hero-slave", "hero-master"), ("metaline", "mpc")]):
+        agent.on_measurement(meas(k))
+        applied = agent.answer(agent.check_plan(plan(k, seq=k, sources=sources)))
+        assert (applied.source, applied.rate_veh_h) == (sources[0], 700.0)
+    agent.on_measurement(meas(2))
+    assert agent.answer(None).source == "local"
+    assert agent.stats.sources == {"hero-slave": 1, "metaline": 1, "local": 1}
 
 
 def test_replayed_stale_and_out_of_range_plans_are_refused() -> None:
@@ -120,6 +138,7 @@ def test_a_plan_without_this_meter_or_a_no_plan_falls_back() -> None:
         status="ok",
         meter_ids=("M2",),
         rates_veh_h=(900.0,),
+        sources=("mpc",),
     )
     with pytest.raises(ProtocolError) as info:
         agent.check_plan(other)

@@ -32,7 +32,8 @@ def measurement(**changes) -> RampMeasurement:
 
 def plan(**changes) -> Plan:
     values = dict(k=3, t_s=840.0, sender="coordinator", incarnation="3f9a", seq=10, status="ok",
-                  meter_ids=("M1", "M2"), rates_veh_h=(600.0, 1200.0), detail="solved")  # fmt: skip
+                  meter_ids=("M1", "M2"), rates_veh_h=(600.0, 1200.0), detail="solved",
+                  sources=("hero-master", "hero-slave"))  # fmt: skip
     values.update(changes)
     return Plan(**values)
 
@@ -43,7 +44,7 @@ MESSAGES = [
                  flow_veh_h=(0.0, 7000.0), queue_veh=(0.0,), rate_veh_h=(1800.0,),
                  backlog_veh=(3.0,), served_veh_h=(1650.0,)),
     plan(),
-    plan(status="no_plan", rates_veh_h=(), detail="collecting"),
+    plan(status="no_plan", rates_veh_h=(), detail="collecting", sources=()),
     Applied(k=3, t_s=840.0, sender="agent:M1", meter="M1", rate_veh_h=650.5, source="mpc",
             note="", plan_wait_s=0.004),
     EndOfRun(k=0, t_s=0.0, sender="bridge", reason="completed"),
@@ -129,8 +130,14 @@ def test_constructing_a_message_validates_it() -> None:
         measurement(occupancy_pct=float("nan"))
     with pytest.raises(ProtocolError, match="must have 2 entries"):
         plan(rates_veh_h=(600.0,))
+    with pytest.raises(ProtocolError, match="'sources' .* must have 2 entries"):
+        plan(sources=("mpc",))
+    with pytest.raises(ProtocolError, match="'sources\\[0\\]' = 'hold' is not one of"):
+        plan(sources=("hold", "mpc"))  # a miss is the bridge's, never a plan's
     with pytest.raises(ProtocolError, match="must have 0 entries"):
         plan(status="no_plan")
+    with pytest.raises(ProtocolError, match="'sources' .* must have 0 entries"):
+        plan(status="no_plan", rates_veh_h=())
     with pytest.raises(ProtocolError, match="names a meter twice"):
         plan(meter_ids=("M1", "M1"))
     with pytest.raises(ProtocolError, match="not one of"):
@@ -139,6 +146,7 @@ def test_constructing_a_message_validates_it() -> None:
         plan(seq=-1)
     assert plan().rate_for("M2") == 1200.0
     assert plan().rate_for("M3") is None
+    assert plan().source_for("M2") == "hero-slave" and plan().source_for("M3") is None
 
 
 def test_signatures_keep_out_unsigned_forged_and_tampered_messages() -> None:
