@@ -4,7 +4,9 @@
 it as a file (``--config FILE``) and the command's flags fill in the same object. The MPC is
 either given whole (``CoordinatorConfig.mpc``) or built from a preset for every model the
 coordinator loads (:func:`coordinator.presets.mpc_config`, the one place MPCs are configured, for
-the coordinator process and the in-process runner alike).
+the coordinator process and the in-process runner alike). With ``planner`` HERO or METALINE the
+coordinator plans with that network law instead, which the application builds from the scenario
+and these settings (see :mod:`coordinator.planner`).
 """
 
 from __future__ import annotations
@@ -19,10 +21,13 @@ from common.wire.faults import FaultSpec
 from coordinator.mpc import MPCConfig
 from networks import ScenarioRef
 
-__all__ = ["CoordinatorConfig", "CoordinatorProcessConfig", "ModelKind"]
+__all__ = ["PLANNERS", "CoordinatorConfig", "CoordinatorProcessConfig", "ModelKind", "PlannerKind"]
 
 #: The model (and MPC) kinds: SINDYc with the SQP, DMDc with one QP a step.
 ModelKind = Literal["sindyc", "dmdc"]
+#: What the coordinator plans with: the MPC on its model, or a network law (HERO, METALINE).
+PlannerKind = Literal["mpc", "hero", "metaline"]
+PLANNERS: tuple[PlannerKind, ...] = ("mpc", "hero", "metaline")
 
 
 @dataclass(frozen=True)
@@ -36,7 +41,8 @@ class CoordinatorConfig:
     model_path : Path, optional
         Start from this model file (straight to CONTROLLING).
     learn_online : bool
-        Run the full life cycle (collect, fit, validate, control).
+        Run the full life cycle (collect, fit, validate, control). An MPC needs this or a
+        model file; a network law takes neither.
     min_steps : int
         Steps to record before the first fit.
     refit_every : int
@@ -52,6 +58,14 @@ class CoordinatorConfig:
         per-station targets follow a refitted model's).
     mpc_preset : {"study", "rampnet"}
         The preset (:mod:`coordinator.presets`) when ``mpc`` is None.
+    planner : {"mpc", "hero", "metaline"}
+        Plan with the MPC, or with HERO or METALINE computed from each network state (it plans
+        from the first step: no model, no MPC settings).
+    law_settings : Path, optional
+        The network law's settings file: HERO's parameters or METALINE's gains or design
+        (TOML, as after the colon of ``hero:FILE`` / ``metaline:FILE``); None: its defaults.
+    queue_override : bool
+        METALINE only: raise its rates to the queue override's (``metaline+q``).
     """
 
     kind: ModelKind = "sindyc"
@@ -64,6 +78,9 @@ class CoordinatorConfig:
     bridge_grace_s: float = BRIDGE_GRACE_S
     mpc: MPCConfig | None = None
     mpc_preset: Literal["study", "rampnet"] = "study"
+    planner: PlannerKind = "mpc"
+    law_settings: Path | None = None
+    queue_override: bool = False
 
     def __post_init__(self) -> None:
         if self.mpc_preset not in ("study", "rampnet"):
@@ -72,8 +89,7 @@ class CoordinatorConfig:
             raise ConfigError(f"coordinator kind must be sindyc or dmdc, got {self.kind!r}")
         if self.library not in ("full", "local"):
             raise ConfigError(f"coordinator library must be full or local, got {self.library!r}")
-        if self.model_path is None and not self.learn_online:
-            raise ConfigError("the coordinator needs a model file or learn_online")
+        self._check_planner()
         if self.min_steps < 2 * self.chunk_steps:
             raise ConfigError(
                 f"min_steps ({self.min_steps}) must be at least two chunks "
@@ -87,6 +103,37 @@ class CoordinatorConfig:
         if not 0.0 <= self.bridge_grace_s <= 86400.0:
             raise ConfigError(
                 f"bridge_grace_s must be in [0, 86400] s, got {self.bridge_grace_s!r}"
+            )
+
+    def _check_planner(self) -> None:
+        planner = self.planner
+        if planner not in PLANNERS:
+            raise ConfigError(f"coordinator planner must be one of {PLANNERS}, got {planner!r}")
+        if planner == "mpc":
+            if self.model_path is None and not self.learn_online:
+                raise ConfigError("the coordinator needs a model file or learn_online")
+            if self.law_settings is not None or self.queue_override:
+                raise ConfigError(
+                    "law_settings and queue_override are for a network-law planner (hero, "
+                    "metaline), not the mpc"
+                )
+            return
+        uses = [name for name, value in (("model_path", self.model_path),
+                                         ("learn_online", self.learn_online),
+                                         ("mpc", self.mpc)) if value]  # fmt: skip
+        if uses:
+            raise ConfigError(
+                f"coordinator planner {planner!r} plans without a model or MPC, but "
+                f"{', '.join(uses)} is set"
+            )
+        if self.queue_override and planner != "metaline":
+            raise ConfigError(
+                f"queue_override is for metaline; {planner!r} has queue control built in"
+            )
+        if self.law_settings is not None and not Path(self.law_settings).is_file():
+            raise ConfigError(
+                f"coordinator planner {planner!r}: settings file "
+                f"{str(self.law_settings)!r} does not exist"
             )
 
 

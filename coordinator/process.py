@@ -15,14 +15,18 @@ Life cycle (:class:`Phase`):
   ``refit_every`` the model is refitted on the data collected since, and replaced when the new
   one is accepted.
 
-Started with a model file the coordinator goes straight to ``CONTROLLING``.
+Started with a model file the coordinator goes straight to ``CONTROLLING``. So does a
+coordinator whose planner is a network law (``CoordinatorConfig.planner`` HERO or METALINE,
+built by the application and handed in, :mod:`coordinator.planner`): it plans every step from
+the network state alone, records the data as ever, and fits nothing.
 
 Everything it learns is on disk in its state folder as it goes: ``data/segment_*.npz`` (one
 trajectory per uninterrupted run of steps, rewritten atomically each step), ``model.json`` (the
 accepted model, written atomically), ``mpc_config.json`` (every setting of the MPC it plans with),
 ``solve_log.csv`` (one flushed line per step: phase, solver status, solve time, the plan's
-incarnation and sequence number). A coordinator restarted on the same folder resumes: it loads
-the accepted model (back to planning at once) and keeps the data it had, starting a new segment.
+incarnation and sequence number, and a network law's notes as ``detail``). A coordinator
+restarted on the same folder resumes: it loads the accepted model (back to planning at once) and
+keeps the data it had, starting a new segment.
 
 Each start draws a new random incarnation id; its plans carry it with a sequence number counted
 from 0 (:class:`PlanStamps`), which is how agents tell a fresh plan from a replay without a clock.
@@ -47,7 +51,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from common.configfile import write_config
-from common.errors import ProtocolError, RampnetError
+from common.errors import ConfigError, ProtocolError, RampnetError
 from common.scenario import Scenario
 from common.wire.bus import BusConfig, Inbox, InboxItem, Outbox, Presence, RejectLog
 from common.wire.faults import FaultInjector, FaultSpec
@@ -55,8 +59,8 @@ from common.wire.protocol import Codec, EndOfRun, NetworkState, Plan
 from coordinator.config import CoordinatorConfig
 from coordinator.identification.dataset import Trajectory, load_trajectory, save_trajectory
 from coordinator.identification.model_io import load_model
-from coordinator.mpc import SQPMPC, LinearMPC
 from coordinator.mpc.planning import Planner, PlanOutcome, RampReadings
+from coordinator.planner import StepPlanner, plan_sources
 from coordinator.presets import mpc_config as preset_config
 
 if TYPE_CHECKING:
@@ -269,25 +273,54 @@ class StepAnswer:
 
 
 class CoordinatorCore:
-    """The coordinator without the bus: its data, model, MPC, fits and solve log.
+    """The coordinator without the bus: its data, model, planner, fits and solve log.
 
     The process loop hands it each network state (:meth:`answer`, then :meth:`log_step`) and lets
     it take a finished fit (:meth:`take_fit`) or start one (:meth:`start_fit_if_due`).
+
+    Parameters
+    ----------
+    scenario : Scenario
+    config : CoordinatorConfig
+    state_dir : Path
+    planner : StepPlanner, optional
+        The network law to plan with, required when ``config.planner`` is ``hero`` or
+        ``metaline`` (the application builds it); None for the MPC, which the core builds from
+        its model.
+
+    Raises
+    ------
+    ConfigError
+        If ``planner`` is missing for a network law, or given for the MPC.
     """
 
-    def __init__(self, scenario: Scenario, config: CoordinatorConfig, state_dir: Path) -> None:
+    def __init__(
+        self,
+        scenario: Scenario,
+        config: CoordinatorConfig,
+        state_dir: Path,
+        planner: StepPlanner | None = None,
+    ) -> None:
+        if (planner is None) != (config.planner == "mpc"):
+            raise ConfigError(
+                f"coordinator planner {config.planner!r}: "
+                + ("the MPC is built from its model, give no planner" if planner is not None
+                   else "give the network law built from the scenario (`rampnet coordinator` "
+                        "builds it)")
+            )  # fmt: skip
         self.scenario, self.config, self.state_dir = scenario, config, state_dir
         state_dir.mkdir(parents=True, exist_ok=True)
         self.store = _DataStore(state_dir / "data", scenario)
         self.solve_log = _SolveLog(state_dir / SOLVE_LOG)
         self.model_file = state_dir / "model.json"
         self.stamps = PlanStamps()
-        self.mpc: SQPMPC | LinearMPC | None = None
+        self.planner: StepPlanner | None = planner
         self.fitter: _Fitter | None = None
         self.planned = 0
-        self._resume()
-        self.phase = Phase.CONTROLLING if self.mpc is not None else Phase.COLLECTING
-        self.fitted_at = self.store.steps if self.mpc is not None else -1
+        if planner is None:
+            self._resume()
+        self.phase = Phase.CONTROLLING if self.planner is not None else Phase.COLLECTING
+        self.fitted_at = self.store.steps if self.planner is not None else -1
         if config.learn_online:
             import coordinator.identification.identify  # noqa: F401 - now, not in the first fit's time
 
@@ -309,7 +342,7 @@ class CoordinatorCore:
             expect_kind=config.kind,
         )
         mpc_config = config.mpc or preset_config(config.mpc_preset, scenario, path)
-        self.mpc = Planner(model, mpc_config, linear=config.kind == "dmdc")
+        self.planner = Planner(model, mpc_config, linear=config.kind == "dmdc")
         write_config(self.state_dir / MPC_CONFIG_FILE, mpc_config)
         log.info("coordinator: %s MPC, horizon %d, settings in %s", config.kind,
                  mpc_config.horizon, self.state_dir / MPC_CONFIG_FILE)  # fmt: skip
@@ -317,12 +350,12 @@ class CoordinatorCore:
     def answer(self, state: NetworkState) -> StepAnswer:
         """Record ``state`` and answer it: a plan (or no plan) and the solver's record."""
         self.store.record(state)
-        if self.mpc is not None:
+        if self.planner is not None:
             ramps = RampReadings(
                 np.array(state.queue_veh) + np.array(state.backlog_veh),
                 np.array(state.served_veh_h),
             )
-            outcome = self.mpc.plan(
+            outcome = self.planner.plan(
                 np.array(state.occupancy_pct), np.array(state.rate_veh_h), ramps
             )
         else:
@@ -339,6 +372,7 @@ class CoordinatorCore:
             meter_ids=self.scenario.meter_ids,
             rates_veh_h=() if rates is None else tuple(map(float, rates)),
             detail=status if rates is not None else f"coordinator {self.phase.value}: {status}",
+            sources=plan_sources(outcome),
         )
         self.planned += plan.status == "ok"
         return StepAnswer(plan, outcome.solver)
@@ -403,6 +437,7 @@ def run_coordinator(
     *,
     key: bytes | None = None,
     faults: FaultSpec | None = None,
+    planner: StepPlanner | None = None,
 ) -> CoordinatorRun:
     """Run the coordinator until the bridge ends the run (or is gone for ``bridge_grace_s``).
 
@@ -417,8 +452,10 @@ def run_coordinator(
         Deployment key (sign plans, check what arrives).
     faults : FaultSpec, optional
         Faults its outbox injects into what it publishes.
+    planner : StepPlanner, optional
+        The network law of ``config.planner`` (see :class:`CoordinatorCore`).
     """
-    coordinator = CoordinatorCore(scenario, config, state_dir)
+    coordinator = CoordinatorCore(scenario, config, state_dir, planner)
     keys = bus.keys
     codec = Codec(key)
     inbox = Inbox()
@@ -437,8 +474,9 @@ def run_coordinator(
             keys.alive("coordinator", coordinator.stamps.incarnation)
         )
         outbox = Outbox(session, codec, injector)
-        log.info("coordinator %s up in phase %s", coordinator.stamps.incarnation,
-                 coordinator.phase.value)  # fmt: skip
+        log.info("coordinator %s up in phase %s, planning with %s",
+                 coordinator.stamps.incarnation, coordinator.phase.value,
+                 config.planner)  # fmt: skip
         try:
             exit_reason = _serve(coordinator, inbox, codec, outbox, keys.plan,
                                  Presence(keys, "bridge"), rejected)  # fmt: skip
