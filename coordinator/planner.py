@@ -95,4 +95,5 @@ def plan_sources(outcome: PlanOutcome) -> tuple[Source, ...]:
         return ()
     if isinstance(outcome, LawOutcome):
         return outcome.sources
-    return ("mpc",) * len(outcome.rates_veh_h)
+    mpc: tuple[Source, ...] = ("mpc",)
+    return mpc * len(outcome.rates_veh_h)

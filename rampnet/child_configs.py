@@ -37,7 +37,8 @@ class ChildConfigs:
     Attributes
     ----------
     coordinator : CoordinatorProcessConfig or None
-        None for a local-law controller (no coordinator runs).
+        None for a local-law controller (no coordinator runs); else it plans the MPC or the
+        network law (HERO, METALINE).
     agents : dict of str to AgentProcessConfig
         By meter id, in scenario order.
     bridge : BridgeProcessConfig
@@ -75,19 +76,10 @@ def child_configs(
     spec = config.controller
     ref = ScenarioRef.of(scenario)
     coordinator = None
-    if spec.is_mpc:
+    if spec.uses_coordinator:
         coordinator = CoordinatorProcessConfig(
             scenario=ref,
-            coordinator=CoordinatorConfig(
-                kind=MPC_KINDS[spec.law],
-                model_path=spec.model_path,
-                learn_online=config.learn_online,
-                min_steps=config.min_steps,
-                refit_every=config.refit_every,
-                bridge_grace_s=config.bridge_grace_s,
-                mpc=spec.mpc_config,
-                mpc_preset=spec.mpc_preset,  # type: ignore[arg-type]
-            ),
+            coordinator=_coordinator_config(config),
             state_dir=out / "coordinator",
             bus=bus,
             faults=config.faults.for_role("coordinator"),
@@ -100,7 +92,7 @@ def child_configs(
             agent=AgentConfig(
                 meter_id=meter,
                 law=spec.local_law,
-                expect_plans=spec.is_mpc,
+                expect_plans=spec.uses_coordinator,
                 plan_timeout_s=config.plan_timeout_s,
                 bridge_grace_s=config.bridge_grace_s,
                 target_pct=meter_target(scenario, i, targets),
@@ -116,7 +108,7 @@ def child_configs(
         bridge=BridgeConfig(
             seed=config.seed,
             deadline_s=config.deadline_s,
-            expect_coordinator=spec.is_mpc,
+            expect_coordinator=spec.uses_coordinator,
             pace_s=config.pace_s,
         ),
         out=out / "bridge",
@@ -124,6 +116,30 @@ def child_configs(
         faults=config.faults.for_role("bridge"),
     )
     return ChildConfigs(coordinator, agents, bridge)
+
+
+def _coordinator_config(config: LaunchConfig) -> CoordinatorConfig:
+    """What the coordinator plans with: the MPC on its model, or the network law (HERO,
+    METALINE) with its settings file."""
+    spec = config.controller
+    if spec.is_network_law:
+        settings = None if spec.settings_path is None else spec.settings_path.resolve()
+        return CoordinatorConfig(
+            planner=spec.law,  # type: ignore[arg-type]
+            law_settings=settings,
+            queue_override=spec.queue_override,
+            bridge_grace_s=config.bridge_grace_s,
+        )
+    return CoordinatorConfig(
+        kind=MPC_KINDS[spec.law],
+        model_path=spec.model_path,
+        learn_online=config.learn_online,
+        min_steps=config.min_steps,
+        refit_every=config.refit_every,
+        bridge_grace_s=config.bridge_grace_s,
+        mpc=spec.mpc_config,
+        mpc_preset=spec.mpc_preset,  # type: ignore[arg-type]
+    )
 
 
 def write_child_configs(folder: Path, configs: ChildConfigs) -> list[ChildFile]:

@@ -33,11 +33,6 @@ def _cmd_launch(args: argparse.Namespace) -> int:
     scenario = scenario_from_args(args)
     faults = FaultPlan.parse(args.inject or [], scenario.meter_ids)
     spec = ControllerSpec.parse(args.controller)
-    if spec.is_network_law:
-        raise ConfigError(
-            f"controller {spec.label!r} runs in `rampnet compare` only: distributed, it needs a "
-            f"coordinator that plans it from the network state, which is not wired in yet"
-        )
     given = {k: tuple(v) if isinstance(v, list) else v for k, v in given_flags(args).items()}
     if spec.is_mpc and spec.model_path is None and not given.get("learn_online"):
         shipped = networks.bundled_model(scenario.name, MPC_KINDS[spec.law])
@@ -83,7 +78,8 @@ def _add_launch(sub: Any) -> None:
     p.add_argument(
         "--controller",
         default="alinea",
-        help="alinea, pi-alinea, … or sindyc-mpc:MODEL / dmd-mpc:MODEL",
+        help="alinea, pi-alinea, …, sindyc-mpc:MODEL / dmd-mpc:MODEL, or hero[:PARAMS.toml] / "
+        "metaline[:GAINS.toml] (planned by the coordinator)",
     )
     config_flag(p, "--seed", to="seed", defaults=launch, type=int, help="SUMO seed")
     p.add_argument("--out", required=True, help="results folder")

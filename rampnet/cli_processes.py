@@ -296,6 +296,7 @@ def _cmd_coordinator(args: argparse.Namespace) -> int:
     from coordinator.config import CoordinatorProcessConfig
     from coordinator.presets import mpc_config
     from coordinator.process import run_coordinator
+    from rampnet.controllers import coordinator_planner
 
     _logging()
     config = process_config_from_args(args, CoordinatorProcessConfig)
@@ -304,6 +305,8 @@ def _cmd_coordinator(args: argparse.Namespace) -> int:
         if args.config is not None:
             raise ConfigError("--mpc with --config: put the MPC settings in the file")
         coordinator = config.coordinator
+        if coordinator.planner != "mpc":
+            raise ConfigError(f"--mpc needs the mpc planner, not {coordinator.planner!r}")
         base = mpc_config(coordinator.mpc_preset, scenario, coordinator.model_path)
         coordinator = dataclasses.replace(coordinator, mpc=with_mpc_changes(base, args.mpc))
         config = dataclasses.replace(config, coordinator=coordinator)
@@ -314,6 +317,7 @@ def _cmd_coordinator(args: argparse.Namespace) -> int:
         config.state_dir,
         key=_key(config.key_file),
         faults=config.faults,
+        planner=coordinator_planner(scenario, config.coordinator),
     )
     print(f"coordinator {run.incarnation}: ended in phase {run.phase.value} ({run.exit_reason})")
     return 0
@@ -403,13 +407,35 @@ def _add_agent(sub: Any) -> None:
 def _add_coordinator(sub: Any) -> None:
     p = sub.add_parser(
         "coordinator",
-        help="run the coordinator (data, model, MPC) on the bus",
+        help="run the coordinator (data, model, MPC, or HERO / METALINE) on the bus",
         formatter_class=HelpWithDefaults,
     )
     _add_config_file(p)
     _add_scenario(p)
     _add_bus(p)
     coordinator = "coordinator.config:CoordinatorConfig"
+    config_flag(
+        p,
+        "--planner",
+        to="coordinator.planner",
+        defaults=coordinator,
+        choices=["mpc", "hero", "metaline"],
+        help="plan with the MPC, or compute HERO or METALINE from each network state",
+    )
+    config_flag(
+        p,
+        "--law-settings",
+        to="coordinator.law_settings",
+        type=Path,
+        help="--planner hero/metaline: HERO's parameters or METALINE's gains (TOML)",
+    )
+    config_flag(
+        p,
+        "--queue-override",
+        to="coordinator.queue_override",
+        action="store_true",
+        help="--planner metaline: raise its rates to the queue override's (metaline+q)",
+    )
     config_flag(
         p, "--model", to="coordinator.model_path", type=Path, help="start from this model file"
     )

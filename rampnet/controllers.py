@@ -15,6 +15,10 @@ after the colon sets HERO's parameters (``hero:params.toml``, the fields of
 and ``k2``, see :func:`agents.metaline.load_gains`, or the fields of
 :class:`agents.metaline.MetalineDesign` for the default design). HERO has queue control built in
 and takes no ``+q``; ``metaline+q`` raises METALINE's rates to the queue override's.
+
+Distributed (``rampnet launch``), the coordinator process plans an MPC or a network law; every
+agent runs its controller's local law (:attr:`ControllerSpec.local_law`) as the fallback for a
+missing or late plan.
 """
 
 from __future__ import annotations
@@ -42,8 +46,9 @@ from agents.queue_override import QueueControl
 from common.errors import ConfigError
 from common.rates import RateBounds
 from common.scenario import Scenario
-from coordinator.config import ModelKind
+from coordinator.config import CoordinatorConfig, ModelKind
 from coordinator.mpc import MPCConfig
+from rampnet.network_laws import HeroPlanner, MetalinePlanner
 from rampnet.step_controllers import (
     HeroController,
     LocalLawsController,
@@ -52,7 +57,13 @@ from rampnet.step_controllers import (
     StepController,
 )
 
-__all__ = ["MPC_KINDS", "NETWORK_LAWS", "ControllerSpec", "parse_controllers"]
+__all__ = [
+    "MPC_KINDS",
+    "NETWORK_LAWS",
+    "ControllerSpec",
+    "coordinator_planner",
+    "parse_controllers",
+]
 
 #: MPC controller names and the model kind each one needs.
 MPC_KINDS: dict[str, ModelKind] = {"sindyc-mpc": "sindyc", "dmd-mpc": "dmdc"}
@@ -105,11 +116,17 @@ class ControllerSpec:
         return self.law in NETWORK_LAWS
 
     @property
+    def uses_coordinator(self) -> bool:
+        """Distributed, a coordinator process plans it (an MPC or a network law)."""
+        return self.is_mpc or self.is_network_law
+
+    @property
     def local_law(self) -> LawSpec:
         """The law every agent runs: the controller's own, or the ALINEA fallback of an MPC or a
-        network law."""
-        if self.is_mpc or self.is_network_law:
-            return LawSpec("alinea", queue_override=self.queue_override)
+        network law. HERO's is ``alinea+q``: its own per-ramp layer is ALINEA with queue
+        control."""
+        if self.uses_coordinator:
+            return LawSpec("alinea", queue_override=self.queue_override or self.law == "hero")
         return LawSpec(self.law, self.fixed_rate_veh_h, self.queue_override)
 
     @classmethod
@@ -172,12 +189,9 @@ class ControllerSpec:
             from rampnet.policy_controller import PolicyController
 
             return PolicyController(scenario, self.model_path)
+        if self.is_network_law:
+            return self._network_controller(scenario)
         targets = self.station_targets(scenario)
-        if self.law == "hero":
-            return HeroController(scenario, Hero(self._hero_config(scenario, targets)))
-        if self.law == "metaline":
-            metaline = Metaline(self._metaline_config(scenario, targets))
-            return MetalineController(scenario, metaline, self._queue_controls(scenario))
         if not self.is_mpc:
             return LocalLawsController(scenario, self.local_law.build_all(scenario, targets))
         if self.model_path is None:
@@ -193,6 +207,25 @@ class ControllerSpec:
         fallback = LocalLawsController(scenario, self.local_law.build_all(scenario, targets))
         config = self.mpc_config or self.default_mpc_config(scenario)
         return MPCController(scenario, model, fallback, config, linear=self.law == "dmd-mpc")
+
+    def network_planner(self, scenario: Scenario) -> HeroPlanner | MetalinePlanner:
+        """A fresh planner of this network law for ``scenario``, as the coordinator runs it.
+
+        Raises
+        ------
+        ConfigError
+            If the controller is not a network law, or its settings do not fit the scenario.
+        """
+        return self._network_controller(scenario).planner
+
+    def _network_controller(self, scenario: Scenario) -> HeroController | MetalineController:
+        targets = self.station_targets(scenario)
+        if self.law == "hero":
+            return HeroController(scenario, Hero(self._hero_config(scenario, targets)))
+        if self.law == "metaline":
+            metaline = Metaline(self._metaline_config(scenario, targets))
+            return MetalineController(scenario, metaline, self._queue_controls(scenario))
+        raise ConfigError(f"controller {self.label!r} is not a network law ({NETWORK_LAWS})")
 
     def _settings(self) -> dict[str, object]:
         """The network law's settings file as a table ({} without one)."""
@@ -277,6 +310,30 @@ def _from_table(cls: type, table: dict[str, object], label: str) -> Any:
     if unknown:
         raise ConfigError(f"controller {label!r}: unknown setting(s) {unknown}; valid: {valid}")
     return cls(**table)
+
+
+def coordinator_planner(
+    scenario: Scenario, config: CoordinatorConfig
+) -> HeroPlanner | MetalinePlanner | None:
+    """The network law a coordinator with ``config`` plans with; None for the MPC (the
+    coordinator builds that from its model).
+
+    Raises
+    ------
+    ConfigError
+        If the law's settings file or the scenario does not fit it (e.g. a meter without
+        ``queue_limit_veh`` for HERO).
+    """
+    if config.planner == "mpc":
+        return None
+    label = config.planner + ("" if config.law_settings is None else f":{config.law_settings}")
+    spec = ControllerSpec(
+        label=label + ("+q" if config.queue_override else ""),
+        law=config.planner,
+        queue_override=config.queue_override,
+        settings_path=config.law_settings,
+    )
+    return spec.network_planner(scenario)
 
 
 def parse_controllers(text: str) -> list[ControllerSpec]:

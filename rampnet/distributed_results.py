@@ -17,6 +17,7 @@ import numpy as np
 
 from common.errors import SimulationError
 from common.scenario import Scenario
+from common.wire.protocol import PLAN_SOURCES, SOURCES
 from rampnet.children import Children
 from rampnet.launch_config import LaunchConfig
 from rampnet.runner import EpisodeResult
@@ -88,6 +89,7 @@ def assemble_run(
         solver=[solver.get(r["k"], {}) for r in steps],
     )
     sources = np.array([r["sources"] for r in steps])
+    kinds = (*SOURCES, "hold")
     latency = np.array(
         [[np.nan if v is None else v for v in r["latency_s"]] for r in steps], dtype=float
     )
@@ -104,12 +106,14 @@ def assemble_run(
         "deadline_s": config.deadline_s,
         "faults": config.faults.describe(),
         "steps": len(steps),
-        "sources": {s: int((sources == s).sum()) for s in ("mpc", "local", "hold")},
+        "sources": {s: int((sources == s).sum()) for s in kinds},
         "sources_per_meter": {
-            m: {s: int((sources[:, i] == s).sum()) for s in ("mpc", "local", "hold")}
+            m: {s: int((sources[:, i] == s).sum()) for s in kinds}
             for i, m in enumerate(scenario.meter_ids)
         },
-        "plan_share": float((sources == "mpc").mean()) if spec.is_mpc else None,
+        "plan_share": (
+            float(np.isin(sources, PLAN_SOURCES).mean()) if spec.uses_coordinator else None
+        ),
         "latency_s": {
             "p50": float(np.percentile(answered, 50)) if answered.size else None,
             "p99": float(np.percentile(answered, 99)) if answered.size else None,

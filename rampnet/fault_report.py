@@ -1,10 +1,11 @@
 """The fault report of a distributed run with injected faults.
 
 Written by the launcher as ``fault_report.json`` and ``fault_report.md`` into the results folder:
-the faults, steps run, per meter the steps on each source (``mpc``, ``local`` fallback, ``hold``
-= a miss at the bridge), messages rejected by each process by reason, data lost, and the run's
-TTS against the fault-free run of the same controller and seed (in-process, which reproduces a
-fault-free distributed run; see ``tests/rampnet/test_launch.py``).
+the faults, steps run, per meter the steps on each source (a plan's: ``mpc``, ``metaline``,
+``hero-master`` …; ``local`` fallback; ``hold`` = a miss at the bridge), messages rejected by
+each process by reason, data lost, and the run's TTS against the fault-free run of the same
+controller and seed (in-process, which reproduces a fault-free distributed run; see
+``tests/rampnet/test_launch.py``).
 
 Data lost counts records a process finished but that are not readable on disk afterwards: bridge
 step lines that are torn or unreadable, and states the coordinator logged as received but that
@@ -21,6 +22,7 @@ from typing import TYPE_CHECKING, Any
 
 from common.errors import RampnetError
 from common.scenario import Scenario
+from common.wire.protocol import PLAN_SOURCES
 from sim.bridge import STEPS_FILE
 
 if TYPE_CHECKING:
@@ -170,9 +172,10 @@ def format_fault_report(report: dict[str, Any]) -> str:
         lines.append(f"- TTS {report['tts_veh_h']:.2f} veh·h vs fault-free "
                      f"{report['tts_fault_free_veh_h']:.2f} veh·h "
                      f"({report['tts_change_pct']:+.2f} %)")  # fmt: skip
-    lines += ["", "| meter | mpc | local fallback | hold (miss) |", "|---|---|---|---|"]
+    lines += ["", "| meter | plan | local fallback | hold (miss) |", "|---|---|---|---|"]
     for meter, sources in report["sources_per_meter"].items():
-        lines.append(f"| {meter} | {sources.get('mpc', 0)} | {sources.get('local', 0)} | "
+        planned = sum(sources.get(s, 0) for s in PLAN_SOURCES)
+        lines.append(f"| {meter} | {planned} | {sources.get('local', 0)} | "
                      f"{sources.get('hold', 0)} |")  # fmt: skip
     lines += ["", "Rejected messages by reason:"]
     for who, counts in report["rejected"].items():

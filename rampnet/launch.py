@@ -2,7 +2,7 @@
 
 The launcher hosts the bus (a Zenoh session in router mode on a free loopback port, or on
 ``--listen``), writes one config file per child under ``config/`` (:mod:`rampnet.child_configs`),
-starts the coordinator (for an MPC controller) and one agent process per meter, each as
+starts the coordinator (for an MPC or a network law) and one agent process per meter, each as
 ``rampnet <role> --config FILE``, waits for all their liveliness tokens, then starts the bridge,
 which runs the world. When the bridge ends the run, every child exits; on an error or Ctrl-C the
 launcher terminates them (then kills what is left), so no process outlives it. It writes the same
@@ -92,10 +92,14 @@ def launch(
 
     Raises
     ------
+    ConfigError
+        If a network law's settings do not fit the scenario (checked before anything starts).
     BusError
         If a process does not show up in time (naming it, with its error), or the bridge fails
         (after a planned ``kill-bridge`` too: the fault report is written first).
     """
+    if config.controller.is_network_law:  # its settings and the meters' storage, before any start
+        config.controller.network_planner(scenario)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     started = time.perf_counter()

@@ -27,8 +27,9 @@ class LaunchConfig:
     Parameters
     ----------
     controller : ControllerSpec
-        A local law (every agent runs it, no coordinator) or an MPC (agents run ALINEA as the
-        fallback; the coordinator plans).
+        A local law (every agent runs it, no coordinator), or an MPC or a network law (HERO,
+        METALINE): the coordinator plans it and the agents run their fallback law
+        (:attr:`~rampnet.controllers.ControllerSpec.local_law`: ALINEA, ``alinea+q`` for HERO).
     seed : int
         SUMO seed.
     plan_timeout_s : float
@@ -40,7 +41,7 @@ class LaunchConfig:
     prefix : str
         Deployment prefix of the keys.
     learn_online : bool
-        The coordinator starts without a model and runs its whole life cycle.
+        The coordinator starts without a model and runs its whole life cycle (MPC only).
     min_steps, refit_every : int
         With ``learn_online``: steps recorded before the first fit, and refit period (0: never).
     key_file : Path, optional
@@ -87,6 +88,10 @@ class LaunchConfig:
                 f"the bridge's deadline ({self.deadline_s} s) must exceed the agents' plan "
                 f"timeout ({self.plan_timeout_s} s)"
             )
+        if self.learn_online and not self.controller.is_mpc:
+            raise ConfigError(
+                f"--learn-online needs an MPC controller; {self.controller.label!r} learns no model"
+            )
         if self.controller.is_mpc and self.controller.model_path is None and not self.learn_online:
             raise ConfigError(
                 f"controller {self.controller.label!r} needs a model file "
@@ -97,6 +102,6 @@ class LaunchConfig:
         needs_coordinator = self.faults.slow_s > 0 or any(
             e.target == "coordinator" for e in self.faults.events
         )
-        if needs_coordinator and not self.controller.is_mpc:
-            raise ConfigError(f"coordinator faults need an MPC controller, not "
+        if needs_coordinator and not self.controller.uses_coordinator:
+            raise ConfigError(f"coordinator faults need an MPC or a network-law controller, not "
                               f"{self.controller.label!r}")  # fmt: skip

@@ -16,8 +16,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from agents.hero import Hero, hero_readings
-from agents.laws import ControlLaw, Decision, LocalMeasurement
+from agents.hero import Hero
+from agents.laws import ControlLaw, LocalMeasurement
 from agents.metaline import Metaline
 from agents.queue_override import QueueControl
 from common.errors import ConfigError
@@ -25,10 +25,10 @@ from common.scenario import Scenario
 from coordinator.model import DynamicsModel
 from coordinator.mpc import MPCConfig
 from coordinator.mpc.planning import Planner, RampReadings
+from rampnet.network_laws import HeroPlanner, MetalinePlanner
 from sim.measurement import IntervalMeasurement
 
 __all__ = [
-    "HERO_SOURCES",
     "HeroController",
     "LocalLawsController",
     "MPCController",
@@ -151,22 +151,31 @@ class MPCController(StepController):
         )
 
 
-#: HERO role -> the ``source`` of the rate.
-HERO_SOURCES = {
-    "master": "hero-master",
-    "slave": "hero-slave",
-    "alinea": "hero",
-    "fallback": "local",
-}
-
-
 def _meter_notes(scenario: Scenario, notes: tuple[str | None, ...]) -> tuple[tuple[str, str], ...]:
     return tuple(
         (meter.id, note) for meter, note in zip(scenario.meters, notes, strict=True) if note
     )
 
 
-class HeroController(StepController):
+class _NetworkLawController(StepController):
+    """A network law's planner (:mod:`rampnet.network_laws`) on the world's measurements, the
+    same planner the coordinator process runs."""
+
+    def __init__(self, scenario: Scenario, planner: HeroPlanner | MetalinePlanner) -> None:
+        self.scenario = scenario
+        self.planner = planner
+
+    def decide(self, measurement: IntervalMeasurement) -> StepDecision:
+        ramps = RampReadings(measurement.ramp_queue_veh, measurement.served_veh_h)
+        outcome = self.planner.step(measurement.occupancy_pct, measurement.rate_veh_h, ramps)
+        return StepDecision(
+            np.array(outcome.rates_veh_h),
+            outcome.sources,
+            _meter_notes(self.scenario, outcome.notes),
+        )
+
+
+class HeroController(_NetworkLawController):
     """HERO over the whole network (:mod:`agents.hero`).
 
     Each ramp's queue is what is on it plus what waits to be inserted (``queue_veh +
@@ -174,37 +183,15 @@ class HeroController(StepController):
     """
 
     def __init__(self, scenario: Scenario, hero: Hero) -> None:
-        if hero.config.meter_ids != scenario.meter_ids:
-            raise ConfigError(
-                f"HERO's meters {list(hero.config.meter_ids)} are not the "
-                f"scenario's {list(scenario.meter_ids)}"
-            )
-        self.scenario = scenario
+        super().__init__(scenario, HeroPlanner(scenario, hero))
         self.hero = hero
-        self._stations = [scenario.station_index(m.station) for m in scenario.meters]
-
-    def decide(self, measurement: IntervalMeasurement) -> StepDecision:
-        readings = hero_readings(
-            measurement.occupancy_pct,
-            measurement.queue_veh,
-            measurement.backlog_veh,
-            measurement.discharged_veh,
-            self._stations,
-            measurement.interval_s,
-        )
-        decision = self.hero.decide(readings, measurement.rate_veh_h.tolist())
-        return StepDecision(
-            np.array(decision.rates_veh_h),
-            tuple(HERO_SOURCES[role] for role in decision.roles),
-            _meter_notes(self.scenario, decision.notes),
-        )
 
 
-class MetalineController(StepController):
+class MetalineController(_NetworkLawController):
     """METALINE over every meter and station (:mod:`agents.metaline`).
 
     With ``queue_controls`` (one per meter), each METALINE rate is raised to the queue-control
-    rate where the ramp's queue would pass its limit, as the queue override does for a local law
+    rate where the ramp's queue (on the ramp plus waiting to be inserted) would pass its limit
     (``metaline+q``); the rate's source stays ``metaline`` and the note says so.
     """
 
@@ -214,26 +201,5 @@ class MetalineController(StepController):
         metaline: Metaline,
         queue_controls: list[QueueControl] | None = None,
     ) -> None:
-        c = metaline.config
-        if c.meter_ids != scenario.meter_ids or c.station_ids != scenario.station_ids:
-            raise ConfigError("METALINE's meters and stations are not the scenario's")
-        if queue_controls is not None and len(queue_controls) != len(scenario.meters):
-            raise ConfigError(
-                f"METALINE needs one queue control per meter, got {len(queue_controls)}"
-            )
-        self.scenario = scenario
+        super().__init__(scenario, MetalinePlanner(scenario, metaline, queue_controls))
         self.metaline = metaline
-        self.queue_controls = queue_controls
-
-    def decide(self, measurement: IntervalMeasurement) -> StepDecision:
-        last = measurement.rate_veh_h.tolist()
-        decision = self.metaline.decide(measurement.occupancy_pct.tolist(), last)
-        rates, notes = list(decision.rates_veh_h), list(decision.notes)
-        for i, control in enumerate(self.queue_controls or ()):
-            raised = control.apply(
-                Decision(rates[i], notes[i]), measurement.queue_veh[i], last[i], self.metaline.name
-            )
-            rates[i], notes[i] = raised.rate_veh_h, raised.note
-        return StepDecision(
-            np.array(rates), decision.sources, _meter_notes(self.scenario, tuple(notes))
-        )

@@ -132,7 +132,8 @@ def read_steps(path: Path) -> list[dict[str, Any]]:
 
     The first record (``k`` None) holds the last burn-in interval's measurement, measured before
     any agent acted; each later one a step: ``k`` of the measurement answered, per meter the
-    applied rate's ``sources`` (``mpc``/``local``/``hold``), ``notes``, ``latency_s`` (publish →
+    applied rate's ``sources`` (an agent's ``Applied.source``: ``local`` or a plan's ``mpc``,
+    ``metaline``, ``hero-master`` …; ``hold`` for a miss), ``notes``, ``latency_s`` (publish →
     applied, s; None for a miss) and the ``measurement`` of the interval those rates ran.
     """
     records = []

@@ -93,6 +93,33 @@ def test_by_hand_flags_give_the_objects_the_files_hold(tmp_path, scenario) -> No
         parse(["agent", "--scenario", "single"])
 
 
+def test_a_network_law_is_planned_by_the_coordinator(tmp_path, monkeypatch) -> None:
+    scenario = load_scenario("corridor:3").with_control(duration_s=960.0, burn_in_s=360.0)
+    monkeypatch.chdir(tmp_path)
+    Path("gains.toml").write_text("coupling = 0.25\n")
+    spec = ControllerSpec.parse("metaline:gains.toml+q")
+    configs = child_configs(scenario, LaunchConfig(spec, seed=3), tmp_path, BUS)
+    files = {f.name: f.path for f in write_child_configs(tmp_path / "config", configs)}
+    assert list(files) == ["coordinator", "agent:M1", "agent:M2", "agent:M3", "bridge"]
+    coordinator = read_config(files["coordinator"], CoordinatorProcessConfig)
+    assert coordinator == configs.coordinator
+    settings = coordinator.coordinator
+    assert (settings.planner, settings.queue_override) == ("metaline", True)
+    assert settings.law_settings == tmp_path / "gains.toml"  # absolute: the child's cwd may differ
+    assert (settings.model_path, settings.mpc, settings.learn_online) == (None, None, False)
+    agent = configs.agents["M2"].agent
+    assert agent.law.label == "alinea+q" and agent.expect_plans
+    assert configs.bridge.bridge.expect_coordinator
+    hero = child_configs(scenario, LaunchConfig(ControllerSpec.parse("hero")), tmp_path, BUS)
+    assert hero.coordinator is not None and hero.coordinator.coordinator.planner == "hero"
+    assert {a.agent.law.label for a in hero.agents.values()} == {"alinea+q"}
+    by_hand = ["coordinator", "--scenario", str(scenario.path), "--duration", "960", "--burn-in",
+               "360", "--mode", "client", "--connect", "tcp/127.0.0.1:7447", "--no-multicast",
+               "--planner", "metaline", "--law-settings", str(tmp_path / "gains.toml"),
+               "--queue-override", "--state", str(tmp_path / "coordinator")]  # fmt: skip
+    assert parse(by_hand) == coordinator
+
+
 def test_a_bad_value_in_a_child_config_stops_it_with_code_2(tmp_path, scenario) -> None:
     configs = child_configs(scenario, mpc_launch(scenario), tmp_path, BUS)
     (child,) = [f for f in write_child_configs(tmp_path / "config", configs) if f.role == "agent"]

@@ -13,8 +13,8 @@ from common.errors import ConfigError
 from networks import load_scenario
 from rampnet.cli import main
 from rampnet.controllers import ControllerSpec, parse_controllers
+from rampnet.network_laws import HERO_SOURCES
 from rampnet.results import METER_COLUMNS, STATION_COLUMNS, SUMMARY_COLUMNS
-from rampnet.step_controllers import HERO_SOURCES
 
 
 @pytest.fixture(scope="module")

@@ -22,8 +22,12 @@ def corridor():
 def test_parse() -> None:
     hero = ControllerSpec.parse("hero")
     assert hero.is_network_law and not hero.is_mpc and hero.settings_path is None
-    assert hero.local_law.label == "alinea"
+    assert hero.uses_coordinator and not ControllerSpec.parse("alinea+q").uses_coordinator
+    # The agents' fallback: HERO's own per-ramp layer is ALINEA with queue control.
+    assert hero.local_law.label == "alinea+q"
+    assert ControllerSpec.parse("metaline").local_law.label == "alinea"
     assert ControllerSpec.parse("metaline+q").queue_override
+    assert ControllerSpec.parse("metaline+q").local_law.label == "alinea+q"
     for bad, message in [
         ("hero+q", "HERO takes no '\\+q'"),
         ("hero:missing.toml", "settings file 'missing.toml' does not exist"),
@@ -48,12 +52,18 @@ def test_hero_build(corridor, tmp_path: Path) -> None:
         ControllerSpec.parse(f"hero:{settings}").build(corridor)
 
 
-def test_hero_needs_every_storage(corridor) -> None:
+def test_hero_needs_every_storage(corridor, tmp_path: Path) -> None:
+    from rampnet.launch import launch
+    from rampnet.launch_config import LaunchConfig
+
     meters = list(corridor.meters)
     meters[2] = dataclasses.replace(meters[2], queue_limit_veh=None)
     scenario = dataclasses.replace(corridor, meters=tuple(meters))
     with pytest.raises(ConfigError, match="meter 'M3' has no queue_limit_veh"):
         ControllerSpec.parse("hero").build(scenario)
+    with pytest.raises(ConfigError, match="meter 'M3' has no queue_limit_veh"):
+        launch(scenario, LaunchConfig(ControllerSpec.parse("hero")), tmp_path / "run")
+    assert not (tmp_path / "run").exists()  # refused before any process started
 
 
 def test_metaline_build(corridor, tmp_path: Path) -> None:
@@ -78,13 +88,17 @@ def test_metaline_build(corridor, tmp_path: Path) -> None:
         ControllerSpec.parse(f"metaline:{matrices}").build(corridor)
 
 
-def test_launch_refuses_network_laws(tmp_path: Path, capsys) -> None:
-    from rampnet.cli import main
+def test_launch_settings_of_a_network_law() -> None:
+    from rampnet.fault_plan import FaultPlan
+    from rampnet.launch_config import LaunchConfig
 
-    code = main(["launch", "--scenario", "single", "--controller", "hero", "--out", str(tmp_path)])
-    assert code == 2
-    assert "runs in `rampnet compare` only" in capsys.readouterr().err
-    assert not any(tmp_path.iterdir())  # nothing started
+    hero = ControllerSpec.parse("hero")
+    with pytest.raises(ConfigError, match="--learn-online needs an MPC controller; 'hero'"):
+        LaunchConfig(hero, learn_online=True)
+    faults = FaultPlan.parse(["kill-coordinator@3"], ("M1",))
+    assert LaunchConfig(hero, faults=faults).faults.events  # a coordinator to kill
+    with pytest.raises(ConfigError, match="coordinator faults need"):
+        LaunchConfig(ControllerSpec.parse("alinea"), faults=faults)
 
 
 def test_metaline_with_queue_override(corridor) -> None:
