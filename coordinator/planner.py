@@ -1,17 +1,17 @@
 """What the coordinator plans with each step: the MPC, or a network law the application injects.
 
 The coordinator process answers every network state with the plan of a :class:`StepPlanner`.
-For the MPC that is :class:`coordinator.mpc.planning.Planner`, built here from the model. The
-network laws (HERO, METALINE) live in ``agents``, which the coordinator does not import; the
-application layer (``rampnet coordinator``) builds them as planners and hands them in. A law's
-step says per meter which law made each rate and what it noted (:class:`LawOutcome`); an MPC
-plan's rates are all ``mpc``.
+For the MPC that is :class:`coordinator.mpc.planning.Planner`, which the process builds from its
+model. The network laws (HERO, METALINE) live in ``agents``, which the coordinator does not
+import; the application layer (``rampnet coordinator``) builds them as planners and hands them
+in. A law's step says per meter which law made each rate and what it noted
+(:class:`LawOutcome`); an MPC plan's rates are all ``mpc``.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Protocol, runtime_checkable
+from typing import Protocol
 
 import numpy as np
 
@@ -22,7 +22,6 @@ from coordinator.mpc.planning import PlanOutcome, RampReadings
 __all__ = ["LawOutcome", "StepPlanner", "plan_sources"]
 
 
-@runtime_checkable
 class StepPlanner(Protocol):
     """Turns what was measured after an interval into rates for the next one, or no plan.
 

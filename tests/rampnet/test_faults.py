@@ -15,6 +15,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from agents.laws import LocalMeasurement
 from common.errors import BusError
 from common.wire.bus import free_tcp_endpoint
 from networks import load_scenario
@@ -68,6 +69,35 @@ def test_coordinator_killed_every_agent_falls_back(tmp_path, single_models) -> N
     report = json.loads((tmp_path / "fault_report.json").read_text())
     assert report["data_lost"] == 0 and report["misses"] == {"M1": 0}
     assert report["exit_codes"]["coordinator"] == -9
+
+
+def test_coordinator_killed_hero_falls_back_to_each_agents_law(tmp_path) -> None:
+    """Without HERO's plans each agent applies its own ``alinea+q`` (HERO's per-ramp layer),
+    from the rate applied before, as it computed it every step."""
+    scenario = load_scenario("corridor:3").with_control(duration_s=1200.0, burn_in_s=600.0)
+    out = run(scenario, ControllerSpec.parse("hero"), tmp_path, "kill-coordinator@3",
+              plan_timeout_s=5.0, deadline_s=10.0)  # fmt: skip
+    steps = out.result.sources
+    assert len(steps) == scenario.control.steps and not any("hold" in s for s in steps)
+    assert all(s.startswith("hero") for step in steps[:4] for s in step)  # answering k = -1..2
+    assert all(step == ("local",) * 3 for step in steps[5:]), steps
+    ts = pd.read_parquet(tmp_path / "timeseries.parquet")
+    checked = 0
+    for i, meter in enumerate(scenario.meters):
+        law = ControllerSpec.parse("hero").local_law.build(scenario, i)
+        rates = ts[(ts.element == "meter") & (ts.id == meter.id)].set_index("k")
+        station = ts[(ts.element == "station") & (ts.id == meter.station)].set_index("k")
+        for k in range(-1, scenario.control.steps - 1):
+            seen = LocalMeasurement(station.occupancy_pct[k], station.flow_veh_h[k],
+                                    rates.queue_veh[k])  # fmt: skip
+            local = law.decide(seen, rates.rate_veh_h[k])
+            if rates.source[k + 1] == "local":
+                assert rates.rate_veh_h[k + 1] == pytest.approx(local.rate_veh_h), (meter.id, k)
+                checked += 1
+    assert checked >= 3 * 5
+    report = out.distributed["fault_report"]
+    assert report["data_lost"] == 0 and report["exit_codes"]["coordinator"] == -9
+    assert set(report["misses"].values()) == {0}
 
 
 def test_coordinator_restarted_resumes_within_two_steps(tmp_path, single_models) -> None:

@@ -37,7 +37,8 @@ def test_distributed_alinea_reproduces_the_in_process_run(tmp_path) -> None:
     for name in a.__dataclass_fields__:
         np.testing.assert_array_equal(getattr(a, name), getattr(b, name), err_msg=name)
     d = out.distributed
-    assert d["sources"] == {"mpc": 0, "local": 8 * 3, "hold": 0} and d["misses"] == {}
+    assert d["sources"]["local"] == 8 * 3 and sum(d["sources"].values()) == 8 * 3
+    assert d["misses"] == {} and d["plan_share"] is None
     assert set(d["exit_codes"].values()) == {0}  # every child stopped by itself
     assert d["latency_s"]["p99"] < 3.0
     for name in (
@@ -75,6 +76,32 @@ def test_distributed_mpc_matches_the_in_process_run(tmp_path, single_models, nam
     assert out.distributed["plan_share"] == pytest.approx(
         np.mean([s == "mpc" for step in in_process.sources for s in step])
     )
+
+
+@pytest.mark.parametrize("label", ["hero", "metaline+q"])
+def test_distributed_network_law_matches_the_in_process_run(tmp_path, label) -> None:
+    """The coordinator computes the law from each network state: the same rates, every step."""
+    scenario = load_scenario("corridor:3").with_control(duration_s=1200.0, burn_in_s=600.0)
+    spec = ControllerSpec.parse(label)
+    in_process = run_episode(scenario, spec, seed=1)
+    config = LaunchConfig(spec, seed=1, plan_timeout_s=20.0, deadline_s=30.0)
+    out = launch(scenario, config, tmp_path / "run", progress=False)
+    np.testing.assert_array_equal(rates(out.result), rates(in_process))
+    assert out.result.sources == in_process.sources
+    used = {s for step in in_process.sources for s in step}
+    # seed 1 congests S1 from the start: HERO has a master and its slave in the window
+    assert used >= {"hero-master", "hero-slave"} if label == "hero" else used == {"metaline"}
+    d = out.distributed
+    assert d["sources"]["local"] == d["sources"]["hold"] == 0 and d["plan_share"] == 1.0
+    assert d["misses"] == {} and set(d["exit_codes"].values()) == {0}
+    ts = pd.read_parquet(tmp_path / "run" / "timeseries.parquet")
+    meters = ts[(ts.element == "meter") & (ts.k >= 0)]
+    assert set(meters.source) == used
+    log = pd.read_csv(tmp_path / "run" / "coordinator" / "solve_log.csv")
+    assert len(log) == 10 and set(log.phase) == {"controlling"} and set(log.status) == {"ok"}
+    for name in ("summary.csv", "stations.csv", "meters.csv", "tables.md", "runs.json",
+                 "distributed.json"):  # fmt: skip
+        assert (tmp_path / "run" / name).is_file(), name
 
 
 def test_an_mpc_setting_reaches_the_coordinator(tmp_path, single_models) -> None:
