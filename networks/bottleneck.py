@@ -45,7 +45,7 @@ from .freeway import (
     Section,
     lay_out,
 )
-from .model import Control, Design, Flow, Meter, Station
+from .model import Control, Design, Flow, Loop, Meter, Station
 from .plain import NetBuilder
 
 #: Demand over time: (start (s), factor on every flow) from each start to the next (or the end).
@@ -219,7 +219,9 @@ def design(layout: BottleneckLayout | None = None) -> Design:
     ids = lay_out(
         net, Freeway("main", (0.0, 0.0), 0.0, layout.length_m, layout.lanes, tuple(features))
     )
-    stations, meters, loops = [], [], []
+    stations: list[Station] = []
+    meters: list[Meter] = []
+    loops: list[Loop] = []
     for i, ramp in enumerate(ids.ramps, start=1):
         stations.append(Station(f"S{i}", tuple(loop.id for loop in ramp.loops)))
         meters.append(

@@ -133,9 +133,10 @@ def read_steps(path: Path) -> list[dict[str, Any]]:
     The first record (``k`` None) holds the last dark burn-in interval's measurement, measured
     before any agent acted (with ``[control] burn_in = "law"`` the burn-in's first interval, and
     the steps that follow include the burn-in's, k < 0); each later one a step: ``k`` of the
-    measurement answered, per meter the applied rate's ``sources`` (``mpc``/``local``/``hold``),
-    ``notes``, ``latency_s`` (publish → applied, s; None for a miss) and the ``measurement`` of
-    the interval those rates ran.
+    measurement answered, per meter the applied rate's ``sources`` (an agent's
+    ``Applied.source``: ``local`` or a plan's ``mpc``, ``metaline``, ``hero-master`` …; ``hold``
+    for a miss), ``notes``, ``latency_s`` (publish → applied, s; None for a miss) and the
+    ``measurement`` of the interval those rates ran.
     """
     records = []
     for line in path.read_text(encoding="utf-8").splitlines():
