@@ -426,6 +426,15 @@ class LinearisedQP(abc.ABC):
     def last(self, value: tuple[np.ndarray, np.ndarray] | None) -> None:
         self._last = value
 
+    @property
+    def last_rates(self) -> np.ndarray | None:
+        """Scaled rates (N, m) of :attr:`last` as OSQP returned them, not clipped into the
+        rate box (None before a usable solution)."""
+        if self._last is None:
+            return None
+        n_h, m = self.problem.horizon, self.problem.m
+        return self._last[0][self._v_slice].reshape(n_h, m).copy()
+
     def shifted_start(self) -> tuple[np.ndarray, np.ndarray] | None:
         """The last usable primal-dual solution shifted by one stage (for the next control step)."""
         if self._last is None:

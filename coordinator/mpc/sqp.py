@@ -349,6 +349,14 @@ class SQPMPC:
         """Number of meters (inputs)."""
         return self.problem.m
 
+    @property
+    def last_qp_rates(self) -> np.ndarray | None:
+        """Rates (veh/h, shape (N, m)) of the last QP solution the returned plan took a step
+        from, as OSQP returned them: not clipped into [r_min, r_max], so checking them checks the
+        QP's bounds (to OSQP's tolerance). None when the last solve took no QP step."""
+        rates = self._qp.last_rates
+        return None if rates is None else rates * self.config.rate_scale
+
     def reset(self) -> None:
         """Forget the previous plan (the next solve starts cold)."""
         self._prev_plan = None
