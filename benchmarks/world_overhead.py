@@ -1,139 +1,212 @@
-"""Benchmark: wall time per simulated hour, and the env's overhead over raw libsumo stepping.
+"""Benchmark: wall time per simulated hour, and the world's overhead over raw libsumo stepping.
 
-For each scenario, in the same run and on the same SUMO inputs and seed:
+For each scenario, on the same SUMO inputs, options and seed, each variant in its own subprocess
+(libsumo holds one simulation per process), one after the other, ``--repeat`` times:
 
-* ``raw``: libsumo started on the scenario's files (plus the world's generated meter loops) with
-  every traffic light off (``--tls.all-off``), advanced to the end by a single
-  ``simulationStep(end)``: no per-step Python calls at all;
+* ``raw``: libsumo started on the scenario's files plus the world's generated loop file, every
+  meter's light held at the state the world gives it at r_max (the light's held state with the
+  ramp links green), advanced to the end by a single ``simulationStep(end)``: no per-step Python
+  calls at all;
 * ``env``: the PettingZoo ParallelEnv over the whole run (burn-in + analysis window) with every
-  meter at r_max (no red: the same traffic as lights off), with all its per-step measurement and
-  per-interval actuation. Same traffic, so the ratio is the framework's own cost.
+  meter at r_max (no red), with all its per-step measurement, including the E1-equivalent
+  occupancy reading (:mod:`sim.loop_reading`), and per-interval actuation;
+* ``env_no_e1`` (unless ``--no-e1-variant``): the same env with the occupancy reading's per-step
+  work switched off (``LoopIntervalReader.after_step`` replaced by a no-op in that subprocess;
+  its occupancies are then wrong, the traffic is not affected): ``env`` − ``env_no_e1`` is what
+  the reading costs.
 
-Each variant runs in its own subprocess (libsumo holds one simulation per process), alternating,
-``--repeat`` times; the medians are reported. Usage::
+Like for like: every timed span starts before ``libsumo.start`` and ends after the last step, so
+all variants include SUMO's start-up (network and route loading; reported separately for
+``raw``) and none includes building the run files or closing SUMO. The same traffic is checked,
+not assumed: every run writes SUMO's own ``--statistic-output``, and the vehicles loaded,
+inserted, running, waiting, the teleports and the trip statistics (count, total duration, route
+length, waiting time) must be equal across the variants of a scenario (``same_traffic``; a
+difference is printed and the ratio is then not a clean overhead figure).
 
-    python benchmarks/world_overhead.py --scenarios single,corridor:25,glendale --repeat 3 \
-        --out results/bench_world.csv
+Run it under ``/work/bin/slot`` (one SUMO process at a time). Usage::
+
+    python benchmarks/world_overhead.py --scenarios single,corridor:25,glendale --repeat 1 \\
+        --out results/bench_world
 """
 
 from __future__ import annotations
 
 import argparse
+import csv
 import json
+import os
 import platform
 import statistics
 import subprocess
 import sys
 import time
+import xml.etree.ElementTree as ET
 from pathlib import Path
 
 _RAW = """
-import json, sys, time
+import json, pathlib, sys, tempfile, time
 import libsumo
-from sim.backend import sumo_binary
 from networks import load_scenario
 from networks.check import check_network
+from sim.backend import sumo_binary
 from sim.runfiles import write_run_files
-import tempfile, pathlib
 scn = load_scenario(sys.argv[1])
-add = write_run_files(scn, check_network(scn), pathlib.Path(tempfile.mkdtemp()))
+index = check_network(scn)
+add = write_run_files(scn, index, pathlib.Path(tempfile.mkdtemp()))
 end = scn.control.burn_in_s + scn.control.duration_s
-libsumo.start([sumo_binary(), "-n", str(scn.sumo.net), "-r", ",".join(map(str, scn.sumo.routes)),
-               "-a", ",".join(map(str, add)), "--seed", "1", "--end", str(end),
-               "--no-step-log", "true", "--no-warnings", "true", "--tls.all-off", "true",
-               *scn.sumo.extra_args])
-t = time.perf_counter()
+dt = scn.sumo.step_length_s
+states = {}
+for links in index.meters:  # the world's program at r_max: held state, ramp links green
+    chars = list(states.get(links.tls, index.tls_held_state[links.tls]))
+    for i in links.ramp_links:
+        chars[i] = links.green_state
+    states[links.tls] = "".join(chars)
+t0 = time.perf_counter()
+libsumo.start([sumo_binary(), "-n", str(scn.sumo.net),
+               "-r", ",".join(map(str, scn.sumo.routes)), "-a", ",".join(map(str, add)),
+               "--step-length", f"{dt:g}", "--begin", "0", "--end", f"{end:g}",
+               "--seed", "1", "--no-step-log", "true", "--no-warnings", "true",
+               "--duration-log.disable", "true", *scn.sumo.extra_args,
+               "--statistic-output", sys.argv[2]])
+for tls, state in states.items():
+    libsumo.trafficlight.setRedYellowGreenState(tls, state)
+t1 = time.perf_counter()
 libsumo.simulationStep(end)
-wall = time.perf_counter() - t
+wall = time.perf_counter() - t0
 libsumo.close()
-print(json.dumps({"wall_s": wall, "sim_s": end}))
+print(json.dumps({"wall_s": wall, "startup_s": t1 - t0, "sim_s": end}))
 """
 
 _ENV = """
 import json, sys, time
 import sim
-env = sim.parallel_env(sys.argv[1])
+if sys.argv[3] == "no_e1":
+    from sim.loop_reading import LoopIntervalReader
+    LoopIntervalReader.after_step = lambda self, api, t_now_s: None
+env = sim.parallel_env(sys.argv[1], sumo_args=("--statistic-output", sys.argv[2]))
 c = env.scenario.control
-t = time.perf_counter()
+t0 = time.perf_counter()
 env.reset(seed=1)
 while env.agents:
     env.step({a: [c.r_max_veh_h] for a in env.agents})
-wall = time.perf_counter() - t
+wall = time.perf_counter() - t0
 env.close()
-print(json.dumps({"wall_s": wall, "sim_s": c.burn_in_s + c.duration_s}))
+print(json.dumps({"wall_s": wall, "startup_s": float("nan"), "sim_s": c.burn_in_s + c.duration_s}))
 """
 
+#: What SUMO's statistic output must agree on between the variants of one scenario.
+_TRAFFIC = {
+    "vehicles": ("loaded", "inserted", "running", "waiting"),
+    "teleports": ("total",),
+    "vehicleTripStatistics": ("count", "routeLength", "duration", "waitingTime"),
+}
 
-def _run(code: str, spec: str) -> dict[str, float]:
-    out = subprocess.run([sys.executable, "-c", code, spec], capture_output=True, text=True,
-                         check=True)  # fmt: skip
-    return json.loads(out.stdout.strip().splitlines()[-1])
+
+def traffic(path: Path) -> dict[str, str]:
+    """The traffic figures of a SUMO ``--statistic-output`` file (as SUMO wrote them)."""
+    root = ET.parse(path).getroot()
+    out = {}
+    for tag, keys in _TRAFFIC.items():
+        el = root.find(tag)
+        if el is None:
+            raise RuntimeError(f"{path}: no <{tag}> in SUMO's statistic output")
+        out.update({f"{tag}.{k}": el.get(k, "") for k in keys})
+    return out
 
 
-def _run_pair(spec: str) -> tuple[dict[str, float], dict[str, float]]:
-    """raw and env at the same time, one per core (for long scenarios on a 2-core machine)."""
-    procs = [
-        subprocess.Popen([sys.executable, "-c", code, spec], stdout=subprocess.PIPE, text=True)
-        for code in (_RAW, _ENV)
-    ]
-    outs = [p.communicate()[0] for p in procs]
-    if any(p.returncode for p in procs):
-        raise RuntimeError(f"benchmark subprocess failed for {spec}")
-    raw, env = (json.loads(o.strip().splitlines()[-1]) for o in outs)
-    return raw, env
+def run_variant(variant: str, spec: str, out: Path, index: int) -> dict[str, object]:
+    """One timed run in a subprocess; its wall time, start-up, traffic figures and load."""
+    stats = out / f"{spec.replace(':', '_')}_{variant}_{index}.statistics.xml"
+    code = _RAW if variant == "raw" else _ENV
+    mode = "no_e1" if variant == "env_no_e1" else "full"
+    load0 = os.getloadavg()[0]
+    done = subprocess.run([sys.executable, "-c", code, spec, str(stats), mode],
+                          capture_output=True, text=True)  # fmt: skip
+    if done.returncode:
+        raise RuntimeError(f"{variant} on {spec} failed (rc {done.returncode}):\n{done.stderr}")
+    row = json.loads(done.stdout.strip().splitlines()[-1])
+    return {"scenario": spec, "variant": variant, "repeat": index, **row,
+            "load_1min_before": load0, "load_1min_after": os.getloadavg()[0],
+            **traffic(stats)}  # fmt: skip
+
+
+def summarise(spec: str, runs: list[dict[str, object]]) -> dict[str, object]:
+    """Medians per variant, the ratios, and whether every run had the same traffic."""
+    by = {v: [r for r in runs if r["variant"] == v] for v in dict.fromkeys(r["variant"] for r in runs)}
+    med = {v: statistics.median(float(r["wall_s"]) for r in rs) for v, rs in by.items()}
+    sim_h = float(runs[0]["sim_s"]) / 3600.0
+    keys = [k for k in runs[0] if k.split(".")[0] in _TRAFFIC]
+    reference = {k: runs[0][k] for k in keys}
+    differing = sorted({k for r in runs for k in keys if r[k] != reference[k]})
+    row: dict[str, object] = {
+        "scenario": spec,
+        "sim_h": sim_h,
+        "runs_per_variant": len(by["raw"]),
+        "raw_startup_s": statistics.median(float(r["startup_s"]) for r in by["raw"]),
+    }
+    for v, wall in med.items():
+        row[f"{v}_s_per_sim_h"] = wall / sim_h
+    row["env_over_raw"] = med["env"] / med["raw"]
+    if "env_no_e1" in med:
+        row["env_no_e1_over_raw"] = med["env_no_e1"] / med["raw"]
+        row["e1_reading_share_of_raw"] = (med["env"] - med["env_no_e1"]) / med["raw"]
+    row["same_traffic"] = not differing
+    row["differing"] = " ".join(differing)
+    row.update({k: reference[k] for k in keys})
+    row["load_1min_range"] = (
+        f"{min(float(r['load_1min_before']) for r in runs):.2f}-"
+        f"{max(float(r['load_1min_after']) for r in runs):.2f}"
+    )
+    return row
+
+
+def _write_csv(path: Path, rows: list[dict[str, object]]) -> None:
+    fields = list(dict.fromkeys(k for r in rows for k in r))
+    with path.open("w", newline="", encoding="utf-8") as fh:
+        writer = csv.DictWriter(fh, fieldnames=fields)
+        writer.writeheader()
+        writer.writerows(rows)
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--scenarios", default="single,corridor:25,glendale")
-    parser.add_argument("--repeat", type=int, default=3)
-    parser.add_argument("--out", type=Path, default=Path("results/bench_world.csv"))
-    parser.add_argument(
-        "--concurrent",
-        action="store_true",
-        help="run raw and env side by side (needs 2 idle cores)",
-    )
+    parser.add_argument("--repeat", type=int, default=1)
+    parser.add_argument("--no-e1-variant", action="store_true",
+                        help="skip env_no_e1 (the run without the occupancy reading)")  # fmt: skip
+    parser.add_argument("--out", type=Path, default=Path("results/bench_world"))
     args = parser.parse_args()
     from tqdm import tqdm
 
     import networks
 
+    args.out.mkdir(parents=True, exist_ok=True)
+    variants = ["raw", "env"] + ([] if args.no_e1_variant else ["env_no_e1"])
     specs = [s for s in args.scenarios.split(",") if s]
-    for spec in specs:  # build outside the timed runs
+    for spec in specs:  # build the networks outside the timed runs
         networks.resolve(spec)
-    rows = []
-    bar = tqdm(total=2 * args.repeat * len(specs), desc="world overhead", unit="run")
+    machine = {
+        "platform": platform.platform(), "python": platform.python_version(),
+        "cpus": str(os.cpu_count()), "date": time.strftime("%Y-%m-%d %H:%M"),
+        "command": " ".join(sys.argv),
+    }  # fmt: skip
+    (args.out / "machine.json").write_text(json.dumps(machine, indent=1) + "\n")
+    runs, summary = [], []
+    bar = tqdm(total=len(variants) * args.repeat * len(specs), desc="world overhead", unit="run")
     for spec in specs:
-        raw, env = [], []
-        for _ in range(args.repeat):
-            if args.concurrent:
-                pair = _run_pair(spec)
-                raw.append(pair[0])
-                env.append(pair[1])
-                bar.update(2)
-                continue
-            raw.append(_run(_RAW, spec))
-            bar.update()
-            env.append(_run(_ENV, spec))
-            bar.update()
-        sim_h = raw[0]["sim_s"] / 3600
-        raw_s = statistics.median(r["wall_s"] for r in raw)
-        env_s = statistics.median(r["wall_s"] for r in env)
-        rows.append({
-            "scenario": spec, "sim_h": sim_h,
-            "raw_wall_s_per_sim_h": raw_s / sim_h, "env_wall_s_per_sim_h": env_s / sim_h,
-            "overhead_ratio": env_s / raw_s,
-        })  # fmt: skip
+        mine = []
+        for index in range(args.repeat):
+            for variant in variants:  # alternating, so slow drifts in the load hit every variant
+                bar.set_postfix_str(f"{spec} {variant}")
+                mine.append(run_variant(variant, spec, args.out, index))
+                bar.update()
+                _write_csv(args.out / "runs.csv", runs + mine)
+        runs += mine
+        summary.append(summarise(spec, mine))
+        _write_csv(args.out / "summary.csv", summary)
+        print(json.dumps(summary[-1]), flush=True)
     bar.close()
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    header = list(rows[0])
-    lines = [",".join(header)] + [",".join(f"{r[h]:.4g}" if isinstance(r[h], float) else str(r[h])
-                                           for h in header) for r in rows]  # fmt: skip
-    args.out.write_text("\n".join(lines) + "\n")
-    print(f"machine: {platform.machine()}, {platform.processor() or 'cpu'}, "
-          f"python {platform.python_version()}, {time.strftime('%Y-%m-%d')}")  # fmt: skip
-    for line in lines:
-        print(line)
+    print(f"wrote {args.out / 'summary.csv'} and {args.out / 'runs.csv'}")
 
 
 if __name__ == "__main__":
