@@ -28,7 +28,7 @@ from coordinator.model import DynamicsModel
 from coordinator.mpc.config import MPCConfig, MPCResult, MPCStatus
 from coordinator.mpc.problem import Problem, check_u_prev, rollout
 
-__all__ = ["CASADI_STEP", "IpoptMPC", "casadi_available"]
+__all__ = ["CASADI_STEP", "CasadiSQPMPC", "IpoptMPC", "casadi_available"]
 
 #: Name of the optional model method giving x(k+1) as a CasADi expression.
 CASADI_STEP = "casadi_step"
@@ -88,6 +88,21 @@ class IpoptMPC:
         model: DynamicsModel | None = None,
         ipopt_options: Mapping[str, object] | None = None,
     ) -> None:
+        opts: dict[str, object] = {"ipopt.print_level": 0, "ipopt.sb": "yes", "print_time": False}
+        opts.update({f"ipopt.{key}": value for key, value in (ipopt_options or {}).items()})
+        self._setup(step, n, m, config, model, "ipopt", opts)
+
+    def _setup(
+        self,
+        step: Callable[[Any, Any], Any],
+        n: int,
+        m: int,
+        config: MPCConfig | None,
+        model: DynamicsModel | None,
+        plugin: str,
+        opts: dict[str, object],
+    ) -> None:
+        """Build the NLP and its CasADi solver ``plugin`` with options ``opts``."""
         import casadi as ca
 
         self.config = config if config is not None else MPCConfig()
@@ -125,15 +140,8 @@ class IpoptMPC:
             f += ca.dot(rho1, s[:, stage]) + ca.dot(rho2 * s[:, stage], s[:, stage])
             state, v_last = x[:, stage], v[:, stage]
         w = ca.vertcat(ca.vec(v), ca.vec(x), ca.vec(s))
-        opts: dict[str, object] = {
-            "ipopt.print_level": 0,
-            "ipopt.sb": "yes",
-            "print_time": False,
-        }
-        for key, value in (ipopt_options or {}).items():
-            opts[f"ipopt.{key}"] = value
-        self._solver = ca.nlpsol("mpc_ref", "ipopt", {"x": w, "f": f, "g": ca.vertcat(*g),
-                                                      "p": par}, opts)  # fmt: skip
+        self._solver = ca.nlpsol("mpc_ref", plugin, {"x": w, "f": f, "g": ca.vertcat(*g),
+                                                     "p": par}, opts)  # fmt: skip
         inf = np.inf
         nv, nx = n_h * m, n_h * n
         self._lbw = np.concatenate([np.full(nv, pr.v_lo), np.full(nx, -inf), np.zeros(nx)])
@@ -143,7 +151,8 @@ class IpoptMPC:
             lbg += [np.zeros(n), pr.x_lo, np.full(n, -inf)]
             ubg += [np.zeros(n), np.full(n, inf), pr.x_hi]
         self._lbg, self._ubg = np.concatenate(lbg), np.concatenate(ubg)
-        self._prev: np.ndarray | None = None
+        self._prev: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+        self._last_rates: np.ndarray | None = None
 
     @classmethod
     def from_model(cls, model: DynamicsModel, config: MPCConfig | None = None,
@@ -164,6 +173,12 @@ class IpoptMPC:
     def reset(self) -> None:
         """Forget the previous solution (next solve starts cold)."""
         self._prev = None
+
+    @property
+    def last_rates(self) -> np.ndarray | None:
+        """Rates (veh/h, shape (N, m)) of the last solve as the NLP solver returned them, before
+        the plan is clipped into [r_min, r_max] (None before the first solve)."""
+        return None if self._last_rates is None else self._last_rates.copy()
 
     def solve(
         self,
@@ -225,13 +240,16 @@ class IpoptMPC:
         w0 = np.concatenate([v0.ravel(), xg.ravel(), sg.ravel()])
         sol = self._solver(x0=w0, lbx=self._lbw, ubx=self._ubw, lbg=self._lbg, ubg=self._ubg,
                            p=np.concatenate([x0, u_prev / su]))  # fmt: skip
-        stats = self._solver.stats()
+        try:
+            stats = self._solver.stats()
+        except RuntimeError as exc:  # seen with sqpmethod's eigen-clip convexification
+            stats = {"return_status": f"no solver statistics ({exc})".splitlines()[0]}
         w = np.asarray(sol["x"], dtype=float).ravel()
         nv, nx = n_h * m, n_h * n
         v = w[:nv].reshape(n_h, m)
         xs, ss = w[nv : nv + nx].reshape(n_h, n), w[nv + nx :].reshape(n_h, n)
         rs = stats.get("return_status", "unknown")
-        if rs in _IPOPT_OK:
+        if rs in _IPOPT_OK or (rs != "unknown" and bool(stats.get("success"))):
             status = MPCStatus.OPTIMAL
         elif rs == "Maximum_Iterations_Exceeded":
             status = MPCStatus.MAX_ITER
@@ -239,6 +257,7 @@ class IpoptMPC:
             status = MPCStatus.INFEASIBLE
         else:
             status = MPCStatus.SOLVER_ERROR
+        self._last_rates = v * su
         if np.all(np.isfinite(v)):
             self._prev = (v.copy(), xs.copy(), ss.copy())
             u = pr.clip_rates(v * su)
@@ -260,3 +279,58 @@ class IpoptMPC:
             solve_time=time.perf_counter() - t0,
             message=str(rs),
         )
+
+
+class CasadiSQPMPC(IpoptMPC):
+    """The same NLP solved by CasADi's own SQP (``sqpmethod``), a maintained second reference.
+
+    Parameters
+    ----------
+    step, n, m, config, model
+        As for :class:`IpoptMPC`.
+    qpsol : str
+        CasADi QP plugin for the subproblems (``"osqp"``, or CasADi's active-set ``"qrqp"``).
+    qpsol_options : mapping, optional
+        Options of the QP plugin (e.g. ``{"osqp": {"eps_abs": 1e-9}}`` for OSQP's own).
+    sqp_options : mapping, optional
+        Options of ``sqpmethod`` (e.g. ``{"max_iter": 100}``). Defaults: the exact Hessian of
+        the Lagrangian, not convexified (CasADi 3.8.2's ``convexify_strategy = "eigen-clip"``
+        fails in its statistics on these problems; a QP that is not convex is then reported
+        by the QP solver and the solve counts as failed), CasADi's filter line search; with
+        OSQP, tolerances of 1e-9 and polishing (OSQP's defaults, 1e-3, leave the SQP's dual
+        infeasibility above its tolerance, so it never reports convergence).
+
+    Raises
+    ------
+    ImportError
+        CasADi is not installed.
+    """
+
+    def __init__(
+        self,
+        step: Callable[[Any, Any], Any],
+        n: int,
+        m: int,
+        config: MPCConfig | None = None,
+        *,
+        model: DynamicsModel | None = None,
+        qpsol: str = "osqp",
+        qpsol_options: Mapping[str, object] | None = None,
+        sqp_options: Mapping[str, object] | None = None,
+    ) -> None:
+        if qpsol == "osqp":
+            accurate = {"eps_abs": 1e-9, "eps_rel": 1e-9, "max_iter": 100_000, "polishing": True}
+            quiet: dict[str, object] = {"osqp": {"verbose": False, **accurate}}
+        else:
+            quiet = {"print_iter": False, "print_header": False}
+        opts: dict[str, object] = {
+            "qpsol": qpsol,
+            "qpsol_options": {"error_on_fail": False, **quiet, **dict(qpsol_options or {})},
+            "print_header": False,
+            "print_iteration": False,
+            "print_status": False,
+            "print_time": False,
+            "error_on_fail": False,
+            **dict(sqp_options or {}),
+        }
+        self._setup(step, n, m, config, model, "sqpmethod", opts)
