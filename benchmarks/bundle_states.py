@@ -9,9 +9,9 @@ against the shipped models' (``networks/models``), so the states fit them.
 Usage (the bundled file, from the glendale ALINEA + dither runs that made the shipped models;
 seeds 109 and 110 were held out of their fit)::
 
-    python benchmarks/bundle_states.py /work/results/train_new/trajectories/alinea_seed10{8,9}.npz \\
-        /work/results/train_new/trajectories/alinea_seed110.npz \\
-        --out benchmarks/data/glendale_states.npz
+    T=/work/results/train_new/trajectories
+    python benchmarks/bundle_states.py $T/alinea_seed108.npz $T/alinea_seed109.npz \\
+        $T/alinea_seed110.npz --out benchmarks/data/glendale_states.npz
 """
 
 from __future__ import annotations

@@ -70,8 +70,9 @@ def bundled_states(path: Path) -> list[tuple[str, int, np.ndarray, np.ndarray]]:
     """(label, k, x(k) %, u(k-1) veh/h) of a bundled state file (``bundle_states.py``)."""
     with np.load(path, allow_pickle=False) as d:
         scenario = json.loads(str(d["meta"]))["scenario"]
+        rows = zip(d["seed"], d["k"], d["x0"], d["u_prev"], strict=True)
         return [(f"{scenario}/seed{int(s)}", int(k), x.astype(float), u.astype(float))
-                for s, k, x, u in zip(d["seed"], d["k"], d["x0"], d["u_prev"], strict=True)]  # fmt: skip
+                for s, k, x, u in rows]  # fmt: skip
 
 
 def recorded_states(paths: list[str]) -> list[tuple[str, int, np.ndarray, np.ndarray]]:
@@ -317,8 +318,12 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--states", type=Path, default=STATES, help="bundled state file")
     parser.add_argument("--trajectories", help="glob of trajectory npz (instead of --states)")
-    parser.add_argument("--models", nargs="*", default=None,
-                        help="model files (default: the shipped glendale SINDYc and DMDc)")
+    parser.add_argument(
+        "--models",
+        nargs="*",
+        default=None,
+        help="model files (default: the shipped glendale SINDYc and DMDc)",
+    )
     parser.add_argument("--anchors", default="osqp,qrqp",
                         help="QP solvers of CasADi's sqpmethod anchors, comma-separated "
                              "('' for none)")  # fmt: skip

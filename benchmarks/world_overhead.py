@@ -132,7 +132,8 @@ def run_variant(variant: str, spec: str, out: Path, index: int) -> dict[str, obj
 
 def summarise(spec: str, runs: list[dict[str, object]]) -> dict[str, object]:
     """Medians per variant, the ratios, and whether every run had the same traffic."""
-    by = {v: [r for r in runs if r["variant"] == v] for v in dict.fromkeys(r["variant"] for r in runs)}
+    variants = dict.fromkeys(r["variant"] for r in runs)
+    by = {v: [r for r in runs if r["variant"] == v] for v in variants}
     med = {v: statistics.median(float(r["wall_s"]) for r in rs) for v, rs in by.items()}
     sim_h = float(runs[0]["sim_s"]) / 3600.0
     keys = [k for k in runs[0] if k.split(".")[0] in _TRAFFIC]

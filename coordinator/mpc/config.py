@@ -197,6 +197,11 @@ class MPCConfig:
     osqp_scaling : int
         OSQP's Ruiz equilibration passes (0: none). OSQP redoes them on every matrix update,
         which is a third of the update's cost on glendale-sized problems.
+    qp_solver : str
+        ``"osqp"``: the QPs on OSQP directly (set up once, updated and warm started: the fast
+        path). Any other installed qpsolvers backend (e.g. ``"clarabel"``, ``"piqp"``,
+        ``"proxqp"``) solves each QP afresh through qpsolvers' ``Problem`` API, for
+        cross-checks (:mod:`coordinator.mpc.qp_cross`); the ``osqp_*`` settings do not apply.
     preset : str
         Name of the preset these settings came from (informational: ``"study"``, ``"rampnet"``
         or ``"custom"``).
@@ -274,6 +279,7 @@ class MPCConfig:
     osqp_rho: float = 0.1
     osqp_check_termination: int = 5
     osqp_scaling: int = 10
+    qp_solver: str = "osqp"
     preset: str = "study"
     ramp_queues: bool = False
     interval_s: float = 120.0
@@ -368,6 +374,10 @@ class MPCConfig:
         _check_positive("osqp_rho", self.osqp_rho)
         _check_int("osqp_check_termination", self.osqp_check_termination, 0)
         _check_int("osqp_scaling", self.osqp_scaling, 0)
+        if self.qp_solver != "osqp":
+            from coordinator.mpc.qp_cross import check_backend
+
+            check_backend(self.qp_solver)
         if not isinstance(self.osqp_polish, bool):
             raise ConfigError(f"osqp_polish must be a bool, got {self.osqp_polish!r}")
         if not isinstance(self.osqp_adaptive_rho, bool):

@@ -41,6 +41,7 @@ import scipy.sparse as sp
 
 from common.errors import ConfigError
 from coordinator.mpc.problem import Problem
+from coordinator.mpc.qp_cross import QpsolversQP
 
 __all__ = ["CondensedQP", "LinearisedQP", "QPSolution", "SparseQP", "make_qp"]
 
@@ -391,7 +392,8 @@ class LinearisedQP(abc.ABC):
     def _push(self, warm: tuple[np.ndarray, np.ndarray | None] | None) -> None:
         """Set OSQP up (first time / new masks) or update its values; apply the warm start."""
         if self._solver is None:
-            solver = osqp.OSQP()
+            backend = self.problem.config.qp_solver
+            solver = osqp.OSQP() if backend == "osqp" else QpsolversQP(backend)
             p_mat = sp.csc_matrix((self._p_data, self._p_ind, self._p_ptr), self._p_shape)
             a_mat = sp.csc_matrix((self._a_data, self._a_ind, self._a_ptr), self._a_shape)
             solver.setup(p_mat, self._q, a_mat, self._lo, self._hi, **self._settings)
