@@ -1,11 +1,14 @@
 """Run every fault case of the distributed runtime on one scenario and tabulate the outcome.
 
 The cases are the ones the test suite checks (``tests/rampnet/test_faults.py``) on a short
-`single` run; here they run on any scenario, e.g. the case study::
+`single` run; here they run on any scenario. An MPC controller without a model file takes the
+scenario's shipped model (``networks/models``: glendale) or the one bundled with this example
+(``examples/models``: a DMDc model of `single`, see ``examples/models/README.md``). The table in
+BENCHMARKS.md and the case study::
 
+    python examples/fault_matrix.py --scenario single --duration 1800 --burn-in 360 \\
+        --controller dmd-mpc --out results/faults_single
     python examples/fault_matrix.py --scenario glendale --controller dmd-mpc --out results/faults
-    python examples/fault_matrix.py --scenario single --duration 1200 --burn-in 360 \\
-        --controller dmd-mpc:model.json --out results/faults_single
 
 Each case is one ``rampnet launch`` with ``--inject``; a rogue publisher runs beside the
 ``rogue`` case. Written: one folder per case with its results and ``fault_report.md``, and
@@ -19,8 +22,11 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import os
+import platform
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pandas as pd
@@ -37,6 +43,17 @@ from rampnet.launch_config import LaunchConfig
 from rampnet.runner import run_episode
 
 ROGUE = Path(__file__).resolve().parent / "rogue_publisher.py"
+#: Models bundled with the examples, ``<scenario>_<kind>.json``.
+EXAMPLE_MODELS = Path(__file__).resolve().parent / "models"
+
+
+def default_model(scenario: str, kind: str) -> Path | None:
+    """The shipped model of a bundled scenario, else the example's own, else None."""
+    shipped = networks.bundled_model(scenario, kind)
+    if shipped is not None:
+        return shipped
+    own = EXAMPLE_MODELS / f"{scenario}_{kind}.json"
+    return own if own.is_file() else None
 
 
 def cases(meter: str, steps: int) -> dict[str, list[str]]:
@@ -68,10 +85,11 @@ def main() -> int:
     scenario = scenario.with_control(**changes) if changes else scenario
     spec = ControllerSpec.parse(args.controller)
     if spec.is_mpc and spec.model_path is None:
-        shipped = networks.bundled_model(scenario.name, MPC_KINDS[spec.law])
+        shipped = default_model(scenario.name, MPC_KINDS[spec.law])
         if shipped is None:
             parser.error(f"{args.controller} needs a model file for {scenario.name}")
         spec = dataclasses.replace(spec, model_path=shipped)
+    started = time.perf_counter()
     free = run_episode(scenario, spec, args.seed).metrics.tts_veh_h
     rows = []
     for name, inject in tqdm(cases(scenario.meter_ids[0], scenario.control.steps).items(),
@@ -120,6 +138,11 @@ def main() -> int:
         lines.append("| " + " | ".join(f"{v:.2f}" if isinstance(v, float) else str(v)
                                        for v in row) + " |")  # fmt: skip
     (args.out / "fault_matrix.md").write_text("\n".join(lines) + "\n")
+    machine = {"platform": platform.platform(), "python": platform.python_version(),
+               "cpus": os.cpu_count(), "date": time.strftime("%Y-%m-%d %H:%M"),
+               "command": " ".join(sys.argv), "model": str(spec.model_path),
+               "wall_s": round(time.perf_counter() - started, 1)}  # fmt: skip
+    (args.out / "machine.json").write_text(json.dumps(machine, indent=1) + "\n")
     print("\n".join(lines))
     return 0
 

@@ -113,3 +113,25 @@ def test_ipopt_from_a_given_plan_and_the_exact_hessian_sqp() -> None:
         assert polished.merit == pytest.approx(res.merit, rel=1e-3)
     with pytest.raises(ValueError):
         ipopt.solve(x0, u_prev, u_init=np.zeros((2, 6)))
+
+
+@pytest.mark.parametrize("qpsol", ["osqp", "qrqp"])
+def test_casadi_sqpmethod_reaches_ipopt_on_the_same_nlp(qpsol: str) -> None:
+    """CasADi's own SQP on IpoptMPC's NLP (the benchmark's second anchor) lands on IPOPT's
+    optimum; its rates as returned (before clipping) stay inside the bounds to 1e-6 veh/h."""
+    from coordinator.mpc.reference import CasadiSQPMPC
+
+    model = glendale_like_model(seed=3)
+    cfg = MPCConfig()
+    ipopt = IpoptMPC.from_model(model, cfg)
+    anchor = CasadiSQPMPC.from_model(model, cfg, qpsol=qpsol)
+    for x0, u_prev in _states(8, 6, 5, 21):
+        a, b = anchor.solve(x0, u_prev, warm=False), ipopt.solve(x0, u_prev, warm=False)
+        assert a.status is MPCStatus.OPTIMAL and b.status is MPCStatus.OPTIMAL, a.message
+        assert a.merit == pytest.approx(b.merit, rel=1e-6)
+        raw = anchor.last_rates
+        assert raw is not None and raw.shape == a.u_plan.shape
+        assert raw.min() >= cfg.r_min - 1e-6 and raw.max() <= cfg.r_max + 1e-6
+    failed = CasadiSQPMPC.from_model(model, cfg, qpsol=qpsol, sqp_options={"max_iter": 1})
+    res = failed.solve(*_states(8, 6, 1, 4)[0], warm=False)
+    assert res.status is not MPCStatus.OPTIMAL  # a failed solve says so
