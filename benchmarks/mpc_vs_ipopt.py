@@ -219,8 +219,10 @@ def summarise(records: list[dict], anchors: list[str]) -> list[dict]:
                 f"{key}_within_1pct": int(np.sum(cr[both] <= 1.01)),
                 f"{key}_worst_ratio": float(np.max(cr[both])) if both.any() else float("nan"),
                 f"{key}_best_ratio": float(np.min(cr[both])) if both.any() else float("nan"),
+                # over its successful solves (a failed solve's point means nothing)
                 f"{key}_rate_violation_max": float(np.nanmax(
-                    [r[f"{key}_rate_violation"] for r in rows])),
+                    [r[f"{key}_rate_violation"] for r in rows if r[f"{key}_ok"]]
+                )) if ok.any() else float("nan"),
                 **{f"{key}_{k}": v for k, v in _times(rows, f"{key}_s").items()},
                 f"{key}_statuses": " ".join(f"{k}:{v}" for k, v in
                                             Counter(r[f"{key}_status"] for r in rows).items()),
@@ -269,8 +271,9 @@ def markdown(summary: list[dict], anchors: list[str]) -> str:
         )
     if anchors:
         lines += ["", "| model | anchor | failed | within 1 % of IPOPT or lower | anchor / IPOPT "
-                  "best – worst | worst rampnet SQP / anchor | unclipped rate-bound violation "
-                  "(veh/h) | statuses |", "|---|---|---|---|---|---|---|---|"]  # fmt: skip
+                  "best – worst | worst rampnet SQP / anchor | unclipped rate-bound violation, "
+                  "successful solves (veh/h) | statuses |",
+                  "|---|---|---|---|---|---|---|---|"]  # fmt: skip
         for s in summary:
             for q in anchors:
                 key = f"casadi_{q}"
