@@ -1,4 +1,5 @@
-"""Independent reference solver: the same MPC NLP in CasADi, solved by IPOPT (``IpoptMPC``).
+"""Independent reference solvers: the same MPC NLP in CasADi, solved by IPOPT (``IpoptMPC``) or
+by CasADi's own SQP, ``sqpmethod`` (``CasadiSQPMPC``, with OSQP or qrqp for its QPs).
 
 Used by the tests and the speed benchmark to check the SQP; CasADi is imported only when this
 solver is built (it is a test extra, not a runtime dependency).
@@ -291,12 +292,13 @@ class CasadiSQPMPC(IpoptMPC):
     qpsol : str
         CasADi QP plugin for the subproblems (``"osqp"``, or CasADi's active-set ``"qrqp"``).
     qpsol_options : mapping, optional
-        Options of the QP plugin (e.g. ``{"osqp": {"eps_abs": 1e-9}}`` for OSQP's own).
+        Options of the QP plugin, over the defaults below (a key given replaces the default's:
+        ``{"osqp": {...}}`` replaces all of OSQP's own settings).
     sqp_options : mapping, optional
         Options of ``sqpmethod`` (e.g. ``{"max_iter": 100}``). Defaults: the exact Hessian of
         the Lagrangian, not convexified (CasADi 3.8.2's ``convexify_strategy = "eigen-clip"``
         fails in its statistics on these problems; a QP that is not convex is then reported
-        by the QP solver and the solve counts as failed), CasADi's filter line search; with
+        by the QP solver and the solve counts as failed), CasADi's default globalisation; with
         OSQP, tolerances of 1e-9 and polishing (OSQP's defaults, 1e-3, leave the SQP's dual
         infeasibility above its tolerance, so it never reports convergence).
 
