@@ -18,7 +18,8 @@ For each scenario, on the same SUMO inputs, options and seed, each variant in it
 Like for like: every timed span starts before ``libsumo.start`` and ends after the last step, so
 all variants include SUMO's start-up (network and route loading; reported separately for
 ``raw``) and none includes building the run files or closing SUMO. The same traffic is checked,
-not assumed: every run writes SUMO's own ``--statistic-output``, and the vehicles loaded,
+not assumed: every run writes SUMO's own ``--statistic-output`` (with
+``--duration-log.statistics`` for the trip statistics, in every variant), and the vehicles loaded,
 inserted, running, waiting, the teleports and the trip statistics (count, total duration, route
 length, waiting time) must be equal across the variants of a scenario (``same_traffic``; a
 difference is printed and the ratio is then not a clean overhead figure).
@@ -67,7 +68,7 @@ libsumo.start([sumo_binary(), "-n", str(scn.sumo.net),
                "--step-length", f"{dt:g}", "--begin", "0", "--end", f"{end:g}",
                "--seed", "1", "--no-step-log", "true", "--no-warnings", "true",
                "--duration-log.disable", "true", *scn.sumo.extra_args,
-               "--statistic-output", sys.argv[2]])
+               "--statistic-output", sys.argv[2], "--duration-log.statistics", "true"])
 for tls, state in states.items():
     libsumo.trafficlight.setRedYellowGreenState(tls, state)
 t1 = time.perf_counter()
@@ -83,7 +84,8 @@ import sim
 if sys.argv[3] == "no_e1":
     from sim.loop_reading import LoopIntervalReader
     LoopIntervalReader.after_step = lambda self, api, t_now_s: None
-env = sim.parallel_env(sys.argv[1], sumo_args=("--statistic-output", sys.argv[2]))
+env = sim.parallel_env(sys.argv[1], sumo_args=("--statistic-output", sys.argv[2],
+                                                "--duration-log.statistics", "true"))
 c = env.scenario.control
 t0 = time.perf_counter()
 env.reset(seed=1)
