@@ -20,7 +20,7 @@ the same rates at every step (from the two ``timeseries.parquet``) and reached t
 distributed run's measurement→applied latency p50/p99, plan share (MPC), the agents' peak memory
 and the start-up time (all processes up), and the machine's load.
 
-Run it under ``/work/bin/slot`` (the two sides run one after the other). Usage::
+The two sides run one after the other: one SUMO process at a time. Usage::
 
     python benchmarks/distributed_overhead.py --scenario glendale --controllers alinea \\
         --repeat 1 --out results/bench_distributed

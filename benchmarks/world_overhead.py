@@ -24,7 +24,7 @@ inserted, running, waiting, the teleports and the trip statistics (count, total 
 length, waiting time) must be equal across the variants of a scenario (``same_traffic``; a
 difference is printed and the ratio is then not a clean overhead figure).
 
-Run it under ``/work/bin/slot`` (one SUMO process at a time). Usage::
+The runs go one after the other: one SUMO process at a time. Usage::
 
     python benchmarks/world_overhead.py --scenarios single,corridor:25,glendale --repeat 1 \\
         --out results/bench_world
