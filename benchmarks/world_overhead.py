@@ -10,10 +10,11 @@ For each scenario, on the same SUMO inputs, options and seed, each variant in it
 * ``env``: the PettingZoo ParallelEnv over the whole run (burn-in + analysis window) with every
   meter at r_max (no red), with all its per-step measurement, including the E1-equivalent
   occupancy reading (:mod:`sim.loop_reading`), and per-interval actuation;
-* ``env_no_e1`` (unless ``--no-e1-variant``): the same env with the occupancy reading's per-step
-  work switched off (``LoopIntervalReader.after_step`` replaced by a no-op in that subprocess;
-  its occupancies are then wrong, the traffic is not affected): ``env`` − ``env_no_e1`` is what
-  the reading costs.
+* ``env_no_e1``: the same env with the occupancy reading's per-step work switched off
+  (``LoopIntervalReader.after_step`` replaced by a no-op in that subprocess; its occupancies are
+  then wrong, the traffic is not affected): ``env`` − ``env_no_e1`` is what the reading costs;
+* ``raw_steps`` (optional, ``--variants``): ``raw`` advanced one ``simulationStep()`` at a time
+  with no other call: what stepping from Python costs by itself.
 
 Like for like: every timed span starts before ``libsumo.start`` and ends after the last step, so
 all variants include SUMO's start-up (network and route loading; reported separately for
@@ -72,7 +73,11 @@ libsumo.start([sumo_binary(), "-n", str(scn.sumo.net),
 for tls, state in states.items():
     libsumo.trafficlight.setRedYellowGreenState(tls, state)
 t1 = time.perf_counter()
-libsumo.simulationStep(end)
+if sys.argv[3] == "steps":
+    for _ in range(round(end / dt)):
+        libsumo.simulationStep()
+else:
+    libsumo.simulationStep(end)
 wall = time.perf_counter() - t0
 libsumo.close()
 print(json.dumps({"wall_s": wall, "startup_s": t1 - t0, "sim_s": end}))
@@ -119,8 +124,8 @@ def traffic(path: Path) -> dict[str, str]:
 def run_variant(variant: str, spec: str, out: Path, index: int) -> dict[str, object]:
     """One timed run in a subprocess; its wall time, start-up, traffic figures and load."""
     stats = out / f"{spec.replace(':', '_')}_{variant}_{index}.statistics.xml"
-    code = _RAW if variant == "raw" else _ENV
-    mode = "no_e1" if variant == "env_no_e1" else "full"
+    code = _RAW if variant.startswith("raw") else _ENV
+    mode = {"env_no_e1": "no_e1", "raw_steps": "steps"}.get(variant, "full")
     load0 = os.getloadavg()[0]
     done = subprocess.run([sys.executable, "-c", code, spec, str(stats), mode],
                           capture_output=True, text=True)  # fmt: skip
@@ -149,9 +154,10 @@ def summarise(spec: str, runs: list[dict[str, object]]) -> dict[str, object]:
     }
     for v, wall in med.items():
         row[f"{v}_s_per_sim_h"] = wall / sim_h
-    row["env_over_raw"] = med["env"] / med["raw"]
-    if "env_no_e1" in med:
-        row["env_no_e1_over_raw"] = med["env_no_e1"] / med["raw"]
+    for v, wall in med.items():
+        if v != "raw":
+            row[f"{v}_over_raw"] = wall / med["raw"]
+    if "env" in med and "env_no_e1" in med:
         row["e1_reading_share_of_raw"] = (med["env"] - med["env_no_e1"]) / med["raw"]
     row["same_traffic"] = not differing
     row["differing"] = " ".join(differing)
@@ -175,8 +181,11 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--scenarios", default="single,corridor:25,glendale")
     parser.add_argument("--repeat", type=int, default=1)
-    parser.add_argument("--no-e1-variant", action="store_true",
-                        help="skip env_no_e1 (the run without the occupancy reading)")  # fmt: skip
+    parser.add_argument(
+        "--variants",
+        default="raw,env,env_no_e1",
+        help="comma-separated, raw first: raw, env, env_no_e1, raw_steps",
+    )
     parser.add_argument("--out", type=Path, default=Path("results/bench_world"))
     args = parser.parse_args()
     from tqdm import tqdm
@@ -184,7 +193,10 @@ def main() -> None:
     import networks
 
     args.out.mkdir(parents=True, exist_ok=True)
-    variants = ["raw", "env"] + ([] if args.no_e1_variant else ["env_no_e1"])
+    variants = [v for v in args.variants.split(",") if v]
+    unknown = set(variants) - {"raw", "env", "env_no_e1", "raw_steps"}
+    if unknown or not variants or variants[0] != "raw":
+        parser.error(f"--variants must start with raw and name known variants, got {variants}")
     specs = [s for s in args.scenarios.split(",") if s]
     for spec in specs:  # build the networks outside the timed runs
         networks.resolve(spec)
