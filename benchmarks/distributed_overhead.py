@@ -149,8 +149,9 @@ def main() -> int:
             "same_tts": all(p["tts_in_process_veh_h"] == p["tts_distributed_veh_h"]
                             for p in pairs),
             **{k: v for k, v in pairs[-1].items() if not k.endswith("wall_s")},
-            "load_1min_range": f"{min(p['load_1min_before'] for p in pairs):.2f}-"
-                               f"{max(p['load_1min_after'] for p in pairs):.2f}",
+            "load_1min_range": "{:.2f}-{:.2f}".format(
+                min(min(p["load_1min_before"], p["load_1min_after"]) for p in pairs),
+                max(max(p["load_1min_before"], p["load_1min_after"]) for p in pairs)),
         })  # fmt: skip
         with (args.out / "summary.csv").open("w", newline="") as fh:
             writer = csv.DictWriter(fh, list(rows[0]))

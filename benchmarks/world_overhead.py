@@ -162,10 +162,8 @@ def summarise(spec: str, runs: list[dict[str, object]]) -> dict[str, object]:
     row["same_traffic"] = not differing
     row["differing"] = " ".join(differing)
     row.update({k: reference[k] for k in keys})
-    row["load_1min_range"] = (
-        f"{min(float(r['load_1min_before']) for r in runs):.2f}-"
-        f"{max(float(r['load_1min_after']) for r in runs):.2f}"
-    )
+    loads = [float(r[k]) for r in runs for k in ("load_1min_before", "load_1min_after")]
+    row["load_1min_range"] = f"{min(loads):.2f}-{max(loads):.2f}"
     return row
 
 
