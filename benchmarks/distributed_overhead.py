@@ -57,7 +57,7 @@ def _window(args: argparse.Namespace) -> list[str]:
 
 
 def _timed(cmd: list[str], out: Path) -> float:
-    """Run ``cmd`` to its end; its wall time (s). Its output goes to ``out/command.log``."""
+    """Run ``cmd`` to its end; its wall time (s). Its output goes to ``<out>.log``."""
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
     with (out.parent / f"{out.name}.log").open("w") as log:
