@@ -28,6 +28,9 @@ penalties and linear cost (:class:`~coordinator.mpc.problem.Problem`).
 
 The sparsity structure (and the OSQP setup, i.e. the symbolic factorisation) is built once per
 mask pair; ``set_masks`` rebuilds it when a Jacobian grows a new nonzero.
+
+``MPCConfig.qp_solver`` other than ``"osqp"`` puts a qpsolvers backend in OSQP's place for
+cross-checks (:class:`coordinator.mpc.qp_cross.QpsolversQP`, same calls, a fresh solve each time).
 """
 
 from __future__ import annotations
