@@ -28,6 +28,9 @@ penalties and linear cost (:class:`~coordinator.mpc.problem.Problem`).
 
 The sparsity structure (and the OSQP setup, i.e. the symbolic factorisation) is built once per
 mask pair; ``set_masks`` rebuilds it when a Jacobian grows a new nonzero.
+
+``MPCConfig.qp_solver`` other than ``"osqp"`` puts a qpsolvers backend in OSQP's place for
+cross-checks (:class:`coordinator.mpc.qp_cross.QpsolversQP`, same calls, a fresh solve each time).
 """
 
 from __future__ import annotations
@@ -41,6 +44,7 @@ import scipy.sparse as sp
 
 from common.errors import ConfigError
 from coordinator.mpc.problem import Problem
+from coordinator.mpc.qp_cross import QpsolversQP
 
 __all__ = ["CondensedQP", "LinearisedQP", "QPSolution", "SparseQP", "make_qp"]
 
@@ -401,7 +405,8 @@ class LinearisedQP(abc.ABC):
     def _push(self, warm: tuple[np.ndarray, np.ndarray | None] | None) -> None:
         """Set OSQP up (first time / new masks) or update its values; apply the warm start."""
         if self._solver is None:
-            solver = osqp.OSQP()
+            backend = self.problem.config.qp_solver
+            solver = osqp.OSQP() if backend == "osqp" else QpsolversQP(backend)
             p_mat = sp.csc_matrix((self._p_data, self._p_ind, self._p_ptr), self._p_shape)
             a_mat = sp.csc_matrix((self._a_data, self._a_ind, self._a_ptr), self._a_shape)
             solver.setup(p_mat, self._q, a_mat, self._lo, self._hi, **self._settings)
