@@ -19,6 +19,7 @@ from common.errors import ConfigError
 from common.wire.bus import BRIDGE_GRACE_S, BusConfig
 from common.wire.faults import FaultSpec
 from coordinator.mpc import MPCConfig
+from coordinator.mpc.config import DEFAULT_PRESET
 from networks import ScenarioRef
 
 __all__ = ["PLANNERS", "CoordinatorConfig", "CoordinatorProcessConfig", "ModelKind", "PlannerKind"]
@@ -77,7 +78,7 @@ class CoordinatorConfig:
     library: Literal["full", "local"] = "full"
     bridge_grace_s: float = BRIDGE_GRACE_S
     mpc: MPCConfig | None = None
-    mpc_preset: Literal["study", "rampnet"] = "study"
+    mpc_preset: Literal["study", "rampnet"] = DEFAULT_PRESET
     planner: PlannerKind = "mpc"
     law_settings: Path | None = None
     queue_override: bool = False

@@ -21,19 +21,16 @@ from __future__ import annotations
 import dataclasses
 from collections.abc import Mapping
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any
 
 import numpy as np
 
 from common.errors import ConfigError
 from common.scenario import Scenario
-from coordinator.mpc.config import MPCConfig
+from coordinator.mpc.config import DEFAULT_PRESET, PRESETS, MPCConfig, PresetName
 
-__all__ = ["PRESETS", "PresetName", "RAMPNET", "mpc_config"]
+__all__ = ["DEFAULT_PRESET", "PRESETS", "PresetName", "RAMPNET", "mpc_config"]
 
-PresetName = Literal["study", "rampnet"]
-#: The presets' names.
-PRESETS: tuple[str, ...] = ("study", "rampnet")
 
 #: The ``rampnet`` preset's settings beyond what the scenario and model give.
 RAMPNET: Mapping[str, Any] = {

@@ -138,7 +138,7 @@ def _coordinator_config(config: LaunchConfig) -> CoordinatorConfig:
         refit_every=config.refit_every,
         bridge_grace_s=config.bridge_grace_s,
         mpc=spec.mpc_config,
-        mpc_preset=spec.mpc_preset,  # type: ignore[arg-type]
+        mpc_preset=spec.preset,  # type: ignore[arg-type]
     )
 
 

@@ -3,12 +3,12 @@
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import sys
 from collections.abc import Sequence
 from pathlib import Path
 
 from common.errors import ConfigError, RampnetError
+from coordinator.presets import DEFAULT_PRESET
 from rampnet.cli_args import positive_seconds, scenario_from_args
 from rampnet.cli_distributed import add_distributed_commands
 
@@ -96,10 +96,7 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     from rampnet.controllers import parse_controllers
 
     scenario = scenario_from_args(args)
-    controllers = [
-        dataclasses.replace(c, mpc_preset=args.mpc_preset) if c.is_mpc else c
-        for c in parse_controllers(args.controllers)
-    ]
+    controllers = [c.with_preset(args.mpc_preset) for c in parse_controllers(args.controllers)]
     if args.jobs < 1:
         raise ConfigError(f"--jobs must be >= 1, got {args.jobs}")
     output = run_comparison(
@@ -231,8 +228,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--mpc-preset",
         choices=["rampnet", "study"],
-        default="study",
-        help="MPC formulation of sindyc-mpc / dmd-mpc: the ramp-aware 'rampnet' or the study's",
+        default=None,
+        help="MPC formulation of sindyc-mpc / dmd-mpc without a preset in their spec "
+        "('sindyc-mpc@study'): the ramp-aware 'rampnet' or the study's (default: "
+        f"{DEFAULT_PRESET})",
     )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument(

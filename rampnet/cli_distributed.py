@@ -10,6 +10,7 @@ from pathlib import Path
 from typing import Any
 
 from common.errors import ConfigError
+from coordinator.presets import DEFAULT_PRESET
 from rampnet.cli_args import positive_seconds, scenario_from_args
 from rampnet.cli_processes import (
     HelpWithDefaults,
@@ -34,8 +35,7 @@ def _cmd_launch(args: argparse.Namespace) -> int:
     faults = FaultPlan.parse(args.inject or [], scenario.meter_ids)
     spec = ControllerSpec.parse(args.controller)
     given = {k: tuple(v) if isinstance(v, list) else v for k, v in given_flags(args).items()}
-    if spec.is_mpc:
-        spec = dataclasses.replace(spec, mpc_preset=args.mpc_preset)
+    spec = spec.with_preset(args.mpc_preset)
     if spec.is_mpc and spec.model_path is None and not given.get("learn_online"):
         shipped = networks.bundled_model(scenario.name, MPC_KINDS[spec.law])
         if shipped is not None:
@@ -80,8 +80,10 @@ def _add_launch(sub: Any) -> None:
     p.add_argument(
         "--mpc-preset",
         choices=["rampnet", "study"],
-        default="study",
-        help="MPC formulation of sindyc-mpc / dmd-mpc: the ramp-aware 'rampnet' or the study's",
+        default=None,
+        help="MPC formulation of sindyc-mpc / dmd-mpc without a preset in their spec "
+        "('sindyc-mpc@study'): the ramp-aware 'rampnet' or the study's (default: "
+        f"{DEFAULT_PRESET})",
     )
     p.add_argument(
         "--controller",

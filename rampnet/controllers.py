@@ -92,8 +92,9 @@ class ControllerSpec:
         ``policy`` controller.
     mpc_config : MPCConfig or None
         MPC settings (None: those of ``mpc_preset`` for the scenario and model file).
-    mpc_preset : str
-        The MPC preset (:mod:`coordinator.presets`) when ``mpc_config`` is None.
+    mpc_preset : str or None
+        The MPC preset (:mod:`coordinator.presets`) when ``mpc_config`` is None, as named in the
+        spec (``sindyc-mpc@study``); None: the default (:data:`coordinator.presets.DEFAULT_PRESET`).
     settings_path : Path or None
         TOML file of a network law: HERO's parameters or METALINE's gains (None: defaults).
     """
@@ -104,8 +105,22 @@ class ControllerSpec:
     queue_override: bool = False
     model_path: Path | None = None
     mpc_config: MPCConfig | None = None
-    mpc_preset: str = "study"
+    mpc_preset: str | None = None
     settings_path: Path | None = None
+
+    @property
+    def preset(self) -> str:
+        """The MPC preset this controller plans with (the named one or the default)."""
+        from coordinator.presets import DEFAULT_PRESET
+
+        return self.mpc_preset or DEFAULT_PRESET
+
+    def with_preset(self, preset: str | None) -> ControllerSpec:
+        """This spec with MPC preset ``preset`` if it is an MPC that names none (``--mpc-preset``);
+        else unchanged."""
+        if preset is None or not self.is_mpc or self.mpc_preset is not None:
+            return self
+        return dataclasses.replace(self, mpc_preset=preset)
 
     @property
     def is_mpc(self) -> bool:
@@ -134,11 +149,21 @@ class ControllerSpec:
         label = text.strip()
         body, override = (label[:-2], True) if label.endswith("+q") else (label, False)
         name, _, arg = body.partition(":")
-        if name in MPC_KINDS:
+        if name.partition("@")[0] in MPC_KINDS:
+            from coordinator.presets import PRESETS
+
+            head, at, preset = body.rpartition("@")
+            if at and preset not in PRESETS:
+                raise ConfigError(
+                    f"controller {label!r}: unknown MPC preset {preset!r}; choose from "
+                    f"{list(PRESETS)}"
+                )
+            name, _, arg = (head if at else body).partition(":")
             model = Path(arg) if arg else None
             if model is not None and not model.is_file():
                 raise ConfigError(f"controller {label!r}: model file {arg!r} does not exist")
-            return cls(label=label, law=name, queue_override=override, model_path=model)
+            return cls(label=label, law=name, queue_override=override, model_path=model,
+                       mpc_preset=preset if at else None)  # fmt: skip
         if name == _POLICY:
             if override or not (arg and Path(arg).is_file()):
                 raise ConfigError(f"controller {label!r}: needs an existing policy file, "
@@ -181,7 +206,7 @@ class ControllerSpec:
         (:func:`coordinator.presets.mpc_config`)."""
         from coordinator.presets import mpc_config
 
-        return mpc_config(self.mpc_preset, scenario, self.model_path if self.is_mpc else None)
+        return mpc_config(self.preset, scenario, self.model_path if self.is_mpc else None)
 
     def build(self, scenario: Scenario) -> StepController:
         """A fresh controller for ``scenario`` (laws in scenario order)."""

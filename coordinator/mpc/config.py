@@ -50,7 +50,23 @@ import numpy as np
 
 from common.errors import ConfigError
 
-__all__ = ["START_NAMES", "MPCConfig", "MPCResult", "MPCStatus", "Weight", "study"]
+__all__ = [
+    "DEFAULT_PRESET",
+    "PRESETS",
+    "START_NAMES",
+    "MPCConfig",
+    "MPCResult",
+    "MPCStatus",
+    "PresetName",
+    "Weight",
+    "study",
+]
+
+#: The MPC presets' names (built in :mod:`coordinator.presets`).
+PresetName = Literal["study", "rampnet"]
+PRESETS: tuple[str, ...] = ("study", "rampnet")
+#: The preset of ``sindyc-mpc`` and ``dmd-mpc`` when none is named.
+DEFAULT_PRESET: PresetName = "study"
 
 #: Names of the SQP's alternative initial plans (``MPCConfig.starts``).
 START_NAMES = frozenset({"held", "r_min", "r_max", "mid"})

@@ -137,3 +137,27 @@ def test_metaline_with_queue_override(corridor) -> None:
     assert raised.sources == ("metaline",) * 3
     ((meter, note),) = raised.notes
     assert meter == "M1" and "queue override active" in note and "metaline rate 550" in note
+
+
+def test_mpc_preset_in_the_spec(tmp_path: Path) -> None:
+    from coordinator.presets import DEFAULT_PRESET
+
+    model = tmp_path / "m.json"
+    model.write_text("{}")
+    plain = ControllerSpec.parse("sindyc-mpc")
+    assert plain.mpc_preset is None and plain.preset == DEFAULT_PRESET
+    named = ControllerSpec.parse("sindyc-mpc@rampnet")
+    assert (named.law, named.model_path, named.preset) == ("sindyc-mpc", None, "rampnet")
+    assert named.label == "sindyc-mpc@rampnet"
+    with_model = ControllerSpec.parse(f"dmd-mpc:{model}@study")
+    assert (with_model.law, with_model.model_path, with_model.preset) == ("dmd-mpc", model, "study")
+    with pytest.raises(ConfigError, match="unknown MPC preset 'fast'"):
+        ControllerSpec.parse("sindyc-mpc@fast")
+    with pytest.raises(ConfigError, match="does not exist"):
+        ControllerSpec.parse(f"sindyc-mpc:{tmp_path / 'none.json'}@study")
+
+
+def test_the_cli_preset_fills_in_only_mpc_specs_without_one() -> None:
+    specs = [ControllerSpec.parse(t) for t in ("sindyc-mpc", "sindyc-mpc@study", "alinea")]
+    assert [s.with_preset("rampnet").mpc_preset for s in specs] == ["rampnet", "study", None]
+    assert [s.with_preset(None).preset for s in specs[:2]] == [specs[0].preset, "study"]
