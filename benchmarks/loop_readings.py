@@ -7,7 +7,8 @@ writing SUMO's E1 file into ``--out``, and compares per loop and interval
   ``getLastIntervalOccupancy`` (the reading rampnet used before) against the file's;
 * vehicle count and mean speed: the world's against the file's ``nVehContrib`` and ``speed``.
 
-Writes ``loop_readings.csv`` (one row per loop and interval) and prints the agreement::
+Writes ``loop_readings.csv`` (one row per loop and interval) and the agreement to
+``loop_readings.txt`` (and the terminal)::
 
     python benchmarks/loop_readings.py --scenario glendale --seed 1 --out results/loops_glendale
 """
@@ -74,20 +75,25 @@ def main() -> int:
     congested = table["file_occupancy_pct"] > 25.0
     passed = table["file_count_veh"] > 0
     speed = (table["speed_m_s"] - table["file_speed_m_s"]).abs()[passed]
-    print(f"{args.scenario} seed {args.seed}: {len(table)} loop-intervals, "
-          f"{int(congested.sum())} with file occupancy > 25 %, wall {wall:.0f} s")  # fmt: skip
-    print(f"occupancy, world vs file: max |d| {ours.max():.4f}, mean {ours.mean():.4f} points")
-    print(f"occupancy, TraCI interval value vs file: max |d| {traci.max():.2f}, mean "
-          f"{traci.mean():.2f}, mean where congested {traci[congested].mean():.2f}, share > 10 "
-          f"points {100 * (traci > 10).mean():.1f} %")  # fmt: skip
-    print(f"counts equal in {100 * (table['count_veh'] == table['file_count_veh']).mean():.1f} % "
-          f"of loop-intervals; speed max |d| {speed.max():.4f} m/s")  # fmt: skip
+    counts_equal = 100 * (table["count_veh"] == table["file_count_veh"]).mean()
+    lines = [
+        f"{args.scenario} seed {args.seed}: {len(table)} loop-intervals, "
+        f"{int(congested.sum())} with file occupancy > 25 %, wall {wall:.0f} s",
+        f"occupancy, world vs file: max |d| {ours.max():.4f}, mean {ours.mean():.4f} points",
+        f"occupancy, TraCI interval value vs file: max |d| {traci.max():.2f}, mean "
+        f"{traci.mean():.2f}, mean where congested {traci[congested].mean():.2f}, share > 10 "
+        f"points {100 * (traci > 10).mean():.1f} %",
+        f"counts equal in {counts_equal:.1f} % of loop-intervals; speed max |d| "
+        f"{speed.max():.4f} m/s",
+    ]
     worst = table.loc[traci.idxmax()]
-    print(
+    lines.append(
         f"worst TraCI interval: {worst['loop']} ending {worst['t_end_s']:g} s: file "
         f"{worst['file_occupancy_pct']:.1f} %, TraCI {worst['traci_interval_occupancy_pct']:.1f} "
         f"%, world {worst['occupancy_pct']:.1f} %"
     )
+    (args.out / "loop_readings.txt").write_text("\n".join(lines) + "\n")
+    print("\n".join(lines))
     return 0 if ours.max() < 0.1 and np.all(table["count_veh"] == table["file_count_veh"]) else 1
 
 
