@@ -42,7 +42,7 @@ applied rate if its occupancy is the bad value; with queue control if its queue 
 are good) and the decision's note names the bad values. A master whose upstream neighbour is
 such a ramp cannot recruit past it and says so in its note.
 
-Defaults: K_R = 70 veh/h/% is the study's ALINEA gain (DESIGN.md). The papers give the master's
+Defaults: K_R = 70 veh/h/% is the study's ALINEA gain. The papers give the master's
 activation and deactivation as thresholds on the relative queue with hysteresis, and the
 mainline condition as occupancy near critical; their numeric values are site parameters, tuned
 per site, so the defaults here (activation at 30 % of storage, release below 15 %, mainline at

@@ -1,7 +1,7 @@
 """MPC presets: the whole MPC configuration of a controller, built from its scenario and model.
 
 ``study``
-    The study's formulation unchanged (DESIGN.md "Identification and MPC"): occupancy tracking
+    The study's formulation unchanged (the paper cited in README): occupancy tracking
     with Q = P = I, R = 0, N = 4, soft bounds 0..80 %, the scenario's target (its uniform ô, or
     per-station targets when the scenario says ``target = "auto"``).
 ``rampnet``

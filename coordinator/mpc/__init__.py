@@ -1,14 +1,14 @@
 """Model predictive control of the ramp meters: the public entry point.
 
-The study's MPC (DESIGN.md "Identification and MPC"): quadratic tracking of the desired
+The study's MPC (the paper cited in README, its MPC section): quadratic tracking of the desired
 occupancy ô over a horizon of N control steps with a terminal weight, a rate-change penalty,
 soft occupancy bounds and hard rate bounds, on an identified
 :class:`~coordinator.model.DynamicsModel`.
 
-* :class:`SQPMPC` (``sindyc-mpc``): SQP over OSQP for a nonlinear model (:mod:`.mpc_sqp`).
-* :class:`LinearMPC` (``dmd-mpc``): one QP per step for an affine model (:mod:`.mpc_linear`).
+* :class:`SQPMPC` (``sindyc-mpc``): SQP over OSQP for a nonlinear model (:mod:`.sqp`).
+* :class:`LinearMPC` (``dmd-mpc``): one QP per step for an affine model (:mod:`.linear`).
 * :class:`MPCConfig`, :class:`MPCResult`, :class:`MPCStatus`: settings and outcome
-  (:mod:`.mpc_config`).
+  (:mod:`.config`).
 * The CasADi/IPOPT reference lives in :mod:`coordinator.mpc.reference` (imported on use only).
 
 Typical use::

@@ -18,7 +18,7 @@ convex when R = 0 and, at the default 1e-5, costs at most ~3e-3 per meter and st
 200 → 1800 veh/h swing: negligible against the tracking cost.
 
 Ramp-aware options (all off in the study's formulation, :func:`study`; see
-:mod:`coordinator.mpc.presets` for the ``rampnet`` preset):
+:mod:`coordinator.presets` for the ``rampnet`` preset):
 
 * ``ramp_queues``: the state becomes [occupancies (n), ramp queues w (m, veh)] with
   w_{l+1} = w_l + T (d − q_l), T = ``interval_s``, the ramp demand d estimated from the counts
@@ -473,7 +473,7 @@ class MPCConfig:
 
 
 def study(**changes: object) -> MPCConfig:
-    """The study's formulation (DESIGN.md "Identification and MPC"), with ``changes`` applied.
+    """The study's formulation (the paper cited in README), with ``changes`` applied.
 
     Q = P = I, R = 0, N = 4, uniform target 15 %, 0 <= x <= 80 % soft, no ramp states.
     """
