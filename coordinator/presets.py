@@ -1,16 +1,17 @@
 """MPC presets: the whole MPC configuration of a controller, built from its scenario and model.
 
 ``study``
-    The study's formulation unchanged (the paper cited in README): occupancy tracking
-    with Q = P = I, R = 0, N = 4, soft bounds 0..80 %, the scenario's target (its uniform ô, or
+    The study's formulation unchanged (the paper cited in README): occupancy tracking with
+    Q = P = I, R = 0, N = 4, soft bounds 0..80 %, the scenario's target (its uniform ô, or
     per-station targets when the scenario says ``target = "auto"``).
 ``rampnet``
-    The ramp-aware formulation (:mod:`coordinator.mpc.config`): ramp queue states with the
-    meters' storage as soft bounds, the economic objective (predicted total time spent on the
-    mainline and in the ramp queues), per-station critical occupancies from the model file as
-    soft occupancy ceilings, a rate-change penalty, offset-free prediction, and a longer horizon
-    with move blocking. Its values are the ones BENCHMARKS.md ("Coordination that pays") chose on
-    tuning seeds.
+    The study's tracking, made ramp-aware (:mod:`coordinator.mpc.config`): per metered ramp a
+    queue state w (vehicles on the ramp plus those waiting to enter, w_{k+1} = w_k + T (d_k −
+    q_k), demand estimated from the counts), with the ramp's storage (the scenario's
+    ``queue_limit_veh``, else the ramp length's) as a soft upper bound wherever the meter can
+    serve the ramp's demand, at ``queue_penalty`` per vehicle over. Chosen on tuning seeds 201
+    and 202 among the options BENCHMARKS.md ("Coordination that pays") lists: offset-free
+    prediction, the economic TTS objective and the longer blocked horizon lost there.
 
 Both the in-process runner and the coordinator process build their MPC here, so a preset means
 the same thing in ``rampnet compare`` and ``rampnet launch``.
@@ -32,20 +33,11 @@ from coordinator.mpc.config import DEFAULT_PRESET, PRESETS, MPCConfig, PresetNam
 __all__ = ["DEFAULT_PRESET", "PRESETS", "PresetName", "RAMPNET", "mpc_config"]
 
 
-#: The ``rampnet`` preset's settings beyond what the scenario and model give.
+#: The ``rampnet`` preset's settings beyond the study's and what the scenario gives.
 RAMPNET: Mapping[str, Any] = {
-    "horizon": 8,
-    "move_blocks": (1, 1, 2, 4),
-    "r_weight": 2.0e-5,
     "ramp_queues": True,
     "queue_penalty": 5.0,
-    "tts_weight": 1.0,
-    "q_weight": 0.0,
-    "p_weight": 0.0,
-    "slack_penalty": 20.0,
-    "slack_penalty_quadratic": 1.0,
-    "offset_free": True,
-    "offset_filter": 0.5,
+    "queue_limits_where": "servable",
 }
 
 
@@ -100,35 +92,28 @@ def mpc_config(
         "r_max": control.r_max_veh_h,
         "interval_s": float(control.interval_s),
     }
-    if preset == "study":
-        from coordinator.identification.model_io import station_targets
+    from coordinator.identification.model_io import station_targets
 
-        base["target"] = (
-            control.target_occupancy_pct
-            if control.target != "auto"
-            else tuple(station_targets(scenario, path))
-        )
-    else:
+    base["target"] = (
+        control.target_occupancy_pct
+        if control.target != "auto"
+        else tuple(station_targets(scenario, path))
+    )
+    if preset == "rampnet":
         from networks.geometry import scenario_geometry
 
         geometry = scenario_geometry(scenario)
-        saved = _model_targets(path)
-        target = (
-            np.full(len(scenario.stations), control.target_occupancy_pct)
-            if saved is None
-            else saved[0]
-        )
         limits = [
             meter.queue_limit_veh if meter.queue_limit_veh is not None else float(storage)
             for meter, storage in zip(scenario.meters, geometry.storage_veh, strict=True)
         ]
         base.update(RAMPNET)
+        # the economic terms' data, for overrides that switch them on (tts_weight, ...)
         base.update(
-            target=tuple(target),
-            x_max=tuple(np.maximum(target, 1.0)),
             queue_limits=tuple(float(v) for v in limits),
             vehicles_per_pct=tuple(geometry.vehicles_per_pct),
         )
+        saved = _model_targets(path)
         if saved is not None and np.all(saved[2] > 0):
             base.update(fd_critical_pct=tuple(saved[1]), fd_capacity_veh_h=tuple(saved[2]))
     if overrides:
