@@ -39,8 +39,8 @@ def main() -> int:
     rows = []
     started = time.perf_counter()
     with World(scenario, output_dir=args.out) as world:
-        loop_api = world._backend.api.inductionloop  # TraCI's own interval value, beside ours
         m = world.reset(seed=args.seed)
+        loop_api = world._backend.api.inductionloop  # TraCI's own interval value, beside ours
         while True:
             r = world.last_loop_readings
             for j, loop in enumerate(loops):
