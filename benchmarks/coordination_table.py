@@ -66,8 +66,8 @@ def ramp_figures(timeseries: pd.DataFrame, storage: dict[str, float]) -> pd.Data
             {
                 "controller": controller,
                 "seed": seed,
-                "mean_ramp_queue_veh": runs["total_queue_veh"].mean(),
-                "max_ramp_queue_veh": runs["total_queue_veh"].max(),
+                "mean_total_queue_veh": runs["total_queue_veh"].mean(),
+                "max_total_queue_veh": runs["total_queue_veh"].max(),
                 "max_queue_over_storage": (runs["total_queue_veh"] / runs["storage_veh"]).max(),
                 "final_backlog_veh": final["backlog_veh"].sum(),
             }
@@ -133,7 +133,7 @@ def coordination_table(
             f"| {'—' if same else _ci(d_tts, ref.loc[seeds, 'tts_veh_h'])} "
             f"| {_pm(runs['throughput_veh'], 0)} "
             f"| {'—' if same else _ci(d_thr, ref.loc[seeds, 'throughput_veh'], 0)} "
-            f"| {_pm(runs['mean_ramp_queue_veh'], 0)} / {_pm(runs['max_ramp_queue_veh'], 0)} "
+            f"| {_pm(runs['mean_total_queue_veh'], 0)} / {_pm(runs['max_total_queue_veh'], 0)} "
             f"| {_pm(runs['max_queue_over_storage'], 2)} | {_pm(runs['final_backlog_veh'], 0)} "
             f"| {_pm(runs['mean_ramp_delay_s'])} | {_pm(runs['mean_occ_dev_pct'], 2)} "
             f"| {'—' if gain is None else _pm(gain, 0)} |"

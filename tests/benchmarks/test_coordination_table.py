@@ -53,10 +53,10 @@ def test_table_pairs_by_seed_and_reads_the_ramp_side() -> None:
                           + _meters("mpc", [5, 40, 20]))  # fmt: skip
     ramps = table.ramp_figures(series, {"M1": 40.0})
     mpc = ramps[(ramps.controller == "mpc") & (ramps.seed == 1)].iloc[0]
-    assert mpc.max_ramp_queue_veh == 42.0  # 40 on the ramp + 2 waiting at k = 1
+    assert mpc.max_total_queue_veh == 42.0  # 40 on the ramp + 2 waiting at k = 1
     assert mpc.max_queue_over_storage == pytest.approx(1.05)
     assert mpc.final_backlog_veh == 4.0
-    assert mpc.mean_ramp_queue_veh == pytest.approx((5 + 42 + 24) / 3)
+    assert mpc.mean_total_queue_veh == pytest.approx((5 + 42 + 24) / 3)
     text, frame = table.coordination_table(summary, ramps, "alinea", "none")
     row = frame[(frame.controller == "mpc") & (frame.seed == 2)].iloc[0]
     assert row.d_tts_vs_reference_veh_h == pytest.approx(-3.0)
