@@ -67,6 +67,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 import scipy.sparse as sp
@@ -75,7 +76,7 @@ from common.errors import ConfigError
 from coordinator.model import DynamicsModel
 from coordinator.mpc.config import MPCConfig, MPCResult, MPCStatus
 from coordinator.mpc.problem import Problem, check_u_prev, rollout
-from coordinator.mpc.qp import make_qp
+from coordinator.mpc.qp import QPSolution, make_qp
 
 __all__ = ["SQPMPC", "JACOBIAN_SPARSITY", "Curvature", "model_curvature", "probe_sparsity"]
 
@@ -248,6 +249,117 @@ def _convexify_shift(w: np.ndarray) -> np.ndarray:
     return out
 
 
+class _Linearisation(NamedTuple):
+    """The QP's dynamics x_{l+1} = A_l x_l + B_l v_l + c_l at a run's stage points.
+
+    Attributes
+    ----------
+    a : ndarray, shape (N, n, n)
+        State Jacobians A_l (a[0] unused: x_0 is fixed).
+    b : ndarray, shape (N, n, m)
+        Input Jacobians in % per scaled rate unit (B_l s_u).
+    c : ndarray, shape (N, n)
+        Offsets (%), with A_0 x_0 folded into c[0].
+    """
+
+    a: np.ndarray
+    b: np.ndarray
+    c: np.ndarray
+
+
+class _Trial(NamedTuple):
+    """A candidate iterate along the QP step.
+
+    Attributes
+    ----------
+    x : ndarray, shape (N+1, n)
+        States (%), x[0] = x0: the rollout of ``u`` in single shooting, the step's
+        interpolation in multiple shooting.
+    u : ndarray, shape (N, m)
+        Rates (veh/h), inside [r_min, r_max].
+    f : ndarray, shape (N, n)
+        The model's F(x_l, u_l) along them (x[1:] in single shooting).
+    base : float
+        Merit of (x, u) without the defect penalty.
+    merit : float
+        ``base`` plus ν Σ |defects| (equal to ``base`` in single shooting).
+    """
+
+    x: np.ndarray
+    u: np.ndarray
+    f: np.ndarray
+    base: float
+    merit: float
+
+
+class _Plan(NamedTuple):
+    """What a run offers as the solve's answer: rates ``u`` (N, m, veh/h), their rollout ``x``
+    (N+1, n, %) and its merit (inf when not finite)."""
+
+    u: np.ndarray
+    x: np.ndarray
+    merit: float
+
+
+@dataclass(frozen=True, eq=False)
+class _Step:
+    """The QP's step from a run's iterate and what the QP model predicts of it.
+
+    Attributes
+    ----------
+    v : ndarray, shape (N, m)
+        The iterate's scaled rates u / s_u.
+    dv : ndarray, shape (N, m)
+        The step to the QP's rates (clipped into the rate box), in scaled rates.
+    x_qp : ndarray, shape (N, n)
+        The QP's linear prediction of the states x_1..x_N under v + dv (%).
+    model_merit : float
+        The QP model's merit at the full step.
+    merit : float
+        The iterate's merit (with the defect penalty as raised for this step).
+    predicted : float
+        Predicted decrease ``merit - model_merit``.
+    size : float
+        Largest rate change of the full step (veh/h).
+    mu : ndarray or None
+        The QP's soft-bound multipliers (exact Hessian or multiple shooting only).
+    consistent : bool
+        The iterate's states are dynamically consistent (single shooting, or every defect
+        below ``tol_defect``).
+    """
+
+    v: np.ndarray
+    dv: np.ndarray
+    x_qp: np.ndarray
+    model_merit: float
+    merit: float
+    predicted: float
+    size: float
+    mu: np.ndarray | None
+    consistent: bool
+
+
+class _Globalised(NamedTuple):
+    """The globalisation's answer to a QP step.
+
+    Attributes
+    ----------
+    trial : _Trial or None
+        The point to move to; None when no acceptable point was found.
+    alpha : float
+        Its step length (1 for the trust region).
+    retry : bool
+        The trust region shrank: solve the QP again at the same linearisation.
+    radius : float
+        The trust radius the QP was solved with (scaled rates; inf without a trust region).
+    """
+
+    trial: _Trial | None
+    alpha: float
+    retry: bool
+    radius: float
+
+
 class _Run:
     """The state of one SQP run from one initial plan (advanced in slices, see ``solve``)."""
 
@@ -263,7 +375,7 @@ class _Run:
         self.start = start
         self.mu = mu
         self.last: tuple[np.ndarray, np.ndarray] | None = None
-        self.lin: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+        self.lin: _Linearisation | None = None
         self.blocks: np.ndarray | None = None
         self.w_ref: np.ndarray | None = None
         self.p: np.ndarray | None = None
@@ -272,7 +384,7 @@ class _Run:
         self.iterations = self.qp_iterations = 0
         self.status, self.message = MPCStatus.MAX_ITER, "iteration cap reached"
         self.done = False
-        self.final: tuple[np.ndarray, np.ndarray, float] | None = None
+        self.final: _Plan | None = None
 
     @property
     def converged(self) -> bool:
@@ -280,6 +392,11 @@ class _Run:
 
     def stop(self, status: MPCStatus, message: str) -> None:
         self.status, self.message, self.done = status, message, True
+
+    def move_to(self, trial: _Trial, last: tuple[np.ndarray, np.ndarray] | None) -> None:
+        """Make ``trial`` the iterate; ``last`` is the QP solution it came from."""
+        self.x, self.u, self.f, self.base, self.merit = trial
+        self.last = last
 
 
 class SQPMPC:
@@ -337,7 +454,7 @@ class SQPMPC:
         self._random_plans = [rng.uniform(cfg.r_min, cfg.r_max, (pr.horizon, pr.m))
                               for _ in range(cfg.random_starts)]  # fmt: skip
         self._prev_plan: np.ndarray | None = None
-        self._qp_lin: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+        self._qp_lin: _Linearisation | None = None
 
     @property
     def n(self) -> int:
@@ -367,9 +484,7 @@ class SQPMPC:
         self._prev_plan = None
 
     # -- helpers ------------------------------------------------------------------------------
-    def _linearise(
-        self, x: np.ndarray, u: np.ndarray, f: np.ndarray
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+    def _linearise(self, x: np.ndarray, u: np.ndarray, f: np.ndarray) -> _Linearisation | None:
         """A_l, scaled B_l and offsets c_l at the stage points; None if a value is not finite.
 
         ``x`` (N+1, n) are the iterate's states (x[0] = x0), ``f`` (N, n) the model's F(x_l, u_l)
@@ -394,7 +509,7 @@ class SQPMPC:
             new_b = (b_s != 0).any(axis=0) & ~qp.mask_b
             if new_a.any() or new_b.any():
                 qp.set_masks(qp.mask_a | new_a, qp.mask_b | new_b)
-        return a_s, b_s, c
+        return _Linearisation(a_s, b_s, c)
 
     def _step_values(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
         """F(x_l, u_l) for l = 0..N-1, shape (N, n)."""
@@ -628,7 +743,9 @@ class SQPMPC:
                 if run is not None:
                     self._advance(run, x0, u_prev, min(cfg.screen_iter, cfg.max_iter))
                     runs.append(run)
-            ranked = sorted(runs, key=lambda r: (not r.status.ok, self._finish(r, x0, u_prev)[2]))
+            ranked = sorted(
+                runs, key=lambda r: (not r.status.ok, self._finish(r, x0, u_prev).merit)
+            )
             for run in ranked[: cfg.screen_keep]:
                 if not run.done:
                     run.final = None
@@ -637,26 +754,22 @@ class SQPMPC:
                 if not run.done:
                     run.stop(MPCStatus.MAX_ITER,
                              f"screened out after {run.iterations} iterations")  # fmt: skip
-        elif not primary.done:
-            self._advance(primary, x0, u_prev, cfg.max_iter)
         usable = [r for r in runs if r.status.ok]
         # no usable run: the primary's fallback plan (the shifted previous one or u_prev held)
-        best = min(usable, key=lambda r: self._finish(r, x0, u_prev)[2]) if usable else primary
-        u, x, _ = self._finish(best, x0, u_prev)
+        best = min(usable, key=lambda r: self._finish(r, x0, u_prev).merit) if usable else primary
+        plan = self._finish(best, x0, u_prev)
         qp.last = best.last
         message = best.message
         if len(runs) > 1:
             message += f" (start {best.name!r}, best of {len(runs)})"
         return self._result(
-            x=x, u=u, u_prev=u_prev, status=best.status,
+            x=plan.x, u=plan.u, u_prev=u_prev, status=best.status,
             iterations=sum(r.iterations for r in runs),
             qp_iterations=sum(r.qp_iterations for r in runs), qp_setups=qp.setups - setups0,
             t0=t0, message=message,
         )  # fmt: skip
 
-    def _finish(
-        self, run: _Run, x0: np.ndarray, u_prev: np.ndarray
-    ) -> tuple[np.ndarray, np.ndarray, float]:
+    def _finish(self, run: _Run, x0: np.ndarray, u_prev: np.ndarray) -> _Plan:
         """The run's plan, its rollout and merit (cached). A multiple-shooting run that has not
         converged keeps its initial plan when that one's prediction is better."""
         if run.final is not None:
@@ -673,7 +786,7 @@ class SQPMPC:
                     u, x, merit = run.u_start, x_s, merit_s
         if not np.isfinite(merit):
             merit = np.inf
-        run.final = (u, x, merit)
+        run.final = _Plan(u, x, merit)
         return run.final
 
     def _advance(self, run: _Run, x0: np.ndarray, u_prev: np.ndarray, budget: int) -> None:
@@ -682,188 +795,284 @@ class SQPMPC:
         The iterate is (x, u) with x[0] = x0. Single shooting keeps x the rollout of u (no
         defects); multiple shooting lets the states move on their own and adds the defects
         x_{l+1} − F(x_l, u_l) to the merit with an exact ℓ1 penalty ν (raised as needed so
-        that the QP step is a descent direction).
+        that the QP step is a descent direction). The first QP warm starts from the run's own
+        start (or its last QP solution); later ones from OSQP's last iterate.
         """
-        cfg, pr, qp = self.config, self.problem, self._qp
-        su = cfg.rate_scale
-        ms = run.ms
-        line_search = cfg.globalisation == "line_search"
-        trust = cfg.globalisation == "trust_region"
-        curvature = self.curvature is not None
-        n, d = pr.n, pr.n + pr.m
-        noise = 10.0 * max(cfg.osqp_eps_abs, cfg.osqp_eps_rel)
+        cfg = self.config
         start = run.start if run.start is not None else run.last
         if start is None:
-            start = (qp.primal(run.x[1:], run.u / su), None)
+            start = (self._qp.primal(run.x[1:], run.u / cfg.rate_scale), None)
         run.start = None
         while not run.done and run.iterations < budget:
-            x, u = run.x, run.u
-            if run.lin is None:
-                run.lin = self._linearise(x, u, run.f)
-                if run.lin is None:
-                    run.stop(MPCStatus.SOLVER_ERROR, "the model's Jacobian is not finite")
-                    break
-                if curvature or ms:
-                    if run.mu is None:
-                        run.mu = self._penalty_duals(x[1:])
-                    run.p = self._multipliers(x, run.lin[0], run.mu)
-                if curvature:
-                    run.blocks = self._stage_curvature(x, u, run.p)
-                    if run.blocks is None:
-                        run.stop(MPCStatus.SOLVER_ERROR, "the model's curvature is not finite")
-                        break
-                    run.w_ref = np.hstack([x[:-1], u / su])
-            qp.set_dynamics(*run.lin, matrices_changed=run.lin is not self._qp_lin)
-            self._qp_lin = run.lin
-            if trust:
-                v_k = u / su
-                qp.set_rate_box(v_k - run.radius, v_k + run.radius)
-            if curvature:
-                k = run.blocks
-                if run.prox > 0:
-                    k = k.copy()
-                    idx = np.arange(n, d)
-                    k[:, idx, idx] += 2.0 * run.prox
-                qp.set_curvature(k, run.w_ref)
-            if start is None and qp.needs_setup:
-                start = (qp.primal(x[1:], u / su), None)
-            sol = qp.solve(warm=start)
+            self._iterate(run, x0, u_prev, start)
             start = None
-            run.iterations += 1
-            run.qp_iterations += sol.iterations
-            if not sol.usable:
-                run.stop(MPCStatus.INFEASIBLE if sol.infeasible else MPCStatus.SOLVER_ERROR,
-                         f"QP {run.iterations}: OSQP status {sol.status!r}")  # fmt: skip
-                break
-            v = u / su
-            v_new = np.clip(sol.v, pr.v_lo, pr.v_hi)
-            # multiple shooting: the linear prediction of the rates actually taken (OSQP's may
-            # leave the box by its tolerance, which would show up as a defect)
-            x_qp = qp.propagate(v_new) if ms else sol.x
-            step = v_new - v
-            model_merit = pr.merit(x_qp, v_new * su, u_prev)
-            if curvature:
-                model_merit += qp.curvature_value(x_qp, v_new)
-            merit = run.merit
-            if ms:
-                total = float(run.defect.sum())
-                if total > 0:  # exact penalty above the multipliers, and a descent direction
-                    run.nu = max(run.nu, 1.1 * float(np.abs(run.p).max()),
-                                 2.0 * (model_merit - run.base) / total)  # fmt: skip
-                merit = run.merit = run.base + run.nu * total
-            predicted = merit - model_merit
-            step_size = float(np.abs(step).max()) * su
-            mu_qp = qp.bound_duals() if (curvature or ms) else None
-            consistent = not ms or float(run.defect.max()) <= cfg.tol_defect
-            if consistent and (
-                predicted <= cfg.tol_decrease * (1.0 + abs(merit)) or step_size <= cfg.tol_step
-            ):
-                trial = self._trial(x0, x, u, x_qp, v, step, 1.0, u_prev, run.nu, ms)
-                if trial is not None and trial[4] <= merit:
-                    run.x, run.u, run.f, run.base, run.merit = trial
-                    run.last = qp.last
-                run.mu = mu_qp
-                run.stop(MPCStatus.OPTIMAL, "converged")
-                break
-            alpha, trial = 1.0, None
-            if trust:
-                radius_used = run.radius
-                trial = self._trial(x0, x, u, x_qp, v, step, 1.0, u_prev, run.nu, ms)
-                ratio = -np.inf if trial is None else (merit - trial[4]) / predicted
-                if ratio < _TR_ACCEPT:
-                    run.radius = _TR_SHRINK * min(run.radius, step_size / su)
-                    if run.radius * su > cfg.tol_step:
-                        continue  # same linearisation, a smaller trust region
-                    trial = None
-                elif ratio > _TR_GOOD and step_size / su >= 0.8 * run.radius:
-                    run.radius = min(_TR_GROW * run.radius, pr.v_hi - pr.v_lo)
-                elif ratio < _TR_POOR:
-                    run.radius = 0.5 * min(run.radius, step_size / su)
-            else:
-                while alpha >= cfg.min_step:
-                    trial = self._trial(x0, x, u, x_qp, v, step, alpha, u_prev, run.nu, ms)
-                    if trial is not None and (
-                        not line_search or trial[4] <= merit - cfg.armijo * alpha * predicted
-                    ):
-                        break
-                    trial = None
-                    alpha *= cfg.backtrack
-            if trial is None:
-                if consistent and predicted <= noise * (1.0 + abs(merit)):
-                    run.stop(MPCStatus.OPTIMAL, "converged to the QP's accuracy")
-                    break
-                if (
-                    curvature
-                    and not trust
-                    and run.prox < _PROX_START * _PROX_GROWTH ** (_PROX_TRIES - 1)
-                ):
-                    run.prox = _PROX_START if run.prox == 0 else run.prox * _PROX_GROWTH
-                    continue  # same linearisation, a shorter (proximal) step
-                what = "the trust region collapsed" if trust else "line search found no decrease"
-                run.stop(MPCStatus.STALLED, f"{what} (predicted {predicted:.3g})")
-                break
-            run.x, run.u, run.f, run.base, run.merit = trial
-            run.last = qp.last
-            run.mu = mu_qp
-            run.lin = None
-            # a full step that the trust region did not cut: the QP's own answer
-            full = (
-                alpha == 1.0
-                and run.prox == 0.0
-                and (not trust or step_size / su < 0.99 * radius_used)
-            )
-            run.prox = 0.0
-            if ms:
-                run.defect = np.abs(run.x[1:] - run.f)
-                consistent = float(run.defect.max()) <= cfg.tol_defect
-            if consistent and alpha * step_size <= cfg.tol_step:
-                run.stop(MPCStatus.OPTIMAL, "converged (step size)")
-                break
-            if (
-                consistent
-                and full
-                and abs(run.merit - model_merit) <= cfg.tol_model * (1.0 + abs(run.merit))
-            ):
-                run.stop(MPCStatus.OPTIMAL, "converged (model agrees with the step)")
-                break
         if not run.done and run.iterations >= cfg.max_iter:
             run.stop(MPCStatus.MAX_ITER, "iteration cap reached")
         if run.ms and "multiple shooting" not in run.message:
             run.message += " (multiple shooting)"
 
-    def _trial(
+    def _iterate(
         self,
+        run: _Run,
         x0: np.ndarray,
-        x: np.ndarray,
-        u: np.ndarray,
-        x_qp: np.ndarray,
-        v: np.ndarray,
-        step: np.ndarray,
-        alpha: float,
         u_prev: np.ndarray,
-        nu: float,
-        ms: bool,
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, float, float] | None:
-        """The trial point at step length ``alpha``: (x, u, F along it, base merit, merit), or
-        None if the model's prediction is not finite."""
+        start: tuple[np.ndarray, np.ndarray | None] | None,
+    ) -> None:
+        """One SQP iteration (one QP) of ``run``: it moves the iterate, keeps it for another QP
+        (a smaller trust region, a proximal term) or stops the run."""
+        lin = run.lin if run.lin is not None else self._linearise_run(run)
+        if lin is None:
+            return
+        sol = self._solve_qp(run, lin, start)
+        if sol is None:
+            return
+        step = self._step(run, sol, u_prev)
+        if self._converged_before_step(run, step, x0, u_prev):
+            return
+        if self.config.globalisation == "trust_region":
+            found = self._trust_region(run, step, x0, u_prev)
+        else:
+            found = self._line_search(run, step, x0, u_prev)
+        if found.retry:
+            return  # the same linearisation, a smaller trust region
+        if found.trial is None:
+            self._no_acceptable_step(run, step)
+            return
+        # a full step that the trust region did not cut: the QP's own answer
+        full = (
+            found.alpha == 1.0
+            and run.prox == 0.0
+            and (
+                self.config.globalisation != "trust_region"
+                or step.size / self.config.rate_scale < 0.99 * found.radius
+            )
+        )
+        self._accept(run, found.trial, step.mu)
+        self._stop_after_step(run, step, found.alpha, full)
+
+    def _linearise_run(self, run: _Run) -> _Linearisation | None:
+        """Linearise the model at the run's iterate, with the dynamics' multiplier estimates
+        (exact Hessian or multiple shooting) and the curvature blocks (exact Hessian); None,
+        and the run stopped, when a value is not finite."""
+        x, u = run.x, run.u
+        lin = run.lin = self._linearise(x, u, run.f)
+        if lin is None:
+            run.stop(MPCStatus.SOLVER_ERROR, "the model's Jacobian is not finite")
+            return None
+        curvature = self.curvature is not None
+        if curvature or run.ms:
+            if run.mu is None:
+                run.mu = self._penalty_duals(x[1:])
+            run.p = self._multipliers(x, lin.a, run.mu)
+        if curvature:
+            run.blocks = self._stage_curvature(x, u, run.p)
+            if run.blocks is None:
+                run.stop(MPCStatus.SOLVER_ERROR, "the model's curvature is not finite")
+                return None
+            run.w_ref = np.hstack([x[:-1], u / self.config.rate_scale])
+        return lin
+
+    def _solve_qp(
+        self,
+        run: _Run,
+        lin: _Linearisation,
+        start: tuple[np.ndarray, np.ndarray | None] | None,
+    ) -> QPSolution | None:
+        """Load the linearisation, the trust region's rate box and the curvature (plus the
+        proximal term) into the QP and solve it, warm started from ``start`` (or, when OSQP
+        must be set up afresh, from the iterate). None, and the run stopped, when OSQP gave no
+        usable solution."""
+        qp, su = self._qp, self.config.rate_scale
+        qp.set_dynamics(*lin, matrices_changed=lin is not self._qp_lin)
+        self._qp_lin = lin
+        if self.config.globalisation == "trust_region":
+            v_k = run.u / su
+            qp.set_rate_box(v_k - run.radius, v_k + run.radius)
+        if self.curvature is not None:
+            k = run.blocks
+            if run.prox > 0:
+                k = k.copy()
+                idx = np.arange(self.problem.n, self.problem.n + self.problem.m)
+                k[:, idx, idx] += 2.0 * run.prox
+            qp.set_curvature(k, run.w_ref)
+        if start is None and qp.needs_setup:
+            start = (qp.primal(run.x[1:], run.u / su), None)
+        sol = qp.solve(warm=start)
+        run.iterations += 1
+        run.qp_iterations += sol.iterations
+        if not sol.usable:
+            run.stop(MPCStatus.INFEASIBLE if sol.infeasible else MPCStatus.SOLVER_ERROR,
+                     f"QP {run.iterations}: OSQP status {sol.status!r}")  # fmt: skip
+            return None
+        return sol
+
+    def _step(self, run: _Run, sol: QPSolution, u_prev: np.ndarray) -> _Step:
+        """The QP's step and its predicted decrease. In multiple shooting this raises the
+        defect penalty ν above the multipliers and far enough that the step is a descent
+        direction, and re-prices the iterate's merit with it."""
+        cfg, pr, qp = self.config, self.problem, self._qp
+        su = cfg.rate_scale
+        v = run.u / su
+        v_new = np.clip(sol.v, pr.v_lo, pr.v_hi)
+        # multiple shooting: the linear prediction of the rates actually taken (OSQP's may
+        # leave the box by its tolerance, which would show up as a defect)
+        x_qp = qp.propagate(v_new) if run.ms else sol.x
+        dv = v_new - v
+        model_merit = pr.merit(x_qp, v_new * su, u_prev)
+        if self.curvature is not None:
+            model_merit += qp.curvature_value(x_qp, v_new)
+        merit = run.merit
+        if run.ms:
+            total = float(run.defect.sum())
+            if total > 0:  # exact penalty above the multipliers, and a descent direction
+                run.nu = max(run.nu, 1.1 * float(np.abs(run.p).max()),
+                             2.0 * (model_merit - run.base) / total)  # fmt: skip
+            merit = run.merit = run.base + run.nu * total
+        return _Step(
+            v=v,
+            dv=dv,
+            x_qp=x_qp,
+            model_merit=model_merit,
+            merit=merit,
+            predicted=merit - model_merit,
+            size=float(np.abs(dv).max()) * su,
+            mu=qp.bound_duals() if (self.curvature is not None or run.ms) else None,
+            consistent=self._consistent(run),
+        )
+
+    def _consistent(self, run: _Run) -> bool:
+        """Whether the run's states are its dynamics' (single shooting, or every defect below
+        ``tol_defect``)."""
+        return not run.ms or float(run.defect.max()) <= self.config.tol_defect
+
+    def _converged_before_step(
+        self, run: _Run, step: _Step, x0: np.ndarray, u_prev: np.ndarray
+    ) -> bool:
+        """The convergence test on the QP's answer: with consistent states, a predicted
+        decrease below ``tol_decrease · (1 + |φ|)`` or a step below ``tol_step``. Then the run
+        takes the full step if it is no worse and stops ``OPTIMAL``; returns whether it did."""
+        cfg = self.config
+        if not (
+            step.consistent
+            and (
+                step.predicted <= cfg.tol_decrease * (1.0 + abs(step.merit))
+                or step.size <= cfg.tol_step
+            )
+        ):
+            return False
+        trial = self._trial(run, step, 1.0, x0, u_prev)
+        if trial is not None and trial.merit <= step.merit:
+            run.move_to(trial, self._qp.last)
+        run.mu = step.mu
+        run.stop(MPCStatus.OPTIMAL, "converged")
+        return True
+
+    def _trust_region(
+        self, run: _Run, step: _Step, x0: np.ndarray, u_prev: np.ndarray
+    ) -> _Globalised:
+        """The trust region's ratio test on the full step: accept it when the merit falls by at
+        least ``_TR_ACCEPT`` of the predicted decrease, and adapt the radius to how well the
+        two agree. A rejected step shrinks the radius and asks for another QP (``retry``)
+        until the radius is below ``tol_step``: then no step is found."""
+        cfg, pr = self.config, self.problem
+        su = cfg.rate_scale
+        radius_used = run.radius
+        trial = self._trial(run, step, 1.0, x0, u_prev)
+        ratio = -np.inf if trial is None else (step.merit - trial.merit) / step.predicted
+        if ratio < _TR_ACCEPT:
+            run.radius = _TR_SHRINK * min(run.radius, step.size / su)
+            if run.radius * su > cfg.tol_step:
+                return _Globalised(None, 1.0, True, radius_used)
+            trial = None
+        elif ratio > _TR_GOOD and step.size / su >= 0.8 * run.radius:
+            run.radius = min(_TR_GROW * run.radius, pr.v_hi - pr.v_lo)
+        elif ratio < _TR_POOR:
+            run.radius = 0.5 * min(run.radius, step.size / su)
+        return _Globalised(trial, 1.0, False, radius_used)
+
+    def _line_search(
+        self, run: _Run, step: _Step, x0: np.ndarray, u_prev: np.ndarray
+    ) -> _Globalised:
+        """Backtrack from the full step down to ``min_step``: the first step length whose
+        merit meets the Armijo condition (``"line_search"``), or whose prediction is finite
+        (``"none"``: full steps wherever the model allows)."""
+        cfg = self.config
+        armijo = cfg.globalisation == "line_search"
+        alpha = 1.0
+        while alpha >= cfg.min_step:
+            trial = self._trial(run, step, alpha, x0, u_prev)
+            if trial is not None and (
+                not armijo or trial.merit <= step.merit - cfg.armijo * alpha * step.predicted
+            ):
+                return _Globalised(trial, alpha, False, np.inf)
+            alpha *= cfg.backtrack
+        return _Globalised(None, alpha, False, np.inf)
+
+    def _no_acceptable_step(self, run: _Run, step: _Step) -> None:
+        """No point along the step was accepted: converged when the predicted decrease is
+        within the QP's own accuracy; else, with the exact Hessian and a line search, another
+        QP with a larger proximal term (up to ``_PROX_TRIES``); else the run stalls."""
+        cfg = self.config
+        trust = cfg.globalisation == "trust_region"
+        noise = 10.0 * max(cfg.osqp_eps_abs, cfg.osqp_eps_rel)
+        if step.consistent and step.predicted <= noise * (1.0 + abs(step.merit)):
+            run.stop(MPCStatus.OPTIMAL, "converged to the QP's accuracy")
+            return
+        if (
+            self.curvature is not None
+            and not trust
+            and run.prox < _PROX_START * _PROX_GROWTH ** (_PROX_TRIES - 1)
+        ):
+            run.prox = _PROX_START if run.prox == 0 else run.prox * _PROX_GROWTH
+            return  # same linearisation, a shorter (proximal) step
+        what = "the trust region collapsed" if trust else "line search found no decrease"
+        run.stop(MPCStatus.STALLED, f"{what} (predicted {step.predicted:.3g})")
+
+    def _accept(self, run: _Run, trial: _Trial, mu: np.ndarray | None) -> None:
+        """Move the run to ``trial``, with the QP's multipliers ``mu``; the next iteration
+        linearises there without a proximal term."""
+        run.move_to(trial, self._qp.last)
+        run.mu = mu
+        run.lin = None
+        run.prox = 0.0
+        if run.ms:
+            run.defect = np.abs(run.x[1:] - run.f)
+
+    def _stop_after_step(self, run: _Run, step: _Step, alpha: float, full: bool) -> None:
+        """The stopping tests after an accepted step, with consistent states: the step taken
+        was below ``tol_step``, or it was the QP's ``full`` step and the new merit is what the
+        QP model predicted (to ``tol_model``)."""
+        cfg = self.config
+        if not self._consistent(run):
+            return
+        if alpha * step.size <= cfg.tol_step:
+            run.stop(MPCStatus.OPTIMAL, "converged (step size)")
+        elif full and abs(run.merit - step.model_merit) <= cfg.tol_model * (1.0 + abs(run.merit)):
+            run.stop(MPCStatus.OPTIMAL, "converged (model agrees with the step)")
+
+    def _trial(
+        self, run: _Run, step: _Step, alpha: float, x0: np.ndarray, u_prev: np.ndarray
+    ) -> _Trial | None:
+        """The point at step length ``alpha`` along ``step`` from the run's iterate; None if the
+        model's prediction of it is not finite."""
         pr = self.problem
-        u_try = pr.clip_rates((v + alpha * step) * self.config.rate_scale)
-        if ms:
-            x_try = x.copy()
-            x_try[1:] += alpha * (x_qp - x[1:])
+        u_try = pr.clip_rates((step.v + alpha * step.dv) * self.config.rate_scale)
+        if run.ms:
+            x_try = run.x.copy()
+            x_try[1:] += alpha * (step.x_qp - run.x[1:])
             with np.errstate(all="ignore"):
                 f_try = self._step_values(x_try, u_try)
             if not np.isfinite(f_try).all():
                 return None
             base = pr.merit(x_try[1:], u_try, u_prev)
-            merit = base + nu * float(np.abs(x_try[1:] - f_try).sum())
+            merit = base + run.nu * float(np.abs(x_try[1:] - f_try).sum())
         else:
             x_try = rollout(self.model, x0, u_try)
             f_try = x_try[1:]
             base = merit = pr.merit(x_try[1:], u_try, u_prev)
         if not np.isfinite(merit):
             return None
-        return x_try, u_try, f_try, base, merit
+        return _Trial(x_try, u_try, f_try, base, merit)
 
 
 def _check_model(model: DynamicsModel, config: MPCConfig) -> None:
