@@ -348,16 +348,16 @@ class _Globalised(NamedTuple):
         The point to move to; None when no acceptable point was found.
     alpha : float
         Its step length (1 for the trust region).
+    full : bool
+        It is the QP's own answer: the full step, not cut by the trust region.
     retry : bool
         The trust region shrank: solve the QP again at the same linearisation.
-    radius : float
-        The trust radius the QP was solved with (scaled rates; inf without a trust region).
     """
 
     trial: _Trial | None
     alpha: float
-    retry: bool
-    radius: float
+    full: bool = False
+    retry: bool = False
 
 
 class _Run:
@@ -838,15 +838,7 @@ class SQPMPC:
         if found.trial is None:
             self._no_acceptable_step(run, step)
             return
-        # a full step that the trust region did not cut: the QP's own answer
-        full = (
-            found.alpha == 1.0
-            and run.prox == 0.0
-            and (
-                self.config.globalisation != "trust_region"
-                or step.size / self.config.rate_scale < 0.99 * found.radius
-            )
-        )
+        full = found.full and run.prox == 0.0  # the QP's own answer, no proximal term
         self._accept(run, found.trial, step.mu)
         self._stop_after_step(run, step, found.alpha, full)
 
@@ -982,13 +974,13 @@ class SQPMPC:
         if ratio < _TR_ACCEPT:
             run.radius = _TR_SHRINK * min(run.radius, step.size / su)
             if run.radius * su > cfg.tol_step:
-                return _Globalised(None, 1.0, True, radius_used)
+                return _Globalised(None, 1.0, retry=True)
             trial = None
         elif ratio > _TR_GOOD and step.size / su >= 0.8 * run.radius:
             run.radius = min(_TR_GROW * run.radius, pr.v_hi - pr.v_lo)
         elif ratio < _TR_POOR:
             run.radius = 0.5 * min(run.radius, step.size / su)
-        return _Globalised(trial, 1.0, False, radius_used)
+        return _Globalised(trial, 1.0, full=step.size / su < 0.99 * radius_used)
 
     def _line_search(
         self, run: _Run, step: _Step, x0: np.ndarray, u_prev: np.ndarray
@@ -1004,9 +996,9 @@ class SQPMPC:
             if trial is not None and (
                 not armijo or trial.merit <= step.merit - cfg.armijo * alpha * step.predicted
             ):
-                return _Globalised(trial, alpha, False, np.inf)
+                return _Globalised(trial, alpha, full=alpha == 1.0)
             alpha *= cfg.backtrack
-        return _Globalised(None, alpha, False, np.inf)
+        return _Globalised(None, alpha)
 
     def _no_acceptable_step(self, run: _Run, step: _Step) -> None:
         """No point along the step was accepted: converged when the predicted decrease is
