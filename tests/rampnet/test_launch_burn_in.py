@@ -34,6 +34,7 @@ def test_law_burn_in_runs_the_agents_and_matches_in_process(tmp_path) -> None:
     rates = np.array([m.rate_veh_h for m in out.result.measurements])
     np.testing.assert_array_equal(rates, [m.rate_veh_h for m in in_process.measurements])
     assert not np.all(rates[1:4] == scenario.control.r_max_veh_h)  # ALINEA metered the burn-in
-    assert out.distributed["sources"] == {"mpc": 0, "local": 7 * 2, "hold": 0}
+    sources = out.distributed["sources"]
+    assert sources["local"] == 7 * 2 and sum(sources.values()) == 7 * 2, sources
     e1 = ET.parse(tmp_path / "run" / "bridge" / "sumo" / STATION_E1_FILE).getroot()
     assert len(e1.findall("interval")) == 2 * 3 * 8  # two stations of three loops, 8 intervals
