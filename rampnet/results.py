@@ -136,7 +136,7 @@ def timeseries_frame(results: Sequence[EpisodeResult]) -> pd.DataFrame:
     ``element`` is ``station`` (occupancy, flow, speed, ``target_pct``: the target occupancy the
     controller tracked there, and for an MPC the model's 1-step and N-step predictions of the
     occupancy, ``mpc_pred1_pct`` / ``mpc_predN_pct``), ``meter`` (rate, queue, backlog,
-    discharged vehicles, green share and the rate's ``source``: ``dark`` during the burn-in,
+    discharged vehicles, the time spent on its queue edges or waiting to enter there (veh·s), green share and the rate's ``source``: ``dark`` during the burn-in,
     ``local`` for a local law or a fallback to ALINEA, ``mpc`` for an MPC plan, ``metaline``,
     ``hero-master``, ``hero-slave`` or ``hero`` (no role) for the network laws, ``policy``) or
     ``network`` (TTS, arrivals, vehicles running and waiting, and for MPC controllers the step's
@@ -179,6 +179,7 @@ def timeseries_frame(results: Sequence[EpisodeResult]) -> pd.DataFrame:
                         "max_queue_veh": float(m.max_queue_veh[i]),
                         "backlog_veh": float(m.backlog_veh[i]),
                         "discharged_veh": float(m.discharged_veh[i]),
+                        "ramp_time_veh_s": float(m.ramp_time_veh_s[i]),
                         "green_share_pct": float(m.green_share_pct[i]),
                         "source": "dark" if m.dark[i] else r.sources[j - 1][i],
                     }

@@ -1,0 +1,88 @@
+"""PNG plots of a results folder: time lines, space-time views, TTS, the occupancy–flow scatter,
+and the figures of a distributed run; one module per kind of view."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pandas as pd
+
+from common.scenario import Scenario
+from rampnet.plots.context import CriticalOccupancy, PlotContext, critical_from_model, plot_context
+from rampnet.plots.distributed import latency_histogram, solve_log_plot
+from rampnet.plots.scatter import occupancy_flow
+from rampnet.plots.spacetime import space_time
+from rampnet.plots.timelines import meter_queues, meter_rates, station_series
+from rampnet.plots.tts import tts_per_step
+
+__all__ = [
+    "CAPTIONS",
+    "CriticalOccupancy",
+    "PlotContext",
+    "critical_from_model",
+    "latency_histogram",
+    "plot_context",
+    "solve_log_plot",
+    "write_plots",
+]
+
+#: The plots :func:`write_plots` writes, in reading order, with captions.
+CAPTIONS = {
+    "meter_queue.png": "Ramp queue (vehicles on the ramp, dashed: its storage) and insertion "
+    "backlog (vehicles waiting to enter) per meter over time",
+    "meter_rate.png": "Metering rate per meter over time, with r_min / r_max (dotted) and the "
+    "source of each step (markers)",
+    "tts_per_step.png": "Total time spent per control step, network and metered ramps",
+    "space_time_occupancy.png": "Occupancy, station × time per freeway, one column per controller",
+    "space_time_speed.png": "Speed, station × time per freeway, one column per controller",
+    "station_occupancy.png": "Occupancy per station over time (dashed: the target tracked)",
+    "station_flow.png": "Flow per station over time",
+    "station_occupancy_flow.png": "Occupancy against flow per station, analysis window, with the "
+    "critical occupancy the model estimated",
+}
+
+
+def write_plots(
+    ts: pd.DataFrame,
+    out: Path,
+    target_occupancy_pct: float | None = None,
+    *,
+    scenario: Scenario | None = None,
+    context: PlotContext | None = None,
+) -> list[Path]:
+    """Write a comparison's PNG plots (:data:`CAPTIONS`) into ``out``; returns their paths.
+
+    Parameters
+    ----------
+    ts : DataFrame
+        The time series (``timeseries.parquet``).
+    out : Path
+        Folder (created).
+    target_occupancy_pct : float, optional
+        Target line of the occupancy plot for a time series without ``target_pct``.
+    scenario : Scenario, optional
+        For the rate bounds, storage and queue-limit lines and the freeways of the space-time
+        views (:func:`plot_context`); without it (and without ``context``) they are left out
+        and the space-time views show the stations as one road.
+    context : PlotContext, optional
+        Instead of ``scenario``: a context made already (with the models' critical occupancy).
+    """
+    if context is None:
+        context = plot_context(scenario) if scenario is not None else PlotContext()
+    if target_occupancy_pct is None and scenario is not None:
+        target_occupancy_pct = scenario.control.target_occupancy_pct
+    out = Path(out)
+    written = [
+        meter_queues(ts, context, out / "meter_queue.png"),
+        meter_rates(ts, context, out / "meter_rate.png"),
+        tts_per_step(ts, out / "tts_per_step.png"),
+        space_time(ts, context.freeways, "occupancy_pct", "occupancy (%)", "magma_r",
+                   out / "space_time_occupancy.png"),
+        space_time(ts, context.freeways, "speed_m_s", "speed (m/s)", "RdYlGn",
+                   out / "space_time_speed.png"),
+        station_series(ts, "occupancy_pct", "occupancy (%)", out / "station_occupancy.png",
+                       target_occupancy_pct),
+        station_series(ts, "flow_veh_h", "flow (veh/h)", out / "station_flow.png"),
+        occupancy_flow(ts, context, out / "station_occupancy_flow.png"),
+    ]  # fmt: skip
+    return written
