@@ -136,7 +136,8 @@ def timeseries_frame(results: Sequence[EpisodeResult]) -> pd.DataFrame:
     ``element`` is ``station`` (occupancy, flow, speed, ``target_pct``: the target occupancy the
     controller tracked there, and for an MPC the model's 1-step and N-step predictions of the
     occupancy, ``mpc_pred1_pct`` / ``mpc_predN_pct``), ``meter`` (rate, queue, backlog,
-    discharged vehicles, the time spent on its queue edges or waiting to enter there (veh·s), green share and the rate's ``source``: ``dark`` during the burn-in,
+    discharged vehicles, ``ramp_time_veh_s``: time spent on its queue edges or waiting to enter
+    there (veh·s), green share and the rate's ``source``: ``dark`` during the burn-in,
     ``local`` for a local law or a fallback to ALINEA, ``mpc`` for an MPC plan, ``metaline``,
     ``hero-master``, ``hero-slave`` or ``hero`` (no role) for the network laws, ``policy``) or
     ``network`` (TTS, arrivals, vehicles running and waiting, and for MPC controllers the step's

@@ -67,6 +67,6 @@ def space_time(ts: pd.DataFrame, freeways: Sequence[Sequence[str]], y: str, labe
                 ax.set_xlabel("simulation time (min)", fontsize=8)
     if image is not None:
         fig.colorbar(image, ax=axes, label=label, shrink=0.9)
-    fig.suptitle(f"{label}, station × time per freeway (downstream below; {over_seeds(data, band=False)})",
-                 fontsize=11)  # fmt: skip
+    seeds = over_seeds(data, band=False)
+    fig.suptitle(f"{label}, station × time per freeway (downstream below; {seeds})", fontsize=11)
     return save(fig, path)
