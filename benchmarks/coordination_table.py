@@ -25,54 +25,10 @@ from pathlib import Path
 
 import numpy as np
 import pandas as pd
-from scipy import stats
+
+from rampnet.tables import paired_ci, ramp_figures
 
 __all__ = ["coordination_table", "paired_ci", "ramp_figures"]
-
-
-def paired_ci(diff: np.ndarray, level: float = 0.95) -> tuple[float, float, float]:
-    """Mean of paired differences and its two-sided confidence interval (Student t).
-
-    Parameters
-    ----------
-    diff : ndarray, shape (k,)
-        Per-seed differences, k >= 2.
-    level : float
-        Confidence level.
-
-    Returns
-    -------
-    (mean, low, high)
-    """
-    diff = np.asarray(diff, dtype=float)
-    if diff.size < 2:
-        raise ValueError("a confidence interval needs at least two seeds")
-    mean = float(diff.mean())
-    half = float(stats.t.ppf(0.5 + level / 2, diff.size - 1) * stats.sem(diff))
-    return mean, mean - half, mean + half
-
-
-def ramp_figures(timeseries: pd.DataFrame, storage: dict[str, float]) -> pd.DataFrame:
-    """Per (controller, seed): mean and max ramp queue incl. backlog, max / storage, final
-    backlog, over the analysis window (k >= 0)."""
-    meters = timeseries[(timeseries["element"] == "meter") & (timeseries["k"] >= 0)].copy()
-    meters["total_queue_veh"] = meters["queue_veh"] + meters["backlog_veh"]
-    meters["storage_veh"] = meters["id"].map(storage)
-    last_k = meters.groupby(["controller", "seed"])["k"].transform("max")
-    rows = []
-    for (controller, seed), runs in meters.groupby(["controller", "seed"], sort=False):
-        final = runs[runs["k"] == last_k.loc[runs.index]]
-        rows.append(
-            {
-                "controller": controller,
-                "seed": seed,
-                "mean_ramp_queue_veh": runs["total_queue_veh"].mean(),
-                "max_ramp_queue_veh": runs["total_queue_veh"].max(),
-                "max_queue_over_storage": (runs["total_queue_veh"] / runs["storage_veh"]).max(),
-                "final_backlog_veh": final["backlog_veh"].sum(),
-            }
-        )
-    return pd.DataFrame(rows)
 
 
 def _pm(values: pd.Series, digits: int = 1) -> str:

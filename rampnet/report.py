@@ -1,21 +1,20 @@
 """``rampnet report``: a results folder as one self-contained HTML page and a markdown file.
 
-The report holds the study's three tables and the network totals as mean ± std over seeds (the
-computation of :mod:`rampnet.tables`), with the study's published figures beside ours when the
-scenario is ``glendale`` (:mod:`rampnet.study_figures`), every PNG plot of the folder, the
-scenario and controller settings of ``runs.json``, the identified models of ``models/`` and the
-versions of the software that wrote the report.
+For a ``rampnet compare`` folder and a ``rampnet launch`` folder alike: a verdict computed from
+the figures (:mod:`rampnet.verdict`), the ramps' side (final backlog, mean ramp delay), the
+study's three tables and the network totals as mean ± std over seeds (:mod:`rampnet.tables`),
+with the study's published figures beside ours when the scenario is ``glendale``
+(:mod:`rampnet.study_figures`), the figures drawn from the time series
+(:mod:`rampnet.report_figures`), for a launch folder the distributed run's sections
+(:mod:`rampnet.report_launch`), the settings of ``runs.json``, the identified models of
+``models/`` and the software versions the run recorded. Paths are shown relative to the results
+folder.
 """
 
 from __future__ import annotations
 
-import base64
-import html
 import json
-import os
-import platform
 from dataclasses import dataclass
-from importlib import metadata
 from pathlib import Path
 from typing import Any
 
@@ -23,85 +22,35 @@ import pandas as pd
 
 from common.errors import ConfigError
 from rampnet import study_figures as study
-from rampnet.results import METER_COLUMNS, STATION_COLUMNS, SUMMARY_COLUMNS
-from rampnet.tables import BASELINE, flow_gains, mean_std_table, totals_table
-
-__all__ = ["VERSION_PACKAGES", "software_versions", "write_report"]
-
-#: Distributions whose versions the report lists, after Python's.
-VERSION_PACKAGES = (
-    "rampnet",
-    "eclipse-sumo",
-    "libsumo",
-    "numpy",
-    "pandas",
-    "pysindy",
-    "osqp",
-    "eclipse-zenoh",
-    "pettingzoo",
+from rampnet.report_blocks import (
+    Block,
+    Code,
+    Heading,
+    Table,
+    Text,
+    cell,
+    html_page,
+    key_values,
+    markdown_page,
 )
+from rampnet.report_figures import TIMESERIES, figure_sections
+from rampnet.report_launch import is_launch_folder, launch_sections
+from rampnet.results import METER_COLUMNS, STATION_COLUMNS, SUMMARY_COLUMNS
+from rampnet.tables import (
+    BASELINE,
+    flow_gains,
+    mean_std,
+    mean_std_table,
+    ramp_figures,
+    totals_table,
+)
+from rampnet.verdict import verdict
+
+__all__ = ["write_report"]
 
 _AVERAGE = "Average"
-
-#: The plots :func:`rampnet.plots.write_plots` writes, in reading order, with captions.
-_PLOTS = {
-    "station_occupancy.png": "Occupancy per station over time, mean over seeds (dashed: target)",
-    "station_flow.png": "Flow per station over time, mean over seeds",
-    "station_occupancy_flow.png": "Occupancy against flow per station, analysis window",
-    "meter_rate.png": "Metering rate per meter over time, mean over seeds",
-    "meter_queue.png": "Ramp queue per meter over time, mean over seeds",
-}
-
-_CSS = """
-body { font-family: system-ui, sans-serif; margin: 2em auto; max-width: 72em; padding: 0 1em;
-       color: #222; line-height: 1.4; }
-h1 { font-size: 1.6em; } h2 { font-size: 1.25em; margin-top: 1.8em; } h3 { font-size: 1.05em; }
-table { border-collapse: collapse; margin: 0.6em 0 1.2em; font-size: 0.9em; }
-th, td { border: 1px solid #ccc; padding: 0.25em 0.6em; }
-thead th { background: #eee; }
-tbody th { text-align: left; font-weight: normal; }
-table.numeric td { text-align: right; font-variant-numeric: tabular-nums; }
-.study { background: #fff6dc; font-style: italic; }
-tr.average th, tr.average td { font-weight: bold; border-top: 2px solid #888; }
-figure { margin: 1em 0; } img { max-width: 100%; height: auto; border: 1px solid #ddd; }
-figcaption { font-size: 0.9em; color: #555; }
-pre { background: #f6f6f6; padding: 0.6em; overflow-x: auto; font-size: 0.85em; }
-"""
-
-
-@dataclass(frozen=True)
-class _Heading:
-    level: int
-    text: str
-
-
-@dataclass(frozen=True)
-class _Text:
-    text: str
-
-
-@dataclass(frozen=True)
-class _Table:
-    """A table whose index becomes the first column; ``study`` names the study's columns."""
-
-    frame: pd.DataFrame
-    study: tuple[str, ...] = ()
-    average_last: bool = False
-    numeric: bool = True
-
-
-@dataclass(frozen=True)
-class _Image:
-    path: Path
-    caption: str
-
-
-@dataclass(frozen=True)
-class _Code:
-    text: str
-
-
-_Block = _Heading | _Text | _Table | _Image | _Code
+#: Folder of the report's figures, under the report's folder.
+FIGURES = "figures"
 
 
 @dataclass(frozen=True)
@@ -114,26 +63,16 @@ class _Folder:
     meters: pd.DataFrame
     runs: dict[str, Any] | None
     scenario: str | None
+    timeseries: pd.DataFrame | None
 
 
-def software_versions() -> dict[str, str]:
-    """Versions of Python and of :data:`VERSION_PACKAGES` in the running environment.
-
-    Returns
-    -------
-    dict of str to str
-        ``"python"`` then each distribution name -> version (``"not installed"`` if absent).
-    """
-    versions = {"python": platform.python_version()}
-    for name in VERSION_PACKAGES:
-        try:
-            versions[name] = metadata.version(name)
-        except metadata.PackageNotFoundError:
-            versions[name] = "not installed"
-    return versions
+#: Result columns an older rampnet did not write: a folder without them reads with them blank.
+_LATER_COLUMNS = ("teleports", "backlog_end_veh")
 
 
 def _read_csv(path: Path, columns: list[str], ids: tuple[str, ...]) -> pd.DataFrame:
+    """A result file, checked: every column of ``columns`` there and numeric (but ``ids``), or
+    one of :data:`_LATER_COLUMNS` missing and added blank (NaN)."""
     if not path.is_file():
         raise ConfigError(
             f"{path}: missing; a 'rampnet compare' results folder holds summary.csv, "
@@ -143,9 +82,12 @@ def _read_csv(path: Path, columns: list[str], ids: tuple[str, ...]) -> pd.DataFr
         frame = pd.read_csv(path, dtype=dict.fromkeys(ids, str))
     except (OSError, UnicodeDecodeError, pd.errors.ParserError, pd.errors.EmptyDataError) as exc:
         raise ConfigError(f"{path}: not a readable CSV file ({exc})") from None
-    missing = [c for c in columns if c not in frame.columns]
+    missing = [c for c in columns if c not in frame.columns and c not in _LATER_COLUMNS]
     if missing:
         raise ConfigError(f"{path}: missing columns {missing}")
+    for column in columns:
+        if column not in frame.columns:
+            frame[column] = float("nan")
     if frame.empty:
         raise ConfigError(f"{path}: no rows")
     for column in columns:
@@ -187,16 +129,27 @@ def _load(path: Path) -> _Folder:
         meters=_read_csv(path / "meters.csv", METER_COLUMNS, ("controller", "meter")),
         runs=runs,
         scenario=_scenario_name(path, runs),
+        timeseries=_read_timeseries(path / TIMESERIES),
     )
 
 
-def _with_study(table: pd.DataFrame, figures: study.StudyTable, digits: int, show: bool) -> _Table:
+def _read_timeseries(path: Path) -> pd.DataFrame | None:
+    """The folder's time series, or None without one."""
+    if not path.is_file():
+        return None
+    try:
+        return pd.read_parquet(path)
+    except (OSError, ValueError) as exc:
+        raise ConfigError(f"{path}: not a readable parquet file ({exc})") from None
+
+
+def _with_study(table: pd.DataFrame, figures: study.StudyTable, digits: int, show: bool) -> Table:
     """Put the study's column beside each of our controllers it has figures for (if ``show``).
 
     Rows are matched by station or meter name; ``"–"`` where the study has no figure.
     """
     if not show:
-        return _Table(table, average_last=True)
+        return Table(table, average_last=True)
     out = table.copy()
     added: list[str] = []
     for controller in table.columns:
@@ -208,47 +161,66 @@ def _with_study(table: pd.DataFrame, figures: study.StudyTable, digits: int, sho
         cells = [f"{values[row]:.{digits}f}" if row in values else "–" for row in out.index]
         out.insert(out.columns.get_loc(controller) + 1, column, cells, allow_duplicates=True)
         added.append(column)
-    return _Table(out, tuple(added), average_last=True)
+    return Table(out, tuple(added), average_last=True)
 
 
-def _result_tables(folder: _Folder, show_study: bool) -> list[_Block]:
+def _result_tables(folder: _Folder, show_study: bool) -> list[Block]:
     controllers = list(dict.fromkeys(folder.summary["controller"]))
     others = [c for c in controllers if c != BASELINE]
     occ = mean_std_table(folder.stations, "station", "occ_dev_pct", controllers, 2, _AVERAGE)
     green = mean_std_table(folder.meters, "meter", "green_share_pct", controllers, 1, _AVERAGE)
-    blocks: list[_Block] = [
-        _Heading(2, "Average deviation from the desired occupancy |occ − ô| per station (%)"),
+    blocks: list[Block] = [
+        Heading(2, "Average deviation from the desired occupancy |occ − ô| per station (%)"),
         _with_study(occ, study.OCC_DEV_PCT, 2, show_study),
-        _Heading(2, "Average flow gain over no control per station (veh/h)"),
+        Heading(2, "Average flow gain over no control per station (veh/h)"),
     ]
     if BASELINE in controllers and others:
         gains = mean_std_table(flow_gains(folder.stations), "station", "flow_gain_veh_h", others,
                                0, _AVERAGE)  # fmt: skip
         blocks += [
-            _Text("Gain of each seed over the no-control run of the same seed."),
+            Text("Gain of each seed over the no-control run of the same seed."),
             _with_study(gains, study.FLOW_GAIN_VEH_H, 0, show_study),
         ]
     else:
-        blocks.append(_Text(f"Not computed: it needs controller {BASELINE!r} and another one."))
+        blocks.append(Text(f"Not computed: it needs controller {BASELINE!r} and another one."))
     blocks += [
-        _Heading(2, "Average green share per meter (%)"),
+        Heading(2, "Average green share per meter (%)"),
         _with_study(green, study.GREEN_SHARE_PCT, 1, show_study),
-        _Heading(2, "Network totals over the analysis window"),
-        _Table(totals_table(folder.summary, controllers)),
+        Heading(2, "Network totals over the analysis window"),
+        Table(totals_table(folder.summary, controllers)),
     ]
     return blocks
 
 
-def _intro(folder: _Folder, show_study: bool) -> list[_Block]:
+def _relative(folder: Path, value: object) -> object:
+    """A recorded path inside ``folder`` as a path relative to it; anything else unchanged."""
+    if not isinstance(value, str) or not value:
+        return value
+    try:
+        return Path(value).resolve().relative_to(folder.resolve()).as_posix()
+    except (ValueError, OSError):
+        return value
+
+
+def _intro(folder: _Folder, show_study: bool) -> list[Block]:
     controllers = list(dict.fromkeys(folder.summary["controller"]))
     seeds = sorted(set(folder.summary["seed"]))
-    blocks: list[_Block] = [
-        _Text(f"Results folder: {folder.path}. Scenario: {folder.scenario or 'unknown'}. "
-              f"Controllers: {', '.join(controllers)}. Seeds: {', '.join(map(str, seeds))}."),
-        _Text("Cells are mean ± std over seeds (sample std; the mean alone for one seed). An "
-              "Average row averages over the stations or meters of each seed first, so its "
-              "spread is the spread over seeds."),
+    kind = "distributed run (rampnet launch)" if is_launch_folder(folder.path) else "comparison"
+    blocks: list[Block] = [
+        Heading(2, "Verdict"),
+        *(Text(sentence) for sentence in verdict(folder.summary)),
+        Text(f"A {kind} on scenario {folder.scenario or 'unknown'}: controllers "
+             f"{', '.join(controllers)}; seeds {', '.join(map(str, seeds))}. Paths below are "
+             "relative to the results folder."),
     ]  # fmt: skip
+    failures = (folder.runs or {}).get("failures") or []
+    if failures:
+        blocks.append(Text(f"{len(failures)} run(s) failed and are missing from the tables; "
+                           "see the settings below."))  # fmt: skip
+    blocks += _ramps(folder, controllers)
+    blocks.append(Text("Cells are mean ± std over seeds (sample std; the mean alone for one "
+                       "seed). An Average row averages over the stations or meters of each seed "
+                       "first, so its spread is the spread over seeds."))  # fmt: skip
     if show_study:
         ran = {study.study_controller(c) for c in controllers}
         missing = [v for k, v in study.STUDY_CONTROLLERS.items() if k not in ran]
@@ -261,63 +233,76 @@ def _intro(folder: _Folder, show_study: bool) -> list[_Block]:
         )
         if missing:
             text += f" It also reports {', '.join(missing)}, not run here."
-        blocks.append(_Text(text))
+        blocks.append(Text(text))
     if folder.runs is None:
-        blocks.append(_Text("No runs.json in the folder: the settings are not shown."))
-    failures = (folder.runs or {}).get("failures") or []
-    if failures:
-        blocks.append(_Text(f"{len(failures)} run(s) failed and are missing from the tables; "
-                            "see the settings below."))  # fmt: skip
+        blocks.append(Text("No runs.json in the folder: the settings are not shown."))
     return blocks
 
 
-def _cell(value: object, digits: int | None = None) -> str:
-    """A settings value as text: lists joined, floats with ``digits`` decimals (else ``:g``)."""
-    if value is None:
-        return "–"
-    if isinstance(value, float):
-        return f"{value:g}" if digits is None else f"{value:.{digits}f}"
-    if isinstance(value, list):
-        return ", ".join(_cell(v, digits) for v in value)
-    return str(value)
+def _ramps(folder: _Folder, controllers: list[str]) -> list[Block]:
+    """The ramps' side at the top: vehicles still waiting to enter at the end, mean ramp delay,
+    and from the time series the backlog at the metered ramps and their mean queue."""
+    summary = folder.summary
+    ramps = None if folder.timeseries is None else ramp_figures(folder.timeseries, {})
+    columns = {"insertion backlog at the end, network (veh)": [],
+               "mean ramp delay (s)": []}  # fmt: skip
+    if ramps is not None:
+        columns |= {"backlog at the metered ramps at the end (veh)": [],
+                    "mean queue per metered ramp incl. backlog (veh)": []}  # fmt: skip
+    for c in controllers:
+        runs = summary[summary["controller"] == c]
+        values = [mean_std(runs["backlog_end_veh"], 0), mean_std(runs["mean_ramp_delay_s"], 1)]
+        if ramps is not None:
+            mine = ramps[ramps["controller"] == c]
+            values += [mean_std(mine["final_backlog_veh"], 0),
+                       mean_std(mine["mean_ramp_queue_veh"], 1)]  # fmt: skip
+        for column, value in zip(columns.values(), values, strict=True):
+            column.append(value)
+    frame = pd.DataFrame(columns, index=pd.Index(controllers, name="controller"))
+    return [
+        Heading(2, "The ramps' side"),
+        Text(
+            "Vehicles still waiting to enter the network at the end of the analysis window "
+            "(SUMO's insertion backlog: in the whole network, and at the metered ramps), the "
+            "mean time a vehicle spent on a metered ramp or waiting to enter there, and the "
+            "mean vehicles per metered ramp on it or waiting to enter."
+        ),  # fmt: skip
+        Table(frame),
+    ]
 
 
-def _key_values(mapping: dict[str, Any], name: str) -> _Table:
-    frame = pd.DataFrame({"value": [_cell(v) for v in mapping.values()]},
-                         index=pd.Index(list(mapping), name=name))  # fmt: skip
-    return _Table(frame, numeric=False)
-
-
-def _settings(runs: dict[str, Any]) -> list[_Block]:
-    blocks: list[_Block] = [
-        _Heading(2, "Scenario and controller settings (runs.json)"),
-        _key_values({"scenario": runs.get("scenario", "–"),
-                     "scenario file": runs.get("scenario_file", "–")}, "setting"),
+def _settings(folder: Path, runs: dict[str, Any]) -> list[Block]:
+    blocks: list[Block] = [
+        Heading(2, "Scenario and controller settings (runs.json)"),
+        key_values({"scenario": runs.get("scenario", "–"),
+                     "scenario file": _relative(folder, runs.get("scenario_file", "–")),
+                     "mode": runs.get("mode", "in-process (rampnet compare)")}, "setting"),
     ]  # fmt: skip
     if isinstance(runs.get("control"), dict):
-        blocks += [_Heading(3, "Control"), _key_values(runs["control"], "setting")]
+        blocks += [Heading(3, "Control"), key_values(runs["control"], "setting")]
     models = runs.get("models") or {}
     controllers = runs.get("controllers") or []
     blocks += [
-        _Heading(3, "Controllers"),
-        _Table(pd.DataFrame({"model file": [models.get(c, "–") for c in controllers]},
+        Heading(3, "Controllers"),
+        Table(pd.DataFrame({"model file": [_relative(folder, models.get(c, "–"))
+                                           for c in controllers]},
                             index=pd.Index(controllers, name="controller")),
                numeric=False),
-        _Heading(3, "Runs"),
-        _key_values({"seeds": runs.get("seeds", []), "parallel jobs": runs.get("jobs", "–"),
+        Heading(3, "Runs"),
+        key_values({"seeds": runs.get("seeds", []), "parallel jobs": runs.get("jobs", "–"),
                      "dither (veh/h)": runs.get("dither_veh_h", "–"),
-                     "wall time of the comparison (s)": _cell(runs.get("wall_s", "–"), 1)},
+                     "wall time of the comparison (s)": cell(runs.get("wall_s", "–"), 1)},
                     "setting"),
     ]  # fmt: skip
     per_run = runs.get("runs") or []
     if per_run:
         frame = pd.DataFrame(
-            [[r.get("seed"), _cell(r.get("wall_s"), 1), r.get("teleports"),
+            [[r.get("seed"), cell(r.get("wall_s"), 1), r.get("teleports"),
               len(r.get("law_notes") or [])] for r in per_run],
             index=pd.Index([r.get("controller") for r in per_run], name="controller"),
             columns=["seed", "wall time (s)", "teleports", "law notes"],
         )  # fmt: skip
-        blocks.append(_Table(frame.astype(str)))
+        blocks.append(Table(frame.astype(str)))
     failures = runs.get("failures") or []
     if failures:
         frame = pd.DataFrame(
@@ -325,23 +310,23 @@ def _settings(runs: dict[str, Any]) -> list[_Block]:
             index=pd.Index([f.get("controller") for f in failures], name="failed run"),
             columns=["seed", "error"],
         )
-        blocks.append(_Table(frame.astype(str), numeric=False))
+        blocks.append(Table(frame.astype(str), numeric=False))
     identification = runs.get("identification") or {}
     if identification:
-        blocks.append(_Heading(3, "Identification"))
+        blocks.append(Heading(3, "Identification"))
         scalars = {k: v for k, v in identification.items() if not isinstance(v, dict)}
         if scalars:
-            blocks.append(_key_values(scalars, "training"))
+            blocks.append(key_values(scalars, "training"))
         for kind, entry in identification.items():
             if isinstance(entry, dict):
-                fields = {k: v for k, v in entry.items() if k != "validation"}
-                blocks += [_Text(f"{kind} model:"), _key_values(fields, "field")]
+                fields = {k: _relative(folder, v) for k, v in entry.items() if k != "validation"}
+                blocks += [Text(f"{kind} model:"), key_values(fields, "field")]
                 if "validation" in entry:
-                    blocks.append(_Code(str(entry["validation"])))
+                    blocks.append(Code(str(entry["validation"])))
     return blocks
 
 
-def _models(path: Path) -> list[_Block]:
+def _models(path: Path) -> list[Block]:
     files = sorted((path / "models").glob("*.json"))
     if not files:
         return []
@@ -364,109 +349,36 @@ def _models(path: Path) -> list[_Block]:
         index=pd.Index(names, name="model file"),
         columns=["kind", "stations", "meters", "coefficients", "validation"],
     )
-    return [_Heading(2, "Identified models (models/)"), _Table(frame.astype(str), numeric=False)]
+    return [Heading(2, "Identified models (models/)"), Table(frame.astype(str), numeric=False)]
 
 
-def _plots(path: Path) -> list[_Block]:
-    known = [path / name for name in _PLOTS if (path / name).is_file()]
-    others = sorted(p for p in path.glob("*.png") if p.name not in _PLOTS)
-    images = [_Image(p, _PLOTS.get(p.name, p.stem.replace("_", " "))) for p in known + others]
-    return [_Heading(2, "Plots"), *images] if images else []
+def _versions(runs: dict[str, Any] | None) -> list[Block]:
+    recorded = (runs or {}).get("versions")
+    if not isinstance(recorded, dict) or not recorded:
+        return [Heading(2, "Software versions"),
+                Text("runs.json records no software versions (the rampnet that wrote this "
+                     "folder did not record them).")]  # fmt: skip
+    frame = pd.DataFrame({"version": [str(v) for v in recorded.values()]},
+                         index=pd.Index(list(recorded), name="package"))  # fmt: skip
+    return [Heading(2, "Software versions"), Text("Of the run, as runs.json records them."),
+            Table(frame, numeric=False)]  # fmt: skip
 
 
-def _document(folder: _Folder) -> tuple[str, list[_Block]]:
+def _document(folder: _Folder, out: Path) -> tuple[str, list[Block]]:
     show_study = folder.scenario == study.STUDY_SCENARIO
     title = f"rampnet report: {folder.scenario or folder.path.name}"
-    versions = software_versions()
-    frame = pd.DataFrame({"version": list(versions.values())},
-                         index=pd.Index(list(versions), name="package"))  # fmt: skip
+    figures = out / FIGURES
+    launch = launch_sections(folder.path, figures) if is_launch_folder(folder.path) else []
     blocks = [
         *_intro(folder, show_study),
         *_result_tables(folder, show_study),
-        *_plots(folder.path),
-        *(_settings(folder.runs) if folder.runs is not None else []),
+        *figure_sections(folder.path, folder.runs, folder.timeseries, figures),
+        *launch,
+        *(_settings(folder.path, folder.runs) if folder.runs is not None else []),
         *_models(folder.path),
-        _Heading(2, "Software versions"),
-        _Text("Of the Python environment that wrote this report."),
-        _Table(frame, numeric=False),
+        *_versions(folder.runs),
     ]
     return title, blocks
-
-
-def _md_cell(text: object) -> str:
-    return str(text).replace("|", "\\|").replace("\n", " ")
-
-
-def _markdown(title: str, blocks: list[_Block], out: Path) -> str:
-    parts = [f"# {title}"]
-    for block in blocks:
-        if isinstance(block, _Heading):
-            parts.append(f"{'#' * block.level} {block.text}")
-        elif isinstance(block, _Text):
-            parts.append(block.text)
-        elif isinstance(block, _Table):
-            frame = block.frame
-            lines = [
-                "| " + " | ".join(_md_cell(c) for c in [frame.index.name, *frame.columns]) + " |",
-                "|" + "---|" * (len(frame.columns) + 1),
-            ]
-            for i, (label, cells) in enumerate(frame.iterrows()):
-                shown = _md_cell(label)
-                if block.average_last and i == len(frame) - 1:
-                    shown = f"**{shown}**"
-                lines.append("| " + " | ".join([shown, *map(_md_cell, cells)]) + " |")
-            parts.append("\n".join(lines))
-        elif isinstance(block, _Image):
-            parts.append(f"![{block.caption}]({Path(os.path.relpath(block.path, out)).as_posix()})")
-        else:
-            parts.append(f"```\n{block.text}\n```")
-    return "\n\n".join(parts) + "\n"
-
-
-def _class(name: str, on: bool) -> str:
-    return f' class="{name}"' if on else ""
-
-
-def _html_table(block: _Table) -> str:
-    frame, esc = block.frame, html.escape
-    study_at = [c in block.study for c in frame.columns]
-    head = "".join(f"<th{_class('study', s)}>{esc(str(c))}</th>"
-                   for c, s in zip(frame.columns, study_at, strict=True))  # fmt: skip
-    rows = []
-    for n, (label, cells) in enumerate(frame.iterrows()):
-        tds = "".join(f"<td{_class('study', s)}>{esc(str(v))}</td>"
-                      for v, s in zip(cells, study_at, strict=True))  # fmt: skip
-        average = block.average_last and n == len(frame) - 1
-        rows.append(f"<tr{_class('average', average)}>"
-                    f'<th scope="row">{esc(str(label))}</th>{tds}</tr>')  # fmt: skip
-    return (f"<table{_class('numeric', block.numeric)}><thead><tr>"
-            f"<th>{esc(str(frame.index.name))}</th>{head}</tr></thead>"
-            f"<tbody>{''.join(rows)}</tbody></table>")  # fmt: skip
-
-
-def _html(title: str, blocks: list[_Block]) -> str:
-    esc = html.escape
-    body = [f"<h1>{esc(title)}</h1>"]
-    for block in blocks:
-        if isinstance(block, _Heading):
-            body.append(f"<h{block.level}>{esc(block.text)}</h{block.level}>")
-        elif isinstance(block, _Text):
-            body.append(f"<p>{esc(block.text)}</p>")
-        elif isinstance(block, _Table):
-            body.append(_html_table(block))
-        elif isinstance(block, _Image):
-            data = base64.b64encode(block.path.read_bytes()).decode("ascii")
-            body.append(f'<figure><img src="data:image/png;base64,{data}" '
-                        f'alt="{esc(block.caption)}"><figcaption>{esc(block.caption)} '
-                        f"({esc(block.path.name)})</figcaption></figure>")  # fmt: skip
-        else:
-            body.append(f"<pre>{esc(block.text)}</pre>")
-    return (
-        '<!DOCTYPE html>\n<html lang="en">\n<head>\n<meta charset="utf-8">\n'
-        f"<title>{esc(title)}</title>\n<style>{_CSS}</style>\n</head>\n<body>\n"
-        + "\n".join(body)
-        + "\n</body>\n</html>\n"
-    )
 
 
 def write_report(results_dir: Path, out: Path | None = None) -> tuple[Path, Path]:
@@ -475,12 +387,13 @@ def write_report(results_dir: Path, out: Path | None = None) -> tuple[Path, Path
     Parameters
     ----------
     results_dir : Path
-        A ``rampnet compare`` results folder. ``summary.csv``, ``stations.csv`` and
-        ``meters.csv`` are required; ``runs.json``, the PNG plots and ``models/`` are optional
-        (their sections are left out when absent).
+        A ``rampnet compare`` or ``rampnet launch`` results folder. ``summary.csv``,
+        ``stations.csv`` and ``meters.csv`` are required; ``runs.json``, ``timeseries.parquet``,
+        ``models/`` and a launch folder's ``distributed.json``, ``coordinator/`` and
+        ``fault_report.json`` are optional (their sections are left out when absent).
     out : Path, optional
-        Folder for the two files (created); default ``results_dir``. The markdown links the
-        plots by paths relative to it.
+        Folder for the two files (created); default ``results_dir``. The figures are drawn into
+        its ``figures/``; the markdown links them by paths relative to it.
 
     Returns
     -------
@@ -491,7 +404,8 @@ def write_report(results_dir: Path, out: Path | None = None) -> tuple[Path, Path
     ------
     ConfigError
         The folder is missing, or a required file is missing or unreadable, or a present
-        ``runs.json`` or model file is not a JSON object; the message names the file.
+        ``runs.json``, model file, ``distributed.json``, solve log or fault report is not
+        readable; the message names the file.
     """
     results_dir = Path(results_dir)
     folder = _load(results_dir)
@@ -500,8 +414,8 @@ def write_report(results_dir: Path, out: Path | None = None) -> tuple[Path, Path
         out.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise ConfigError(f"cannot create the report folder {out}: {exc}") from None
-    title, blocks = _document(folder)
+    title, blocks = _document(folder, out)
     html_path, md_path = out / "report.html", out / "report.md"
-    html_path.write_text(_html(title, blocks), encoding="utf-8")
-    md_path.write_text(_markdown(title, blocks, out), encoding="utf-8")
+    html_path.write_text(html_page(title, blocks), encoding="utf-8")
+    md_path.write_text(markdown_page(title, blocks, out), encoding="utf-8")
     return html_path, md_path
