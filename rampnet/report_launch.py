@@ -12,7 +12,7 @@ import numpy as np
 import pandas as pd
 
 from common.errors import ConfigError
-from rampnet.plots import latency_histogram, solve_log_plot
+from rampnet.plots import latency_histogram, save, solve_log_plot
 from rampnet.report_blocks import Block, Code, Heading, Image, Table, Text, cell, key_values
 
 __all__ = ["is_launch_folder", "launch_sections"]
@@ -110,7 +110,7 @@ def _figures(doc: dict[str, Any], folder: Path, figures: Path) -> list[Block]:
         blocks += [Heading(3, "Exit codes"), key_values(exit_codes, "process")]
     answered = _latencies(folder / STEPS)
     if answered.size:
-        path = latency_histogram(answered, figures / "latency_histogram.png")
+        path = save(latency_histogram(answered), figures / "latency_histogram.png")
         blocks.append(Image(path, "Latency from the bridge's measurement to each agent's applied "
                                   "rate, over every answered meter-step"))  # fmt: skip
     return blocks
@@ -140,7 +140,7 @@ def _solve_log(folder: Path, figures: Path) -> list[Block]:
                     "solve time median / max (ms)":
                         f"{times.median():.1f} / {times.max():.1f}" if times.notna().any()
                         else "–"}, "figure"),  # fmt: skip
-        Image(solve_log_plot(log, figures / "solve_log.png"),
+        Image(save(solve_log_plot(log), figures / "solve_log.png"),
               "The coordinator's solve time per step, by solver status"),
     ]  # fmt: skip
     return blocks

@@ -1,5 +1,9 @@
 """PNG plots of a results folder: time lines, space-time views, TTS, the occupancy–flow scatter,
-and the figures of a distributed run; one module per kind of view."""
+and the figures of a distributed run; one module per kind of view.
+
+Each view function returns its matplotlib ``Figure`` (drawn on the headless Agg backend);
+:func:`save` writes and closes it, :func:`write_plots` writes all of a comparison's views.
+"""
 
 from __future__ import annotations
 
@@ -12,6 +16,7 @@ from rampnet.plots.context import CriticalOccupancy, PlotContext, critical_from_
 from rampnet.plots.distributed import latency_histogram, solve_log_plot
 from rampnet.plots.scatter import occupancy_flow
 from rampnet.plots.spacetime import space_time
+from rampnet.plots.style import save
 from rampnet.plots.timelines import meter_queues, meter_rates, station_series
 from rampnet.plots.tts import tts_per_step
 
@@ -22,6 +27,7 @@ __all__ = [
     "critical_from_model",
     "latency_histogram",
     "plot_context",
+    "save",
     "solve_log_plot",
     "write_plots",
 ]
@@ -72,17 +78,17 @@ def write_plots(
     if target_occupancy_pct is None and scenario is not None:
         target_occupancy_pct = scenario.control.target_occupancy_pct
     out = Path(out)
-    written = [
-        meter_queues(ts, context, out / "meter_queue.png"),
-        meter_rates(ts, context, out / "meter_rate.png"),
-        tts_per_step(ts, out / "tts_per_step.png"),
-        space_time(ts, context.freeways, "occupancy_pct", "occupancy (%)", "magma_r",
-                   out / "space_time_occupancy.png"),
-        space_time(ts, context.freeways, "speed_m_s", "speed (m/s)", "RdYlGn",
-                   out / "space_time_speed.png"),
-        station_series(ts, "occupancy_pct", "occupancy (%)", out / "station_occupancy.png",
-                       target_occupancy_pct),
-        station_series(ts, "flow_veh_h", "flow (veh/h)", out / "station_flow.png"),
-        occupancy_flow(ts, context, out / "station_occupancy_flow.png"),
-    ]  # fmt: skip
-    return written
+    figures = {
+        "meter_queue.png": meter_queues(ts, context),
+        "meter_rate.png": meter_rates(ts, context),
+        "tts_per_step.png": tts_per_step(ts),
+        "space_time_occupancy.png": space_time(ts, context.freeways, "occupancy_pct",
+                                               "occupancy (%)", "magma_r"),
+        "space_time_speed.png": space_time(ts, context.freeways, "speed_m_s", "speed (m/s)",
+                                           "RdYlGn"),
+        "station_occupancy.png": station_series(ts, "occupancy_pct", "occupancy (%)",
+                                                target_occupancy_pct),
+        "station_flow.png": station_series(ts, "flow_veh_h", "flow (veh/h)"),
+        "station_occupancy_flow.png": occupancy_flow(ts, context),
+    }  # fmt: skip
+    return [save(figure, out / name) for name, figure in figures.items()]

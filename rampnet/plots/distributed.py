@@ -3,17 +3,17 @@ solves."""
 
 from __future__ import annotations
 
-from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pandas as pd
 
-from rampnet.plots.style import new_figure, plain_axis, save
+from rampnet.plots.style import new_figure, plain_axis
 
 __all__ = ["latency_histogram", "solve_log_plot"]
 
 
-def latency_histogram(latency_s: np.ndarray, path: Path) -> Path:
+def latency_histogram(latency_s: np.ndarray) -> Any:
     """Histogram of the bridge's publish → applied-rate latency over every meter and step (ms),
     with its 50th and 99th percentiles.
 
@@ -21,7 +21,6 @@ def latency_histogram(latency_s: np.ndarray, path: Path) -> Path:
     ----------
     latency_s : ndarray, shape (k,)
         The answered steps' latencies (s), misses left out.
-    path : Path
     """
     ms = 1e3 * np.asarray(latency_s, dtype=float)
     fig, axes = new_figure(1, 1, width=7.0, height=3.4)
@@ -35,17 +34,16 @@ def latency_histogram(latency_s: np.ndarray, path: Path) -> Path:
     plain_axis(ax)
     ax.legend(fontsize=8)
     fig.suptitle(f"latency of the {ms.size} answered meter-steps", fontsize=11)
-    return save(fig, path)
+    return fig
 
 
-def solve_log_plot(log: pd.DataFrame, path: Path) -> Path:
+def solve_log_plot(log: pd.DataFrame) -> Any:
     """The coordinator's solve time per step (ms), one marker colour per solver status.
 
     Parameters
     ----------
     log : DataFrame
         ``coordinator/solve_log.csv``: columns ``k``, ``status``, ``solve_time_s``, ``phase``.
-    path : Path
     """
     fig, axes = new_figure(1, 1, width=7.0, height=3.4)
     ax = axes[0, 0]
@@ -62,4 +60,4 @@ def solve_log_plot(log: pd.DataFrame, path: Path) -> Path:
     plain_axis(ax)
     ax.legend(fontsize=8, title="solver status", title_fontsize=8)
     fig.suptitle(f"coordinator solves per step (phases: {', '.join(phases)})", fontsize=11)
-    return save(fig, path)
+    return fig

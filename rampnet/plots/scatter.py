@@ -2,20 +2,20 @@
 
 from __future__ import annotations
 
-from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pandas as pd
 
 from rampnet.plots.context import PlotContext
-from rampnet.plots.style import controller_colors, grid, new_figure, plain_axis, save
+from rampnet.plots.style import controller_colors, grid, new_figure, plain_axis
 
 __all__ = ["occupancy_flow"]
 
 _FD = ("critical_pct", "free_slope", "congested_slope", "capacity_veh_h")
 
 
-def occupancy_flow(ts: pd.DataFrame, context: PlotContext, path: Path) -> Path:
+def occupancy_flow(ts: pd.DataFrame, context: PlotContext) -> Any:
     """One panel per station: occupancy against flow over the analysis window (every seed), and
     for each controller with a model file that estimated the station's critical occupancy a
     vertical line there, with the fitted triangular fundamental diagram where the file has one.
@@ -60,4 +60,4 @@ def occupancy_flow(ts: pd.DataFrame, context: PlotContext, path: Path) -> Path:
         ax.set_visible(False)
     fig.suptitle("occupancy against flow per station, analysis window, every seed "
                  "(lines: the model's fundamental diagram)", fontsize=11)  # fmt: skip
-    return save(fig, path)
+    return fig

@@ -3,18 +3,18 @@
 from __future__ import annotations
 
 from collections.abc import Sequence
-from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pandas as pd
 
-from rampnet.plots.style import new_figure, over_seeds, save
+from rampnet.plots.style import new_figure, over_seeds
 
 __all__ = ["space_time"]
 
 
 def space_time(ts: pd.DataFrame, freeways: Sequence[Sequence[str]], y: str, label: str,
-               cmap: str, path: Path) -> Path:  # fmt: skip
+               cmap: str) -> Any:  # fmt: skip
     """Heatmaps of ``y`` (mean over seeds) with time across and the stations of each freeway
     down in driving order (upstream at the top); rows are freeways, columns controllers, one
     colour scale for all.
@@ -32,7 +32,6 @@ def space_time(ts: pd.DataFrame, freeways: Sequence[Sequence[str]], y: str, labe
         Colour bar label.
     cmap : str
         Matplotlib colour map.
-    path : Path
     """
     data = ts[ts["element"] == "station"]
     if not freeways:
@@ -69,4 +68,4 @@ def space_time(ts: pd.DataFrame, freeways: Sequence[Sequence[str]], y: str, labe
         fig.colorbar(image, ax=axes, label=label, shrink=0.9)
     seeds = over_seeds(data, band=False)
     fig.suptitle(f"{label}, station × time per freeway (downstream below; {seeds})", fontsize=11)
-    return save(fig, path)
+    return fig

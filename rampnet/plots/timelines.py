@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -15,7 +14,6 @@ from rampnet.plots.style import (
     new_figure,
     over_seeds,
     plain_axis,
-    save,
     seed_band,
 )
 
@@ -38,17 +36,17 @@ def _ids(data: pd.DataFrame) -> list[str]:
     return list(dict.fromkeys(data["id"]))
 
 
-def _finish(fig: Any, axes: np.ndarray, n: int, title: str, path: Path) -> Path:
+def _finish(fig: Any, axes: np.ndarray, n: int, title: str) -> Any:
     for ax in list(axes.flat)[n:]:
         ax.set_visible(False)
     for ax in axes.flat[:n]:
         ax.set_xlabel("simulation time (min)", fontsize=8)
     fig.suptitle(title, fontsize=11)
-    return save(fig, path)
+    return fig
 
 
-def station_series(ts: pd.DataFrame, y: str, ylabel: str, path: Path,
-                   fallback_target_pct: float | None = None) -> Path:  # fmt: skip
+def station_series(ts: pd.DataFrame, y: str, ylabel: str,
+                   fallback_target_pct: float | None = None) -> Any:  # fmt: skip
     """One panel per station: ``y`` over time per controller; for occupancy the targets tracked.
 
     Parameters
@@ -59,8 +57,6 @@ def station_series(ts: pd.DataFrame, y: str, ylabel: str, path: Path,
         ``occupancy_pct`` or ``flow_veh_h``; the occupancy plot gets a dashed target line per
         distinct ``target_pct`` (``fallback_target_pct`` for a time series without it).
     ylabel : str
-    path : Path
-        PNG to write.
     """
     data = ts[ts["element"] == "station"]
     ids = _ids(data)
@@ -79,7 +75,7 @@ def station_series(ts: pd.DataFrame, y: str, ylabel: str, path: Path,
         ax.set_ylim(bottom=0)
         plain_axis(ax)
     axes.flat[0].legend(fontsize=7, loc="best")
-    return _finish(fig, axes, len(ids), f"{ylabel} per station ({over_seeds(data)})", path)
+    return _finish(fig, axes, len(ids), f"{ylabel} per station ({over_seeds(data)})")
 
 
 def _targets(ax: Any, sub: pd.DataFrame, colors: dict[str, Any], fallback: float | None) -> None:
@@ -99,7 +95,7 @@ def _targets(ax: Any, sub: pd.DataFrame, colors: dict[str, Any], fallback: float
                    label=f"target of {controller}")  # fmt: skip
 
 
-def meter_rates(ts: pd.DataFrame, context: PlotContext, path: Path) -> Path:
+def meter_rates(ts: pd.DataFrame, context: PlotContext) -> Any:
     """One panel per meter: the rate over time per controller, r_min / r_max, each step's source.
 
     The marker of a step is the source most seeds had there (:data:`SOURCE_MARKERS`); the burn-in
@@ -145,10 +141,10 @@ def meter_rates(ts: pd.DataFrame, context: PlotContext, path: Path) -> Path:
         handles.append(Line2D([], [], ls="none", marker=marker, color="k", mfc="none"))
         labels.append(f"step from: {text}")
     axes.flat[0].legend(handles, labels, fontsize=7, loc="best")
-    return _finish(fig, axes, len(ids), f"metering rate per meter ({over_seeds(data)})", path)
+    return _finish(fig, axes, len(ids), f"metering rate per meter ({over_seeds(data)})")
 
 
-def meter_queues(ts: pd.DataFrame, context: PlotContext, path: Path) -> Path:
+def meter_queues(ts: pd.DataFrame, context: PlotContext) -> Any:
     """Per meter, a row of two panels: the vehicles on the ramp with its storage (and the queue
     limit where a controller used one: a ``+q`` label or a network law), and the insertion
     backlog (vehicles waiting to enter the network at the ramp's entry)."""
@@ -180,4 +176,4 @@ def meter_queues(ts: pd.DataFrame, context: PlotContext, path: Path) -> Path:
             plain_axis(ax)
         row[0].legend(fontsize=7, loc="best")
     return _finish(fig, axes, 2 * len(ids), f"ramp queue and backlog per meter "
-                   f"({over_seeds(data)})", path)  # fmt: skip
+                   f"({over_seeds(data)})")  # fmt: skip

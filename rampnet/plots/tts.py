@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from pathlib import Path
+from typing import Any
 
 import pandas as pd
 
@@ -11,14 +11,13 @@ from rampnet.plots.style import (
     new_figure,
     over_seeds,
     plain_axis,
-    save,
     seed_band,
 )
 
 __all__ = ["tts_per_step"]
 
 
-def tts_per_step(ts: pd.DataFrame, path: Path) -> Path:
+def tts_per_step(ts: pd.DataFrame) -> Any:
     """Network TTS per step (vehicles in the network plus those waiting to be inserted) and,
     where the time series has each meter's ``ramp_time_veh_s``, the ramps' TTS per step (time on
     the queue edges plus waiting to enter there, summed over the meters), in veh·h per step.
@@ -44,4 +43,4 @@ def tts_per_step(ts: pd.DataFrame, path: Path) -> Path:
         plain_axis(ax)
     axes[0, 0].legend(fontsize=7)
     fig.suptitle(f"total time spent per control step ({over_seeds(network)})", fontsize=11)
-    return save(fig, path)
+    return fig
