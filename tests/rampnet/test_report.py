@@ -1,4 +1,5 @@
-"""``rampnet report`` of a real comparison: tables, plots, settings, versions; in Chromium too."""
+"""``rampnet report`` of a real comparison and a real distributed run: verdict, ramps, tables,
+figures, launch sections, settings, versions; rendered in Chromium too."""
 
 from __future__ import annotations
 
@@ -17,11 +18,12 @@ import pytest
 from common.errors import ConfigError
 from rampnet import study_figures as study
 from rampnet.cli import main
-from rampnet.report import software_versions, write_report
+from rampnet.plots import CAPTIONS
+from rampnet.report import write_report
 from rampnet.results import METER_COLUMNS, STATION_COLUMNS, SUMMARY_COLUMNS
+from rampnet.tables import paired_ci
 
-PLOTS = ["station_occupancy.png", "station_flow.png", "station_occupancy_flow.png",
-         "meter_rate.png", "meter_queue.png"]  # fmt: skip
+PLOTS = [f"figures/{name}" for name in CAPTIONS]
 OCC = "Average deviation from the desired occupancy |occ − ô| per station (%)"
 GAIN = "Average flow gain over no control per station (veh/h)"
 GREEN = "Average green share per meter (%)"
@@ -142,6 +144,64 @@ def test_tables_hold_mean_and_std_over_seeds(results: Path) -> None:
     assert "study:" not in markdown and not html.study_cells  # not glendale
 
 
+def test_verdict_and_the_ramps_side_come_first(results: Path) -> None:
+    summary = pd.read_csv(results / "summary.csv")
+    ts = pd.read_parquet(results / "timeseries.parquet")
+    html = _html_tables(results / "report.html")
+    markdown = (results / "report.md").read_text(encoding="utf-8")
+    headings = re.findall(r"^## (.+)$", markdown, flags=re.M)
+    assert headings[:3] == ["Verdict", "The ramps' side", OCC]
+    # The last analysis step's backlog at the meters, summed over meters, per seed.
+    meters = ts[(ts["element"] == "meter") & (ts["k"] == ts["k"].max())]
+    final = meters.groupby(["controller", "seed"])["backlog_veh"].sum()
+    rows = [["controller", "insertion backlog at the end, network (veh)", "mean ramp delay (s)",
+             "backlog at the metered ramps at the end (veh)",
+             "mean queue per metered ramp incl. backlog (veh)"]]  # fmt: skip
+    window = ts[(ts["element"] == "meter") & (ts["k"] >= 0)]
+    for c in ["none", "fixed:600"]:
+        runs = summary[summary["controller"] == c]
+        mine = window[window["controller"] == c]
+        queue = (mine["queue_veh"] + mine["backlog_veh"]).groupby(mine["seed"]).mean()
+        rows.append([c, _ms(runs["backlog_end_veh"], 0), _ms(runs["mean_ramp_delay_s"], 1),
+                     _ms(final[c], 0), _ms(queue, 1)])  # fmt: skip
+    assert html.tables["The ramps' side"] == rows
+    # The verdict: the best TTS's paired difference to the other, with its t interval.
+    tts = summary.pivot(index="seed", columns="controller", values="tts_veh_h")
+    best, other = tts.mean().sort_values().index
+    mean, low, high = paired_ci((tts[best] - tts[other]).to_numpy())
+    clear = "clear" if low > 0 or high < 0 else "not clear: the interval holds 0"
+    assert (f"Best on TTS: {best} ({tts[best].mean():.1f} veh·h, mean over seeds), "
+            f"{mean:+.1f} veh·h ({100 * mean / tts[other].mean():+.1f} %) against {other}, "
+            f"paired over 2 seeds: 95 % CI [{low:+.1f}, {high:+.1f}] veh·h, {clear}."
+            ) in markdown  # fmt: skip
+    assert "Best on throughput: " in markdown
+
+
+def test_verdict_on_one_seed_and_one_controller() -> None:
+    from rampnet.verdict import verdict
+
+    one_seed = pd.DataFrame(
+        {
+            "controller": ["none", "alinea"],
+            "seed": [1, 1],
+            "tts_veh_h": [120.0, 100.0],
+            "throughput_veh": [900.0, 1000.0],
+        }
+    )
+    text = verdict(one_seed)
+    assert text[0] == (
+        "Best on TTS: alinea (100.0 veh·h, mean over seeds), -20.0 veh·h "
+        "(-16.7 %) against none, on one seed: the spread over seeds is unknown."
+    )
+    assert text[1].startswith("Best on throughput: alinea (1000 veh")
+    assert verdict(one_seed.iloc[:1]) == ["Only none ran: nothing to compare it with."]
+    # Two seeds whose differences disagree in sign: not clear.
+    mixed = pd.DataFrame({"controller": ["a", "a", "b", "b"], "seed": [1, 2, 1, 2],
+                          "tts_veh_h": [100.0, 110.0, 105.0, 104.0],
+                          "throughput_veh": [1.0, 1.0, 1.0, 1.0]})  # fmt: skip
+    assert "not clear: the interval holds 0" in verdict(mixed)[0]
+
+
 def test_plots_are_embedded(results: Path) -> None:
     text = (results / "report.html").read_text(encoding="utf-8")
     sources = re.findall(r'<img src="([^"]*)"', text)
@@ -156,7 +216,6 @@ def test_plots_are_embedded(results: Path) -> None:
 
 def test_settings_and_versions(results: Path) -> None:
     markdown = (results / "report.md").read_text(encoding="utf-8")
-    html = _html_tables(results / "report.html")
     runs = json.loads((results / "runs.json").read_text())
     for key, value in runs["control"].items():
         shown = "–" if value is None else f"{value:g}" if isinstance(value, float) else value
@@ -164,13 +223,19 @@ def test_settings_and_versions(results: Path) -> None:
     assert "| seeds | 1, 2 |" in markdown
     assert "| controller | model file |\n|---|---|\n| none | – |\n| fixed:600 | – |" in markdown
     assert "| scenario | corridor:2 |" in markdown
-    versions = software_versions()
-    assert set(versions) >= {"python", "rampnet", "eclipse-sumo", "libsumo", "numpy", "pandas",
-                             "pysindy", "osqp", "eclipse-zenoh", "pettingzoo"}  # fmt: skip
-    assert versions["numpy"] == np.__version__
-    for name, version in versions.items():
-        assert [name, version] in html.tables["Software versions"]
-        assert f"| {name} | {version} |" in markdown
+    if "versions" not in runs:  # until the run commands record them
+        assert "runs.json records no software versions" in markdown
+
+
+def test_versions_come_from_runs_json(tmp_path: Path) -> None:
+    folder = _fake_folder(tmp_path / "v", "corridor:2")
+    runs = json.loads((folder / "runs.json").read_text())
+    runs["versions"] = {"python": "3.0.1", "numpy": "0.0.test"}  # not this environment's
+    (folder / "runs.json").write_text(json.dumps(runs))
+    html_path, md_path = write_report(folder)
+    assert _html_tables(html_path).tables["Software versions"] == [
+        ["package", "version"], ["python", "3.0.1"], ["numpy", "0.0.test"]]  # fmt: skip
+    assert "| numpy | 0.0.test |" in md_path.read_text(encoding="utf-8")
 
 
 def test_out_folder_links_the_plots_back(results: Path, tmp_path: Path) -> None:
@@ -200,6 +265,11 @@ def _browser(args: list[str], page: Path, profile: Path) -> subprocess.Completed
                           text=True, timeout=60, check=True)  # fmt: skip
 
 
+def _console(stderr: str) -> list[str]:
+    """The page's console messages in Chromium's log (``--enable-logging=stderr``)."""
+    return [line for line in stderr.splitlines() if ":CONSOLE" in line]
+
+
 def test_report_renders_in_chromium(results: Path, tmp_path: Path) -> None:
     # A copy with a probe script: after load, count the images the browser decoded.
     probe = tmp_path / "probe.html"
@@ -208,8 +278,16 @@ def test_report_renders_in_chromium(results: Path, tmp_path: Path) -> None:
               '.length + "/" + i.length; });</script></body>')  # fmt: skip
     probe.write_text((results / "report.html").read_text(encoding="utf-8")
                      .replace("</body>", script), encoding="utf-8")  # fmt: skip
-    dom = _browser(["--dump-dom"], probe, tmp_path / "profile").stdout
+    run = _browser(["--dump-dom", "--enable-logging=stderr", "--v=0"], probe, tmp_path / "profile")
+    dom = run.stdout
     assert f'data-decoded="{len(PLOTS)}/{len(PLOTS)}"' in dom
+    assert _console(run.stderr) == []
+    # The console check sees a page's console messages: a page that writes one fails it.
+    noisy = tmp_path / "noisy.html"
+    noisy.write_text("<html><body><script>console.error('probe 7')</script></body></html>")
+    logged = _browser(["--dump-dom", "--enable-logging=stderr", "--v=0"], noisy,
+                      tmp_path / "profile3").stderr  # fmt: skip
+    assert any("probe 7" in line for line in _console(logged))
     rendered = _Tables()
     rendered.feed(dom)
     assert rendered.tables == _html_tables(results / "report.html").tables
@@ -372,3 +450,108 @@ def test_models_and_identification_sections(tmp_path: Path) -> None:
     (folder / "models" / "dmdc.json").write_text("[1, 2]")
     with pytest.raises(ConfigError, match=r"dmdc\.json: expected a JSON object"):
         write_report(folder)
+
+
+@pytest.fixture(scope="module")
+def launched(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A real short distributed DMD-MPC run on `single` whose coordinator is killed at step 4,
+    with its report written by the command line."""
+    out = tmp_path_factory.mktemp("launch")
+    model = Path(__file__).resolve().parents[2] / "examples" / "models" / "single_dmdc.json"
+    code = main([
+        "launch", "--scenario", "single", "--controller", f"dmd-mpc:{model}",
+        "--duration", "960", "--burn-in", "360", "--inject", "kill-coordinator@4",
+        "--out", str(out), "--no-progress",
+    ])  # fmt: skip
+    assert code == 0
+    assert main(["report", str(out)]) == 0
+    return out
+
+
+LAUNCH_PLOTS = [*PLOTS, "figures/latency_histogram.png", "figures/solve_log.png"]
+
+
+def test_launch_folder_report_holds_the_distributed_run(launched: Path) -> None:
+    distributed = json.loads((launched / "distributed.json").read_text())
+    faults = json.loads((launched / "fault_report.json").read_text())
+    model = json.loads((launched / "coordinator" / "model.json").read_text())
+    log = pd.read_csv(launched / "coordinator" / "solve_log.csv")
+    html = _html_tables(launched / "report.html")
+    markdown = (launched / "report.md").read_text(encoding="utf-8")
+    for heading in ("Verdict", "The ramps' side", "Distributed run (distributed.json)",
+                    "Coordinator solves (coordinator/solve_log.csv)",
+                    "Model the coordinator used (coordinator/model.json)",
+                    "Fault report (fault_report.json)"):  # fmt: skip
+        assert f"## {heading}\n" in markdown, heading
+    assert "Only dmd-mpc ran: nothing to compare it with." in markdown
+    facts = dict(html.tables["Distributed run (distributed.json)"][1:])
+    latency = distributed["latency_s"]
+    assert facts["latency p50 / p99 / max (ms)"] == " / ".join(
+        f"{1e3 * latency[k]:.1f}" for k in ("p50", "p99", "max"))  # fmt: skip
+    assert facts["plans applied (share of meter-steps)"] == (
+        f"{100 * distributed['plan_share']:.1f} %")  # fmt: skip
+    assert facts["faults injected"] == "kill-coordinator@4"
+    per_meter = distributed["sources_per_meter"]["M1"]
+    assert per_meter["mpc"] > 0 and per_meter["local"] > 0  # plans, then the fallback
+    shown = [k for k, v in per_meter.items() if v]
+    assert (f"| meter | {' | '.join(shown)} | misses |" in markdown
+            and f"| M1 | {' | '.join(str(per_meter[k]) for k in shown)} | "
+                f"{distributed['misses'].get('M1', 0)} |" in markdown)  # fmt: skip
+    rss = distributed["agents"]["M1"]["max_rss_mib"]
+    assert f"| M1 | {rss:.1f} |" in markdown
+    solves = dict(html.tables["Coordinator solves (coordinator/solve_log.csv)"][1:])
+    assert solves["steps logged"] == str(len(log))
+    counts = log["status"].value_counts()
+    assert solves["statuses"] == ", ".join(f"{s} {n}" for s, n in counts.items())
+    verdict = "accepted" if model["validation"]["accepted"] else "rejected"
+    assert dict(html.tables["Model the coordinator used (coordinator/model.json)"][1:])[
+        "validation"].startswith(verdict)  # fmt: skip
+    fault_facts = dict(html.tables["Fault report (fault_report.json)"][1:])
+    assert fault_facts["TTS vs the fault-free run (veh·h)"] == (
+        f"{faults['tts_veh_h']:.2f} vs {faults['tts_fault_free_veh_h']:.2f} "
+        f"({faults['tts_change_pct']:.2f} %)")  # fmt: skip
+    assert fault_facts["data lost"] == "0"
+    links = re.findall(r"!\[[^]]*\]\(([^)]+)\)", markdown)
+    assert links == LAUNCH_PLOTS
+    assert str(launched) not in markdown  # paths relative to the results folder
+
+
+def test_launch_report_renders_in_chromium(launched: Path, tmp_path: Path) -> None:
+    probe = tmp_path / "probe.html"
+    script = ('<script>addEventListener("load", () => { const i = [...document.images]; '
+              'document.body.dataset.decoded = i.filter(x => x.complete && x.naturalWidth > 0)'
+              '.length + "/" + i.length; });</script></body>')  # fmt: skip
+    probe.write_text((launched / "report.html").read_text(encoding="utf-8")
+                     .replace("</body>", script), encoding="utf-8")  # fmt: skip
+    run = _browser(["--dump-dom", "--enable-logging=stderr", "--v=0"], probe, tmp_path / "p")
+    n = len(LAUNCH_PLOTS)
+    assert f'data-decoded="{n}/{n}"' in run.stdout
+    assert _console(run.stderr) == []
+
+
+def test_older_folder_without_later_columns(tmp_path: Path) -> None:
+    folder = _fake_folder(tmp_path / "old", "glendale")
+    summary = pd.read_csv(folder / "summary.csv")
+    summary.drop(columns=["teleports", "backlog_end_veh"]).to_csv(folder / "summary.csv",
+                                                                 index=False)  # fmt: skip
+    meters = pd.read_csv(folder / "meters.csv")
+    meters.drop(columns=["backlog_end_veh"]).to_csv(folder / "meters.csv", index=False)
+    html_path, _ = write_report(folder)
+    totals = _html_tables(html_path).tables[TOTALS]
+    assert [row[5] for row in totals[1:]] == ["–"] * 4  # teleports: not recorded
+    assert [row[2] for row in totals[1:]] == [_ms(summary[summary["controller"] == c]
+                                                  ["throughput_veh"], 0)
+                                              for c in summary["controller"].unique()]  # fmt: skip
+
+
+def test_recorded_paths_inside_the_folder_are_relative(tmp_path: Path) -> None:
+    folder = _fake_folder(tmp_path / "r", "glendale")
+    runs = json.loads((folder / "runs.json").read_text())
+    runs["models"] = {"sindyc-mpc:model.json": str(folder / "models" / "sindyc.json")}
+    runs["scenario_file"] = str(folder / "scenario" / "scenario.toml")
+    (folder / "runs.json").write_text(json.dumps(runs))
+    _, md = write_report(folder)
+    text = md.read_text(encoding="utf-8")
+    assert "| sindyc-mpc:model.json | models/sindyc.json |" in text
+    assert "| scenario file | scenario/scenario.toml |" in text
+    assert str(folder) not in text
