@@ -266,7 +266,7 @@ def _ramps(folder: _Folder, controllers: list[str]) -> list[Block]:
             "(SUMO's insertion backlog: in the whole network, and at the metered ramps), the "
             "mean time a vehicle spent on a metered ramp or waiting to enter there, and the "
             "mean vehicles per metered ramp on it or waiting to enter."
-        ),  # fmt: skip
+        ),
         Table(frame),
     ]
 
