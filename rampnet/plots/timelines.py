@@ -24,7 +24,7 @@ SOURCE_MARKERS = {
     "mpc": ("o", "MPC plan"),
     "local": (".", "local law"),
     "hold": ("x", "hold (agent missed its deadline)"),
-    "hero": ("^", "HERO"),
+    "hero": ("d", "HERO (no role)"),
     "hero-master": ("^", "HERO master"),
     "hero-slave": ("v", "HERO slave"),
     "metaline": ("s", "METALINE"),
