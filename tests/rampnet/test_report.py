@@ -36,7 +36,7 @@ def results(tmp_path_factory: pytest.TempPathFactory) -> Path:
     out = tmp_path_factory.mktemp("report")
     code = main([
         "compare", "--scenario", "corridor:2", "--controllers", "none,fixed:600",
-        "--seeds", "1,2", "--duration", "360", "--burn-in", "120", "--jobs", "2",
+        "--seeds", "1,2", "--duration", "360", "--burn-in", "120", "--jobs", "1",
         "--out", str(out), "--no-progress",
     ])  # fmt: skip
     assert code == 0
