@@ -158,7 +158,7 @@ def test_verdict_and_the_ramps_side_come_first(results: Path) -> None:
              "backlog at the metered ramps at the end (veh)",
              "mean queue per metered ramp incl. backlog (veh)"]]  # fmt: skip
     window = ts[(ts["element"] == "meter") & (ts["k"] >= 0)]
-    for c in ["none", "fixed:600"]:
+    for c in dict.fromkeys(summary["controller"]):
         runs = summary[summary["controller"] == c]
         mine = window[window["controller"] == c]
         queue = (mine["queue_veh"] + mine["backlog_veh"]).groupby(mine["seed"]).mean()
@@ -167,12 +167,12 @@ def test_verdict_and_the_ramps_side_come_first(results: Path) -> None:
     assert html.tables["The ramps' side"] == rows
     # The verdict: the best TTS's paired difference to the other, with its t interval.
     tts = summary.pivot(index="seed", columns="controller", values="tts_veh_h")
-    best, other = tts.mean().sort_values().index
+    best, other = tts.mean().sort_values(kind="stable").index[:2]
     mean, low, high = paired_ci((tts[best] - tts[other]).to_numpy())
     clear = "clear" if low > 0 or high < 0 else "not clear: the interval holds 0"
     assert (f"Best on TTS: {best} ({tts[best].mean():.1f} veh·h, mean over seeds), "
             f"{mean:+.1f} veh·h ({100 * mean / tts[other].mean():+.1f} %) against {other}, "
-            f"paired over 2 seeds: 95 % CI [{low:+.1f}, {high:+.1f}] veh·h, {clear}."
+            f"paired over 2 seeds: 95 % CI [{low:+.1f}, {high:+.1f}] veh·h, {clear}"
             ) in markdown  # fmt: skip
     assert "Best on throughput: " in markdown
 
@@ -483,7 +483,7 @@ def test_launch_folder_report_holds_the_distributed_run(launched: Path) -> None:
                     "Model the coordinator used (coordinator/model.json)",
                     "Fault report (fault_report.json)"):  # fmt: skip
         assert f"## {heading}\n" in markdown, heading
-    assert "Only dmd-mpc ran: nothing to compare it with." in markdown
+    assert f"Only {distributed['controller']} ran: nothing to compare it with." in markdown
     facts = dict(html.tables["Distributed run (distributed.json)"][1:])
     latency = distributed["latency_s"]
     assert facts["latency p50 / p99 / max (ms)"] == " / ".join(
