@@ -254,8 +254,8 @@ def run_bridge(
                     steps = tqdm(steps, desc=f"bridge seed {config.seed}", unit="step")
                 for _ in steps:
                     k = measurement.k
+                    sent_at = time.monotonic()  # before: an answer can arrive while publishing
                     _publish(outbox, keys, scenario, measurement)
-                    sent_at = time.monotonic()
                     applied = _collect(
                         inbox,
                         codec,
