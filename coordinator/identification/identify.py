@@ -12,8 +12,10 @@
    which also refuses a model with more terms than its data can carry).
 5. Write the model JSON to ``out`` and, next to it, ``<stem>.validation.json`` and
    ``<stem>.derivative_fit.png``; both carry the selection (chosen value and CV table) in
-   ``fit_info["selection"]``. A rejected model is written too (for diagnosis) with its
-   validation saying so; consumers load it with ``require_accepted=True``.
+   ``fit_info["selection"]``. A model its validation rejected never goes to ``out``: it is
+   written beside it as ``<stem>.rejected.json`` (with ``<stem>.rejected.validation.json`` and
+   ``<stem>.rejected.derivative_fit.png``) for diagnosis, its validation saying so, so a later
+   command that reads ``out`` cannot take it for an accepted one.
 """
 
 from __future__ import annotations
@@ -66,7 +68,8 @@ class IdentifyResult:
     validation : ValidationReport
     targets : tuple of StationTarget
     model_path, report_path : Path
-        The model JSON and the validation report JSON.
+        The model JSON and the validation report JSON (``<stem>.rejected.json`` and
+        ``<stem>.rejected.validation.json`` beside ``out`` for a rejected model).
     figure_path : Path
         Derivative-fit PNG (on the first held-out trajectory).
     fit_seeds, holdout_seeds : tuple of int
@@ -198,7 +201,8 @@ def identify(
     paths : sequence of path
         Trajectory ``.npz`` files or directories (``rampnet compare`` results folders).
     out : path
-        Model JSON to write; the report and figure go next to it.
+        Model JSON to write if validation accepts the model (else ``<stem>.rejected.json``
+        beside it); the report and figure go next to it.
     library : {"full", "local"}
         SINDYc library (ignored for DMDc).
     threshold : "cv", float or None
@@ -293,6 +297,9 @@ def identify(
     report = validate(model, test_data, validation_config)
 
     stem = out.name[: -len(out.suffix)] if out.suffix else out.name
+    if not report.accepted:
+        stem += ".rejected"
+        out = out.with_name(f"{stem}{out.suffix or '.json'}")
     report_path = out.with_name(f"{stem}.validation.json")
     figure_path = out.with_name(f"{stem}.derivative_fit.png")
     provenance = {

@@ -105,8 +105,8 @@ def data(tmp_path_factory: pytest.TempPathFactory) -> Path:
 def test_identify_cross_validates_by_default(data: Path, tmp_path: Path, capsys) -> None:
     code = main(["identify", "--data", str(data), "--out", str(tmp_path / "m.json"),
                  "--kind", "dmdc"])  # fmt: skip
-    saved = read_model_file(tmp_path / "m.json")
-    assert code == (0 if saved.accepted else 1)
+    saved = read_model_file(_written(tmp_path / "m.json", code))
+    assert saved.accepted == (code == 0)
     selection = saved.model.fit_info["selection"]
     assert selection["method"] == "cv" and selection["folds"] == [[0], [1], [2]]
     assert saved.provenance["holdout_seeds"] == [3, 4]
@@ -115,13 +115,21 @@ def test_identify_cross_validates_by_default(data: Path, tmp_path: Path, capsys)
     assert "| rank | score 1/4/7 (%) |" in out
 
 
+def _written(out: Path, code: int) -> Path:
+    """The model file ``identify --out OUT`` wrote: OUT when accepted (exit code 0), else
+    OUT.rejected.json beside it, and never both."""
+    rejected = out.with_name(out.stem + ".rejected.json")
+    assert out.is_file() != rejected.is_file() and code == (0 if out.is_file() else 1)
+    return out if code == 0 else rejected
+
+
 def test_identify_takes_numbers(data: Path, tmp_path: Path) -> None:
-    main(["identify", "--data", str(data), "--out", str(tmp_path / "d.json"), "--kind", "dmdc",
-          "--rank", "2"])  # fmt: skip
-    assert read_model_file(tmp_path / "d.json").model.config.rank == 2
-    main(["identify", "--data", str(data), "--out", str(tmp_path / "s.json"),
-          "--threshold", "0.5"])  # fmt: skip
-    saved = read_model_file(tmp_path / "s.json")
+    code = main(["identify", "--data", str(data), "--out", str(tmp_path / "d.json"),
+                 "--kind", "dmdc", "--rank", "2"])  # fmt: skip
+    assert read_model_file(_written(tmp_path / "d.json", code)).model.config.rank == 2
+    code = main(["identify", "--data", str(data), "--out", str(tmp_path / "s.json"),
+                 "--threshold", "0.5"])  # fmt: skip
+    saved = read_model_file(_written(tmp_path / "s.json", code))
     assert saved.model.config.threshold == 0.5 and "selection" not in saved.model.fit_info
     with pytest.raises(SystemExit):
         main(["identify", "--data", str(data), "--out", str(tmp_path / "x.json"),

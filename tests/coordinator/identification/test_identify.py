@@ -95,7 +95,15 @@ def test_a_model_the_data_cannot_carry_is_rejected(tmp_path: Path) -> None:
     assert result.holdout_seeds == (8, 9) and not result.accepted
     reason = "54 nonzero coefficients from 24 data values (8 fitting samples x 3 stations)"
     assert reason in result.validation.reasons[0]
-    assert reason in read_model_file(tmp_path / "m.json").validation["reasons"][0]
+    # Never at the --out path: beside it, named so, with its report and figure.
+    assert not (tmp_path / "m.json").exists()
+    assert result.model_path == tmp_path / "m.rejected.json"
+    assert result.report_path == tmp_path / "m.rejected.validation.json"
+    assert result.figure_path == tmp_path / "m.rejected.derivative_fit.png"
+    assert reason in read_model_file(result.model_path).validation["reasons"][0]
+    report = json.loads(result.report_path.read_text())
+    assert report["model"] == str(result.model_path) and not report["validation"]["accepted"]
+    assert result.figure_path.is_file()
 
 
 def test_choose_holdout() -> None:
