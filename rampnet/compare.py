@@ -5,25 +5,48 @@ from __future__ import annotations
 import dataclasses
 import json
 import multiprocessing
+import shutil
 import time
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
 from pathlib import Path
 
 import pandas as pd
 
-from common.errors import ConfigError, SimulationError
+from common.errors import ConfigError, ModelError, SimulationError
 from common.scenario import Scenario
-from networks.check import check_network
 from rampnet.controllers import MPC_KINDS, ControllerSpec
 from rampnet.plots import write_plots
+from rampnet.preflight import ModelVerdict, preflight
 from rampnet.results import meters_frame, stations_frame, summary_frame, timeseries_frame
 from rampnet.run_records import read_run, run_stem, sumo_dir, write_run
 from rampnet.runner import EpisodeResult, run_episode
 from rampnet.tables import comparison_tables
 
-__all__ = ["CompareOutput", "run_comparison", "save_run_trajectory", "write_results"]
+__all__ = [
+    "CompareOutput",
+    "RunsFailedError",
+    "failure_lines",
+    "run_comparison",
+    "save_run_trajectory",
+    "write_results",
+]
+
+
+def failure_lines(failures: Mapping[tuple[str, int], str]) -> list[str]:
+    """One line per failed run: ``<controller> seed <k>: <error>`` (the error on one line)."""
+    return [f"{c} seed {s}: {' '.join(e.split())}" for (c, s), e in failures.items()]
+
+
+class RunsFailedError(SimulationError):
+    """Runs of a batch failed so that it cannot go on; :attr:`failures` maps (controller, seed)
+    to the error, and the message has one line per failed run."""
+
+    def __init__(self, what: str, failures: Mapping[tuple[str, int], str], total: int) -> None:
+        self.failures = dict(failures)
+        lines = "".join(f"\n  {line}" for line in failure_lines(self.failures))
+        super().__init__(f"{what}: {len(self.failures)} of {total} runs failed:{lines}")
 
 
 @dataclass(frozen=True)
@@ -90,7 +113,10 @@ def _run_batch(
             bar.set_postfix_str(f"{key[0]} seed {key[1]}")
             bar.update()
         bar.close()
-    return [results[(c.label, s)] for c, s in tasks if (c.label, s) in results], failures
+    keys = [(c.label, s) for c, s in tasks]
+    return [results[k] for k in keys if k in results], {
+        k: failures[k] for k in keys if k in failures
+    }
 
 
 def _identify_missing_models(
@@ -104,15 +130,22 @@ def _identify_missing_models(
     jobs: int,
     progress: bool,
     resume: bool,
-) -> tuple[list[ControllerSpec], dict[str, object]]:
+    allow_rejected: bool,
+) -> tuple[list[ControllerSpec], dict[str, object], dict[str, ModelVerdict]]:
     """Give every MPC controller without a model file one identified from ALINEA runs.
 
     The training runs use ``train_seeds`` (disjoint from the evaluation seeds) with dither; their
-    trajectories go to ``out/training`` and the models to ``out/models/<kind>.json``.
+    trajectories go to ``out/training`` and the models to ``out/models/<kind>.json`` (a model
+    its validation rejected to ``out/models/<kind>.rejected.json``).
+
+    Raises
+    ------
+    ModelError
+        If validation rejected an identified model and ``allow_rejected`` is False.
     """
     missing = {MPC_KINDS[c.law] for c in controllers if c.is_mpc and c.model_path is None}
     if not missing:
-        return list(controllers), {}
+        return list(controllers), {}, {}
     overlap = sorted(set(train_seeds) & set(seeds))
     if overlap:
         raise ConfigError(f"training seeds {overlap} are also evaluation seeds")
@@ -126,23 +159,39 @@ def _identify_missing_models(
         resume=resume,
     )  # fmt: skip
     if failures:
-        raise SimulationError(f"training runs failed: {failures}")
-    paths: dict[str, Path] = {}
+        raise RunsFailedError("training runs (alinea)", failures, len(train_seeds))
+    verdicts: dict[str, ModelVerdict] = {}
     info: dict[str, object] = {"train_seeds": list(train_seeds),
                                "train_dither_veh_h": train_dither_veh_h}  # fmt: skip
     for kind in sorted(missing):
         result = identify([training / "trajectories"], out / "models" / f"{kind}.json",
                           kind=kind, scenario=scenario)  # fmt: skip
-        paths[kind] = result.model_path
         info[kind] = {"model": str(result.model_path), "accepted": result.validation.accepted,
                       "validation": result.validation.summary()}  # fmt: skip
+        reasons = tuple(result.validation.reasons)
+        if not result.accepted and not allow_rejected:
+            raise ModelError(
+                f"the {kind} model identified from the training runs was rejected by its "
+                f"validation ({'; '.join(reasons)}); it is in {str(result.model_path)!r}; pass "
+                f"--allow-rejected to run it anyway"
+            )
+        verdicts[kind] = ModelVerdict(str(result.model_path), result.accepted, reasons,
+                                      not result.accepted)  # fmt: skip
     specs = [
-        dataclasses.replace(c, model_path=paths[MPC_KINDS[c.law]])
+        dataclasses.replace(c, model_path=Path(verdicts[MPC_KINDS[c.law]].model))
         if c.is_mpc and c.model_path is None
         else c
         for c in controllers
     ]
-    return specs, info
+    by_label = {c.label: verdicts[MPC_KINDS[c.law]] for c in controllers
+                if c.is_mpc and c.model_path is None}  # fmt: skip
+    return specs, info, by_label
+
+
+def _remove_if_no_run(out: Path) -> None:
+    """Remove the results folder ``out`` unless some run (training included) finished in it."""
+    if not any(out.glob("runs/*.json")) and not any(out.glob("training/runs/*.json")):
+        shutil.rmtree(out, ignore_errors=True)
 
 
 def save_run_trajectory(result: EpisodeResult, out: Path, dither_veh_h: float) -> Path:
@@ -200,6 +249,7 @@ def run_comparison(
     train_dither_veh_h: float = 100.0,
     progress: bool = True,
     resume: bool = False,
+    allow_rejected: bool = False,
 ) -> CompareOutput:
     """Run each controller on each seed and write the result files into ``out``.
 
@@ -235,26 +285,41 @@ def run_comparison(
     resume : bool
         Read the runs whose run file is in ``out`` already instead of running them again (the
         file must come from the same scenario, control settings and dither).
+    allow_rejected : bool
+        Run an MPC on a model its validation rejected (recorded in ``runs.json`` under
+        ``allow_rejected`` and, per controller, ``model_validation``).
 
     Raises
     ------
-    ScenarioError
-        If the scenario does not fit its network (checked before any run).
+    ConfigError
+        If the scenario does not fit its network or a controller does not fit the scenario
+        (:func:`rampnet.preflight.preflight`, before ``out`` is created), or a model was
+        rejected by its validation without ``allow_rejected`` (ModelError).
+    RunsFailedError
+        If every run failed; a folder this call created is removed again.
     """
-    check_network(scenario)
+    verdicts = preflight(scenario, controllers, allow_rejected=allow_rejected)
+    created = not out.exists()
     out.mkdir(parents=True, exist_ok=True)
     started = time.perf_counter()
-    controllers, identification = _identify_missing_models(
-        scenario, controllers, seeds, out, train_seeds=train_seeds,
-        train_dither_veh_h=train_dither_veh_h, jobs=jobs, progress=progress, resume=resume,
-    )  # fmt: skip
-    tasks = [(c, s) for c in controllers for s in seeds]
-    ordered, failures = _run_batch(
-        scenario, tasks, out, jobs=jobs, dither_veh_h=dither_veh_h, progress=progress,
-        desc=f"compare {scenario.name}", resume=resume,
-    )  # fmt: skip
-    if not ordered:
-        raise SimulationError(f"every run failed: {failures}")
+    try:
+        controllers, identification, identified = _identify_missing_models(
+            scenario, controllers, seeds, out, train_seeds=train_seeds,
+            train_dither_veh_h=train_dither_veh_h, jobs=jobs, progress=progress, resume=resume,
+            allow_rejected=allow_rejected,
+        )  # fmt: skip
+        tasks = [(c, s) for c in controllers for s in seeds]
+        ordered, failures = _run_batch(
+            scenario, tasks, out, jobs=jobs, dither_veh_h=dither_veh_h, progress=progress,
+            desc=f"compare {scenario.name}", resume=resume,
+        )  # fmt: skip
+        if not ordered:
+            raise RunsFailedError(f"compare {scenario.name}", failures, len(tasks))
+    except RunsFailedError:
+        if created:
+            _remove_if_no_run(out)
+        raise
+    verdicts.update(identified)
     summary = write_results(out, scenario, [c.label for c in controllers], ordered)
     wall_s = time.perf_counter() - started
     runs = {
@@ -263,6 +328,8 @@ def run_comparison(
         "control": dataclasses.asdict(scenario.control),
         "controllers": [c.label for c in controllers],
         "models": {c.label: str(c.model_path) for c in controllers if c.is_mpc},
+        "allow_rejected": allow_rejected,
+        "model_validation": {label: v.to_dict() for label, v in verdicts.items()},
         "identification": identification,
         "seeds": list(seeds),
         "jobs": jobs,

@@ -183,6 +183,21 @@ class ControllerSpec:
 
         return mpc_config(self.mpc_preset, scenario, self.model_path if self.is_mpc else None)
 
+    def check(self, scenario: Scenario) -> None:
+        """Build the controller once for ``scenario`` and drop it, so that a bad rate, settings
+        file, model or policy file fails before any run starts. An MPC without a model file yet
+        checks its fallback law only.
+
+        Raises
+        ------
+        ConfigError
+            Whatever :meth:`build` raises (ModelError for a model file that does not fit).
+        """
+        if self.is_mpc and self.model_path is None:
+            self.local_law.build_all(scenario)
+        else:
+            self.build(scenario)
+
     def build(self, scenario: Scenario) -> StepController:
         """A fresh controller for ``scenario`` (laws in scenario order)."""
         if self.law == _POLICY:

@@ -37,6 +37,7 @@ from rampnet.distributed_results import assemble_run
 from rampnet.fault_plan import ProcessEvent
 from rampnet.fault_report import format_fault_report, write_fault_report
 from rampnet.launch_config import LaunchConfig
+from rampnet.preflight import ModelVerdict, preflight
 from rampnet.runner import EpisodeResult
 
 __all__ = ["LaunchOutput", "launch"]
@@ -93,13 +94,15 @@ def launch(
     Raises
     ------
     ConfigError
-        If a network law's settings do not fit the scenario (checked before anything starts).
+        If the scenario does not fit its network or the controller does not fit the scenario
+        (:func:`rampnet.preflight.preflight`: before anything starts or ``out`` is created),
+        e.g. a model its validation rejected without ``config.allow_rejected`` (ModelError).
     BusError
         If a process does not show up in time (naming it, with its error), or the bridge fails
-        (after a planned ``kill-bridge`` too: the fault report is written first).
+        (naming its error; after a planned ``kill-bridge`` too: the fault report is written
+        first).
     """
-    if config.controller.is_network_law:  # its settings and the meters' storage, before any start
-        config.controller.network_planner(scenario)
+    verdicts = preflight(scenario, [config.controller], allow_rejected=config.allow_rejected)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     started = time.perf_counter()
@@ -116,10 +119,12 @@ def launch(
             report = write_fault_report(out, scenario, config, children.exit_codes(),
                                         children.events, None)  # fmt: skip
             print(format_fault_report(report))
-        raise BusError(f"the bridge exited with code {run.bridge_code}; see "
-                       f"{children.log_path('bridge')}")  # fmt: skip
+        error = children.last_error("bridge")
+        raise BusError(f"the bridge exited with code {run.bridge_code}"
+                       + (f" ({error})" if error else "")
+                       + f"; see {children.log_path('bridge')}")  # fmt: skip
     return _write_outputs(scenario, config, out, children, started, run.startup_s, progress,
-                          baseline_tts_veh_h)  # fmt: skip
+                          baseline_tts_veh_h, verdicts)  # fmt: skip
 
 
 def _buses(config: LaunchConfig) -> _Buses:
@@ -254,6 +259,7 @@ def _write_outputs(
     startup_s: float,
     progress: bool,
     baseline_tts_veh_h: float | None,
+    verdicts: dict[str, ModelVerdict],
 ) -> LaunchOutput:
     """Read the finished run back and write every result file (and the fault report)."""
     spec = config.controller
@@ -271,6 +277,8 @@ def _write_outputs(
         "control": dataclasses.asdict(scenario.control),
         "controllers": [spec.label],
         "models": {spec.label: str(spec.model_path)} if spec.is_mpc else {},
+        "allow_rejected": config.allow_rejected,
+        "model_validation": {label: v.to_dict() for label, v in verdicts.items()},
         "seeds": [config.seed],
         "mode": "distributed",
         "wall_s": result.wall_s,

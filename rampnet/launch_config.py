@@ -59,6 +59,8 @@ class LaunchConfig:
         bus).
     start_timeout_s : float
         How long to wait for every token (s).
+    allow_rejected : bool
+        Run the MPC on a model file its validation rejected (else refused before any start).
     """
 
     controller: ControllerSpec
@@ -77,6 +79,7 @@ class LaunchConfig:
     bridge_grace_s: float = AgentConfig.bridge_grace_s
     fault_report: bool = False
     start_timeout_s: float = 180.0
+    allow_rejected: bool = False
 
     @property
     def reports_faults(self) -> bool:
@@ -87,6 +90,11 @@ class LaunchConfig:
             raise ConfigError(
                 f"the bridge's deadline ({self.deadline_s} s) must exceed the agents' plan "
                 f"timeout ({self.plan_timeout_s} s)"
+            )
+        if self.controller.law == "policy":
+            raise ConfigError(
+                f"controller {self.controller.label!r}: a policy runs in-process only "
+                f"(rampnet compare), not distributed"
             )
         if self.learn_online and not self.controller.is_mpc:
             raise ConfigError(
