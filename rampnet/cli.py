@@ -9,7 +9,13 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from common.errors import ConfigError, RampnetError
-from rampnet.cli_args import positive_seconds, scenario_from_args
+from rampnet.cli_args import (
+    CONTROLLERS_HELP,
+    SCENARIO_HELP,
+    HelpWithDefaults,
+    positive_seconds,
+    scenario_from_args,
+)
 from rampnet.cli_distributed import add_distributed_commands
 
 __all__ = ["main"]
@@ -92,7 +98,8 @@ def _cmd_check(args: argparse.Namespace) -> int:
 
 
 def _cmd_compare(args: argparse.Namespace) -> int:
-    from rampnet.compare import run_comparison
+    from rampnet.compare import failure_lines, run_comparison
+    from rampnet.console import summary_lines
     from rampnet.controllers import parse_controllers
 
     scenario = scenario_from_args(args)
@@ -106,15 +113,12 @@ def _cmd_compare(args: argparse.Namespace) -> int:
         scenario, controllers, args.seeds, Path(args.out), jobs=args.jobs,
         dither_veh_h=args.dither, train_seeds=args.train_seeds,
         train_dither_veh_h=args.train_dither, progress=not args.no_progress,
-        resume=args.resume,
+        resume=args.resume, allow_rejected=args.allow_rejected,
     )  # fmt: skip
-    import pandas as pd
-
-    with pd.option_context("display.width", 160, "display.max_columns", 20):
-        print(output.summary.round(2).to_string(index=False))
+    print("\n".join(summary_lines(output.summary)))
     print(f"\nresults written to {output.out} (wall time {output.wall_s:.1f} s)")
-    for (controller, seed), error in output.failures.items():
-        print(f"rampnet: run {controller} seed {seed} failed: {error}", file=sys.stderr)
+    for line in failure_lines(output.failures):
+        print(f"rampnet: run failed: {line}", file=sys.stderr)
     return 1 if output.failures else 0
 
 
@@ -140,8 +144,14 @@ def _cmd_identify(args: argparse.Namespace) -> int:
         scenario=args.scenario,
     )
     print(result.summary())
-    print(f"model written to {result.model_path} (validation: {result.report_path})")
-    return 0 if result.validation.accepted else 1
+    if result.accepted:
+        print(f"model written to {result.model_path} (validation: {result.report_path})")
+        return 0
+    out = Path(args.out)
+    print(f"model rejected by its validation: written to {result.model_path} (validation: "
+          f"{result.report_path}), not to {out}"
+          + (f"; {out} is an earlier file, left as it was" if out.exists() else ""))  # fmt: skip
+    return 1
 
 
 def _cmd_report(args: argparse.Namespace) -> int:
@@ -152,18 +162,36 @@ def _cmd_report(args: argparse.Namespace) -> int:
     return 0
 
 
-def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="rampnet", description=__doc__)
-    sub = parser.add_subparsers(dest="command", required=True)
+_DESCRIPTION = """\
+rampnet: coordinated freeway ramp metering on SUMO. Each metered on-ramp is an agent running a
+local law (ALINEA and its family); a coordinator identifies the network's traffic dynamics from
+data (SINDYc, DMDc) and runs a centralized MPC (or the field laws HERO and METALINE) over an
+Eclipse Zenoh bus. `compare` runs controllers in-process over seeds; `launch` runs the
+distributed system; `identify` fits a model; `report` writes an HTML report of a results folder.
+"""
+_EPILOG = "`rampnet COMMAND --help` shows a command's options and their defaults."
 
-    p = sub.add_parser(
-        "scenarios", help="list the bundled scenarios with their meters and stations"
+
+def build_parser() -> argparse.ArgumentParser:
+    from rampnet import __version__
+
+    parser = argparse.ArgumentParser(
+        prog="rampnet",
+        description=_DESCRIPTION,
+        epilog=_EPILOG,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
     )
+    parser.add_argument("--version", action="version", version=f"rampnet {__version__}")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    def command(name: str, help: str) -> argparse.ArgumentParser:
+        return sub.add_parser(name, help=help, description=help, formatter_class=HelpWithDefaults)
+
+    p = command("scenarios", "list the bundled scenarios with their meters and stations")
     p.set_defaults(func=_cmd_scenarios)
 
-    p = sub.add_parser(
-        "inspect",
-        help="list a network's traffic lights, ramp candidates, queue edges and loop groups",
+    p = command(
+        "inspect", "list a network's traffic lights, ramp candidates, queue edges and loop groups"
     )
     p.add_argument(
         "target",
@@ -174,7 +202,7 @@ def build_parser() -> argparse.ArgumentParser:
         nargs="+",
         default=[],
         metavar="FILE",
-        help="more additional files to read induction loops from",
+        help="more additional files to read induction loops from (default: none)",
     )
     p.add_argument(
         "--toml",
@@ -183,31 +211,27 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.set_defaults(func=_cmd_inspect)
 
-    p = sub.add_parser(
+    p = command(
         "check",
-        help="check a scenario against its network (ids, lanes, links, loops, SUMO options) "
+        "check a scenario against its network (ids, lanes, links, loops, SUMO options) "
         "without simulating",
     )
-    p.add_argument("scenario", help="a scenario .toml or a bundled scenario name")
+    p.add_argument("scenario", help=SCENARIO_HELP)
     p.set_defaults(func=_cmd_check)
 
-    p = sub.add_parser("compare", help="run controllers over seeds and write result files")
-    p.add_argument(
-        "--scenario",
-        required=True,
-        help="bundled name (single, corridor:N, glendale) or a scenario .toml file",
-    )
-    p.add_argument(
-        "--controllers",
-        default="none,alinea",
-        help="comma-separated: none, fixed[:RATE], alinea, pi-alinea, fl-alinea, "
-        "sindyc-mpc[:MODEL], dmd-mpc[:MODEL], hero[:PARAMS.toml], metaline[:GAINS.toml], "
-        "policy:PATH; append +q to a local law for the queue override (default: none,alinea)",
-    )
+    p = command("compare", "run controllers over seeds in-process and write result files")
+    p.add_argument("--scenario", required=True, help=SCENARIO_HELP)
+    p.add_argument("--controllers", default="none,alinea", help=CONTROLLERS_HELP)
     p.add_argument("--seeds", type=_seeds, default=[1], help="SUMO seeds, e.g. 1,2,3")
     p.add_argument("--out", required=True, help="results folder")
-    p.add_argument("--duration", type=positive_seconds, help="analysis window (s)")
-    p.add_argument("--burn-in", type=positive_seconds, help="burn-in with meters dark (s)")
+    p.add_argument(
+        "--duration", type=positive_seconds, help="analysis window (s; default: the scenario's)"
+    )
+    p.add_argument(
+        "--burn-in",
+        type=positive_seconds,
+        help="burn-in before the analysis window (s; default: the scenario's)",
+    )
     p.add_argument("--jobs", type=int, default=1, help="runs in parallel (processes)")
     p.add_argument(
         "--dither",
@@ -220,19 +244,25 @@ def build_parser() -> argparse.ArgumentParser:
         type=_seeds,
         default=[101, 102, 103, 104, 105],
         help="seeds of the ALINEA runs an MPC's model is identified from when no "
-        "model file is given (default 101-105)",
+        "model file is given",
     )
     p.add_argument(
         "--train-dither",
         type=float,
         default=100.0,
-        help="dither of those training runs (veh/h, default 100)",
+        help="dither of those training runs (veh/h)",
     )
     p.add_argument(
         "--mpc-preset",
         choices=["rampnet", "study"],
         default="study",
         help="MPC formulation of sindyc-mpc / dmd-mpc: the ramp-aware 'rampnet' or the study's",
+    )
+    p.add_argument(
+        "--allow-rejected",
+        action="store_true",
+        help="run an MPC on a model its validation rejected (recorded in runs.json); without "
+        "it such a model is refused before any run",
     )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument(
@@ -243,38 +273,54 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.set_defaults(func=_cmd_compare)  # fmt: skip
 
-    p = sub.add_parser("identify", help="fit, validate and save a SINDYc or DMDc model")
+    p = command("identify", "fit, validate and save a SINDYc or DMDc model")
     p.add_argument(
         "--data",
         nargs="+",
         required=True,
         help="rampnet compare results folders or trajectory .npz files",
     )
-    p.add_argument("--out", required=True, help="model JSON to write")
-    p.add_argument("--kind", choices=["sindyc", "dmdc"], default="sindyc")
+    p.add_argument(
+        "--out",
+        required=True,
+        help="model JSON to write if validation accepts the model; a rejected one goes beside "
+        "it as NAME.rejected.json",
+    )
+    p.add_argument(
+        "--kind",
+        choices=["sindyc", "dmdc"],
+        default="sindyc",
+        help="sindyc: sparse polynomial dynamics (SINDYc, for sindyc-mpc); dmdc: a linear "
+        "model x(k+1) = A x(k) + B u(k) (DMDc, for dmd-mpc)",
+    )
     p.add_argument(
         "--library",
         choices=["full", "local"],
         default="full",
-        help="SINDYc library: full, or restricted to network neighbours",
+        help="SINDYc's candidate terms: full (degree-2 polynomials over every station and "
+        "meter) or local (each station's terms over its network neighbours only); ignored "
+        "for dmdc",
     )
     p.add_argument(
         "--threshold",
         type=_cv_or_number,
         default="cv",
-        help="SINDYc's STLSQ threshold on normalised library columns, or cv (default): chosen "
-        "by leave-one-seed-out cross-validation over the fitting seeds",
+        help="SINDYc's STLSQ threshold on normalised library columns, or cv: chosen by "
+        "leave-one-seed-out cross-validation over the fitting seeds",
     )
     p.add_argument(
         "--rank",
         type=_cv_or_number,
         default="cv",
-        help="DMDc's truncation rank, full, or cv (default, cross-validated)",
+        help="DMDc's truncation rank, full, or cv (cross-validated)",
     )
-    p.add_argument("--scenario", help="scenario for the network topology (default: the data's)")
+    p.add_argument(
+        "--scenario",
+        help="scenario for the network topology and the fallback target (default: the data's)",
+    )
     p.set_defaults(func=_cmd_identify)  # fmt: skip
 
-    p = sub.add_parser("report", help="write report.html and report.md for a results folder")
+    p = command("report", "write report.html and report.md for a results folder")
     p.add_argument("dir", help="a rampnet compare results folder")
     p.add_argument("--out", help="folder for the report files (default: DIR)")
     p.set_defaults(func=_cmd_report)

@@ -1,12 +1,62 @@
-"""Argument types and helpers shared by the ``rampnet`` subcommands."""
+"""Argument types, help texts and the help formatter shared by the ``rampnet`` subcommands."""
 
 from __future__ import annotations
 
 import argparse
+import importlib
 
+from common.configfile import default_of
 from common.scenario import Scenario
 
-__all__ = ["positive_seconds", "scenario_from_args"]
+__all__ = [
+    "CONTROLLERS_HELP",
+    "SCENARIO_HELP",
+    "HelpWithDefaults",
+    "positive_seconds",
+    "scenario_from_args",
+]
+
+#: ``--scenario`` of every command; the range is :data:`networks.corridor.MAX_RAMPS` (a test
+#: holds them and the README together; building the parser imports no network module).
+SCENARIO_HELP = (
+    "a bundled scenario (single, single:merge, single:jam, corridor:N with 1 <= N <= 200, "
+    "glendale, bottleneck; `rampnet scenarios` lists them) or a scenario .toml file"
+)
+#: ``compare --controllers``.
+CONTROLLERS_HELP = (
+    "comma-separated controllers: none, fixed:RATE (veh/h), alinea, pi-alinea, fl-alinea, "
+    "sindyc-mpc[:MODEL], dmd-mpc[:MODEL] (without MODEL identified first from ALINEA runs on "
+    "--train-seeds), hero[:PARAMS.toml], metaline[:GAINS.toml], policy:PATH (a "
+    "Stable-Baselines3 policy); append +q for the queue override (hero has it built in)"
+)
+
+
+class HelpWithDefaults(argparse.HelpFormatter):
+    """Shows every option's default, as argparse's ``ArgumentDefaultsHelpFormatter`` does.
+
+    A process flag's default is read from its config class (``config_default``, see
+    :func:`rampnet.cli_processes.config_flag`) only when help is shown, so building the parser
+    imports no config module. An option whose help already says its default, a flag without
+    a value (``store_true``: off unless given) and an option without a default (None, whose help
+    says what then happens) are left as written.
+    """
+
+    def _get_help_string(self, action: argparse.Action) -> str | None:
+        text = super()._get_help_string(action) or ""
+        if "(default" in text or action.nargs == 0 or not action.option_strings:
+            return text
+        source = getattr(action, "config_default", None)
+        if source is not None:
+            module, cls_name, name = source
+            shown = default_of(getattr(importlib.import_module(module), cls_name), name)
+            shown = getattr(shown, "label", shown)
+        elif action.default is None or action.default is argparse.SUPPRESS:
+            return text
+        else:
+            shown = action.default
+        if isinstance(shown, (list, tuple)):
+            shown = ",".join(map(str, shown))
+        return f"{text} (default: {str(shown).replace('%', '%%')})"
 
 
 def positive_seconds(text: str) -> float:

@@ -10,9 +10,8 @@ from pathlib import Path
 from typing import Any
 
 from common.errors import ConfigError
-from rampnet.cli_args import positive_seconds, scenario_from_args
+from rampnet.cli_args import SCENARIO_HELP, HelpWithDefaults, positive_seconds, scenario_from_args
 from rampnet.cli_processes import (
-    HelpWithDefaults,
     add_mpc_option,
     add_process_commands,
     config_flag,
@@ -25,6 +24,7 @@ __all__ = ["add_distributed_commands"]
 
 def _cmd_launch(args: argparse.Namespace) -> int:
     import networks
+    from rampnet.console import distributed_line, summary_lines
     from rampnet.controllers import MPC_KINDS, ControllerSpec
     from rampnet.fault_plan import FaultPlan
     from rampnet.launch import launch
@@ -53,30 +53,25 @@ def _cmd_launch(args: argparse.Namespace) -> int:
     # SIGTERM (a supervisor stopping the run) stops every child as Ctrl-C does.
     signal.signal(signal.SIGTERM, stop)
     output = launch(scenario, config, Path(args.out), progress=not args.no_progress)
-    d = output.distributed
-    print(output.summary.to_string(index=False))
-    print(
-        f"sources {d['sources']}, misses {d['misses']}, latency p50/p99 "
-        f"{d['latency_s']['p50']}/{d['latency_s']['p99']} s, wall {d['wall_s']:.1f} s"
-    )
-    print(f"results written to {output.out}")
+    print("\n".join(summary_lines(output.summary)))
+    print(distributed_line(output.distributed))
+    print(f"\nresults written to {output.out}")
     return 0
 
 
 def _add_launch(sub: Any) -> None:
-    p = sub.add_parser(
-        "launch",
-        help="run the distributed system: bridge, agents, coordinator",
-        formatter_class=HelpWithDefaults,
-    )
+    text = "run the distributed system: bridge, agents, coordinator"
+    p = sub.add_parser("launch", help=text, description=text, formatter_class=HelpWithDefaults)
     launch = "rampnet.launch_config:LaunchConfig"
+    p.add_argument("--scenario", required=True, help=SCENARIO_HELP)
     p.add_argument(
-        "--scenario",
-        required=True,
-        help="bundled name (single, corridor:N, glendale) or a scenario .toml file",
+        "--duration", type=positive_seconds, help="analysis window (s; default: the scenario's)"
     )
-    p.add_argument("--duration", type=positive_seconds, help="analysis window (s)")
-    p.add_argument("--burn-in", type=float, help="burn-in with meters dark (s)")
+    p.add_argument(
+        "--burn-in",
+        type=float,
+        help="burn-in before the analysis window (s; default: the scenario's)",
+    )
     p.add_argument(
         "--mpc-preset",
         choices=["rampnet", "study"],
@@ -86,10 +81,19 @@ def _add_launch(sub: Any) -> None:
     p.add_argument(
         "--controller",
         default="alinea",
-        help="alinea, pi-alinea, …, sindyc-mpc:MODEL / dmd-mpc:MODEL, or hero[:PARAMS.toml] / "
-        "metaline[:GAINS.toml] (planned by the coordinator)",
+        help="one controller: none, fixed:RATE (veh/h), alinea, pi-alinea, fl-alinea (every "
+        "agent runs it); sindyc-mpc[:MODEL] / dmd-mpc[:MODEL] (the coordinator's MPC; without "
+        "MODEL the model shipped for the scenario, or --learn-online), hero[:PARAMS.toml] / "
+        "metaline[:GAINS.toml] (planned by the coordinator); append +q for the queue override",
     )
-    config_flag(p, "--seed", to="seed", defaults=launch, type=int, help="SUMO seed")
+    config_flag(
+        p,
+        "--seed",
+        to="seed",
+        defaults=launch,
+        type=int,
+        help="SUMO's random seed (demand arrivals and driving)",
+    )
     p.add_argument("--out", required=True, help="results folder")
     config_flag(
         p,
@@ -121,7 +125,7 @@ def _add_launch(sub: Any) -> None:
         to="connect",
         action="append",
         metavar="ENDPOINT",
-        help="also connect the launcher's bus to this router or peer",
+        help="also connect the launcher's bus to this router or peer (default: none)",
     )
     config_flag(p, "--prefix", to="prefix", defaults=launch, help="deployment prefix of every key")
     config_flag(
@@ -140,7 +144,7 @@ def _add_launch(sub: Any) -> None:
         metavar="FAULT",
         help="a fault (repeatable): drop=0.3,delay=2s (the coordinator's plans), "
         "agent:drop=0.1, kill-coordinator@5, restart-coordinator@8, kill-agent:ID@3, "
-        "restart-agent:ID@6, kill-bridge@4, slow-coordinator:5s@3-6",
+        "restart-agent:ID@6, kill-bridge@4, slow-coordinator:5s@3-6 (default: none)",
     )
     config_flag(
         p,
@@ -173,6 +177,14 @@ def _add_launch(sub: Any) -> None:
         defaults=launch,
         type=int,
         help="--learn-online: refit period (0: never)",
+    )
+    config_flag(
+        p,
+        "--allow-rejected",
+        to="allow_rejected",
+        action="store_true",
+        help="run the MPC on a model its validation rejected (recorded in runs.json); without "
+        "it such a model is refused before anything starts",
     )
     add_mpc_option(p)
     p.add_argument("--no-progress", action="store_true", help="no progress bar")

@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import importlib
 import json
 import logging
 import sys
@@ -19,12 +18,11 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, TypeVar
 
-from common.configfile import config_from_dict, config_to_dict, default_of, read_config
+from common.configfile import config_from_dict, config_to_dict, read_config
 from common.errors import ConfigError
-from rampnet.cli_args import positive_seconds
+from rampnet.cli_args import SCENARIO_HELP, HelpWithDefaults, positive_seconds
 
 __all__ = [
-    "HelpWithDefaults",
     "add_mpc_option",
     "given_flags",
     "add_process_commands",
@@ -45,20 +43,6 @@ _REQUIRED = {
     "coordinator": {"scenario.spec": "--scenario"},
     "bridge": {"scenario.spec": "--scenario", "out": "--out"},
 }
-
-
-class HelpWithDefaults(argparse.HelpFormatter):
-    """Shows each flag's default as its config class defines it, read only when help is shown
-    (so building the parser imports no config module)."""
-
-    def _get_help_string(self, action: argparse.Action) -> str | None:
-        text = super()._get_help_string(action)
-        source = getattr(action, "config_default", None)
-        if source is None:
-            return text
-        module, cls_name, name = source
-        value = default_of(getattr(importlib.import_module(module), cls_name), name)
-        return f"{text} (default {getattr(value, 'label', value)})"
 
 
 def config_flag(p: Any, *flags: str, to: str, defaults: str | None = None, **kwargs: Any) -> None:
@@ -85,22 +69,27 @@ def _add_config_file(p: argparse.ArgumentParser) -> None:
         "--config",
         type=Path,
         help="read every setting from this JSON file (as `rampnet launch` writes it under "
-        "OUT/config/); then give no other setting",
+        "OUT/config/); then give no other setting (default: none, the flags give them)",
     )
 
 
 def _add_scenario(p: argparse.ArgumentParser) -> None:
     config_flag(
+        p, "--scenario", to="scenario.spec", help=SCENARIO_HELP + " (required without --config)"
+    )
+    config_flag(
         p,
-        "--scenario",
-        to="scenario.spec",
-        help="bundled name (single, corridor:N, glendale) or a scenario .toml file",
+        "--duration",
+        to="scenario.duration_s",
+        type=positive_seconds,
+        help="analysis window (s; default: the scenario's)",
     )
     config_flag(
-        p, "--duration", to="scenario.duration_s", type=positive_seconds, help="analysis window (s)"
-    )
-    config_flag(
-        p, "--burn-in", to="scenario.burn_in_s", type=float, help="burn-in with meters dark (s)"
+        p,
+        "--burn-in",
+        to="scenario.burn_in_s",
+        type=float,
+        help="burn-in before the analysis window (s; default: the scenario's)",
     )
 
 
@@ -133,7 +122,7 @@ def _add_bus(p: argparse.ArgumentParser) -> None:
         to="bus.connect",
         action="append",
         metavar="ENDPOINT",
-        help="Zenoh endpoint to connect to, e.g. tcp/10.0.0.5:7447 (repeatable)",
+        help="Zenoh endpoint to connect to, e.g. tcp/10.0.0.5:7447 (repeatable; default: none)",
     )
     config_flag(
         g,
@@ -141,7 +130,7 @@ def _add_bus(p: argparse.ArgumentParser) -> None:
         to="bus.listen",
         action="append",
         metavar="ENDPOINT",
-        help="Zenoh endpoint to listen on, e.g. tcp/0.0.0.0:7447 (repeatable)",
+        help="Zenoh endpoint to listen on, e.g. tcp/0.0.0.0:7447 (repeatable; default: none)",
     )
     config_flag(g, "--prefix", to="bus.prefix", defaults=bus, help="deployment prefix of every key")
     config_flag(
@@ -157,7 +146,8 @@ def _add_bus(p: argparse.ArgumentParser) -> None:
         "--zenoh-config",
         to="bus.config_file",
         type=Path,
-        help="Zenoh JSON5 config (TLS, access control) under the options above; see examples/zenoh",
+        help="Zenoh JSON5 config (TLS, access control) under the options above; see "
+        "examples/zenoh (default: none)",
     )
     config_flag(
         g,
@@ -173,7 +163,8 @@ def _add_bus(p: argparse.ArgumentParser) -> None:
         metavar="SPEC",
         type=_fault,
         help="faults on what this process publishes: drop=0.3,delay=2s,seed=1 "
-        "(stall=5s,steps=3-6: the process blocks before sending those steps' messages)",
+        "(stall=5s,steps=3-6: the process blocks before sending those steps' messages; "
+        "default: none)",
     )
 
 
@@ -347,7 +338,8 @@ def add_mpc_option(p: argparse.ArgumentParser) -> None:
         action="append",
         metavar="NAME=VALUE",
         help="an MPC setting over the default (repeatable), e.g. horizon=6, hessian=exact, "
-        "q_weight=[1,2,1]; names as coordinator.mpc.MPCConfig's fields",
+        "q_weight=[1,2,1]; names as coordinator.mpc.MPCConfig's fields (default: none, the "
+        "preset's settings)",
     )
 
 
@@ -359,7 +351,7 @@ def _add_agent(sub: Any) -> None:
     _add_scenario(p)
     _add_bus(p)
     agent = "agents.agent_process:AgentConfig"
-    config_flag(p, "--meter", to="agent.meter_id", help="the meter id")
+    config_flag(p, "--meter", to="agent.meter_id", help="the meter id (required without --config)")
     config_flag(
         p,
         "--law",
@@ -392,14 +384,18 @@ def _add_agent(sub: Any) -> None:
         help="exit after the bridge has been gone this long (s)",
     )
     config_flag(
-        p, "--target", to="agent.target_pct", type=float, help="its station's target occupancy (%%)"
+        p,
+        "--target",
+        to="agent.target_pct",
+        type=float,
+        help="its station's target occupancy (%%; default: the scenario's)",
     )
     config_flag(
         p,
         "--stats",
         to="stats_path",
         type=Path,
-        help="write the agent's counters here (JSON) at exit",
+        help="write the agent's counters here (JSON) at exit (default: not written)",
     )
     p.set_defaults(func=_cmd_agent)
 
@@ -427,7 +423,8 @@ def _add_coordinator(sub: Any) -> None:
         "--law-settings",
         to="coordinator.law_settings",
         type=Path,
-        help="--planner hero/metaline: HERO's parameters or METALINE's gains (TOML)",
+        help="--planner hero/metaline: HERO's parameters or METALINE's gains (TOML; default: "
+        "the law's defaults)",
     )
     config_flag(
         p,
@@ -437,7 +434,12 @@ def _add_coordinator(sub: Any) -> None:
         help="--planner metaline: raise its rates to the queue override's (metaline+q)",
     )
     config_flag(
-        p, "--model", to="coordinator.model_path", type=Path, help="start from this model file"
+        p,
+        "--model",
+        to="coordinator.model_path",
+        type=Path,
+        help="start from this model file (default: none; then the model an earlier run left in "
+        "--state, or one learnt with --learn-online)",
     )
     config_flag(
         p,
@@ -514,8 +516,17 @@ def _add_bridge(sub: Any) -> None:
     _add_scenario(p)
     _add_bus(p)
     bridge = "sim.bridge:BridgeConfig"
-    config_flag(p, "--seed", to="bridge.seed", defaults=bridge, type=int, help="SUMO seed")
-    config_flag(p, "--out", to="out", type=Path, help="folder for steps.jsonl")
+    config_flag(
+        p,
+        "--seed",
+        to="bridge.seed",
+        defaults=bridge,
+        type=int,
+        help="SUMO's random seed (demand arrivals and driving)",
+    )
+    config_flag(
+        p, "--out", to="out", type=Path, help="folder for steps.jsonl (required without --config)"
+    )
     config_flag(
         p,
         "--deadline",
