@@ -29,14 +29,19 @@ def summary_lines(summary: pd.DataFrame) -> list[str]:
     for controller, rows in summary.groupby("controller", sort=False):
         seeds = f" over {len(rows)} seeds" if len(rows) > 1 else ""
         lines.append(
-            f"  {controller}: insertion backlog at the end {rows['backlog_end_veh'].mean():.0f} "
-            f"veh, mean ramp delay {rows['mean_ramp_delay_s'].mean():.1f} s{seeds}"
+            f"  {controller}: insertion backlog at the end "
+            f"{_number(rows['backlog_end_veh'].mean(), 0)} veh, mean ramp delay "
+            f"{_number(rows['mean_ramp_delay_s'].mean(), 1)} s{seeds}"
         )
     return lines
 
 
-def _ms(value: float | None) -> str:
-    return "–" if value is None or not math.isfinite(value) else f"{1000.0 * value:.1f}"
+def _number(value: float | None, digits: int, scale: float = 1.0) -> str:
+    """``value * scale`` with ``digits`` decimals, or – when there is none (no vehicle served,
+    no answer)."""
+    if value is None or not math.isfinite(value):
+        return "–"
+    return f"{scale * value:.{digits}f}"
 
 
 def distributed_line(distributed: Mapping[str, Any]) -> str:
@@ -56,5 +61,6 @@ def distributed_line(distributed: Mapping[str, Any]) -> str:
     latency = distributed["latency_s"]
     return (
         f"meter-steps by source: {sources}; misses {missed}; latency p50/p99 "
-        f"{_ms(latency['p50'])}/{_ms(latency['p99'])} ms; wall {distributed['wall_s']:.1f} s"
+        f"{_number(latency['p50'], 1, 1000.0)}/{_number(latency['p99'], 1, 1000.0)} ms; "
+        f"wall {distributed['wall_s']:.1f} s"
     )

@@ -14,19 +14,21 @@ def _summary() -> pd.DataFrame:
         ("none", 1, 1234.5678, 9000.0, 20.123, 5000.0, 100.0, 36.0, 10.04, 0.0, 11012.4),
         ("none", 2, 1300.0, 9100.0, 21.0, 5100.0, 100.0, 36.0, 12.06, 1.0, 10987.6),
         ("alinea", 1, 1100.0, 9200.0, 8.3, 5200.0, 33.7, 36.0, 312.449, 0.0, 4000.2),
+        ("fixed:200", 1, 1100.0, 9200.0, 8.3, 5200.0, 11.1, 0.0, float("nan"), 0.0, 0.0),
     ]
     return pd.DataFrame(rows, columns=SUMMARY_COLUMNS)
 
 
 def test_summary_is_rounded_and_shows_the_ramps_side() -> None:
     lines = summary_lines(_summary())
-    table = "\n".join(lines[:4])
+    table = "\n".join(lines[:5])
     assert "1234.57" in table and "1234.5678" not in table and "20.12" in table
-    assert lines[4] == "ramps (mean over seeds where there are several):"
-    assert lines[5] == (
+    assert lines[5] == "ramps (mean over seeds where there are several):"
+    assert lines[6] == (
         "  none: insertion backlog at the end 11000 veh, mean ramp delay 11.1 s over 2 seeds"
     )
-    assert lines[6] == "  alinea: insertion backlog at the end 4000 veh, mean ramp delay 312.4 s"
+    assert lines[7] == "  alinea: insertion backlog at the end 4000 veh, mean ramp delay 312.4 s"
+    assert lines[8] == "  fixed:200: insertion backlog at the end 0 veh, mean ramp delay – s"
 
 
 def test_distributed_line_in_units() -> None:
