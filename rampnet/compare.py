@@ -114,9 +114,8 @@ def _run_batch(
             bar.update()
         bar.close()
     keys = [(c.label, s) for c, s in tasks]
-    return [results[k] for k in keys if k in results], {
-        k: failures[k] for k in keys if k in failures
-    }
+    done = [results[k] for k in keys if k in results]
+    return done, {k: failures[k] for k in keys if k in failures}
 
 
 def _identify_missing_models(
@@ -296,7 +295,8 @@ def run_comparison(
         (:func:`rampnet.preflight.preflight`, before ``out`` is created), or a model was
         rejected by its validation without ``allow_rejected`` (ModelError).
     RunsFailedError
-        If every run failed; a folder this call created is removed again.
+        If every run failed, or a training run did (one line per failed run); a folder this
+        call created is removed again unless a run finished in it.
     """
     verdicts = preflight(scenario, controllers, allow_rejected=allow_rejected)
     created = not out.exists()

@@ -15,12 +15,18 @@ from rampnet.launch_config import LaunchConfig
 
 @pytest.fixture(scope="session")
 def single_models(tmp_path_factory):
-    """In-process MPC runs on `single`, with models identified from ALINEA training runs."""
+    """In-process MPC runs on `single`, with models identified from ALINEA training runs.
+
+    Fitted on one seed's 8 samples, the SINDYc model has more terms than its data carry and its
+    validation rejects it (``models/sindyc.rejected.json``; ``runs.json`` names the files); the
+    tests need its plans, not its quality, so it runs with ``allow_rejected``.
+    """
     scenario = load_scenario("single").with_control(duration_s=960.0, burn_in_s=360.0)
     out = tmp_path_factory.mktemp("inproc")
     comparison = run_comparison(scenario, [ControllerSpec.parse(c) for c in
                                            ("sindyc-mpc", "dmd-mpc")], [1], out,
-                                train_seeds=(101, 102, 103), progress=False)  # fmt: skip
+                                train_seeds=(101, 102, 103), progress=False,
+                                allow_rejected=True)  # fmt: skip
     return scenario, out, {r.controller: r for r in comparison.results}
 
 

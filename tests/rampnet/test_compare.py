@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import numpy as np
@@ -112,7 +113,7 @@ def test_mpc_predictions_in_the_time_series_are_the_models_for_that_interval(sin
 
     scenario, out, runs = single_models
     run = runs["sindyc-mpc"]
-    model = load_model(out / "models" / "sindyc.json")
+    model = load_model(json.loads((out / "runs.json").read_text())["models"]["sindyc-mpc"])
     frame = timeseries_frame([run])
     stations = frame[frame["element"] == "station"].set_index("k")
     checked = 0

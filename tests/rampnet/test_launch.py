@@ -62,8 +62,9 @@ def test_distributed_alinea_reproduces_the_in_process_run(tmp_path) -> None:
 @pytest.mark.parametrize(("name", "kind"), [("sindyc-mpc", "sindyc"), ("dmd-mpc", "dmdc")])
 def test_distributed_mpc_matches_the_in_process_run(tmp_path, single_models, name, kind) -> None:
     scenario, models, runs = single_models
-    spec = ControllerSpec.parse(f"{name}:{models / 'models' / f'{kind}.json'}")
-    config = LaunchConfig(spec, seed=1, plan_timeout_s=20.0, deadline_s=30.0)
+    model = json.loads((models / "runs.json").read_text())["models"][name]  # sindyc: rejected
+    spec = ControllerSpec.parse(f"{name}:{model}")
+    config = LaunchConfig(spec, seed=1, plan_timeout_s=20.0, deadline_s=30.0, allow_rejected=True)
     out = launch(scenario, config, tmp_path / "run", progress=False)
     in_process = runs[name]
     assert [s for s in out.result.sources] == in_process.sources
@@ -109,7 +110,7 @@ def test_an_mpc_setting_reaches_the_coordinator(tmp_path, single_models) -> None
     spec = ControllerSpec.parse(f"dmd-mpc:{models / 'models' / 'dmdc.json'}")
     mpc = dataclasses.replace(spec.default_mpc_config(scenario), horizon=2, r_weight=1e-4)
     spec = dataclasses.replace(spec, mpc_config=mpc)
-    config = LaunchConfig(spec, seed=1, plan_timeout_s=20.0, deadline_s=30.0)
+    config = LaunchConfig(spec, seed=1, plan_timeout_s=20.0, deadline_s=30.0, allow_rejected=True)
     out = launch(scenario, config, tmp_path / "run", progress=False)
     assert read_config(tmp_path / "run" / "coordinator" / "mpc_config.json", MPCConfig) == mpc
     in_process = run_episode(scenario, spec, seed=1)
