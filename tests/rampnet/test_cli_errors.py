@@ -192,7 +192,7 @@ def test_every_run_failing_prints_a_line_per_run_and_leaves_no_folder(
     assert main(["compare", "--scenario", str(_broken_demand(tmp_path)), "--controllers",
                  "none,alinea", "--seeds", "1,2", "--out", str(out), *SHORT]) == 2  # fmt: skip
     lines = _error(capsys).splitlines()
-    assert lines[0] == "rampnet: error: compare scenario: 4 of 4 runs failed:"
+    assert lines[0] == "rampnet: error: compare single: 4 of 4 runs failed:"
     assert [line.split(":")[0] for line in lines[1:]] == [
         "  none seed 1", "  none seed 2", "  alinea seed 1", "  alinea seed 2"
     ]  # fmt: skip
