@@ -114,8 +114,8 @@ def _run_batch(
             bar.update()
         bar.close()
     keys = [(c.label, s) for c, s in tasks]
-    done = [results[k] for k in keys if k in results]
-    return done, {k: failures[k] for k in keys if k in failures}
+    finished = [results[k] for k in keys if k in results]
+    return finished, {k: failures[k] for k in keys if k in failures}
 
 
 def _identify_missing_models(
