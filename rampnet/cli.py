@@ -319,8 +319,12 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.set_defaults(func=_cmd_identify)  # fmt: skip
 
-    p = command("report", "write report.html and report.md for a results folder")
-    p.add_argument("dir", help="a rampnet compare results folder")
+    p = command(
+        "report",
+        "write report.html and report.md (figures in figures/) for a results folder of "
+        "'rampnet compare' or 'rampnet launch'",
+    )
+    p.add_argument("dir", help="a results folder of rampnet compare or rampnet launch")
     p.add_argument("--out", help="folder for the report files (default: DIR)")
     p.set_defaults(func=_cmd_report)
 

@@ -23,6 +23,7 @@ from rampnet.results import meters_frame, stations_frame, summary_frame, timeser
 from rampnet.run_records import read_run, run_stem, sumo_dir, write_run
 from rampnet.runner import EpisodeResult, run_episode
 from rampnet.tables import comparison_tables
+from rampnet.versions import software_versions
 
 __all__ = [
     "CompareOutput",
@@ -232,7 +233,7 @@ def write_results(
     timeseries.to_parquet(out / "timeseries.parquet", index=False)
     title = f"{scenario.name}: {', '.join(labels)}"
     (out / "tables.md").write_text(comparison_tables(summary, stations, meters, title))
-    write_plots(timeseries, out, scenario.control.target_occupancy_pct)
+    write_plots(timeseries, out, scenario.control.target_occupancy_pct, scenario=scenario)
     return summary
 
 
@@ -335,6 +336,7 @@ def run_comparison(
         "jobs": jobs,
         "dither_veh_h": dither_veh_h,
         "wall_s": wall_s,
+        "versions": software_versions(),
         "failures": [{"controller": c, "seed": s, "error": e} for (c, s), e in failures.items()],
         "runs": [
             {

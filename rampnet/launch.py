@@ -39,6 +39,7 @@ from rampnet.fault_report import format_fault_report, write_fault_report
 from rampnet.launch_config import LaunchConfig
 from rampnet.preflight import ModelVerdict, preflight
 from rampnet.runner import EpisodeResult
+from rampnet.versions import software_versions
 
 __all__ = ["LaunchOutput", "launch"]
 
@@ -282,6 +283,7 @@ def _write_outputs(
         "seeds": [config.seed],
         "mode": "distributed",
         "wall_s": result.wall_s,
+        "versions": software_versions(),
         "runs": [
             {
                 "controller": spec.label,

@@ -40,6 +40,8 @@ def test_files_and_columns(results: Path) -> None:
     assert len(summary) == 6 and set(summary["controller"]) == {"none", "fixed:600", "alinea"}
     assert list(pd.read_csv(results / "stations.csv").columns) == STATION_COLUMNS
     assert list(pd.read_csv(results / "meters.csv").columns) == METER_COLUMNS
+    versions = json.loads((results / "runs.json").read_text())["versions"]
+    assert versions["python"].startswith("3.") and versions["rampnet"]
 
 
 def test_values_agree_across_files(results: Path) -> None:
