@@ -4,13 +4,14 @@ one self-contained HTML page (images inlined) and as markdown (images linked rel
 from __future__ import annotations
 
 import base64
-import html
 import os
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import jinja2
 import pandas as pd
+from markupsafe import Markup
 
 __all__ = [
     "Block",
@@ -124,47 +125,69 @@ def markdown_page(title: str, blocks: list[Block], out: Path) -> str:
     return "\n\n".join(parts) + "\n"
 
 
-def _class(name: str, on: bool) -> str:
-    return f' class="{name}"' if on else ""
+_PAGE = jinja2.Environment(autoescape=True, trim_blocks=True, lstrip_blocks=True).from_string(
+    """<!DOCTYPE html>
+<html lang="en">
+<head>
+<meta charset="utf-8">
+<title>{{ title }}</title>
+<style>{{ css }}</style>
+</head>
+<body>
+<h1>{{ title }}</h1>
+{% for kind, b in blocks %}
+{% if kind == "heading" %}
+<h{{ b.level }}>{{ b.text }}</h{{ b.level }}>
+{% elif kind == "text" %}
+<p>{{ b.text }}</p>
+{% elif kind == "table" %}
+<table{% if b.numeric %} class="numeric"{% endif %}><thead><tr><th>{{ b.index_name }}</th>
+{%- for c, study in b.columns %}<th{% if study %} class="study"{% endif %}>{{ c }}</th>{% endfor -%}
+</tr></thead><tbody>
+{%- for label, cells, average in b.rows %}<tr{% if average %} class="average"{% endif %}>
+<th scope="row">{{ label }}</th>
+{%- for v, study in cells %}<td{% if study %} class="study"{% endif %}>{{ v }}</td>{% endfor -%}
+</tr>{% endfor -%}
+</tbody></table>
+{% elif kind == "image" %}
+<figure><img src="data:image/png;base64,{{ b.data }}" alt="{{ b.caption }}"><figcaption>
+{{- b.caption }} ({{ b.name }})</figcaption></figure>
+{% else %}
+<pre>{{ b.text }}</pre>
+{% endif %}
+{% endfor %}
+</body>
+</html>
+"""
+)
 
 
-def _html_table(block: Table) -> str:
-    frame, esc = block.frame, html.escape
+def _table_context(block: Table) -> dict[str, Any]:
+    frame = block.frame
     study_at = [c in block.study for c in frame.columns]
-    head = "".join(f"<th{_class('study', s)}>{esc(str(c))}</th>"
-                   for c, s in zip(frame.columns, study_at, strict=True))  # fmt: skip
-    rows = []
-    for n, (label, cells) in enumerate(frame.iterrows()):
-        tds = "".join(f"<td{_class('study', s)}>{esc(str(v))}</td>"
-                      for v, s in zip(cells, study_at, strict=True))  # fmt: skip
-        average = block.average_last and n == len(frame) - 1
-        rows.append(f"<tr{_class('average', average)}>"
-                    f'<th scope="row">{esc(str(label))}</th>{tds}</tr>')  # fmt: skip
-    return (f"<table{_class('numeric', block.numeric)}><thead><tr>"
-            f"<th>{esc(str(frame.index.name))}</th>{head}</tr></thead>"
-            f"<tbody>{''.join(rows)}</tbody></table>")  # fmt: skip
+    rows = [
+        (label, list(zip(map(str, cells), study_at, strict=True)),
+         block.average_last and n == len(frame) - 1)
+        for n, (label, cells) in enumerate(frame.iterrows())
+    ]  # fmt: skip
+    return {"numeric": block.numeric, "index_name": frame.index.name,
+            "columns": list(zip(frame.columns, study_at, strict=True)), "rows": rows}  # fmt: skip
+
+
+def _block_context(block: Block) -> tuple[str, Any]:
+    if isinstance(block, Heading):
+        return "heading", block
+    if isinstance(block, Text):
+        return "text", block
+    if isinstance(block, Table):
+        return "table", _table_context(block)
+    if isinstance(block, Image):
+        data = base64.b64encode(block.path.read_bytes()).decode("ascii")
+        return "image", {"data": data, "caption": block.caption, "name": block.path.name}
+    return "code", block
 
 
 def html_page(title: str, blocks: list[Block]) -> str:
-    esc = html.escape
-    body = [f"<h1>{esc(title)}</h1>"]
-    for block in blocks:
-        if isinstance(block, Heading):
-            body.append(f"<h{block.level}>{esc(block.text)}</h{block.level}>")
-        elif isinstance(block, Text):
-            body.append(f"<p>{esc(block.text)}</p>")
-        elif isinstance(block, Table):
-            body.append(_html_table(block))
-        elif isinstance(block, Image):
-            data = base64.b64encode(block.path.read_bytes()).decode("ascii")
-            body.append(f'<figure><img src="data:image/png;base64,{data}" '
-                        f'alt="{esc(block.caption)}"><figcaption>{esc(block.caption)} '
-                        f"({esc(block.path.name)})</figcaption></figure>")  # fmt: skip
-        else:
-            body.append(f"<pre>{esc(block.text)}</pre>")
-    return (
-        '<!DOCTYPE html>\n<html lang="en">\n<head>\n<meta charset="utf-8">\n'
-        f"<title>{esc(title)}</title>\n<style>{_CSS}</style>\n</head>\n<body>\n"
-        + "\n".join(body)
-        + "\n</body>\n</html>\n"
-    )
+    """One self-contained HTML page (Jinja2, every value escaped; images inlined)."""
+    return _PAGE.render(title=title, css=Markup(_CSS),
+                        blocks=[_block_context(b) for b in blocks])  # fmt: skip
