@@ -13,9 +13,7 @@ in the scenario: the network already says it, so a second copy could only disagr
 
 from __future__ import annotations
 
-import heapq
 from collections import defaultdict
-from typing import Any
 
 from common.errors import ConfigError
 from common.scenario import Scenario
@@ -44,34 +42,14 @@ def ramp_chains(scenario: Scenario) -> tuple[tuple[int, ...], ...]:
         the same next meter (a merge of two roads of one class), or meters lie on a ring of one
         road class (no upstream end).
     """
-    import sumolib
+    from rampnet.road_places import station_places
 
-    from networks.check import read_induction_loops
-
-    try:
-        net = sumolib.net.readNet(str(scenario.sumo.net))
-    except Exception as exc:  # sumolib raises bare SAX / Key / Value errors on broken files
-        raise ConfigError(f"SUMO network {str(scenario.sumo.net)!r} cannot be read: {exc}") from exc
-    loops = read_induction_loops(scenario.sumo.additional)
-    at_edge: dict[str, list[tuple[float, int]]] = defaultdict(list)
-    places: list[tuple[str, float]] = []
-    for i, meter in enumerate(scenario.meters):
-        station = scenario.stations[scenario.station_index(meter.station)]
-        loop = loops.get(station.loops[0])
-        if loop is None:
-            raise ConfigError(f"station {station.id!r}: loop {station.loops[0]!r} is not declared")
-        try:
-            edge = net.getLane(loop.lane).getEdge().getID()
-        except KeyError:
-            raise ConfigError(
-                f"station {station.id!r}: lane {loop.lane!r} is not in the network"
-            ) from None
-        places.append((edge, loop.pos_m))
-        at_edge[edge].append((loop.pos_m, i))
-
+    located = station_places(
+        scenario, [scenario.station_index(meter.station) for meter in scenario.meters]
+    )
     successor = {}
-    for i, (edge, pos) in enumerate(places):
-        j = _next_meter(net, at_edge, edge, pos, i)
+    for i in range(len(scenario.meters)):
+        j = located.next_downstream(i)
         if j is not None:
             successor[i] = j
     ids = scenario.meter_ids
@@ -97,42 +75,3 @@ def ramp_chains(scenario: Scenario) -> tuple[tuple[int, ...], ...]:
             f"priority): HERO needs each freeway's chain to have an upstream end"
         )
     return tuple(chains)
-
-
-def _next_meter(
-    net: Any, at_edge: dict[str, list[tuple[float, int]]], edge: str, pos: float, me: int
-) -> int | None:
-    """The nearest other meter station downstream of (``edge``, ``pos``) on the same road class.
-
-    Dijkstra over edge lengths; meter stations enter the heap at their distance, so the first
-    one popped is the nearest.
-    """
-    ahead = [(p - pos, j) for p, j in at_edge.get(edge, []) if p > pos]
-    if ahead:
-        return min(ahead)[1]
-    start = net.getEdge(edge)
-    road = start.getPriority()
-    heap: list[tuple[float, int, str]] = []  # (distance m, meter index or -1 for an edge, edge)
-
-    def push_next(from_edge: Any, distance: float) -> None:
-        for nxt in from_edge.getOutgoing():
-            if nxt.getPriority() == road:
-                heapq.heappush(heap, (distance, -1, nxt.getID()))
-
-    push_next(start, start.getLength() - pos)
-    seen: set[str] = set()
-    while heap:
-        distance, meter, eid = heapq.heappop(heap)
-        if meter >= 0:
-            return meter
-        if eid in seen:
-            continue
-        seen.add(eid)
-        here = [(p, j) for p, j in at_edge.get(eid, []) if j != me]
-        if here:
-            p, j = min(here)
-            heapq.heappush(heap, (distance + p, j, eid))
-            continue
-        edge_obj = net.getEdge(eid)
-        push_next(edge_obj, distance + edge_obj.getLength())
-    return None
