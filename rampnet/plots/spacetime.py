@@ -67,5 +67,6 @@ def space_time(ts: pd.DataFrame, freeways: Sequence[Sequence[str]], y: str, labe
     if image is not None:
         fig.colorbar(image, ax=axes, label=label, shrink=0.9)
     seeds = over_seeds(data, band=False)
-    fig.suptitle(f"{label}, station × time per freeway (downstream below; {seeds})", fontsize=11)
+    # one line per clause: with a single controller column the title is wider than the figure
+    fig.suptitle(f"{label}, station × time per freeway\n(downstream below; {seeds})", fontsize=10)
     return fig
