@@ -10,8 +10,9 @@
     q_k), demand estimated from the counts), with the ramp's storage (the scenario's
     ``queue_limit_veh``, else the ramp length's) as a soft upper bound wherever the meter can
     serve the ramp's demand, at ``queue_penalty`` per vehicle over. Chosen on tuning seeds 201
-    and 202 among the options BENCHMARKS.md ("Coordination that pays") lists: offset-free
-    prediction, the economic TTS objective and the longer blocked horizon lost there.
+    and 202 among the options BENCHMARKS.md ("Coordination that pays") lists (offset-free
+    prediction and the economic TTS objective lost there): less ramp delay than ``study`` at
+    some TTS, which the evaluation seeds confirmed.
 
 Both the in-process runner and the coordinator process build their MPC here, so a preset means
 the same thing in ``rampnet compare`` and ``rampnet launch``.
