@@ -38,7 +38,7 @@ __all__ = ["DEFAULT_PRESET", "PRESETS", "PresetName", "RAMPNET", "mpc_config"]
 RAMPNET: Mapping[str, Any] = {
     "ramp_queues": True,
     "queue_penalty": 5.0,
-    "queue_limits_where": "servable",
+    "queue_limits_where": "reachable",
 }
 
 

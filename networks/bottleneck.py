@@ -45,7 +45,7 @@ from .freeway import (
     Section,
     lay_out,
 )
-from .model import Control, Design, Flow, Loop, Meter, Station
+from .model import Control, Design, Edge, Flow, Loop, Meter, Node, Station
 from .plain import NetBuilder
 
 #: Demand over time: (start (s), factor on every flow) from each start to the next (or the end).
@@ -58,6 +58,13 @@ VTYPE_ATTRS: tuple[tuple[str, str], ...] = (
 )
 #: Station id of the loops just downstream of the lane drop.
 BOTTLENECK_STATION = "SB"
+#: Through demand (veh/h) of the arterial feeding each ramp, and its shared approach (m).
+ARTERIAL_VEH_H = 400.0
+ARTERIAL_M = 100.0
+#: Speed limit (m/s) of the arterials (50 km/h).
+ARTERIAL_SPEED_MS = 13.89
+#: Edge priority of the arterials (below the ramps' and the mainline's).
+ARTERIAL_PRIORITY = 1
 #: Highest admissible ramp demand (veh/h): the scenario's r_max, so metering can always serve it.
 MAX_RAMP_VEH_H = 1800.0
 
@@ -76,6 +83,12 @@ class BottleneckLayout:
         Peak demand of each ramp (veh/h), in (0, 1800).
     mainline_veh_h : float
         Peak mainline demand (veh/h).
+    arterial_veh_h : float
+        Peak through demand (veh/h) of the arterial each ramp is fed from, >= 0 (0: the ramp's
+        traffic only): it shares the single-lane approach ``ramp<i>_art`` with the ramp's
+        traffic and turns off just before the ramp, so a queue longer than the ramp blocks it.
+    arterial_m : float
+        Length (m) of that shared approach, > 0.
     lanes, drop_lanes : int
         Mainline lanes upstream and downstream of the lane drop.
     drop_m : float
@@ -101,6 +114,8 @@ class BottleneckLayout:
     storage_m: tuple[float, ...] = (350.0, 300.0, 250.0, 150.0)
     ramp_veh_h: tuple[float, ...] = (400.0, 450.0, 550.0, 850.0)
     mainline_veh_h: float = 2500.0
+    arterial_veh_h: float = ARTERIAL_VEH_H
+    arterial_m: float = ARTERIAL_M
     lanes: int = 3
     drop_lanes: int = 2
     drop_m: float = 3400.0
@@ -129,6 +144,14 @@ class BottleneckLayout:
             raise ConfigError(
                 f"BottleneckLayout: ramp_veh_h must stay below r_max = {MAX_RAMP_VEH_H:g} veh/h, "
                 f"got {self.ramp_veh_h}"
+            )
+        if not (math.isfinite(self.arterial_veh_h) and self.arterial_veh_h >= 0):
+            raise ConfigError(
+                f"BottleneckLayout: arterial_veh_h must be >= 0, got {self.arterial_veh_h!r}"
+            )
+        if not (math.isfinite(self.arterial_m) and self.arterial_m > 0):
+            raise ConfigError(
+                f"BottleneckLayout: arterial_m must be positive, got {self.arterial_m!r}"
             )
         if not (math.isfinite(self.mainline_veh_h) and self.mainline_veh_h > 0):
             raise ConfigError(
@@ -178,9 +201,10 @@ class BottleneckLayout:
 
 
 def _flows(
-    layout: BottleneckLayout, entry: str, exit_edge: str, ramp_edges: list[str]
+    layout: BottleneckLayout, entry: str, exit_edge: str, arterials: list[tuple[str, str]]
 ) -> tuple[Flow, ...]:
-    """One flow per origin and profile period, all to the freeway's end."""
+    """One flow per origin and profile period: mainline and ramps to the freeway's end, and
+    each arterial's through traffic from its approach to its exit."""
     end = layout.burn_in_s + layout.duration_s
     flows = []
     starts = [t for t, _ in layout.profile]
@@ -192,12 +216,34 @@ def _flows(
             Flow(f"main_p{k}", entry, exit_edge, layout.mainline_veh_h * factor,
                  begin_s=begin, end_s=until)
         )  # fmt: skip
-        for i, (edge, veh_h) in enumerate(zip(ramp_edges, layout.ramp_veh_h, strict=True), 1):
+        for i, ((edge, out), veh_h) in enumerate(zip(arterials, layout.ramp_veh_h, strict=True), 1):
             flows.append(
                 Flow(f"ramp{i}_p{k}", edge, exit_edge, veh_h * factor, RAMP_DEPART_SPEED,
                      begin_s=begin, end_s=until)
             )  # fmt: skip
+            if layout.arterial_veh_h > 0:
+                flows.append(
+                    Flow(f"art{i}_p{k}", edge, out, layout.arterial_veh_h * factor,
+                         RAMP_DEPART_SPEED, begin_s=begin, end_s=until)
+                )  # fmt: skip
     return tuple(flows)
+
+
+def _add_arterial(net: NetBuilder, ramp_in: str, prefix: str, length_m: float) -> tuple[str, str]:
+    """The arterial a ramp is fed from: a single-lane approach ``<prefix>_art`` into the ramp's
+    first node, where the ramp's traffic goes on up the ramp and the through traffic turns off
+    onto ``<prefix>_art_out``. Returns (approach, exit) edge ids."""
+    start = f"{prefix}_n0"
+    x, y = net.position(start)
+    up, off = f"{prefix}_art_n0", f"{prefix}_art_n1"
+    net.node(Node(up, round(x - length_m, 2), y))
+    net.node(Node(off, round(x + 60.0, 2), round(y - 80.0, 2)))
+    approach, out = f"{prefix}_art", f"{prefix}_art_out"
+    net.edge(Edge(approach, up, start, 1, ARTERIAL_SPEED_MS, length_m, ARTERIAL_PRIORITY))
+    net.edge(Edge(out, start, off, 1, ARTERIAL_SPEED_MS, 100.0, ARTERIAL_PRIORITY))
+    net.connect(approach, 0, ramp_in, 0)
+    net.connect(approach, 0, out, 0)
+    return approach, out
 
 
 def design(layout: BottleneckLayout | None = None) -> Design:
@@ -222,10 +268,14 @@ def design(layout: BottleneckLayout | None = None) -> Design:
     stations: list[Station] = []
     meters: list[Meter] = []
     loops: list[Loop] = []
-    for i, ramp in enumerate(ids.ramps, start=1):
+    arterials = [_add_arterial(net, ramp.in_edge, f"ramp{i}", layout.arterial_m)
+                 for i, ramp in enumerate(ids.ramps, start=1)]  # fmt: skip
+    for i, (ramp, (approach, _)) in enumerate(zip(ids.ramps, arterials, strict=True), start=1):
         stations.append(Station(f"S{i}", tuple(loop.id for loop in ramp.loops)))
+        # The queue counts what waits on the shared approach too (as a queue detector at the
+        # arterial would); the limit stays the ramp's own storage.
         meters.append(
-            Meter(f"M{i}", f"M{i}", (ramp.stop_lane,), ramp.queue_edges, f"S{i}",
+            Meter(f"M{i}", f"M{i}", (ramp.stop_lane,), (approach, *ramp.queue_edges), f"S{i}",
                   ramp.queue_limit_veh)
         )  # fmt: skip
         loops.extend(ramp.loops)
@@ -242,7 +292,7 @@ def design(layout: BottleneckLayout | None = None) -> Design:
             f"{BOTTLENECK_STATION}"
         ),
         net=net.freeze(),
-        flows=_flows(layout, ids.entry_edge, ids.exit_edge, [r.in_edge for r in ids.ramps]),
+        flows=_flows(layout, ids.entry_edge, ids.exit_edge, arterials),
         loops=tuple(loops),
         stations=tuple(stations),
         meters=tuple(meters),

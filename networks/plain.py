@@ -63,6 +63,11 @@ class NetBuilder:
         """Number of lanes of an edge already added."""
         return self._edges[edge_id].lanes
 
+    def position(self, node_id: str) -> tuple[float, float]:
+        """(x, y) (m) of a node already added."""
+        node = self._nodes[node_id]
+        return node.x, node.y
+
     def has_node(self, node_id: str) -> bool:
         """Whether a node with this id was added."""
         return node_id in self._nodes

@@ -230,10 +230,14 @@ class MPCConfig:
         Soft upper bound of each ramp's queue w (veh): its storage. None: no upper bound.
     queue_penalty : float
         Exact penalty per vehicle and stage of queue-bound violation (also keeps w >= 0).
-    queue_limits_where : {"servable", "always"}
-        Where the storage bounds apply: ``"always"``, or only at ramps whose estimated demand the
-        meter can serve (below r_max; ``"servable"``): a ramp whose demand exceeds r_max cannot
-        hold its queue whatever the rate, and an exact penalty would only force it to r_max.
+    queue_limits_where : {"reachable", "servable", "always"}
+        Where the storage bounds apply: ``"always"``; only at ramps whose estimated demand d the
+        meter can serve (d < r_max; ``"servable"``): a ramp whose demand exceeds r_max cannot
+        hold its queue whatever the rate, and an exact penalty would only force it to r_max; or
+        (``"reachable"``) at servable ramps whose queue w r_max could bring back within storage
+        over the horizon, w - limit <= N T (r_max - d): a queue already past that (a ramp the
+        merge cannot serve, thousands of vehicles waiting) has its bound dropped for the same
+        reason.
     queue_cap : bool
         Served flow = min(rate, demand + w/T) (smoothly) in the prediction; else the rate, the
         cap only through the bound w >= 0. The linear MPC always uses the latter.
@@ -305,7 +309,7 @@ class MPCConfig:
     interval_s: float = 120.0
     queue_limits: Weight | None = None
     queue_penalty: float = 1.0e3
-    queue_limits_where: Literal["servable", "always"] = "servable"
+    queue_limits_where: Literal["reachable", "servable", "always"] = "servable"
     queue_cap: bool = True
     queue_weight: float = 0.0
     tts_weight: float = 0.0
@@ -414,9 +418,9 @@ class MPCConfig:
                 self, "queue_limits", _as_weight("queue_limits", self.queue_limits, positive=True)
             )
         _check_positive("queue_penalty", self.queue_penalty)
-        if self.queue_limits_where not in ("servable", "always"):
+        if self.queue_limits_where not in ("reachable", "servable", "always"):
             raise ConfigError(
-                "queue_limits_where must be 'servable' or 'always', got "
+                "queue_limits_where must be 'reachable', 'servable' or 'always', got "
                 f"{self.queue_limits_where!r}"
             )
         for name in ("queue_weight", "tts_weight", "throughput_weight"):

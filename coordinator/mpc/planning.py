@@ -145,11 +145,15 @@ class Planner:
         )
         queues.set_demand(self._demand)
         limits = self.config.queue_limits
-        if limits is not None and self.config.queue_limits_where == "servable":
+        where = self.config.queue_limits_where
+        if limits is not None and where != "always":
             storage = np.broadcast_to(np.asarray(limits, dtype=float), (self.m,))
-            servable = self._demand < self.config.r_max
+            bounded = self._demand < self.config.r_max
+            if where == "reachable":
+                clearable = self.config.horizon * hours * (self.config.r_max - self._demand)
+                bounded &= queue - storage <= clearable
             problem = self.mpc.problem
-            problem.x_hi[self.n :] = np.where(servable, storage, np.inf)
+            problem.x_hi[self.n :] = np.where(bounded, storage, np.inf)
             self.mpc.update_state_bounds()
 
     def plan(
