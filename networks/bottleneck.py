@@ -3,21 +3,28 @@
 The textbook case for coordinated metering. Layout (m from the mainline entry; 3 lanes at
 29.1 m/s)::
 
-    ramp1 merges at 1000 (storage 350 m), ramp2 at 1600 (300 m), ramp3 at 2200 (250 m),
+    ramp1 merges at 1000 (storage 700 m), ramp2 at 1600 (600 m), ramp3 at 2200 (500 m),
     ramp4 at 2800 (150 m); each with a 200 m acceleration lane and its station S<i> 250 m
     past the merge (signals M1..M4, loops S<i>_0..2)
     lane drop 3 -> 2 at 3400 (lane 0 ends), bottleneck station SB at 3550 (loops SB_0..1),
     end at 4600
 
-A ramp's storage is its ``ramp<i>_in`` edge plus the 50 m stop-line approach; its
-``queue_limit_veh`` is 60 % of that at 7.5 m per vehicle (32, 28, 24, 16 vehicles). The ramp
-nearest the bottleneck has the shortest storage and the highest demand, so it cannot hold the
-excess of the peak alone: at its limit it must be helped by the ramps upstream.
+Each ramp is fed from an arterial: a single-lane approach ``ramp<i>_art`` (100 m, 50 km/h)
+shared by the ramp's traffic and the arterial's through traffic (400 veh/h), which turns off
+onto ``ramp<i>_art_out`` just before the ramp. A ramp queue longer than the ramp spills back
+onto the approach and blocks the through traffic: the storage is a real limit, and overrunning
+it costs time spent on the arterial (it is in the network's TTS). A ramp's storage is its
+``ramp<i>_in`` edge plus the 50 m stop-line approach; its ``queue_limit_veh`` is 60 % of that at
+7.5 m per vehicle (60, 52, 44, 16 vehicles); the meter's queue also counts what waits on the
+shared approach (as a queue detector on the arterial would). The ramp nearest the bottleneck has
+the shortest storage and the highest demand, so it cannot hold the excess of the peak alone: at
+its limit it must be helped by the ramps upstream, whose storage together can.
 
 Demand (Poisson, veh/h, everything to the end): mainline 2500, ramps 400 / 450 / 550 / 850
-(all below r_max = 1800), scaled over time by :data:`PROFILE`: 0.8 until 600 s (the burn-in),
-0.95 until 1200 s (4510 veh/h at the drop: about what the two lanes carry in free flow), 1.0
-until 3000 s (4750 veh/h: the peak), then 0.6 until the end of the run at 4200 s.
+(all below r_max = 1800), arterials 400 each, scaled over time by :data:`PROFILE`: 0.8 until
+600 s (the burn-in), 0.95 until 1200 s (4510 veh/h at the drop: about what the two lanes carry
+in free flow), 1.0 until 3000 s (4750 veh/h: the peak), then 0.6 until the end of the run at
+4200 s.
 
 Drivers: SUMO's passenger car with ``lcAssertive`` 2 (as every bundled scenario) and a maximum
 acceleration of 1.5 m/s² instead of SUMO's 2.6. The lane drop's queue discharges at the rate
@@ -111,7 +118,7 @@ class BottleneckLayout:
     """
 
     ramp_pos_m: tuple[float, ...] = (1000.0, 1600.0, 2200.0, 2800.0)
-    storage_m: tuple[float, ...] = (350.0, 300.0, 250.0, 150.0)
+    storage_m: tuple[float, ...] = (700.0, 600.0, 500.0, 150.0)
     ramp_veh_h: tuple[float, ...] = (400.0, 450.0, 550.0, 850.0)
     mainline_veh_h: float = 2500.0
     arterial_veh_h: float = ARTERIAL_VEH_H

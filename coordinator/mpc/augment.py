@@ -107,6 +107,21 @@ class RampQueueModel:
         served = self.demand_veh_h + (w - w_next) / self.hours
         return w_next, served, _sigmoid(z)
 
+    def served_plan(self, x0: np.ndarray, u_plan: np.ndarray) -> np.ndarray:
+        """The flow each stage of a rate plan serves (veh/h, shape (N, m)) from state ``x0``.
+
+        A rate above what its queue can supply serves no more than that supply, so the
+        prediction is (nearly) the same with the served flow in its place, while the cap's
+        gradient with respect to the rate is zero there: an SQP linearised at such a plan sees
+        no effect of metering. :class:`coordinator.mpc.sqp.SQPMPC` starts from this plan
+        instead.
+        """
+        w = np.asarray(x0, dtype=float)[self.n :]
+        served = np.empty_like(np.asarray(u_plan, dtype=float))
+        for k, u in enumerate(np.asarray(u_plan, dtype=float)):
+            w, served[k], _ = self._served(w, u)
+        return served
+
     def predict(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
         """z(k+1) from z = [occupancy (%), queues (veh)] and rates u (veh/h)."""
         occ, w = x[: self.n], x[self.n :]
@@ -185,6 +200,12 @@ class OffsetFreeModel:
         if b.shape != (self.n_corrected,) or not np.all(np.isfinite(b)):
             raise MeasurementError(f"disturbance must be {self.n_corrected} finite values")
         self.bias[: self.n_corrected] = b
+
+    def served_plan(self, x0: np.ndarray, u_plan: np.ndarray) -> np.ndarray:
+        """The base model's served flows (:meth:`RampQueueModel.served_plan`); the plan itself
+        when the base has no queues."""
+        base_plan = getattr(self.base, "served_plan", None)
+        return np.asarray(u_plan, dtype=float) if base_plan is None else base_plan(x0, u_plan)
 
     def predict(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
         return np.asarray(self.base.predict(x, u), dtype=float) + self.bias

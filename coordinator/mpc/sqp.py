@@ -568,13 +568,23 @@ class SQPMPC:
         blocks[1:, qdiag, qdiag] -= 2.0 * pr.stage_q[:-1]
         return blocks
 
-    def _primary_plan(self, u_prev: np.ndarray, warm: bool) -> tuple[str, np.ndarray]:
-        """The shifted previous plan (warm, if there is one), else u_prev held."""
+    def _primary_plan(
+        self, x0: np.ndarray, u_prev: np.ndarray, warm: bool
+    ) -> tuple[str, np.ndarray]:
+        """The shifted previous plan (warm, if there is one), else u_prev held; with ramp queue
+        states, each rate lowered to the flow its queue can serve (``served_plan``)."""
         pr = self.problem
         if warm and self._prev_plan is not None:
             prev = self._prev_plan
-            return "shifted", pr.block_plan(pr.clip_rates(np.vstack([prev[1:], prev[-1:]])))
-        return "held", np.tile(u_prev, (pr.horizon, 1))
+            name, plan = "shifted", np.vstack([prev[1:], prev[-1:]])
+        else:
+            name, plan = "held", np.tile(u_prev, (pr.horizon, 1))
+        served_plan = getattr(self.model, "served_plan", None)
+        if served_plan is not None:
+            served = np.asarray(served_plan(x0, plan), dtype=float)
+            if np.all(np.isfinite(served)):
+                plan = np.minimum(plan, served)
+        return name, pr.block_plan(pr.clip_rates(plan))
 
     def _alternative_plans(
         self, u_prev: np.ndarray, tried: list[np.ndarray]
@@ -717,13 +727,13 @@ class SQPMPC:
         multistart = bool(cfg.starts or cfg.random_starts)
         qp.set_u_prev(u_prev / cfg.rate_scale)
         # the primary run (falling back from a non-finite shifted plan to u_prev held)
-        name, u = self._primary_plan(u_prev, warm)
+        name, u = self._primary_plan(x0, u_prev, warm)
         start = qp.shifted_start() if name == "shifted" else None
         mu = qp.bound_duals(start[1]) if start is not None else None
         primary = self._new_run(name, x0, u_prev, u, start, mu)
         tried = [u]
         if primary is None and name == "shifted":
-            name, u = self._primary_plan(u_prev, False)
+            name, u = self._primary_plan(x0, u_prev, False)
             primary = self._new_run(name, x0, u_prev, u, None, None)
             tried.append(u)
         if primary is None:

@@ -37,10 +37,20 @@ def test_builds_and_passes_the_network_checks(scenario):
 
     net = sumolib.net.readNet(str(scenario.sumo.net))
     assert net.getLane(sb_lane).getEdge().getLaneNumber() == layout.drop_lanes
-    storage = [sum(net.getEdge(e).getLength() for e in m.queue_edges) for m in scenario.meters]
+    # The queue counts the arterial's shared approach, then the ramp up to its stop line.
+    assert [m.queue_edges for m in scenario.meters] == [
+        (f"ramp{i}_art", f"ramp{i}_in", f"ramp{i}_meter") for i in range(1, 5)
+    ]
+    storage = [sum(net.getEdge(e).getLength() for e in m.queue_edges[1:]) for m in scenario.meters]
     assert storage == pytest.approx([s + 50.0 for s in layout.storage_m])
-    # Queue limits come from the short storage: 60 % of it at 7.5 m per vehicle.
+    assert all(net.getEdge(m.queue_edges[0]).getLength() == layout.arterial_m
+               for m in scenario.meters)  # fmt: skip
+    # Queue limits come from the ramp's own storage: 60 % of it at 7.5 m per vehicle.
     assert [m.queue_limit_veh for m in scenario.meters] == [int(0.6 * s / 7.5) for s in storage]
+    # The approach leads both up the ramp and off along the arterial.
+    for i in range(1, 5):
+        approach = net.getEdge(f"ramp{i}_art")
+        assert {e.getID() for e in approach.getOutgoing()} == {f"ramp{i}_in", f"ramp{i}_art_out"}
 
 
 def test_the_nearest_ramp_has_the_shortest_storage_and_the_highest_demand():
@@ -61,7 +71,10 @@ def test_routes_follow_the_profile_and_use_the_bounded_acceleration(scenario):
     assert vtype.get("accel") == "1.5" and vtype.get("lcAssertive") == "2"
     flows = {f.get("id"): f for f in routes.iter("flow")}
     starts = [t for t, _ in bottleneck.PROFILE]
-    assert len(flows) == 5 * len(starts)
+    assert len(flows) == 9 * len(starts)  # mainline, 4 ramps, 4 arterials
+    art = flows["art4_p2"]
+    assert (art.get("from"), art.get("to")) == ("ramp4_art", "ramp4_art_out")
+    assert float(art.get("period")[4:-1]) * 3600.0 == pytest.approx(400.0, rel=1e-5)
     for k, (begin, factor) in enumerate(bottleneck.PROFILE):
         main = flows[f"main_p{k}"]
         assert float(main.get("begin")) == begin
@@ -81,6 +94,8 @@ def test_routes_follow_the_profile_and_use_the_bounded_acceleration(scenario):
         ({"ramp_veh_h": (400.0, 450.0, 550.0, 1800.0)}, "r_max"),
         ({"storage_m": (350.0, 300.0, 0.0, 150.0)}, "storage_m"),
         ({"mainline_veh_h": float("nan")}, "mainline_veh_h"),
+        ({"arterial_veh_h": -1.0}, "arterial_veh_h"),
+        ({"arterial_m": 0.0}, "arterial_m"),
         ({"drop_lanes": 3}, "drop_lanes"),
         ({"drop_m": 3000.0}, "drop_m"),
         ({"station_after_drop_m": 2000.0}, "station_after_drop_m"),
