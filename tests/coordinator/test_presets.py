@@ -36,8 +36,9 @@ def test_rampnet_adds_ramp_queues_bounded_by_storage(glendale) -> None:
         if getattr(config, f.name) != getattr(base, f.name)
     }
     assert changed == {"preset", "ramp_queues", "queue_limits", "queue_penalty",
-                       "vehicles_per_pct", "fd_critical_pct", "fd_capacity_veh_h"}  # fmt: skip
-    assert config.ramp_queues and config.queue_limits_where == "servable"
+                       "queue_limits_where", "vehicles_per_pct", "fd_critical_pct",
+                       "fd_capacity_veh_h"}  # fmt: skip
+    assert config.ramp_queues and config.queue_limits_where == "reachable"
     # glendale's meters give queue_limit_veh = 36 veh each; without it the ramp's length would
     assert config.queue_limits == tuple(m.queue_limit_veh for m in scenario.meters) == (36.0,) * 6
     assert config.tts_weight == 0.0 and not config.offset_free

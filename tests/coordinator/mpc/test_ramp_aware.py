@@ -236,6 +236,23 @@ class TestPlanner:
                     RampReadings(np.array([50.0, 5.0]), np.array([1900.0, 700.0])))  # fmt: skip
         assert always.mpc.problem.x_hi[2:] == pytest.approx([30.0, 40.0])
 
+    def test_reachable_bounds_drop_a_queue_the_horizon_cannot_bring_back(self) -> None:
+        cfg = MPCConfig(ramp_queues=True, interval_s=T, target=(15.0, 15.0), horizon=4,
+                        queue_limits=(30.0, 40.0), r_max=1800.0,
+                        queue_limits_where="reachable")  # fmt: skip
+        planner = Planner(two_station_affine(), cfg, linear=True)
+        # Both ramps' demand (1000 veh/h) is below r_max: r_max clears N T (1800 - 1000) =
+        # 4 * 800 / 30 = 106.7 vehicles over the horizon. Ramp 1 is 100 over its limit (within
+        # reach), ramp 2 is 1000 over (out of reach, like a ramp the merge cannot serve).
+        occ, applied = np.array([14.0, 16.0]), np.array([1800.0, 1800.0])
+        readings = RampReadings(np.array([130.0, 1040.0]), np.array([1000.0, 1000.0]))
+        planner.plan(occ, applied, readings)
+        assert planner.mpc.problem.x_hi[2:] == pytest.approx([30.0, np.inf])
+        servable_cfg = dataclasses.replace(cfg, queue_limits_where="servable")
+        servable = Planner(two_station_affine(), servable_cfg, linear=True)
+        servable.plan(occ, applied, readings)
+        assert servable.mpc.problem.x_hi[2:] == pytest.approx([30.0, 40.0])
+
     def test_bad_ramp_readings_are_refused_not_raised(self) -> None:
         cfg = MPCConfig(ramp_queues=True, interval_s=T, target=(15.0, 15.0))
         planner = Planner(two_station_affine(), cfg, linear=True)
@@ -247,3 +264,34 @@ class TestPlanner:
         assert "queue_veh[0]" in str(out.solver["message"])
         missing = planner.plan(np.array([14.0, 16.0]), np.array([900.0, 900.0]))
         assert missing.solver["status"] == "rejected_input"
+
+
+class TestServedStart:
+    def test_served_plan_caps_each_stage_at_what_the_queue_supplies(self) -> None:
+        model = RampQueueModel(two_station_affine(), T, cap=True, smoothing_veh=0.01)
+        model.set_demand([900.0, 600.0])
+        z = np.array([10.0, 10.0, 3.0, 60.0])
+        plan = np.array([[1800.0, 300.0], [1800.0, 300.0]])
+        served = model.served_plan(z, plan)
+        # ramp 1: first stage its demand plus the 3 queued vehicles, then its demand only;
+        # ramp 2 holds its queue (the rate is below demand): the rate itself
+        assert served[:, 0] == pytest.approx([900.0 + 3.0 / H, 900.0], abs=0.5)
+        assert served[:, 1] == pytest.approx([300.0, 300.0], abs=1e-6)
+        wrapped = OffsetFreeModel(model, 2)
+        assert wrapped.served_plan(z, plan) == pytest.approx(served)
+        assert OffsetFreeModel(two_station_affine(), 2).served_plan(z[:2], plan) == pytest.approx(
+            plan
+        )
+
+    def test_sqp_meters_a_ramp_whose_rate_is_above_its_supply(self) -> None:
+        """From r_max held, a rate above what the queue supplies has no gradient through the
+        cap; started from the served flows, the SQP sees that metering lowers occupancy."""
+        base = two_station_affine()
+        cfg = MPCConfig(ramp_queues=True, interval_s=T, target=(15.0, 15.0), r_max=1800.0,
+                        queue_limits=(200.0, 200.0), queue_limits_where="always",
+                        queue_penalty=1.0)  # fmt: skip
+        planner = Planner(base, cfg, linear=False)
+        readings = RampReadings(np.array([0.0, 0.0]), np.array([900.0, 900.0]))
+        out = planner.plan(np.array([40.0, 40.0]), np.array([1800.0, 1800.0]), readings)
+        assert out.rates_veh_h is not None
+        assert np.all(out.rates_veh_h < 900.0), out.rates_veh_h  # held below the demand
