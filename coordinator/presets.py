@@ -8,11 +8,13 @@
     The study's tracking, made ramp-aware (:mod:`coordinator.mpc.config`): per metered ramp a
     queue state w (vehicles on the ramp plus those waiting to enter, w_{k+1} = w_k + T (d_k −
     q_k), demand estimated from the counts), with the ramp's storage (the scenario's
-    ``queue_limit_veh``, else the ramp length's) as a soft upper bound wherever the meter can
-    serve the ramp's demand, at ``queue_penalty`` per vehicle over. Chosen on tuning seeds 201
-    and 202 among the options BENCHMARKS.md ("Coordination that pays") lists (offset-free
-    prediction and the economic TTS objective lost there): less ramp delay than ``study`` at
-    some TTS, which the evaluation seeds confirmed.
+    ``queue_limit_veh``, else the ramp length's) as a soft upper bound, at ``queue_penalty``
+    per vehicle over, wherever r_max could bring the queue back within it over the horizon
+    (``queue_limits_where = "reachable"``). Chosen on tuning seeds 201 and 202 of ``glendale``
+    among the options BENCHMARKS.md ("Coordination that pays") lists: with the bounds where
+    reachable, as TTS-efficient as ``study`` there (−3.4 % against ALINEA), where the first
+    rule, bounds wherever d < r_max (``"servable"``), cost 0.9 points; offset-free prediction
+    and the economic TTS objective lost.
 
 Both the in-process runner and the coordinator process build their MPC here, so a preset means
 the same thing in ``rampnet compare`` and ``rampnet launch``.
