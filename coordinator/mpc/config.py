@@ -66,7 +66,7 @@ __all__ = [
 PresetName = Literal["study", "rampnet"]
 PRESETS: tuple[str, ...] = ("study", "rampnet")
 #: The preset of ``sindyc-mpc`` and ``dmd-mpc`` when none is named.
-DEFAULT_PRESET: PresetName = "study"
+DEFAULT_PRESET: PresetName = "rampnet"
 
 #: Names of the SQP's alternative initial plans (``MPCConfig.starts``).
 START_NAMES = frozenset({"held", "r_min", "r_max", "mid"})
