@@ -7,6 +7,7 @@ import signal
 import subprocess
 import sys
 import time
+from collections.abc import Callable, Sequence
 from pathlib import Path
 
 from rampnet.child_configs import ChildFile
@@ -24,11 +25,20 @@ class Children:
         Folder of the children's logs (``<name>.log``: stdout and stderr).
     env : dict
         Their environment (the deployment key in ``$RAMPNET_KEY``).
+    wrap : callable, optional
+        The command each child's command line is run under, per child (e.g. ``ip netns exec
+        rn-coord`` to start it inside a network namespace); default: none, run it directly.
     """
 
-    def __init__(self, logs: Path, env: dict[str, str]) -> None:
+    def __init__(
+        self,
+        logs: Path,
+        env: dict[str, str],
+        wrap: Callable[[ChildFile], Sequence[str]] | None = None,
+    ) -> None:
         self.logs = logs
         self.env = env
+        self.wrap = wrap
         self.procs: dict[str, subprocess.Popen[bytes]] = {}
         self.files: dict[str, ChildFile] = {}
         self.events: list[dict[str, object]] = []
@@ -38,10 +48,12 @@ class Children:
         return self.logs / f"{name.replace(':', '_').replace(' ', '_')}.log"
 
     def start(self, child: ChildFile) -> subprocess.Popen[bytes]:
-        """Start ``rampnet <role> --config <file>`` (its output appended to its log)."""
+        """Start ``rampnet <role> --config <file>`` (its output appended to its log), under the
+        child's ``wrap`` command if one is given."""
         log = self.log_path(child.name).open("ab")
+        prefix = list(self.wrap(child)) if self.wrap is not None else []
         proc = subprocess.Popen(
-            [sys.executable, "-m", "rampnet.cli", child.role, "--config", str(child.path)],
+            [*prefix, sys.executable, "-m", "rampnet.cli", child.role, "--config", str(child.path)],
             stdout=log,
             stderr=subprocess.STDOUT,
             env=self.env,

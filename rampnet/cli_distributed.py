@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import logging
 import signal
 from pathlib import Path
 from typing import Any
@@ -193,7 +194,36 @@ def _add_launch(sub: Any) -> None:
     p.set_defaults(func=_cmd_launch)
 
 
+def _cmd_router(args: argparse.Namespace) -> int:
+    from common.wire.bus import BusConfig
+    from rampnet.router import run_router
+
+    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(levelname)s %(message)s")
+    bus = BusConfig(mode="router", listen=tuple(args.listen), connect=tuple(args.connect or ()),
+                    multicast_scouting=False if args.no_multicast else None,
+                    prefix=args.prefix, config_file=args.zenoh_config)  # fmt: skip
+    ran_s = run_router(bus)
+    print(f"router: stopped after {ran_s:.1f} s")
+    return 0
+
+
+def _add_router(sub: Any) -> None:
+    text = "run a Zenoh router for processes on several hosts (when no zenohd is at hand)"
+    p = sub.add_parser("router", help=text, description=text, formatter_class=HelpWithDefaults)
+    p.add_argument("--listen", action="append", required=True, metavar="ENDPOINT",
+                   help="endpoint to listen on, e.g. tcp/0.0.0.0:7447 (repeatable)")  # fmt: skip
+    p.add_argument("--connect", action="append", metavar="ENDPOINT",
+                   help="another router to connect to (repeatable; default: none)")  # fmt: skip
+    p.add_argument("--no-multicast", action="store_true",
+                   help="no multicast scouting (explicit endpoints only)")  # fmt: skip
+    p.add_argument("--prefix", default="rampnet", help="deployment prefix (for its logs only)")
+    p.add_argument("--zenoh-config", type=Path, default=None,
+                   help="Zenoh JSON5 config (TLS, access control) under the options above")  # fmt: skip
+    p.set_defaults(func=_cmd_router)
+
+
 def add_distributed_commands(sub: Any) -> None:
-    """Register ``launch``, ``agent``, ``coordinator`` and ``bridge`` on ``sub``."""
+    """Register ``launch``, ``router``, ``agent``, ``coordinator`` and ``bridge`` on ``sub``."""
     _add_launch(sub)
+    _add_router(sub)
     add_process_commands(sub)

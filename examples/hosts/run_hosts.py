@@ -1,0 +1,493 @@
+"""The distributed system on separate hosts (Linux network namespaces) under real link faults.
+
+Each process runs on its own host: a network namespace with one veth link to a switch (a Linux
+bridge in a hub namespace), addresses on 10.77.0.0/24 only inside those namespaces. The Zenoh
+router (``rampnet router``) runs on host ``router``, the bridge (the world) on ``bridge``, the
+coordinator on ``coord`` and agent i on ``agent<i>``; every process is started with
+``ip netns exec <namespace> python -m rampnet.cli <role> --config FILE`` as a client of the
+router, multicast scouting off. The faults come from outside rampnet: a link cut and restore
+(``ip link set … down`` / ``up``) and a bandwidth limit (``tc tbf``) on the coordinator's and on
+one agent's link, delay, jitter and loss through a userspace TCP proxy (``tcp_proxy.py``, on the
+router's host) between a host and the router, and the router killed and started again mid-run.
+Needs root::
+
+    python examples/hosts/run_hosts.py --scenario single --duration 2400 --burn-in 360 \\
+        --out results/hosts
+
+Written into ``--out``: one folder per case (the run's files as ``rampnet launch`` writes them
+with a fault report: configs, logs, ``bridge/steps.jsonl``, ``coordinator/``, ``agents/``,
+``fault_report.md``), ``hosts_matrix.csv`` / ``.md`` (per case: steps run, steps on local
+fallback, misses (holds), plans discarded, data lost, TTS against the fault-free run, and for a
+windowed fault the local steps of the faulted host during the window and its plan steps after
+it), ``hosts_steps.csv`` (per case, step and meter: source and latency), ``hosts_matrix.png``
+and ``machine.json``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import os
+import platform
+import secrets
+import signal
+import subprocess
+import sys
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import pandas as pd
+from tqdm import tqdm
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))  # the harness's modules beside it
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # examples/fault_matrix.py
+
+from fault_cases import Case, default_cases  # noqa: E402
+from fault_matrix import default_model  # noqa: E402
+from netns import Hosts, can_make_namespaces, cleanup_stale  # noqa: E402
+
+from common.errors import ConfigError, SimulationError  # noqa: E402
+from common.scenario import Scenario  # noqa: E402
+from common.wire.bus import BusConfig  # noqa: E402
+from common.wire.protocol import PLAN_SOURCES  # noqa: E402
+from networks import load_scenario  # noqa: E402
+from rampnet.child_configs import ChildFile, child_configs, write_child_configs  # noqa: E402
+from rampnet.children import Children  # noqa: E402
+from rampnet.controllers import MPC_KINDS, ControllerSpec  # noqa: E402
+from rampnet.distributed_results import assemble_run  # noqa: E402
+from rampnet.fault_report import format_fault_report, write_fault_report  # noqa: E402
+from rampnet.launch_config import LaunchConfig  # noqa: E402
+from sim.bridge import STEPS_FILE  # noqa: E402
+
+PROXY = Path(__file__).resolve().parent / "tcp_proxy.py"
+PORT, PROXY_PORT = 7447, 7448
+
+
+@dataclasses.dataclass
+class CaseRun:
+    """What one case left: its fault report, per-step records and the windowed figures."""
+
+    case: Case
+    report: dict[str, Any]
+    steps: list[dict[str, Any]]
+    events: list[dict[str, Any]]
+    wall_s: float
+    proxy: dict[str, Any] | None
+
+
+def host_of(child: ChildFile, meters: tuple[str, ...]) -> str:
+    """The host a child runs on: ``coord``, ``bridge`` or ``agent<i>`` (1-based, scenario
+    order)."""
+    if child.role == "coordinator":
+        return "coord"
+    if child.role == "bridge":
+        return "bridge"
+    return f"agent{meters.index(child.name.split(':', 1)[1]) + 1}"
+
+
+def _read_new_steps(path: Path, offset: int) -> tuple[list[dict[str, Any]], int]:
+    """Complete lines of the bridge's step file after byte ``offset``; the new offset."""
+    if not path.is_file():
+        return [], offset
+    with path.open("rb") as fh:
+        fh.seek(offset)
+        chunk = fh.read()
+    end = chunk.rfind(b"\n") + 1
+    records = [json.loads(line) for line in chunk[:end].splitlines() if line.strip()]
+    return records, offset + end
+
+
+class _Router:
+    """The router process on host ``router``, which the harness may kill and start again."""
+
+    def __init__(self, hosts: Hosts, env: dict[str, str], log: Path) -> None:
+        self.hosts, self.env, self.log = hosts, env, log
+        self.endpoint = f"tcp/{hosts.address('router')}:{PORT}"
+        self.proc: subprocess.Popen[bytes] | None = None
+
+    def start(self) -> None:
+        with self.log.open("ab") as fh:
+            self.proc = subprocess.Popen(
+                [*self.hosts.exec_prefix("router"), sys.executable, "-m", "rampnet.cli", "router",
+                 "--listen", self.endpoint, "--no-multicast"],
+                stdout=fh, stderr=subprocess.STDOUT, env=self.env, start_new_session=True,
+            )  # fmt: skip
+
+    def kill(self) -> None:
+        if self.proc is not None and self.proc.poll() is None:
+            self.proc.kill()
+            self.proc.wait()
+
+    def stop(self) -> None:
+        if self.proc is not None and self.proc.poll() is None:
+            self.proc.terminate()
+            try:
+                self.proc.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                self.kill()
+
+
+def _start_proxy(hosts: Hosts, case: Case, env: dict[str, str], out: Path) -> subprocess.Popen:
+    router = hosts.address("router")
+    with (out / "logs" / "proxy.log").open("ab") as fh:
+        return subprocess.Popen(
+            [*hosts.exec_prefix("router"), sys.executable, str(PROXY),
+             "--listen", f"{router}:{PROXY_PORT}", "--target", f"{router}:{PORT}",
+             "--delay", str(case.delay_s), "--jitter", str(case.jitter_s),
+             "--loss", str(case.loss), "--stats", str(out / "proxy.json")],
+            stdout=fh, stderr=subprocess.STDOUT, env=env, start_new_session=True,
+        )  # fmt: skip
+
+
+def _fault_actions(case: Case, hosts: Hosts, router: _Router) -> dict[int, list[Callable[[], str]]]:
+    """Per step, what the harness does when the bridge records it (each returns a label)."""
+
+    def act(fn: Callable[[], None], label: str) -> Callable[[], str]:
+        def run() -> str:
+            fn()
+            return label
+
+        return run
+
+    if case.kind == "cut":
+        return {case.start: [act(lambda: hosts.cut(case.host), f"{case.host} link down")],
+                case.end: [act(lambda: hosts.restore(case.host), f"{case.host} link up")]}  # fmt: skip
+    if case.kind == "limit":
+        return {case.start: [act(lambda: hosts.limit(case.host, case.rate_kbit),
+                                 f"{case.host} link limited to {case.rate_kbit:g} kbit/s")],
+                case.end: [act(lambda: hosts.unlimit(case.host), f"{case.host} limit off")]}  # fmt: skip
+
+    def restart() -> None:
+        router.kill()
+        time.sleep(case.down_s)
+        router.start()
+
+    if case.kind == "router":
+        return {case.start: [act(restart, f"router killed, started {case.down_s:g} s later")]}
+    return {}
+
+
+def run_case(
+    scenario: Scenario,
+    spec: ControllerSpec,
+    case: Case,
+    out: Path,
+    *,
+    seed: int = 1,
+    pace_s: float = 1.0,
+    baseline_tts_veh_h: float | None = None,
+    timeout_s: float = 900.0,
+) -> CaseRun:
+    """Run the distributed system on namespace hosts with one fault case.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        With its window applied.
+    spec : ControllerSpec
+        An MPC (with its model file) or a network law: the coordinator runs.
+    case : Case
+    out : Path
+        The case's results folder (created).
+    seed : int
+        SUMO seed.
+    pace_s : float
+        Least wall time per control step (s), so that wall-clock faults span steps.
+    baseline_tts_veh_h : float, optional
+        TTS of the fault-free run for the report (None: this is the fault-free run, compared
+        with itself).
+    timeout_s : float
+        Longest wall time for the run (s); then every process is stopped.
+
+    Raises
+    ------
+    NamespaceError
+        If the hosts cannot be made.
+    """
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "logs").mkdir(exist_ok=True)
+    meters = scenario.meter_ids
+    names = ["router", "bridge", "coord", *(f"agent{i + 1}" for i in range(len(meters)))]
+    config = LaunchConfig(spec, seed=seed, pace_s=pace_s, fault_report=True)
+    key = secrets.token_bytes(32)
+    env = {**os.environ, "RAMPNET_KEY": key.hex(), "PYTHONUNBUFFERED": "1"}
+    started = time.perf_counter()
+    events: list[dict[str, Any]] = []
+    steps: list[dict[str, Any]] = []
+    proxy_stats = None
+    with Hosts(names) as hosts:
+        router = _Router(hosts, env, out / "logs" / "router.log")
+        bus = BusConfig(mode="client", connect=(router.endpoint,), multicast_scouting=False)
+        configs = child_configs(scenario, config, out, bus)
+        if case.kind == "proxy":
+            proxied = dataclasses.replace(
+                bus, connect=(f"tcp/{hosts.address('router')}:{PROXY_PORT}",)
+            )
+            if case.host == "coord" and configs.coordinator is not None:
+                configs = dataclasses.replace(
+                    configs, coordinator=dataclasses.replace(configs.coordinator, bus=proxied)
+                )
+            else:
+                meter = meters[int(case.host.removeprefix("agent")) - 1]
+                agents = dict(configs.agents)
+                agents[meter] = dataclasses.replace(agents[meter], bus=proxied)
+                configs = dataclasses.replace(configs, agents=agents)
+        files = write_child_configs(out / "config", configs)
+        children = Children(out / "logs", env, wrap=lambda c: hosts.exec_prefix(host_of(c, meters)))
+        proxy = None
+        try:
+            router.start()
+            if case.kind == "proxy":
+                proxy = _start_proxy(hosts, case, env, out)
+            for child in files:
+                children.start(child)
+            bridge = children.procs["bridge"]
+            actions = _fault_actions(case, hosts, router)
+            offset, give_up = 0, time.monotonic() + timeout_s
+            while True:
+                done = bridge.poll() is not None
+                new, offset = _read_new_steps(out / "bridge" / STEPS_FILE, offset)
+                for record in new:
+                    steps.append(record)
+                    k = record.get("k")
+                    for action in actions.pop(k, []) if k is not None else []:
+                        label = action()
+                        events.append({"k": k, "event": label, "wall_s":
+                                       round(time.perf_counter() - started, 2)})  # fmt: skip
+                if done:
+                    break
+                if time.monotonic() > give_up:
+                    events.append({"k": None, "event": f"timeout after {timeout_s:g} s"})
+                    break
+                time.sleep(0.1)
+            for action_list in actions.values():  # a run that ended before a restore
+                for action in action_list:
+                    events.append({"k": None, "event": action() + " (after the run)"})
+            children.stop(grace_s=15.0)
+        finally:
+            children.stop(grace_s=0.0)
+            router.stop()
+            if proxy is not None:
+                proxy.send_signal(signal.SIGTERM)
+                try:
+                    proxy.wait(timeout=10)
+                except subprocess.TimeoutExpired:
+                    proxy.kill()
+    wall_s = time.perf_counter() - started
+    if (out / "proxy.json").is_file():
+        proxy_stats = json.loads((out / "proxy.json").read_text())
+    try:
+        result = assemble_run(scenario, config, out, children).result
+    except (SimulationError, OSError, KeyError, json.JSONDecodeError):
+        result = None
+    baseline = baseline_tts_veh_h
+    if baseline is None and result is not None:
+        baseline = result.metrics.tts_veh_h
+    report = write_fault_report(out, scenario, config, children.exit_codes(), children.events,
+                                result, baseline_tts_veh_h=baseline)  # fmt: skip
+    report["faults"] = [case.describe()]
+    report["events"] = events
+    (out / "fault_report.json").write_text(json.dumps(report, indent=1, default=str))
+    (out / "fault_report.md").write_text(format_fault_report(report) + "\n")
+    return CaseRun(case, report, [s for s in steps if s.get("k") is not None], events, wall_s,
+                   proxy_stats)  # fmt: skip
+
+
+def _rejected(report: dict[str, Any]) -> str:
+    total: dict[str, int] = {}
+    for counts in report["rejected"].values():
+        for reason, n in counts.items():
+            total[reason] = total.get(reason, 0) + int(n)
+    return ", ".join(f"{k} {v}" for k, v in sorted(total.items())) or "0"
+
+
+def summary_row(run: CaseRun, meters: tuple[str, ...]) -> dict[str, Any]:
+    """The matrix row of one case (the columns of ``examples/fault_matrix.py``, plus the faulted
+    host's figures inside and after its fault window and the latencies)."""
+    report, case = run.report, run.case
+    sources = report["sources_per_meter"]
+    latencies = [v for s in run.steps for v in s["latency_s"] if v is not None]
+    row: dict[str, Any] = {
+        "case": case.name,
+        "fault": case.describe(),
+        "completed": report["completed"],
+        "steps_run": f"{report['steps_run']}/{report['steps_planned']}",
+        "plan_steps": sum(sum(s.get(p, 0) for p in PLAN_SOURCES) for s in sources.values()),
+        "local_fallback_steps": sum(report["local_fallback_steps"].values()),
+        "misses_hold": sum(report["misses"].values()),
+        "plans_discarded": report["late_plans"],
+        "rejected": _rejected(report),
+        "data_lost": report["data_lost"],
+        "tts_veh_h": report["tts_veh_h"],
+        "tts_fault_free_veh_h": report["tts_fault_free_veh_h"],
+        "tts_change_pct": report.get("tts_change_pct"),
+        "latency_p50_s": float(pd.Series(latencies).median()) if latencies else None,
+        "latency_max_s": max(latencies) if latencies else None,
+        "in_window_local": None,
+        "in_window_hold": None,
+        "after_window_plan": None,
+        "wall_s": round(run.wall_s, 1),
+    }
+    if case.kind in ("cut", "limit", "router"):
+        end = case.end if case.kind != "router" else case.start + 3
+        cols = (range(len(meters)) if case.host in ("coord", "router")
+                else [int(case.host.removeprefix("agent")) - 1])  # fmt: skip
+        inside = [s["sources"][i] for s in run.steps if case.start <= s["k"] < end for i in cols]
+        after = [s["sources"][i] for s in run.steps if s["k"] >= end + 2 for i in cols]
+        row["in_window_local"] = inside.count("local")
+        row["in_window_hold"] = inside.count("hold")
+        row["after_window_plan"] = f"{sum(x in PLAN_SOURCES for x in after)}/{len(after)}"
+    return row
+
+
+def step_rows(run: CaseRun, meters: tuple[str, ...]) -> list[dict[str, Any]]:
+    """Per step and meter of one case: source and latency."""
+    return [
+        {"case": run.case.name, "k": s["k"], "meter": m, "source": s["sources"][i],
+         "latency_s": s["latency_s"][i]}
+        for s in run.steps for i, m in enumerate(meters)
+    ]  # fmt: skip
+
+
+def markdown(table: pd.DataFrame) -> str:
+    lines = ["| " + " | ".join(table.columns) + " |", "|" + "---|" * len(table.columns)]
+    for row in table.itertuples(index=False):
+        cells = []
+        for v in row:
+            if isinstance(v, float):
+                cells.append("" if pd.isna(v) else f"{v:.2f}")
+            else:
+                cells.append("" if v is None else str(v))
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def plot(runs: list[CaseRun], meters: tuple[str, ...], path: Path) -> None:
+    """Per case, per step and meter the source (plan, local, hold), the fault window shaded,
+    and the largest latency of the step."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.colors import ListedColormap
+    from matplotlib.patches import Patch
+
+    colors = {"plan": "#2b8cbe", "local": "#fdae61", "hold": "#d7191c"}
+    fig, axes = plt.subplots(len(runs), 1, figsize=(9, 1.1 + 0.9 * len(runs)), sharex=True,
+                             squeeze=False)  # fmt: skip
+    cmap = ListedColormap(list(colors.values()))
+    for ax, run in zip(axes[:, 0], runs, strict=True):
+        ks = [s["k"] for s in run.steps]
+        grid = [[0 if s["sources"][i] in PLAN_SOURCES else 1 if s["sources"][i] == "local" else 2
+                 for s in run.steps] for i in range(len(meters))]  # fmt: skip
+        if ks:
+            ax.imshow(grid, aspect="auto", cmap=cmap, vmin=0, vmax=2, interpolation="nearest",
+                      extent=(ks[0] - 0.5, ks[-1] + 0.5, len(meters) - 0.5, -0.5))  # fmt: skip
+        case = run.case
+        if case.kind in ("cut", "limit"):
+            ax.axvspan(case.start - 0.5, case.end - 0.5, fill=False, hatch="//", ec="k", lw=0.8)
+        elif case.kind == "router":
+            ax.axvline(case.start - 0.5, color="k", lw=1.5)
+        ax.set_yticks(range(len(meters)), [f"m{i + 1}" for i in range(len(meters))], fontsize=7)
+        ax.set_title(case.name, fontsize=8, loc="left")
+        lat = ax.twinx()
+        worst = [max((v for v in s["latency_s"] if v is not None), default=float("nan"))
+                 for s in run.steps]  # fmt: skip
+        lat.plot(ks, worst, color="k", lw=0.8, marker=".", ms=3)
+        lat.set_ylabel("max lat. (s)", fontsize=6)
+        lat.tick_params(labelsize=6)
+    axes[-1, 0].set_xlabel("control step k")
+    fig.legend(handles=[Patch(color=c, label=n) for n, c in colors.items()]
+               + [Patch(fill=False, hatch="//", label="fault window")],
+               loc="upper right", ncol=4, fontsize=7)  # fmt: skip
+    fig.suptitle("Sources per step on namespace hosts under link faults", fontsize=9, x=0.3)
+    fig.tight_layout(rect=(0, 0, 1, 0.97))
+    fig.savefig(path, dpi=130)
+    plt.close(fig)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--scenario", default="single")
+    parser.add_argument("--controller", default="dmd-mpc",
+                        help="an MPC (model file, or shipped) or a network law: the coordinator "
+                        "runs")  # fmt: skip
+    parser.add_argument("--seed", type=int, default=1)
+    parser.add_argument("--duration", type=float, help="analysis window (s)")
+    parser.add_argument("--burn-in", type=float, help="burn-in (s)")
+    parser.add_argument("--pace", type=float, default=1.0, help="least wall s per step")
+    parser.add_argument("--cases", help="comma-separated case names (default: all)")
+    parser.add_argument("--out", type=Path, required=True)
+    args = parser.parse_args(argv)
+    ok, why = can_make_namespaces()
+    if not ok:
+        print(f"run_hosts: {why}", file=sys.stderr)
+        return 3
+    removed = cleanup_stale()
+    if removed:
+        print(f"removed stale namespaces: {', '.join(removed)}")
+    scenario = load_scenario(args.scenario)
+    changes = {k: v for k, v in (("duration_s", args.duration), ("burn_in_s", args.burn_in)) if v}
+    scenario = scenario.with_control(**changes) if changes else scenario
+    spec = ControllerSpec.parse(args.controller)
+    if spec.is_mpc and spec.model_path is None:
+        model = default_model(scenario.name, MPC_KINDS[spec.law])
+        if model is None:
+            parser.error(f"{args.controller} needs a model file for {scenario.name}")
+        spec = dataclasses.replace(spec, model_path=model)
+    if not spec.uses_coordinator:
+        parser.error(f"--controller {args.controller!r} runs no coordinator; give an MPC or a "
+                     f"network law")  # fmt: skip
+    try:
+        cases = default_cases(scenario.control.steps)
+    except ConfigError as exc:
+        parser.error(str(exc))
+    if args.cases:
+        wanted = [c.strip() for c in args.cases.split(",")]
+        unknown = [w for w in wanted if w not in {c.name for c in cases} | {c.slug for c in cases}]
+        if unknown:
+            parser.error(f"unknown cases {unknown}; cases: {[c.slug for c in cases]}")
+        cases = [c for c in cases if c.name in wanted or c.slug in wanted]
+        if cases[0].kind != "none":
+            cases.insert(0, default_cases(scenario.control.steps)[0])  # the baseline
+    started = time.perf_counter()
+    args.out.mkdir(parents=True, exist_ok=True)
+    runs: list[CaseRun] = []
+    baseline: float | None = None
+    load = [os.getloadavg()[0]]
+    for case in tqdm(cases, desc="host fault cases", unit="case"):
+        run = run_case(scenario, spec, case, args.out / case.slug, seed=args.seed,
+                       pace_s=args.pace, baseline_tts_veh_h=baseline)  # fmt: skip
+        load.append(os.getloadavg()[0])
+        if case.kind == "none":
+            baseline = run.report["tts_veh_h"]
+        runs.append(run)
+        tqdm.write(f"{case.name}: {run.report['steps_run']}/{run.report['steps_planned']} steps, "
+                   f"{run.wall_s:.0f} s")  # fmt: skip
+    meters = scenario.meter_ids
+    table = pd.DataFrame([summary_row(r, meters) for r in runs])
+    table.to_csv(args.out / "hosts_matrix.csv", index=False)
+    pd.DataFrame([row for r in runs for row in step_rows(r, meters)]).to_csv(
+        args.out / "hosts_steps.csv", index=False
+    )
+    (args.out / "hosts_matrix.md").write_text(markdown(table))
+    plot(runs, meters, args.out / "hosts_matrix.png")
+    machine = {"platform": platform.platform(), "python": platform.python_version(),
+               "cpus": os.cpu_count(), "date": time.strftime("%Y-%m-%d %H:%M"),
+               "command": " ".join(sys.argv), "controller": spec.label,
+               "model": str(spec.model_path), "scenario": scenario.name,
+               "steps": scenario.control.steps, "pace_s": args.pace,
+               "load_1min": {"start": load[0], "max": max(load), "end": load[-1]},
+               "proxy": {r.case.name: r.proxy for r in runs if r.proxy is not None},
+               "events": {r.case.name: r.events for r in runs},
+               "wall_s": round(time.perf_counter() - started, 1)}  # fmt: skip
+    (args.out / "machine.json").write_text(json.dumps(machine, indent=1) + "\n")
+    print(markdown(table))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
