@@ -95,10 +95,22 @@ def default_cases(steps: int, agent: str = "agent1") -> list[Case]:
         Case("agent link cut", "cut", agent, a, b),
         Case("coordinator link 4 kbit/s", "limit", "coord", a, b, rate_kbit=4.0),
         Case("agent link 4 kbit/s", "limit", agent, a, b, rate_kbit=4.0),
-        Case("agent via proxy: 0.3 s ± 0.2 s, 5 % loss", "proxy", agent, delay_s=0.3,
-             jitter_s=0.2, loss=0.05),  # fmt: skip
+        Case(
+            "agent via proxy: 0.3 s ± 0.2 s, 5 % loss",
+            "proxy",
+            agent,
+            delay_s=0.3,
+            jitter_s=0.2,
+            loss=0.05,
+        ),  # fmt: skip
         Case("agent via proxy: 1.6 s ± 0.2 s", "proxy", agent, delay_s=1.6, jitter_s=0.2),
-        Case("coordinator via proxy: 0.6 s ± 0.3 s, 5 % loss", "proxy", "coord", delay_s=0.6,
-             jitter_s=0.3, loss=0.05),  # fmt: skip
+        Case(
+            "coordinator via proxy: 0.6 s ± 0.3 s, 5 % loss",
+            "proxy",
+            "coord",
+            delay_s=0.6,
+            jitter_s=0.3,
+            loss=0.05,
+        ),  # fmt: skip
         Case("router restart", "router", "router", a, a, down_s=2.0),
     ]

@@ -17,10 +17,10 @@ Needs root::
 Written into ``--out``: one folder per case (the run's files as ``rampnet launch`` writes them
 with a fault report: configs, logs, ``bridge/steps.jsonl``, ``coordinator/``, ``agents/``,
 ``fault_report.md``), ``hosts_matrix.csv`` / ``.md`` (per case: steps run, steps on local
-fallback, misses (holds), plans discarded, data lost, TTS against the fault-free run, and for a
-windowed fault the local steps of the faulted host during the window and its plan steps after
-it), ``hosts_steps.csv`` (per case, step and meter: source and latency), ``hosts_matrix.png``
-and ``machine.json``.
+fallback, misses (holds), plans discarded (late, or stale when they arrived), data lost, TTS
+against the fault-free run, and for a windowed fault the local steps of the faulted host during
+the window and its plan steps after it), ``hosts_steps.csv`` (per case, step and meter: source
+and latency), ``hosts_matrix.png`` and ``machine.json``.
 """
 
 from __future__ import annotations
@@ -152,13 +152,18 @@ def _fault_actions(case: Case, hosts: Hosts, router: _Router) -> dict[int, list[
 
         return run
 
+    host = case.host
     if case.kind == "cut":
-        return {case.start: [act(lambda: hosts.cut(case.host), f"{case.host} link down")],
-                case.end: [act(lambda: hosts.restore(case.host), f"{case.host} link up")]}  # fmt: skip
+        return {
+            case.start: [act(lambda: hosts.cut(host), f"{host} link down")],
+            case.end: [act(lambda: hosts.restore(host), f"{host} link up")],
+        }
     if case.kind == "limit":
-        return {case.start: [act(lambda: hosts.limit(case.host, case.rate_kbit),
-                                 f"{case.host} link limited to {case.rate_kbit:g} kbit/s")],
-                case.end: [act(lambda: hosts.unlimit(case.host), f"{case.host} limit off")]}  # fmt: skip
+        limited = f"{host} link limited to {case.rate_kbit:g} kbit/s"
+        return {
+            case.start: [act(lambda: hosts.limit(host, case.rate_kbit), limited)],
+            case.end: [act(lambda: hosts.unlimit(host), f"{host} limit off")],
+        }
 
     def restart() -> None:
         router.kill()
@@ -318,7 +323,7 @@ def summary_row(run: CaseRun, meters: tuple[str, ...]) -> dict[str, Any]:
         "plan_steps": sum(sum(s.get(p, 0) for p in PLAN_SOURCES) for s in sources.values()),
         "local_fallback_steps": sum(report["local_fallback_steps"].values()),
         "misses_hold": sum(report["misses"].values()),
-        "plans_discarded": report["late_plans"],
+        "plans_discarded": report["late_plans"] + report["rejected"]["agents"].get("stale", 0),
         "rejected": _rejected(report),
         "data_lost": report["data_lost"],
         "tts_veh_h": report["tts_veh_h"],
@@ -418,7 +423,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--seed", type=int, default=1)
     parser.add_argument("--duration", type=float, help="analysis window (s)")
     parser.add_argument("--burn-in", type=float, help="burn-in (s)")
-    parser.add_argument("--pace", type=float, default=1.0, help="least wall s per step")
+    parser.add_argument("--pace", type=float, default=2.0, help="least wall s per step")
     parser.add_argument("--cases", help="comma-separated case names (default: all)")
     parser.add_argument("--out", type=Path, required=True)
     args = parser.parse_args(argv)

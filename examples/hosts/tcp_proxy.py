@@ -244,8 +244,9 @@ def main(argv: list[str] | None = None) -> int:
     signal.signal(signal.SIGTERM, on_signal)
     signal.signal(signal.SIGINT, on_signal)
     proxy = TcpProxy(config)
-    print(f"proxy: {config.listen[0]}:{proxy.port} -> {config.target[0]}:{config.target[1]}, "
-          f"delay {config.delay_s} s ± {config.jitter_s} s, loss {config.loss}", flush=True)  # fmt: skip
+    target = f"{config.target[0]}:{config.target[1]}"
+    print(f"proxy: {config.listen[0]}:{proxy.port} -> {target}, delay {config.delay_s} s "
+          f"± {config.jitter_s} s, loss {config.loss}", flush=True)  # fmt: skip
     stats = proxy.serve(stop)
     if args.stats is not None:
         args.stats.write_text(json.dumps(asdict(stats), indent=1) + "\n")
