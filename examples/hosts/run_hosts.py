@@ -49,7 +49,7 @@ from fault_cases import Case, default_cases  # noqa: E402
 from fault_matrix import default_model  # noqa: E402
 from netns import Hosts, can_make_namespaces, cleanup_stale  # noqa: E402
 
-from common.errors import ConfigError, SimulationError  # noqa: E402
+from common.errors import BusError, ConfigError, SimulationError  # noqa: E402
 from common.scenario import Scenario  # noqa: E402
 from common.wire.bus import BusConfig  # noqa: E402
 from common.wire.protocol import PLAN_SOURCES  # noqa: E402
@@ -108,13 +108,26 @@ class _Router:
         self.endpoint = f"tcp/{hosts.address('router')}:{PORT}"
         self.proc: subprocess.Popen[bytes] | None = None
 
-    def start(self) -> None:
+    def start(self, wait_s: float = 0.0) -> None:
+        """Start it; with ``wait_s``, wait up to that long until it listens.
+
+        Raises
+        ------
+        BusError
+            If it exits or does not listen within ``wait_s``.
+        """
+        lines = self.log.read_text().count("router: listening") if self.log.is_file() else 0
         with self.log.open("ab") as fh:
             self.proc = subprocess.Popen(
                 [*self.hosts.exec_prefix("router"), sys.executable, "-m", "rampnet.cli", "router",
                  "--listen", self.endpoint, "--no-multicast"],
                 stdout=fh, stderr=subprocess.STDOUT, env=self.env, start_new_session=True,
             )  # fmt: skip
+        give_up = time.monotonic() + wait_s
+        while wait_s > 0 and self.log.read_text().count("router: listening") == lines:
+            if self.proc.poll() is not None or time.monotonic() > give_up:
+                raise BusError(f"the router did not come up on {self.endpoint}; see {self.log}")
+            time.sleep(0.1)
 
     def kill(self) -> None:
         if self.proc is not None and self.proc.poll() is None:
@@ -244,7 +257,7 @@ def run_case(
         children = Children(out / "logs", env, wrap=lambda c: hosts.exec_prefix(host_of(c, meters)))
         proxy = None
         try:
-            router.start()
+            router.start(wait_s=60.0)
             if case.kind == "proxy":
                 proxy = _start_proxy(hosts, case, env, out)
             for child in files:

@@ -116,8 +116,8 @@ def test_hosts_reach_each_other_a_cut_link_does_not_and_teardown_removes_all() -
         names = [hosts.namespace(h) for h in ("srv", "cli")] + [hosts.hub]
         listed = subprocess.run(["ip", "netns", "list"], capture_output=True, text=True).stdout
         assert all(n in listed for n in names)
-        server = subprocess.Popen([*hosts.exec_prefix("srv"), sys.executable, "-c", _SERVE,
-                                   hosts.address("srv")], stdout=subprocess.PIPE, text=True)  # fmt: skip
+        serve = [*hosts.exec_prefix("srv"), sys.executable, "-c", _SERVE, hosts.address("srv")]
+        server = subprocess.Popen(serve, stdout=subprocess.PIPE, text=True)
         assert server.stdout is not None and server.stdout.readline().strip() == "up"
 
         def ask() -> str:
