@@ -218,8 +218,8 @@ def _add_router(sub: Any) -> None:
                    help="no multicast scouting (explicit endpoints only)")  # fmt: skip
     p.add_argument("--prefix", default="rampnet", help="deployment prefix (for its logs only)")
     p.add_argument("--zenoh-config", type=Path, default=None,
-                   help="Zenoh JSON5 config (TLS, access control) under the options "
-                   "above")  # fmt: skip
+                   help="Zenoh JSON5 config (TLS, access control) under the options above "
+                   "(default: none)")  # fmt: skip
     p.set_defaults(func=_cmd_router)
 
 
