@@ -440,6 +440,10 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--cases", help="comma-separated case names (default: all)")
     parser.add_argument("--out", type=Path, required=True)
     args = parser.parse_args(argv)
+    def stop(signum: int, frame: object) -> None:
+        raise KeyboardInterrupt(f"signal {signum}")
+
+    signal.signal(signal.SIGTERM, stop)  # so the hosts are torn down on a supervisor's stop too
     ok, why = can_make_namespaces()
     if not ok:
         print(f"run_hosts: {why}", file=sys.stderr)

@@ -10,6 +10,8 @@ from __future__ import annotations
 
 import json
 import math
+import os
+import secrets
 import socket
 import subprocess
 import sys
@@ -215,3 +217,46 @@ def test_router_restart_every_process_reconnects_and_the_run_completes(matrix: P
     assert row["in_window_local"] + row["in_window_hold"] > 0  # while it was down, no plans
     log = (matrix / "router_restart" / "logs" / "router.log").read_text()
     assert log.count("router: listening on tcp/10.77.0.1:7447") == 2  # started twice
+
+
+@needs_namespaces
+def test_readme_commands_run_on_namespace_hosts(tmp_path: Path) -> None:
+    """README, "Running on several hosts": the four commands with their flags, each on its own
+    namespace host, the run ends with every step planned by the MPC and every process exits 0."""
+    model = Path(__file__).resolve().parents[2] / "examples" / "models" / "single_dmdc.json"
+    env = {**os.environ, "RAMPNET_KEY": secrets.token_hex(32)}
+    with Hosts(["router", "bridge", "coord", "agent1"]) as hosts:
+        endpoint = f"tcp/{hosts.address('router')}:7447"
+        client = ["--mode", "client", "--connect", endpoint, "--no-multicast"]
+        window = ["--scenario", "single", "--duration", "1200", "--burn-in", "360"]
+        rampnet = [sys.executable, "-m", "rampnet.cli"]
+
+        def start(host: str, *args: str) -> subprocess.Popen[str]:
+            log = (tmp_path / f"{host}.log").open("w")
+            return subprocess.Popen([*hosts.exec_prefix(host), *rampnet, *args], stdout=log,
+                                    stderr=subprocess.STDOUT, text=True, env=env)  # fmt: skip
+
+        router = start("router", "router", "--listen", endpoint, "--no-multicast")
+        while "listening" not in (tmp_path / "router.log").read_text():
+            assert router.poll() is None, (tmp_path / "router.log").read_text()
+            time.sleep(0.1)
+        procs = {
+            "coord": start("coord", "coordinator", *window, "--model", str(model), "--kind",
+                           "dmdc", "--state", str(tmp_path / "state"), *client),
+            "agent1": start("agent1", "agent", *window, "--meter", "M1", *client),
+            "bridge": start("bridge", "bridge", *window, "--seed", "1", "--out",
+                            str(tmp_path / "bridge"), "--expect-coordinator", *client),
+        }  # fmt: skip
+        try:
+            codes = {name: p.wait(timeout=240) for name, p in procs.items()}
+        finally:
+            for p in [*procs.values(), router]:
+                if p.poll() is None:
+                    p.terminate()
+                    p.wait(timeout=20)
+    logs = {n: (tmp_path / f"{n}.log").read_text()[-2000:] for n in procs}
+    assert codes == {"coord": 0, "agent1": 0, "bridge": 0}, logs
+    lines = (tmp_path / "bridge" / "steps.jsonl").read_text().splitlines()
+    steps = [json.loads(line) for line in lines][1:]
+    assert [s["k"] for s in steps] == list(range(10))
+    assert all(s["sources"] == ["mpc"] for s in steps)
