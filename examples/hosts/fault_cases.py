@@ -94,7 +94,8 @@ def default_cases(steps: int, agent: str = "agent1") -> list[Case]:
         Case("coordinator link cut", "cut", "coord", a, b),
         Case("agent link cut", "cut", agent, a, b),
         Case("coordinator link 4 kbit/s", "limit", "coord", a, b, rate_kbit=4.0),
-        Case("agent link 4 kbit/s", "limit", agent, a, b, rate_kbit=4.0),
+        Case("coordinator link 1 kbit/s", "limit", "coord", a, b, rate_kbit=1.0),
+        Case("agent link 1 kbit/s", "limit", agent, a, b, rate_kbit=1.0),
         Case(
             "agent via proxy: 0.3 s ± 0.2 s, 5 % loss",
             "proxy",

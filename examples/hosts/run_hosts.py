@@ -17,7 +17,8 @@ Needs root::
 Written into ``--out``: one folder per case (the run's files as ``rampnet launch`` writes them
 with a fault report: configs, logs, ``bridge/steps.jsonl``, ``coordinator/``, ``agents/``,
 ``fault_report.md``), ``hosts_matrix.csv`` / ``.md`` (per case: steps run, steps on local
-fallback, misses (holds), plans discarded (late, or stale when they arrived), data lost, TTS
+fallback, misses (holds), plans discarded (stale when they reached the agent; ``late_plans``
+those of them for the step just answered), data lost, TTS
 against the fault-free run, and for a windowed fault the local steps of the faulted host during
 the window and its plan steps after it), ``hosts_steps.csv`` (per case, step and meter: source
 and latency), ``hosts_matrix.png`` and ``machine.json``.
@@ -310,8 +311,20 @@ def run_case(
     report["events"] = events
     (out / "fault_report.json").write_text(json.dumps(report, indent=1, default=str))
     (out / "fault_report.md").write_text(format_fault_report(report) + "\n")
+    (out / "case.json").write_text(json.dumps({**dataclasses.asdict(case), "wall_s": wall_s}))
     return CaseRun(case, report, [s for s in steps if s.get("k") is not None], events, wall_s,
                    proxy_stats)  # fmt: skip
+
+
+def load_case_run(case: Case, out: Path) -> CaseRun:
+    """A case's run read back from its folder (to tabulate and plot again without running)."""
+    report = json.loads((out / "fault_report.json").read_text())
+    lines = (out / "bridge" / STEPS_FILE).read_text().splitlines()
+    steps = [r for r in (json.loads(line) for line in lines if line.strip())
+             if r.get("k") is not None]  # fmt: skip
+    proxy = json.loads((out / "proxy.json").read_text()) if (out / "proxy.json").is_file() else None
+    wall = json.loads((out / "case.json").read_text())["wall_s"]
+    return CaseRun(case, report, steps, report["events"], wall, proxy)
 
 
 def _rejected(report: dict[str, Any]) -> str:
@@ -336,7 +349,8 @@ def summary_row(run: CaseRun, meters: tuple[str, ...]) -> dict[str, Any]:
         "plan_steps": sum(sum(s.get(p, 0) for p in PLAN_SOURCES) for s in sources.values()),
         "local_fallback_steps": sum(report["local_fallback_steps"].values()),
         "misses_hold": sum(report["misses"].values()),
-        "plans_discarded": report["late_plans"] + report["rejected"]["agents"].get("stale", 0),
+        "plans_discarded": report["rejected"]["agents"].get("stale", 0),
+        "late_plans": report["late_plans"],
         "rejected": _rejected(report),
         "data_lost": report["data_lost"],
         "tts_veh_h": report["tts_veh_h"],
@@ -353,8 +367,10 @@ def summary_row(run: CaseRun, meters: tuple[str, ...]) -> dict[str, Any]:
         end = case.end if case.kind != "router" else case.start + 3
         cols = (range(len(meters)) if case.host in ("coord", "router")
                 else [int(case.host.removeprefix("agent")) - 1])  # fmt: skip
-        inside = [s["sources"][i] for s in run.steps if case.start <= s["k"] < end for i in cols]
-        after = [s["sources"][i] for s in run.steps if s["k"] >= end + 2 for i in cols]
+        # the steps whose measurement went out after the fault began, up to the first after it
+        # ended; "after": from 3 steps later (a closed session takes seconds to come back)
+        inside = [s["sources"][i] for s in run.steps if case.start < s["k"] <= end for i in cols]
+        after = [s["sources"][i] for s in run.steps if s["k"] >= end + 3 for i in cols]
         row["in_window_local"] = inside.count("local")
         row["in_window_hold"] = inside.count("hold")
         row["after_window_plan"] = f"{sum(x in PLAN_SOURCES for x in after)}/{len(after)}"
@@ -406,9 +422,9 @@ def plot(runs: list[CaseRun], meters: tuple[str, ...], path: Path) -> None:
                       extent=(ks[0] - 0.5, ks[-1] + 0.5, len(meters) - 0.5, -0.5))  # fmt: skip
         case = run.case
         if case.kind in ("cut", "limit"):
-            ax.axvspan(case.start - 0.5, case.end - 0.5, fill=False, hatch="//", ec="k", lw=0.8)
+            ax.axvspan(case.start + 0.5, case.end + 0.5, fill=False, hatch="//", ec="k", lw=0.8)
         elif case.kind == "router":
-            ax.axvline(case.start - 0.5, color="k", lw=1.5)
+            ax.axvline(case.start + 0.5, color="k", lw=1.5)
         ax.set_yticks(range(len(meters)), [f"m{i + 1}" for i in range(len(meters))], fontsize=7)
         ax.set_title(case.name, fontsize=8, loc="left")
         lat = ax.twinx()
@@ -439,13 +455,16 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--pace", type=float, default=2.0, help="least wall s per step")
     parser.add_argument("--cases", help="comma-separated case names (default: all)")
     parser.add_argument("--out", type=Path, required=True)
+    parser.add_argument("--tabulate-only", action="store_true",
+                        help="run nothing: tabulate and plot the cases in --out")  # fmt: skip
     args = parser.parse_args(argv)
+
     def stop(signum: int, frame: object) -> None:
         raise KeyboardInterrupt(f"signal {signum}")
 
     signal.signal(signal.SIGTERM, stop)  # so the hosts are torn down on a supervisor's stop too
     ok, why = can_make_namespaces()
-    if not ok:
+    if not ok and not args.tabulate_only:
         print(f"run_hosts: {why}", file=sys.stderr)
         return 3
     removed = cleanup_stale()
@@ -480,7 +499,11 @@ def main(argv: list[str] | None = None) -> int:
     runs: list[CaseRun] = []
     baseline: float | None = None
     load = [os.getloadavg()[0]]
-    for case in tqdm(cases, desc="host fault cases", unit="case"):
+    for case in tqdm(cases, desc="host fault cases", unit="case", disable=args.tabulate_only):
+        if args.tabulate_only:
+            if (args.out / case.slug / "case.json").is_file():
+                runs.append(load_case_run(case, args.out / case.slug))
+            continue
         run = run_case(scenario, spec, case, args.out / case.slug, seed=args.seed,
                        pace_s=args.pace, baseline_tts_veh_h=baseline)  # fmt: skip
         load.append(os.getloadavg()[0])
@@ -497,6 +520,9 @@ def main(argv: list[str] | None = None) -> int:
     )
     (args.out / "hosts_matrix.md").write_text(markdown(table))
     plot(runs, meters, args.out / "hosts_matrix.png")
+    if args.tabulate_only:
+        print(markdown(table))
+        return 0
     machine = {"platform": platform.platform(), "python": platform.python_version(),
                "cpus": os.cpu_count(), "date": time.strftime("%Y-%m-%d %H:%M"),
                "command": " ".join(sys.argv), "controller": spec.label,

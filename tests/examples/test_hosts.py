@@ -166,7 +166,7 @@ def matrix(tmp_path_factory: pytest.TempPathFactory) -> Path:
     out = tmp_path_factory.mktemp("hosts")
     subprocess.run(
         [sys.executable, str(_HOSTS / "run_hosts.py"), "--scenario", "single",
-         "--duration", "1800", "--burn-in", "360", "--pace", "1.0",
+         "--duration", "1800", "--burn-in", "360", "--pace", "1.5",
          "--cases", "coordinator link cut,router restart", "--out", str(out)],
         check=True, timeout=600,
     )  # fmt: skip
@@ -184,7 +184,7 @@ def test_runs_complete_on_namespace_hosts_with_a_rate_every_step(matrix: Path) -
     for case in ("fault_free", "coordinator_link_cut", "router_restart"):
         lines = (matrix / case / "bridge" / "steps.jsonl").read_text().splitlines()
         steps = [json.loads(line) for line in lines][1:]
-        assert [s["k"] for s in steps] == list(range(15))
+        assert [s["k"] for s in steps] == list(range(-1, 14))  # k: the measurement answered
         for s in steps:
             rates = s["measurement"]["rate_veh_h"]
             assert len(rates) == len(scenario.meter_ids)
@@ -258,5 +258,5 @@ def test_readme_commands_run_on_namespace_hosts(tmp_path: Path) -> None:
     assert codes == {"coord": 0, "agent1": 0, "bridge": 0}, logs
     lines = (tmp_path / "bridge" / "steps.jsonl").read_text().splitlines()
     steps = [json.loads(line) for line in lines][1:]
-    assert [s["k"] for s in steps] == list(range(10))
+    assert [s["k"] for s in steps] == list(range(-1, 9))
     assert all(s["sources"] == ["mpc"] for s in steps)
