@@ -101,16 +101,17 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     from rampnet.compare import failure_lines, run_comparison
     from rampnet.console import summary_lines
     from rampnet.controllers import parse_controllers
+    from rampnet.executors import ExecutorSpec
 
     scenario = scenario_from_args(args)
     controllers = [c.with_preset(args.mpc_preset) for c in parse_controllers(args.controllers)]
-    if args.jobs < 1:
+    if args.jobs is not None and args.jobs < 1:
         raise ConfigError(f"--jobs must be >= 1, got {args.jobs}")
     output = run_comparison(
         scenario, controllers, args.seeds, Path(args.out), jobs=args.jobs,
-        dither_veh_h=args.dither, train_seeds=args.train_seeds,
-        train_dither_veh_h=args.train_dither, progress=not args.no_progress,
-        resume=args.resume, allow_rejected=args.allow_rejected,
+        executor=ExecutorSpec.parse(args.executor), dither_veh_h=args.dither,
+        train_seeds=args.train_seeds, train_dither_veh_h=args.train_dither,
+        progress=not args.no_progress, resume=args.resume, allow_rejected=args.allow_rejected,
     )  # fmt: skip
     print("\n".join(summary_lines(output.summary)))
     print(f"\nresults written to {output.out} (wall time {output.wall_s:.1f} s)")
@@ -229,7 +230,23 @@ def build_parser() -> argparse.ArgumentParser:
         type=positive_seconds,
         help="burn-in before the analysis window (s; default: the scenario's)",
     )
-    p.add_argument("--jobs", type=int, default=1, help="runs in parallel (processes)")
+    p.add_argument(
+        "--jobs",
+        type=int,
+        default=None,
+        help="runs in parallel: worker processes with --executor local (default 1); with ray the "
+        "CPUs of the local Ray started for the comparison (default: the machine's), or on a "
+        "cluster at most this many tasks at once (default: as many as its CPUs allow)",
+    )
+    p.add_argument(
+        "--executor",
+        default="local",
+        metavar="local|ray|ray://HOST:PORT",
+        help="where runs execute: local (a process pool), ray (Ray tasks, one fresh worker "
+        "process per run, on the cluster RAY_ADDRESS names, else on a local Ray started and "
+        "stopped for the comparison) or ray://HOST:PORT (a Ray cluster through Ray Client); "
+        "ray needs the scale extra (pip install 'rampnet[scale]')",
+    )
     p.add_argument(
         "--dither",
         type=float,

@@ -4,11 +4,9 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import multiprocessing
 import shutil
 import time
 from collections.abc import Mapping, Sequence
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -17,6 +15,7 @@ import pandas as pd
 from common.errors import ConfigError, ModelError, SimulationError
 from common.scenario import Scenario
 from rampnet.controllers import MPC_KINDS, ControllerSpec
+from rampnet.executors import Executor, ExecutorSpec, Task, open_executor
 from rampnet.plots import write_plots
 from rampnet.preflight import ModelVerdict, preflight
 from rampnet.results import meters_frame, stations_frame, summary_frame, timeseries_frame
@@ -72,13 +71,14 @@ def _run_batch(
     tasks: Sequence[tuple[ControllerSpec, int]],
     out: Path,
     *,
-    jobs: int,
+    executor: Executor,
     dither_veh_h: float,
     progress: bool,
     desc: str,
     resume: bool = False,
 ) -> tuple[list[EpisodeResult], dict[tuple[str, int], str]]:
-    """Run (controller, seed) tasks in worker processes; save each run as it ends.
+    """Run (controller, seed) tasks on ``executor`` (one run per worker process at a time); save
+    each run as it ends.
 
     Each run's SUMO outputs go to ``out/sumo/<label>_seed<k>/`` (:func:`sumo_dir`); its run file
     (:mod:`rampnet.run_records`) and trajectory are written as soon as it ends. With ``resume``,
@@ -94,29 +94,25 @@ def _run_batch(
             if done is not None:
                 results[(c.label, s)] = done
     todo = [(c, s) for c, s in tasks if (c.label, s) not in results]
-    context = multiprocessing.get_context("spawn")
-    with ProcessPoolExecutor(max_workers=max(1, jobs), mp_context=context) as pool:
-        futures = {
-            pool.submit(_run_one, scenario, c, s, dither_veh_h,
-                        sumo_dir(out, c.label, s)): (c.label, s)
-            for c, s in todo
-        }  # fmt: skip
-        bar = tqdm(total=len(tasks), initial=len(tasks) - len(todo), desc=desc, unit="run",
-                   disable=not progress)  # fmt: skip
-        for future in as_completed(futures):
-            key = futures[future]
-            try:
-                results[key] = future.result()
-                write_run(results[key], out, dither_veh_h)
-                save_run_trajectory(results[key], out, dither_veh_h)
-            except Exception as exc:  # noqa: BLE001 - one failed run must not lose the others
-                failures[key] = f"{type(exc).__name__}: {exc}"
-            bar.set_postfix_str(f"{key[0]} seed {key[1]}")
-            bar.update()
-        bar.close()
+    calls = [Task((scenario, c, s, dither_veh_h), sumo_dir(out, c.label, s)) for c, s in todo]
+    bar = tqdm(total=len(tasks), initial=len(tasks) - len(todo), desc=desc, unit="run",
+               disable=not progress)  # fmt: skip
+    for finished in executor.run(_run_one, calls):
+        key = (todo[finished.index][0].label, todo[finished.index][1])
+        try:
+            if finished.error is not None:
+                raise finished.error
+            results[key] = finished.value
+            write_run(results[key], out, dither_veh_h)
+            save_run_trajectory(results[key], out, dither_veh_h)
+        except Exception as exc:  # noqa: BLE001 - one failed run must not lose the others
+            failures[key] = f"{type(exc).__name__}: {exc}"
+        bar.set_postfix_str(f"{key[0]} seed {key[1]}")
+        bar.update()
+    bar.close()
     keys = [(c.label, s) for c, s in tasks]
-    finished = [results[k] for k in keys if k in results]
-    return finished, {k: failures[k] for k in keys if k in failures}
+    finished_runs = [results[k] for k in keys if k in results]
+    return finished_runs, {k: failures[k] for k in keys if k in failures}
 
 
 def _identify_missing_models(
@@ -127,7 +123,7 @@ def _identify_missing_models(
     *,
     train_seeds: Sequence[int],
     train_dither_veh_h: float,
-    jobs: int,
+    executor: Executor,
     progress: bool,
     resume: bool,
     allow_rejected: bool,
@@ -154,9 +150,9 @@ def _identify_missing_models(
     training = out / "training"
     alinea = ControllerSpec.parse("alinea")
     _, failures = _run_batch(
-        scenario, [(alinea, s) for s in train_seeds], training, jobs=jobs,
-        dither_veh_h=train_dither_veh_h, progress=progress, desc="training runs (alinea)",
-        resume=resume,
+        scenario, [(alinea, s) for s in train_seeds], training,
+        executor=executor, dither_veh_h=train_dither_veh_h, progress=progress,
+        desc="training runs (alinea)", resume=resume,
     )  # fmt: skip
     if failures:
         raise RunsFailedError("training runs (alinea)", failures, len(train_seeds))
@@ -243,7 +239,8 @@ def run_comparison(
     seeds: Sequence[int],
     out: Path,
     *,
-    jobs: int = 1,
+    jobs: int | None = None,
+    executor: ExecutorSpec | str = "local",
     dither_veh_h: float = 0.0,
     train_seeds: Sequence[int] = (101, 102, 103, 104, 105),
     train_dither_veh_h: float = 100.0,
@@ -253,9 +250,10 @@ def run_comparison(
 ) -> CompareOutput:
     """Run each controller on each seed and write the result files into ``out``.
 
-    Runs go to worker processes (libsumo holds one simulation per process); ``jobs`` of them at
-    once. Files written: ``summary.csv``, ``stations.csv``, ``meters.csv``,
-    ``timeseries.parquet``, ``tables.md``, ``runs.json``, PNG plots; and as soon as each run
+    Runs go to worker processes (libsumo holds one simulation per process) of ``executor``: a
+    local process pool of ``jobs`` workers, or Ray tasks (:mod:`rampnet.executors`). Files
+    written: ``summary.csv``, ``stations.csv``, ``meters.csv``, ``timeseries.parquet``,
+    ``tables.md``, ``runs.json``, PNG plots; and as soon as each run
     ends, its run file ``runs/<controller>_seed<seed>.json`` (:mod:`rampnet.run_records`) and
     its (x, u) trajectory ``trajectories/<controller>_seed<seed>.npz`` (characters of the label
     other than letters, digits and ``. + : -`` become ``_``). Each run's SUMO outputs (the
@@ -272,8 +270,14 @@ def run_comparison(
         SUMO seeds; every controller sees the same seeds.
     out : Path
         Results folder (created).
-    jobs : int
-        Parallel worker processes (>= 1).
+    jobs : int, optional
+        Runs at once (>= 1). Local: worker processes (default 1). Ray: the CPUs of the local Ray
+        started for the comparison (default: the machine's), or on a cluster at most this many
+        tasks at once (default: as many as its CPUs allow).
+    executor : ExecutorSpec or str
+        ``local`` (a process pool), ``ray`` (Ray tasks on the cluster ``RAY_ADDRESS`` names,
+        else on a local Ray started for the comparison and stopped after it) or
+        ``ray://HOST:PORT`` (a Ray cluster through Ray Client). Ray needs the ``scale`` extra.
     dither_veh_h : float
         Excitation added to every law's rate (veh/h, see :func:`rampnet.runner.run_episode`).
     train_seeds : sequence of int
@@ -293,33 +297,37 @@ def run_comparison(
     ------
     ConfigError
         If the scenario does not fit its network or a controller does not fit the scenario
-        (:func:`rampnet.preflight.preflight`, before ``out`` is created), or a model was
+        (:func:`rampnet.preflight.preflight`, before ``out`` is created), the executor is
+        unknown or Ray is asked for and not installed (before ``out`` is created), or a model was
         rejected by its validation without ``allow_rejected`` (ModelError).
     RunsFailedError
         If every run failed, or a training run did (one line per failed run); a folder this
         call created is removed again unless a run finished in it.
     """
     verdicts = preflight(scenario, controllers, allow_rejected=allow_rejected)
-    created = not out.exists()
-    out.mkdir(parents=True, exist_ok=True)
+    spec = executor if isinstance(executor, ExecutorSpec) else ExecutorSpec.parse(executor)
     started = time.perf_counter()
-    try:
-        controllers, identification, identified = _identify_missing_models(
-            scenario, controllers, seeds, out, train_seeds=train_seeds,
-            train_dither_veh_h=train_dither_veh_h, jobs=jobs, progress=progress, resume=resume,
-            allow_rejected=allow_rejected,
-        )  # fmt: skip
-        tasks = [(c, s) for c in controllers for s in seeds]
-        ordered, failures = _run_batch(
-            scenario, tasks, out, jobs=jobs, dither_veh_h=dither_veh_h, progress=progress,
-            desc=f"compare {scenario.name}", resume=resume,
-        )  # fmt: skip
-        if not ordered:
-            raise RunsFailedError(f"compare {scenario.name}", failures, len(tasks))
-    except RunsFailedError:
-        if created:
-            _remove_if_no_run(out)
-        raise
+    with open_executor(spec, jobs) as pool:
+        created = not out.exists()
+        out.mkdir(parents=True, exist_ok=True)
+        try:
+            controllers, identification, identified = _identify_missing_models(
+                scenario, controllers, seeds, out, train_seeds=train_seeds,
+                train_dither_veh_h=train_dither_veh_h, executor=pool, progress=progress,
+                resume=resume, allow_rejected=allow_rejected,
+            )  # fmt: skip
+            tasks = [(c, s) for c in controllers for s in seeds]
+            ordered, failures = _run_batch(
+                scenario, tasks, out, executor=pool, dither_veh_h=dither_veh_h,
+                progress=progress, desc=f"compare {scenario.name}", resume=resume,
+            )  # fmt: skip
+            if not ordered:
+                raise RunsFailedError(f"compare {scenario.name}", failures, len(tasks))
+        except RunsFailedError:
+            if created:
+                _remove_if_no_run(out)
+            raise
+        parallelism = pool.parallelism
     verdicts.update(identified)
     summary = write_results(out, scenario, [c.label for c in controllers], ordered)
     wall_s = time.perf_counter() - started
@@ -333,7 +341,8 @@ def run_comparison(
         "model_validation": {label: v.to_dict() for label, v in verdicts.items()},
         "identification": identification,
         "seeds": list(seeds),
-        "jobs": jobs,
+        "executor": spec.label,
+        "jobs": parallelism,
         "dither_veh_h": dither_veh_h,
         "wall_s": wall_s,
         "versions": software_versions(),
