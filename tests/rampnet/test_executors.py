@@ -1,0 +1,241 @@
+"""The executors behind ``rampnet compare``: a local process pool and Ray give the same results
+folder, one process per run, and the same failures.
+
+Ray runs here on a local Ray of 2 CPUs started by the test (``--jobs 2``), as in CI; the sweeps
+start 2 SUMOs at once (run this file through ``/work/bin/slot -n 2`` on the shared machine).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import sys
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from common.errors import ConfigError
+from networks import load_scenario
+from rampnet.cli import main
+from rampnet.compare import RunsFailedError, run_comparison
+from rampnet.controllers import ControllerSpec
+from rampnet.executors import ExecutorSpec, Task, open_executor
+from tests.scenario_files import scenario_copy
+
+LABELS = ("none", "alinea")
+SEEDS = (1, 2)
+SHORT = ("--duration", "600", "--burn-in", "240")
+
+
+@pytest.fixture(autouse=True)
+def _no_cluster(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Every Ray here is a local one the test starts, whatever the environment names."""
+    monkeypatch.delenv("RAY_ADDRESS", raising=False)
+
+
+# --- calls the executors run (module level: the workers import them by name) -----------------
+
+
+def _pid_and_file(n: int, folder: Path) -> tuple[int, int]:
+    """Writes a file (and one in a subfolder) into its folder; fails for n == 3."""
+    if n == 3:
+        raise ConfigError(f"call {n} refuses")
+    (folder / "sub").mkdir(parents=True, exist_ok=True)
+    (folder / "out.txt").write_text(f"call {n}")
+    (folder / "sub" / "more.bin").write_bytes(bytes([n]) * 1000)
+    return n * n, os.getpid()
+
+
+def _exit_hard(folder: Path) -> None:
+    os._exit(3)  # the worker process dies mid-call
+
+
+# --- specs -------------------------------------------------------------------------------------
+
+
+def test_specs_parse_and_bad_ones_are_named() -> None:
+    assert ExecutorSpec.parse("local") == ExecutorSpec("local")
+    assert ExecutorSpec.parse("ray") == ExecutorSpec("ray")
+    spec = ExecutorSpec.parse("ray://head.example:10001")
+    assert (spec.kind, spec.address, spec.label) == ("ray", "ray://head.example:10001",
+                                                     "ray://head.example:10001")  # fmt: skip
+    for bad, message in [
+        ("dask", "'dask'"), ("ray://head", "'ray://head'"), ("ray://head:0", "port in 1..65535"),
+        ("ray://:80", "'ray://:80'"),
+    ]:  # fmt: skip
+        with pytest.raises(ConfigError, match=message):
+            ExecutorSpec.parse(bad)
+    with pytest.raises(ConfigError, match="only a ray executor takes an address"):
+        ExecutorSpec("local", "ray://h:1")
+
+
+def test_bad_jobs_and_executor_on_the_command_line(tmp_path: Path, capsys) -> None:
+    out = tmp_path / "cmp"
+    assert main(["compare", "--scenario", "single", "--executor", "dask", "--out", str(out)]) == 2
+    assert "--executor must be local, ray or ray://HOST:PORT, got 'dask'" in capsys.readouterr().err
+    assert main(["compare", "--scenario", "single", "--jobs", "0", "--executor", "ray",
+                 "--out", str(out)]) == 2  # fmt: skip
+    assert "--jobs must be >= 1, got 0" in capsys.readouterr().err
+    assert not out.exists()
+
+
+def test_ray_missing_names_the_scale_extra(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys
+) -> None:
+    monkeypatch.setitem(sys.modules, "ray", None)  # as in the default install: import ray fails
+    out = tmp_path / "cmp"
+    assert main(["compare", "--scenario", "single", "--executor", "ray", "--out", str(out),
+                 "--no-progress", *SHORT]) == 2  # fmt: skip
+    err = capsys.readouterr().err
+    assert "--executor ray needs Ray" in err and "rampnet[scale]" in err
+    assert not out.exists()  # refused before the folder is made
+
+
+# --- the executors on plain calls --------------------------------------------------------------
+
+
+@pytest.mark.parametrize("spec", ["local", "ray"])
+def test_each_call_in_a_process_of_its_own_with_its_files(spec: str, tmp_path: Path) -> None:
+    tasks = [Task((n,), tmp_path / f"call{n}") for n in range(6)]
+    with open_executor(ExecutorSpec.parse(spec), jobs=2) as executor:
+        assert executor.parallelism == 2
+        finished = list(executor.run(_pid_and_file, tasks))
+    assert sorted(f.index for f in finished) == list(range(6))
+    by_index = {f.index: f for f in finished}
+    failed = by_index.pop(3)
+    assert type(failed.error) is ConfigError and str(failed.error) == "call 3 refuses"
+    assert all(f.error is None and f.value[0] == f.index**2 for f in by_index.values())
+    for n in by_index:
+        assert (tmp_path / f"call{n}" / "out.txt").read_text() == f"call {n}"
+        assert (tmp_path / f"call{n}" / "sub" / "more.bin").read_bytes() == bytes([n]) * 1000
+    pids = [f.value[1] for f in by_index.values()]
+    assert os.getpid() not in pids
+    if spec == "ray":  # max_calls=1: a fresh worker process for every call
+        assert len(set(pids)) == len(pids)
+
+
+def test_a_ray_worker_that_dies_is_one_failed_call(tmp_path: Path) -> None:
+    with open_executor(ExecutorSpec("ray"), jobs=2) as executor:
+        finished = list(executor.run(_exit_hard, [Task((), tmp_path / "x")]))
+        # the executor goes on after it
+        after = list(executor.run(_pid_and_file, [Task((1,), tmp_path / "y")]))
+    assert len(finished) == 1 and finished[0].error is not None
+    assert "Worker" in type(finished[0].error).__name__  # Ray's WorkerCrashedError, not retried
+    assert after[0].error is None and after[0].value[0] == 1
+
+
+def test_a_local_ray_started_for_a_batch_is_stopped_after_it(tmp_path: Path) -> None:
+    import ray
+
+    with open_executor(ExecutorSpec("ray"), jobs=2) as executor:
+        assert ray.is_initialized() and executor.label == "ray"
+        assert ray.cluster_resources()["CPU"] == 2
+    assert not ray.is_initialized()
+
+
+# --- the same sweep on both executors ----------------------------------------------------------
+
+
+def _sweep(out: Path, *executor: str) -> int:
+    return main(["compare", "--scenario", "single", "--controllers", ",".join(LABELS), "--seeds",
+                 ",".join(map(str, SEEDS)), *SHORT, "--jobs", "2", *executor, "--out", str(out),
+                 "--no-progress"])  # fmt: skip
+
+
+@pytest.fixture(scope="module")
+def sweeps(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
+    saved = os.environ.pop("RAY_ADDRESS", None)
+    try:
+        local = tmp_path_factory.mktemp("local") / "cmp"
+        ray = tmp_path_factory.mktemp("ray") / "cmp"
+        assert _sweep(local) == 0
+        assert _sweep(ray, "--executor", "ray") == 0
+    finally:
+        if saved is not None:
+            os.environ["RAY_ADDRESS"] = saved
+    return local, ray
+
+
+def _files(folder: Path) -> set[Path]:
+    return {p.relative_to(folder) for p in folder.rglob("*") if p.is_file()}
+
+
+def test_the_same_files(sweeps: tuple[Path, Path]) -> None:
+    local, ray = sweeps
+    files = _files(local)
+    assert files == _files(ray)
+    stems = {f"{c}_seed{s}" for c in LABELS for s in SEEDS}
+    assert {p.stem for p in files if p.parent == Path("runs")} == stems
+    assert {p.parent.name for p in files if p.parts[0] == "sumo"} == stems
+    assert {p.stem for p in files if p.parent == Path("trajectories")} == stems
+
+
+def test_the_same_results(sweeps: tuple[Path, Path]) -> None:
+    local, ray = sweeps
+    for name in ("summary.csv", "stations.csv", "meters.csv"):
+        pd.testing.assert_frame_equal(pd.read_csv(local / name), pd.read_csv(ray / name))
+    pd.testing.assert_frame_equal(pd.read_parquet(local / "timeseries.parquet"),
+                                  pd.read_parquet(ray / "timeseries.parquet"))  # fmt: skip
+    assert (local / "tables.md").read_text() == (ray / "tables.md").read_text()
+    for path in (local / "runs").iterdir():
+        mine, theirs = (
+            json.loads(path.read_text()),
+            json.loads((ray / "runs" / path.name).read_text()),
+        )
+        del mine["wall_s"], theirs["wall_s"]
+        assert mine == theirs, path.name
+    for path in (local / "trajectories").iterdir():
+        with np.load(path) as a, np.load(ray / "trajectories" / path.name) as b:
+            assert set(a.files) == set(b.files)
+            for key in a.files:
+                np.testing.assert_array_equal(a[key], b[key], err_msg=f"{path.name}: {key}")
+    for path in (local / "sumo").rglob("*.xml"):  # SUMO's own files, past their dated header
+        body = path.read_text().split("-->", 1)[1]
+        assert body == (ray / path.relative_to(local)).read_text().split("-->", 1)[1], path.name
+    runs = {k: json.loads((f / "runs.json").read_text()) for k, f in zip("lr", sweeps, strict=True)}
+    assert (runs["l"]["executor"], runs["l"]["jobs"]) == ("local", 2)
+    assert (runs["r"]["executor"], runs["r"]["jobs"]) == ("ray", 2)
+    assert runs["l"]["failures"] == runs["r"]["failures"] == []
+
+
+def _broken_demand(tmp_path: Path) -> Path:
+    """`single` with a demand from an edge the network lacks: the checks pass, SUMO refuses
+    it in every run."""
+    routes = tmp_path / "broken.rou.xml"
+    routes.write_text('<routes><flow id="f" begin="0" end="600" period="2" from="nowhere" '
+                      'to="main_4"/></routes>')  # fmt: skip
+
+    def edit(data):
+        data["sumo"]["routes"] = [str(routes)]
+
+    return scenario_copy(tmp_path, "single", edit)
+
+
+def test_failed_runs_are_reported_the_same(tmp_path: Path) -> None:
+    scenario = load_scenario(str(_broken_demand(tmp_path))).with_control(
+        duration_s=600.0, burn_in_s=240.0
+    )
+    controllers = [ControllerSpec.parse(c) for c in LABELS]
+    errors = {}
+    for executor in ("local", "ray"):
+        out = tmp_path / executor
+        with pytest.raises(RunsFailedError) as caught:
+            run_comparison(scenario, controllers, SEEDS, out, jobs=2, executor=executor,
+                           progress=False)  # fmt: skip
+        errors[executor] = caught.value
+        assert not out.exists()  # no run finished: the folder it made is gone again
+    local, ray = errors["local"], errors["ray"]
+    assert list(local.failures) == [(c, s) for c in LABELS for s in SEEDS]
+    assert all(e.startswith("SimulationError: ") and "nowhere" in e
+               for e in local.failures.values())  # fmt: skip
+    assert list(ray.failures) == list(local.failures)
+    for key, error in local.failures.items():  # the same error, but for each run's temp folder
+        assert ray.failures[key].split("): ", 1)[1] == error.split("): ", 1)[1]
+        assert ray.failures[key].split(" (", 1)[0] == error.split(" (", 1)[0]
+    assert (
+        str(ray).splitlines()[0]
+        == str(local).splitlines()[0]
+        == ("compare single: 4 of 4 runs failed:")
+    )
