@@ -204,7 +204,7 @@ class RayExecutor:
     Parameters
     ----------
     label : str
-        ``ray`` or the address it was opened with.
+        ``ray`` (a local Ray) or the address of the cluster it is connected to.
     in_flight : int, optional
         At most this many tasks submitted at once; None submits the whole batch and lets Ray's
         scheduler run as many as the cluster has CPUs for.
@@ -286,7 +286,8 @@ def open_executor(spec: ExecutorSpec, jobs: int | None = None) -> Iterator[Execu
     Raises
     ------
     ConfigError
-        If ``jobs`` < 1, or Ray is asked for and not installed (naming the ``scale`` extra).
+        If ``jobs`` < 1, Ray is asked for and not installed (naming the ``scale`` extra), or it
+        cannot be started or connected to (naming the address).
     """
     if jobs is not None and jobs < 1:
         raise ConfigError(f"--jobs must be >= 1, got {jobs}")
@@ -298,18 +299,23 @@ def open_executor(spec: ExecutorSpec, jobs: int | None = None) -> Iterator[Execu
     started = local = False
     if not ray.is_initialized():
         local = address is None
-        if local:
-            # A private local Ray for this batch: no dashboard, no usage report, a small object
-            # store (results are a few MB), quiet start-up.
-            os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")
-            ray.init(num_cpus=jobs or os.cpu_count() or 1, include_dashboard=False,
-                     object_store_memory=256 * 2**20, logging_level="WARNING",
-                     configure_logging=True, log_to_driver=True)  # fmt: skip
-        else:
-            ray.init(address=address, logging_level="WARNING")
+        try:
+            if local:
+                # A private local Ray for this batch ("local": even where `ray start` runs one):
+                # no dashboard, no usage report, a small object store (results are a few MB).
+                os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")
+                ray.init(address="local", num_cpus=jobs or os.cpu_count() or 1,
+                         include_dashboard=False, object_store_memory=256 * 2**20,
+                         logging_level="WARNING", log_to_driver=True)  # fmt: skip
+            else:
+                ray.init(address=address, logging_level="WARNING")
+        except Exception as exc:  # noqa: BLE001 - Ray raises ConnectionError, ValueError, ...
+            where = "start a local Ray" if local else f"connect to the Ray cluster at {address!r}"
+            source = "" if local or spec.address else " (from RAY_ADDRESS)"
+            raise ConfigError(f"could not {where}{source}: {type(exc).__name__}: {exc}") from exc
         started = True
     try:
-        yield RayExecutor(spec.label, in_flight=None if local else jobs)
+        yield RayExecutor(address or spec.label, in_flight=None if local else jobs)
     finally:
         if started:
             ray.shutdown()  # stops a local Ray started here; only disconnects from a cluster
