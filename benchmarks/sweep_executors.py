@@ -1,5 +1,6 @@
 """Benchmark: one sweep on the local process pool (``--jobs 2``) and on Ray (``--executor ray
---jobs 2``, a local Ray of 2 CPUs started and stopped by the command), like for like.
+--jobs 2``, a local Ray of 2 CPUs started and stopped by the command), like for like
+(``--jobs N`` for another N on both sides).
 
 Both sides are the command a user types, ``rampnet compare --scenario S --controllers C
 --seeds K --jobs 2 [--executor ray]``, timed from start to exit (Ray's start-up and shutdown
@@ -9,7 +10,8 @@ script checks that both wrote the same files and the same ``summary.csv`` / ``ti
 Written into ``--out``: ``sweep_executors.csv`` (one row per side and repeat: wall time, the sum
 of the runs' own wall times from ``runs.json``, the machine's 1-min load before and after),
 ``sweep_executors.png`` (wall time per side and repeat), ``machine.json`` and a printed
-summary (median wall per side, ratio ray / local). Needs both SUMO slots: two runs at once::
+summary (median wall per side, ratio ray / local). With ``--jobs 2`` it needs both SUMO slots
+(two runs at once)::
 
     /work/bin/slot -n 2 python benchmarks/sweep_executors.py --scenario bottleneck \\
         --controllers none,alinea --seeds 1,2,3 --repeat 2 --out results/bench_sweep_executors
@@ -40,7 +42,7 @@ def _files(folder: Path) -> set[Path]:
 def one_side(side: str, args: argparse.Namespace, out: Path) -> dict:
     """Run the sweep on ``side`` into ``out``; its wall time and the runs' own."""
     cmd = [sys.executable, "-m", "rampnet.cli", "compare", "--scenario", args.scenario,
-           "--controllers", args.controllers, "--seeds", args.seeds, "--jobs", "2",
+           "--controllers", args.controllers, "--seeds", args.seeds, "--jobs", str(args.jobs),
            *SIDES[side], "--out", str(out), "--no-progress"]  # fmt: skip
     if args.duration:
         cmd += ["--duration", repr(args.duration)]
@@ -74,7 +76,7 @@ def same_results(a: Path, b: Path) -> bool:
     return bool(summary and ts)
 
 
-def _figure(rows: list[dict], path: Path, title: str) -> None:
+def _figure(rows: list[dict], path: Path, title: str, jobs: int) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -86,7 +88,8 @@ def _figure(rows: list[dict], path: Path, title: str) -> None:
         walls = [r["wall_s"] for r in rows if r["side"] == side]
         ax.scatter([i] * len(walls), walls, color=f"C{i}", zorder=3)
         ax.bar(i, statistics.median(walls), color=f"C{i}", alpha=0.4, width=0.5)
-    ax.set_xticks(range(len(sides)), ["--jobs 2 (process pool)", "--executor ray --jobs 2"])
+    ax.set_xticks(range(len(sides)), [f"--jobs {jobs} (process pool)",
+                                      f"--executor ray --jobs {jobs}"])  # fmt: skip
     ax.set_ylabel("sweep wall time (s)")
     ax.set_title(title, fontsize=9)
     ax.grid(axis="y", alpha=0.3)
@@ -101,12 +104,15 @@ def main() -> int:
     parser.add_argument("--controllers", default="none,alinea")
     parser.add_argument("--seeds", default="1,2,3")
     parser.add_argument("--repeat", type=int, default=2)
+    parser.add_argument("--jobs", type=int, default=2, help="runs at once on both sides")
     parser.add_argument("--duration", type=float, help="analysis window (s; default: scenario's)")
     parser.add_argument("--burn-in", type=float, help="burn-in (s; default: the scenario's)")
     parser.add_argument("--out", type=Path, default=Path("results/bench_sweep_executors"))
     args = parser.parse_args()
     if args.repeat < 1:
         parser.error(f"--repeat must be >= 1, got {args.repeat}")
+    if args.jobs < 1:
+        parser.error(f"--jobs must be >= 1, got {args.jobs}")
     args.out.mkdir(parents=True, exist_ok=True)
     machine = {"platform": platform.platform(), "python": platform.python_version(),
                "cpus": os.cpu_count(), "date": time.strftime("%Y-%m-%d %H:%M"),
@@ -141,11 +147,12 @@ def main() -> int:
     n_runs = rows[0]["runs"]
     title = (f"{args.scenario}: {args.controllers} x seeds {args.seeds} ({n_runs} runs), "
              f"median ray / local = {median['ray'] / median['local']:.3f}")  # fmt: skip
-    _figure(rows, args.out / "sweep_executors.png", title)
+    _figure(rows, args.out / "sweep_executors.png", title, args.jobs)
     summary = {
         "median_wall_s": median,
         "median_runs_wall_sum_s": runs_sum,
         "ratio_ray_over_local": median["ray"] / median["local"],
+        "jobs": args.jobs,
         "same_results": identical,
         "load_1min": [
             min(r["load_1min_before"] for r in rows),

@@ -9,7 +9,11 @@ from __future__ import annotations
 
 import json
 import os
+import signal
+import socket
+import subprocess
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -24,6 +28,7 @@ from rampnet.controllers import ControllerSpec
 from rampnet.executors import ExecutorSpec, Task, open_executor
 from tests.scenario_files import scenario_copy
 
+ROOT = Path(__file__).resolve().parents[2]
 LABELS = ("none", "alinea")
 SEEDS = (1, 2)
 SHORT = ("--duration", "600", "--burn-in", "240")
@@ -33,6 +38,56 @@ SHORT = ("--duration", "600", "--burn-in", "240")
 def _no_cluster(monkeypatch: pytest.MonkeyPatch) -> None:
     """Every Ray here is a local one the test starts, whatever the environment names."""
     monkeypatch.delenv("RAY_ADDRESS", raising=False)
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+@pytest.fixture(scope="module")
+def cluster(tmp_path_factory: pytest.TempPathFactory):
+    """An existing Ray cluster: one head node with 2 CPUs (``ray start --head``) on free ports,
+    its workers importing this checkout; yields its GCS address ``127.0.0.1:PORT`` (what
+    ``RAY_ADDRESS`` holds on a cluster's machines).
+
+    The tests join it as a driver, not through Ray Client (``ray://``, the same
+    ``ray.init(address=...)`` in rampnet): Ray Client's per-client server start is flaky on this
+    machine (it sometimes exits at once, and the connection is aborted).
+    """
+    gcs_port = _free_port()
+    env = {k: v for k, v in os.environ.items() if k != "RAY_ADDRESS"}
+    env.update(PYTHONPATH=os.pathsep.join([str(ROOT), env.get("PYTHONPATH", "")]),
+               RAY_USAGE_STATS_ENABLED="0")  # fmt: skip
+    log = tmp_path_factory.mktemp("ray_head") / "head.log"
+    ray_cli = Path(sys.executable).with_name("ray")
+    with log.open("w") as out:
+        head = subprocess.Popen(
+            [str(ray_cli), "start", "--head", "--block", "--num-cpus=2",
+             "--node-ip-address=127.0.0.1", f"--port={gcs_port}",
+             f"--ray-client-server-port={_free_port()}", "--include-dashboard=false",
+             "--disable-usage-stats"],
+            stdout=out, stderr=subprocess.STDOUT, env=env, start_new_session=True,
+        )  # fmt: skip
+    try:
+        deadline = time.monotonic() + 120
+        while "This command will now block" not in log.read_text():  # the head is up
+            assert head.poll() is None, log.read_text()
+            assert time.monotonic() < deadline, log.read_text()
+            time.sleep(0.5)
+        yield f"127.0.0.1:{gcs_port}"
+    finally:
+        os.killpg(head.pid, signal.SIGTERM)  # the head and every Ray process it started
+        try:
+            head.wait(timeout=15)
+        except subprocess.TimeoutExpired:
+            pass
+        try:
+            os.killpg(head.pid, signal.SIGKILL)  # what SIGTERM left (Ray's own servers)
+        except ProcessLookupError:
+            pass
+        head.wait()
 
 
 # --- calls the executors run (module level: the workers import them by name) -----------------
@@ -96,11 +151,18 @@ def test_ray_missing_names_the_scale_extra(
 # --- the executors on plain calls --------------------------------------------------------------
 
 
-@pytest.mark.parametrize("spec", ["local", "ray"])
-def test_each_call_in_a_process_of_its_own_with_its_files(spec: str, tmp_path: Path) -> None:
+@pytest.mark.parametrize("spec", ["local", "ray", "cluster"])
+def test_each_call_in_a_process_of_its_own_with_its_files(
+    spec: str, tmp_path: Path, request: pytest.FixtureRequest, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    label = spec
+    if spec == "cluster":  # `--executor ray` with RAY_ADDRESS naming the cluster
+        label = request.getfixturevalue("cluster")
+        monkeypatch.setenv("RAY_ADDRESS", label)
+        spec = "ray"
     tasks = [Task((n,), tmp_path / f"call{n}") for n in range(6)]
     with open_executor(ExecutorSpec.parse(spec), jobs=2) as executor:
-        assert executor.parallelism == 2
+        assert executor.parallelism == 2 and executor.label == label
         finished = list(executor.run(_pid_and_file, tasks))
     assert sorted(f.index for f in finished) == list(range(6))
     by_index = {f.index: f for f in finished}
@@ -112,7 +174,7 @@ def test_each_call_in_a_process_of_its_own_with_its_files(spec: str, tmp_path: P
         assert (tmp_path / f"call{n}" / "sub" / "more.bin").read_bytes() == bytes([n]) * 1000
     pids = [f.value[1] for f in by_index.values()]
     assert os.getpid() not in pids
-    if spec == "ray":  # max_calls=1: a fresh worker process for every call
+    if spec != "local":  # max_calls=1: a fresh worker process for every call
         assert len(set(pids)) == len(pids)
 
 
@@ -145,25 +207,29 @@ def _sweep(out: Path, *executor: str) -> int:
 
 
 @pytest.fixture(scope="module")
-def sweeps(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
+def sweeps(tmp_path_factory: pytest.TempPathFactory, cluster: str) -> dict[str, Path]:
+    """The same sweep on the pool, on a local Ray and on the cluster (named by RAY_ADDRESS)."""
     saved = os.environ.pop("RAY_ADDRESS", None)
+    folders = {k: tmp_path_factory.mktemp(k) / "cmp" for k in ("local", "ray", "cluster")}
     try:
-        local = tmp_path_factory.mktemp("local") / "cmp"
-        ray = tmp_path_factory.mktemp("ray") / "cmp"
-        assert _sweep(local) == 0
-        assert _sweep(ray, "--executor", "ray") == 0
+        assert _sweep(folders["local"]) == 0
+        assert _sweep(folders["ray"], "--executor", "ray") == 0
+        os.environ["RAY_ADDRESS"] = cluster
+        assert _sweep(folders["cluster"], "--executor", "ray") == 0
     finally:
+        os.environ.pop("RAY_ADDRESS", None)
         if saved is not None:
             os.environ["RAY_ADDRESS"] = saved
-    return local, ray
+    return folders
 
 
 def _files(folder: Path) -> set[Path]:
     return {p.relative_to(folder) for p in folder.rglob("*") if p.is_file()}
 
 
-def test_the_same_files(sweeps: tuple[Path, Path]) -> None:
-    local, ray = sweeps
+@pytest.mark.parametrize("side", ["ray", "cluster"])
+def test_the_same_files(sweeps: dict[str, Path], side: str) -> None:
+    local, ray = sweeps["local"], sweeps[side]
     files = _files(local)
     assert files == _files(ray)
     stems = {f"{c}_seed{s}" for c in LABELS for s in SEEDS}
@@ -172,8 +238,9 @@ def test_the_same_files(sweeps: tuple[Path, Path]) -> None:
     assert {p.stem for p in files if p.parent == Path("trajectories")} == stems
 
 
-def test_the_same_results(sweeps: tuple[Path, Path]) -> None:
-    local, ray = sweeps
+@pytest.mark.parametrize("side", ["ray", "cluster"])
+def test_the_same_results(sweeps: dict[str, Path], side: str) -> None:
+    local, ray = sweeps["local"], sweeps[side]
     for name in ("summary.csv", "stations.csv", "meters.csv"):
         pd.testing.assert_frame_equal(pd.read_csv(local / name), pd.read_csv(ray / name))
     pd.testing.assert_frame_equal(pd.read_parquet(local / "timeseries.parquet"),
@@ -194,10 +261,15 @@ def test_the_same_results(sweeps: tuple[Path, Path]) -> None:
     for path in (local / "sumo").rglob("*.xml"):  # SUMO's own files, past their dated header
         body = path.read_text().split("-->", 1)[1]
         assert body == (ray / path.relative_to(local)).read_text().split("-->", 1)[1], path.name
-    runs = {k: json.loads((f / "runs.json").read_text()) for k, f in zip("lr", sweeps, strict=True)}
-    assert (runs["l"]["executor"], runs["l"]["jobs"]) == ("local", 2)
-    assert (runs["r"]["executor"], runs["r"]["jobs"]) == ("ray", 2)
-    assert runs["l"]["failures"] == runs["r"]["failures"] == []
+    runs = [json.loads((f / "runs.json").read_text()) for f in (local, ray)]
+    assert (runs[0]["executor"], runs[0]["jobs"]) == ("local", 2)
+    assert runs[1]["jobs"] == 2
+    assert runs[1]["executor"] == "ray" or side == "cluster"  # the cluster's: the test below
+    assert runs[0]["failures"] == runs[1]["failures"] == []
+
+
+def test_the_cluster_sweep_records_its_address(sweeps: dict[str, Path], cluster: str) -> None:
+    assert json.loads((sweeps["cluster"] / "runs.json").read_text())["executor"] == cluster
 
 
 def _broken_demand(tmp_path: Path) -> Path:
@@ -213,18 +285,22 @@ def _broken_demand(tmp_path: Path) -> Path:
     return scenario_copy(tmp_path, "single", edit)
 
 
-def test_failed_runs_are_reported_the_same(tmp_path: Path) -> None:
+def test_failed_runs_are_reported_the_same(
+    tmp_path: Path, cluster: str, monkeypatch: pytest.MonkeyPatch
+) -> None:
     scenario = load_scenario(str(_broken_demand(tmp_path))).with_control(
         duration_s=600.0, burn_in_s=240.0
     )
     controllers = [ControllerSpec.parse(c) for c in LABELS]
     errors = {}
-    for executor in ("local", "ray"):
-        out = tmp_path / executor
+    for side, executor in (("local", "local"), ("ray", "ray"), ("cluster", "ray")):
+        out = tmp_path / side
+        if side == "cluster":
+            monkeypatch.setenv("RAY_ADDRESS", cluster)
         with pytest.raises(RunsFailedError) as caught:
             run_comparison(scenario, controllers, SEEDS, out, jobs=2, executor=executor,
                            progress=False)  # fmt: skip
-        errors[executor] = caught.value
+        errors[side] = caught.value
         assert not out.exists()  # no run finished: the folder it made is gone again
     local, ray = errors["local"], errors["ray"]
     assert list(local.failures) == [(c, s) for c in LABELS for s in SEEDS]
