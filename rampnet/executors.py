@@ -190,9 +190,8 @@ def _import_ray() -> Any:
     try:
         import ray
     except ImportError as exc:
-        raise ConfigError(f"--executor ray needs Ray, which is not installed: {SCALE_HINT}") from (
-            exc
-        )
+        message = f"--executor ray needs Ray, which is not installed: {SCALE_HINT}"
+        raise ConfigError(message) from exc
     return ray
 
 
