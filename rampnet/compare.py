@@ -327,7 +327,7 @@ def run_comparison(
             if created:
                 _remove_if_no_run(out)
             raise
-        parallelism = pool.parallelism
+        parallelism, executor_label = pool.parallelism, pool.label
     verdicts.update(identified)
     summary = write_results(out, scenario, [c.label for c in controllers], ordered)
     wall_s = time.perf_counter() - started
@@ -341,7 +341,7 @@ def run_comparison(
         "model_validation": {label: v.to_dict() for label, v in verdicts.items()},
         "identification": identification,
         "seeds": list(seeds),
-        "executor": spec.label,
+        "executor": executor_label,
         "jobs": parallelism,
         "dither_veh_h": dither_veh_h,
         "wall_s": wall_s,
