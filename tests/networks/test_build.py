@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import re
+
 import pytest
 
 from .conftest import SPECS, Built
@@ -70,7 +72,9 @@ def test_meters_name_existing_tls_lanes_edges_and_stations(built, spec):
         for edge_id in meter["queue_edges"]:
             assert b.net.hasEdge(edge_id), edge_id
             storage += b.net.getEdge(edge_id).getLength()
-        assert 200.0 <= storage <= 600.0  # bottleneck's nearest ramp: 150 m + 50 m approach
+        # from bottleneck's nearest ramp (100 m shared arterial + 150 m + 50 m approach) to its
+        # first (100 + 700 + 50 m)
+        assert 200.0 <= storage <= 900.0
         assert 0 < meter["queue_limit_veh"] < storage / 7.5
         # The stop-line lane is the last queue edge's.
         assert meter["lanes"][0].rsplit("_", 1)[0] == meter["queue_edges"][-1]
@@ -220,11 +224,15 @@ def test_no_turning_speed_limits_inside_junctions(built):
     for spec in ("single", "glendale", "bottleneck"):
         b = built[spec]
         net = sumolib.net.readNet(str(b.path.parent / b.toml["sumo"]["net"]), withInternal=True)
-        slow = [
-            lane.getID()
+        internal = [
+            lane
             for e in net.getEdges(withInternal=True)
             if e.getFunction() == "internal"
             for lane in e.getLanes()
-            if lane.getSpeed() < 19.9
         ]
+        # bottleneck's arterials (50 km/h) meet their ramps at ramp<i>_n0: their own limit
+        arterial = [lane for lane in internal if re.match(r":ramp\d_n0_", lane.getID())]
+        assert (spec == "bottleneck") == bool(arterial)
+        assert all(lane.getSpeed() >= 13.8 for lane in arterial)
+        slow = [x.getID() for x in internal if x not in arterial and x.getSpeed() < 19.9]
         assert not slow, slow

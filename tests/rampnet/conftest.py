@@ -24,7 +24,8 @@ def single_models(tmp_path_factory):
     scenario = load_scenario("single").with_control(duration_s=960.0, burn_in_s=360.0)
     out = tmp_path_factory.mktemp("inproc")
     comparison = run_comparison(scenario, [ControllerSpec.parse(c) for c in
-                                           ("sindyc-mpc", "dmd-mpc")], [1], out,
+                                           ("sindyc-mpc", "dmd-mpc", "sindyc-mpc@study")],
+                                [1], out,
                                 train_seeds=(101, 102, 103), progress=False,
                                 allow_rejected=True)  # fmt: skip
     return scenario, out, {r.controller: r for r in comparison.results}

@@ -109,13 +109,16 @@ def test_cli_lists_scenarios(capsys) -> None:
 
 
 def test_mpc_predictions_in_the_time_series_are_the_models_for_that_interval(single_models):
-    """mpc_pred1_pct of interval k is F(x(k-1), u(k)): the plan made from interval k - 1."""
+    """mpc_pred1_pct of interval k is F(x(k-1), u(k)): the plan made from interval k - 1.
+
+    With the study's formulation F is the identified model itself (the ramp-aware default
+    feeds it the served flows of its queue states instead of the rates)."""
     from coordinator.identification.model_io import load_model
     from rampnet.results import timeseries_frame
 
     scenario, out, runs = single_models
-    run = runs["sindyc-mpc"]
-    model = load_model(json.loads((out / "runs.json").read_text())["models"]["sindyc-mpc"])
+    run = runs["sindyc-mpc@study"]
+    model = load_model(json.loads((out / "runs.json").read_text())["models"]["sindyc-mpc@study"])
     frame = timeseries_frame([run])
     stations = frame[frame["element"] == "station"].set_index("k")
     checked = 0
