@@ -26,6 +26,19 @@ def scenario_copy(tmp_path: Path, spec: str, edit) -> Path:
     return path
 
 
+def broken_demand_scenario(tmp_path: Path) -> Path:
+    """`single` with a demand file whose flow starts on an edge the network does not have:
+    the scenario checks pass (they read no demand), and SUMO refuses it in every run."""
+    routes = tmp_path / "broken.rou.xml"
+    routes.write_text('<routes><flow id="f" begin="0" end="600" period="2" from="nowhere" '
+                      'to="main_4"/></routes>')  # fmt: skip
+
+    def edit(data):
+        data["sumo"]["routes"] = [str(routes)]
+
+    return scenario_copy(tmp_path, "single", edit)
+
+
 def _dump_toml(data: dict) -> str:
     """Tiny TOML writer for scenario dicts (tables, arrays of tables, scalars, lists)."""
     import json

@@ -22,7 +22,7 @@ from rampnet.cli import main
 from rampnet.compare import RunsFailedError, failure_lines
 from rampnet.controllers import ControllerSpec
 from rampnet.preflight import preflight
-from tests.scenario_files import scenario_copy
+from tests.scenario_files import broken_demand_scenario, scenario_copy
 
 SHORT = ["--duration", "240", "--burn-in", "120", "--no-progress"]
 
@@ -172,24 +172,11 @@ def test_failed_runs_read_one_line_each() -> None:
     ]
 
 
-def _broken_demand(tmp_path: Path) -> Path:
-    """`single` with a demand file whose flow starts on an edge the network does not have:
-    the scenario checks pass (they read no demand), and SUMO refuses it in every run."""
-    routes = tmp_path / "broken.rou.xml"
-    routes.write_text('<routes><flow id="f" begin="0" end="600" period="2" from="nowhere" '
-                      'to="main_4"/></routes>')  # fmt: skip
-
-    def edit(data):
-        data["sumo"]["routes"] = [str(routes)]
-
-    return scenario_copy(tmp_path, "single", edit)
-
-
 def test_every_run_failing_prints_a_line_per_run_and_leaves_no_folder(
     tmp_path: Path, capsys
 ) -> None:
     out = tmp_path / "cmp"
-    assert main(["compare", "--scenario", str(_broken_demand(tmp_path)), "--controllers",
+    assert main(["compare", "--scenario", str(broken_demand_scenario(tmp_path)), "--controllers",
                  "none,alinea", "--seeds", "1,2", "--out", str(out), *SHORT]) == 2  # fmt: skip
     lines = _error(capsys).splitlines()
     assert lines[0] == "rampnet: error: compare single: 4 of 4 runs failed:"
@@ -203,7 +190,7 @@ def test_every_run_failing_prints_a_line_per_run_and_leaves_no_folder(
 
 def test_launch_names_the_bridges_error(tmp_path: Path, capsys) -> None:
     out = tmp_path / "out"
-    assert main(["launch", "--scenario", str(_broken_demand(tmp_path)), "--out", str(out),
+    assert main(["launch", "--scenario", str(broken_demand_scenario(tmp_path)), "--out", str(out),
                  *SHORT]) == 2  # fmt: skip
     err = _error(capsys)
     assert "the bridge exited with code" in err and "nowhere" in err, err

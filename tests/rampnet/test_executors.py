@@ -26,7 +26,7 @@ from rampnet.cli import main
 from rampnet.compare import RunsFailedError, run_comparison
 from rampnet.controllers import ControllerSpec
 from rampnet.executors import ExecutorSpec, Task, open_executor
-from tests.scenario_files import scenario_copy
+from tests.scenario_files import broken_demand_scenario
 
 ROOT = Path(__file__).resolve().parents[2]
 LABELS = ("none", "alinea")
@@ -272,23 +272,10 @@ def test_the_cluster_sweep_records_its_address(sweeps: dict[str, Path], cluster:
     assert json.loads((sweeps["cluster"] / "runs.json").read_text())["executor"] == cluster
 
 
-def _broken_demand(tmp_path: Path) -> Path:
-    """`single` with a demand from an edge the network lacks: the checks pass, SUMO refuses
-    it in every run."""
-    routes = tmp_path / "broken.rou.xml"
-    routes.write_text('<routes><flow id="f" begin="0" end="600" period="2" from="nowhere" '
-                      'to="main_4"/></routes>')  # fmt: skip
-
-    def edit(data):
-        data["sumo"]["routes"] = [str(routes)]
-
-    return scenario_copy(tmp_path, "single", edit)
-
-
 def test_failed_runs_are_reported_the_same(
     tmp_path: Path, cluster: str, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    scenario = load_scenario(str(_broken_demand(tmp_path))).with_control(
+    scenario = load_scenario(str(broken_demand_scenario(tmp_path))).with_control(
         duration_s=600.0, burn_in_s=240.0
     )
     controllers = [ControllerSpec.parse(c) for c in LABELS]
