@@ -8,6 +8,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from common.errors import ConfigError, RampnetError
+from coordinator.identification.dataset import INPUT_KINDS
 from coordinator.presets import DEFAULT_PRESET
 from rampnet.cli_args import (
     CONTROLLERS_HELP,
@@ -111,7 +112,8 @@ def _cmd_compare(args: argparse.Namespace) -> int:
         scenario, controllers, args.seeds, Path(args.out), jobs=args.jobs,
         executor=ExecutorSpec.parse(args.executor), dither_veh_h=args.dither,
         train_seeds=args.train_seeds, train_dither_veh_h=args.train_dither,
-        progress=not args.no_progress, resume=args.resume, allow_rejected=args.allow_rejected,
+        train_input=args.train_input, progress=not args.no_progress, resume=args.resume,
+        allow_rejected=args.allow_rejected,
     )  # fmt: skip
     print("\n".join(summary_lines(output.summary)))
     print(f"\nresults written to {output.out} (wall time {output.wall_s:.1f} s)")
@@ -265,6 +267,14 @@ def build_parser() -> argparse.ArgumentParser:
         type=float,
         default=100.0,
         help="dither of those training runs (veh/h)",
+    )
+    p.add_argument(
+        "--train-input",
+        choices=list(INPUT_KINDS),
+        default="rate",
+        help="what those models are identified on: rate (the commanded metering rates) or "
+        "served (the flows the meters served, discharged vehicles * 3600 / T; what the rampnet "
+        "preset's ramp-queue model feeds the model, while the study preset feeds it the rates)",
     )
     p.add_argument(
         "--mpc-preset",

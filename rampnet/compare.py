@@ -14,6 +14,7 @@ import pandas as pd
 
 from common.errors import ConfigError, ModelError, SimulationError
 from common.scenario import Scenario
+from coordinator.identification.dataset import INPUT_KINDS
 from rampnet.controllers import MPC_KINDS, ControllerSpec
 from rampnet.executors import Executor, ExecutorSpec, Task, open_executor
 from rampnet.plots import write_plots
@@ -76,13 +77,16 @@ def _run_batch(
     progress: bool,
     desc: str,
     resume: bool = False,
+    trajectory_input: str = "rate",
 ) -> tuple[list[EpisodeResult], dict[tuple[str, int], str]]:
     """Run (controller, seed) tasks on ``executor`` (one run per worker process at a time); save
     each run as it ends.
 
     Each run's SUMO outputs go to ``out/sumo/<label>_seed<k>/`` (:func:`sumo_dir`); its run file
-    (:mod:`rampnet.run_records`) and trajectory are written as soon as it ends. With ``resume``,
-    tasks whose run file exists are read from it instead of run.
+    (:mod:`rampnet.run_records`) and trajectory (its u the ``trajectory_input``: ``"rate"`` or
+    ``"served"``) are written as soon as it ends. With ``resume``, tasks whose run file exists
+    are read from it instead of run, and their trajectory is written again from it (so every
+    trajectory in ``out`` has the same input kind).
     """
     from tqdm import tqdm
 
@@ -93,6 +97,7 @@ def _run_batch(
             done = read_run(out, scenario, c.label, s, dither_veh_h)
             if done is not None:
                 results[(c.label, s)] = done
+                save_run_trajectory(done, out, dither_veh_h, input_kind=trajectory_input)
     todo = [(c, s) for c, s in tasks if (c.label, s) not in results]
     calls = [Task((scenario, c, s, dither_veh_h), sumo_dir(out, c.label, s)) for c, s in todo]
     bar = tqdm(total=len(tasks), initial=len(tasks) - len(todo), desc=desc, unit="run",
@@ -104,7 +109,7 @@ def _run_batch(
                 raise finished.error
             results[key] = finished.value
             write_run(results[key], out, dither_veh_h)
-            save_run_trajectory(results[key], out, dither_veh_h)
+            save_run_trajectory(results[key], out, dither_veh_h, input_kind=trajectory_input)
         except Exception as exc:  # noqa: BLE001 - one failed run must not lose the others
             failures[key] = f"{type(exc).__name__}: {exc}"
         bar.set_postfix_str(f"{key[0]} seed {key[1]}")
@@ -123,6 +128,7 @@ def _identify_missing_models(
     *,
     train_seeds: Sequence[int],
     train_dither_veh_h: float,
+    train_input: str,
     executor: Executor,
     progress: bool,
     resume: bool,
@@ -131,8 +137,9 @@ def _identify_missing_models(
     """Give every MPC controller without a model file one identified from ALINEA runs.
 
     The training runs use ``train_seeds`` (disjoint from the evaluation seeds) with dither; their
-    trajectories go to ``out/training`` and the models to ``out/models/<kind>.json`` (a model
-    its validation rejected to ``out/models/<kind>.rejected.json``).
+    trajectories (u the ``train_input``: commanded rates or served flows) go to
+    ``out/training`` and the models to ``out/models/<kind>.json`` (a model its validation
+    rejected to ``out/models/<kind>.rejected.json``).
 
     Raises
     ------
@@ -152,13 +159,14 @@ def _identify_missing_models(
     _, failures = _run_batch(
         scenario, [(alinea, s) for s in train_seeds], training,
         executor=executor, dither_veh_h=train_dither_veh_h, progress=progress,
-        desc="training runs (alinea)", resume=resume,
+        desc="training runs (alinea)", resume=resume, trajectory_input=train_input,
     )  # fmt: skip
     if failures:
         raise RunsFailedError("training runs (alinea)", failures, len(train_seeds))
     verdicts: dict[str, ModelVerdict] = {}
     info: dict[str, object] = {"train_seeds": list(train_seeds),
-                               "train_dither_veh_h": train_dither_veh_h}  # fmt: skip
+                               "train_dither_veh_h": train_dither_veh_h,
+                               "train_input": train_input}  # fmt: skip
     for kind in sorted(missing):
         result = identify([training / "trajectories"], out / "models" / f"{kind}.json",
                           kind=kind, scenario=scenario)  # fmt: skip
@@ -190,8 +198,27 @@ def _remove_if_no_run(out: Path) -> None:
         shutil.rmtree(out, ignore_errors=True)
 
 
-def save_run_trajectory(result: EpisodeResult, out: Path, dither_veh_h: float) -> Path:
-    """Write a run's (x, u) trajectory for identification, from the last burn-in step on."""
+def save_run_trajectory(
+    result: EpisodeResult, out: Path, dither_veh_h: float, *, input_kind: str = "rate"
+) -> Path:
+    """Write a run's (x, u) trajectory for identification, from the last burn-in step on.
+
+    Parameters
+    ----------
+    result : EpisodeResult
+    out : Path
+        Results folder: the file is ``out/trajectories/<label>_seed<k>.npz``.
+    dither_veh_h : float
+        The run's dither (veh/h), recorded in the trajectory's ``extra``.
+    input_kind : {"rate", "served"}
+        u from the commanded rates (default) or the served flows (veh/h; see
+        :mod:`coordinator.identification.dataset`).
+
+    Returns
+    -------
+    Path
+        The file written.
+    """
     from coordinator.identification.dataset import save_trajectory, trajectory_from_measurements
 
     scenario = result.scenario
@@ -206,6 +233,7 @@ def save_run_trajectory(result: EpisodeResult, out: Path, dither_veh_h: float) -
         seed=result.seed,
         source=str(path),
         extra={"dither_veh_h": dither_veh_h, "scenario_file": str(scenario.path)},
+        input_kind=input_kind,
     )
     return save_trajectory(trajectory, path)
 
@@ -244,6 +272,7 @@ def run_comparison(
     dither_veh_h: float = 0.0,
     train_seeds: Sequence[int] = (101, 102, 103, 104, 105),
     train_dither_veh_h: float = 100.0,
+    train_input: str = "rate",
     progress: bool = True,
     resume: bool = False,
     allow_rejected: bool = False,
@@ -284,6 +313,13 @@ def run_comparison(
         Seeds of the ALINEA training runs for models to identify (disjoint from ``seeds``).
     train_dither_veh_h : float
         Dither of the training runs (veh/h).
+    train_input : {"rate", "served"}
+        What the models are identified on: the training runs' commanded rates (default) or
+        the flows their meters served (veh/h, ``discharged_veh * 3600 / T``). The ``rampnet``
+        preset feeds its model served flows (rates capped by the ramp queue), so ``"served"``
+        matches it; the ``study`` preset feeds the rates themselves. Recorded in ``runs.json``
+        (``identification.train_input``), the training trajectories and the model's
+        ``fit_info["input_kind"]``.
     progress : bool
         Show a progress bar over the runs.
     resume : bool
@@ -297,13 +333,18 @@ def run_comparison(
     ------
     ConfigError
         If the scenario does not fit its network or a controller does not fit the scenario
-        (:func:`rampnet.preflight.preflight`, before ``out`` is created), the executor is
+        (:func:`rampnet.preflight.preflight`, before ``out`` is created), ``train_input`` is
+        not ``"rate"`` or ``"served"`` (before ``out`` is created), the executor is
         unknown or Ray is asked for and not installed (before ``out`` is created), or a model was
         rejected by its validation without ``allow_rejected`` (ModelError).
     RunsFailedError
         If every run failed, or a training run did (one line per failed run); a folder this
         call created is removed again unless a run finished in it.
     """
+    if train_input not in INPUT_KINDS:
+        raise ConfigError(
+            f"train_input must be one of {', '.join(map(repr, INPUT_KINDS))}, got {train_input!r}"
+        )
     verdicts = preflight(scenario, controllers, allow_rejected=allow_rejected)
     spec = executor if isinstance(executor, ExecutorSpec) else ExecutorSpec.parse(executor)
     started = time.perf_counter()
@@ -313,7 +354,8 @@ def run_comparison(
         try:
             controllers, identification, identified = _identify_missing_models(
                 scenario, controllers, seeds, out, train_seeds=train_seeds,
-                train_dither_veh_h=train_dither_veh_h, executor=pool, progress=progress,
+                train_dither_veh_h=train_dither_veh_h, train_input=train_input,
+                executor=pool, progress=progress,
                 resume=resume, allow_rejected=allow_rejected,
             )  # fmt: skip
             tasks = [(c, s) for c in controllers for s in seeds]

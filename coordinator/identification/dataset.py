@@ -1,4 +1,4 @@
-"""Identification data: trajectories of station occupancy and applied metering rates.
+"""Identification data: trajectories of station occupancy and meter inputs (rates or served flows).
 
 Pairing convention (one control step k = one control interval t_c):
 
@@ -10,6 +10,24 @@ Pairing convention (one control step k = one control interval t_c):
 In a run recorded by :func:`rampnet.runner.run_episode`, measurement k carries the rate applied
 *during* interval k, so ``u[k] = measurements[k + 1].rate_veh_h``;
 :func:`trajectory_from_measurements` does that shift.
+
+What ``u`` is (:attr:`Trajectory.input_kind`, one of :data:`INPUT_KINDS`):
+
+* ``"rate"`` (the default): the metering rate the controller *commanded*;
+* ``"served"``: the flow each meter actually *served*, ``discharged_veh * 3600 / T`` (veh/h),
+  with the same k+1 shift. Where the queue cannot supply the commanded rate (ramp demand below
+  the rate, or a dither above what the queue holds) the two differ, and a model fitted on rates
+  learns the effect of a rate the ramp never delivered. The ``rampnet`` MPC preset feeds its
+  model the served flow (:class:`coordinator.mpc.augment.RampQueueModel`: the rate capped by
+  what the queue holds), so a model fitted on served flows is the consistent one there. The
+  ``study`` preset feeds the model the commanded rate itself; a served-flow model then reads
+  every rate as if the ramp delivered it in full, i.e. it over-predicts the ramp's inflow
+  wherever the queue runs dry (nothing in that preset checks the model's input kind).
+
+A served flow may be 0 (no vehicle reached the stop line in an interval); a rate must be > 0.
+Trajectories of one :class:`Dataset` must share their input kind, and the kind is written into
+the trajectory file (files without it are rates, as every file before the option was) and into
+a fitted model's ``fit_info["input_kind"]``.
 
 Several episodes or seeds are separate :class:`Trajectory` objects in a :class:`Dataset`, never
 concatenated (no difference or snapshot pair ever straddles two runs). On disk, one ``.npz`` per
@@ -32,9 +50,11 @@ from common.checks import config_integer, config_positive
 from common.errors import DatasetError
 
 __all__ = [
+    "INPUT_KINDS",
     "TRAJECTORY_SCHEMA",
     "Dataset",
     "Trajectory",
+    "check_input_kind",
     "load_dataset",
     "load_trajectory",
     "save_trajectory",
@@ -44,6 +64,36 @@ __all__ = [
 #: Schema tag and version written into every trajectory file's metadata.
 TRAJECTORY_SCHEMA = "rampnet.trajectory"
 TRAJECTORY_SCHEMA_VERSION = 1
+
+#: Accepted values of :attr:`Trajectory.input_kind`: what the trajectory's ``u`` is.
+INPUT_KINDS = ("rate", "served")
+
+
+def check_input_kind(where: str, value: Any) -> str:
+    """``value`` if it is one of :data:`INPUT_KINDS`, else DatasetError naming it.
+
+    Parameters
+    ----------
+    where : str
+        What the value belongs to, for the message (e.g. ``"trajectory_from_measurements"``).
+    value : object
+        The input kind to check.
+
+    Returns
+    -------
+    str
+        ``value``.
+
+    Raises
+    ------
+    DatasetError
+        If ``value`` is not ``"rate"`` or ``"served"`` (the message names it).
+    """
+    if not isinstance(value, str) or value not in INPUT_KINDS:
+        raise DatasetError(
+            f"{where}: input_kind must be one of {', '.join(map(repr, INPUT_KINDS))}, got {value!r}"
+        )
+    return value
 
 
 def _ids(where: str, name: str, value: Any) -> tuple[str, ...]:
@@ -99,14 +149,15 @@ def _check_range(
 
 @dataclass(frozen=True, eq=False)
 class Trajectory:
-    """One run: T control steps of n station occupancies and T-1 steps of m applied rates.
+    """One run: T control steps of n station occupancies and T-1 steps of m meter inputs.
 
     Attributes
     ----------
     x : ndarray, shape (T, n)
         Station occupancy (%), mean over control interval k, in [0, 100]; T >= 2.
     u : ndarray, shape (T-1, m)
-        Applied metering rate (veh/h) during the interval between ``x[k]`` and ``x[k+1]``; > 0.
+        Meter input (veh/h) during the interval between ``x[k]`` and ``x[k+1]``: the applied
+        metering rate (> 0) or the served flow (>= 0), as ``input_kind`` says.
     flow : ndarray, shape (T, n)
         Station flow over interval k (veh/h, sum over lanes); >= 0.
     station_ids : tuple of str, shape (n,)
@@ -123,12 +174,16 @@ class Trajectory:
         File the trajectory was loaded from (set by :func:`load_trajectory`).
     extra : mapping
         Free-form JSON-serialisable metadata (e.g. dither amplitude).
+    input_kind : {"rate", "served"}
+        What ``u`` is: the commanded metering rate or the served flow (see the module
+        docstring).
 
     Raises
     ------
     DatasetError
         On a wrong shape, a non-finite value, an occupancy outside [0, 100] %, a non-positive
-        rate or a negative flow (the message names the field, the index and the value).
+        rate, a negative served flow or station flow (the message names the field, the index and
+        the value), or an unknown ``input_kind``.
     """
 
     x: np.ndarray
@@ -142,9 +197,11 @@ class Trajectory:
     seed: int
     source: str | None = None
     extra: Mapping[str, Any] = field(default_factory=dict)
+    input_kind: str = "rate"
 
     def __post_init__(self) -> None:
         where = self._where()
+        served = check_input_kind(where, self.input_kind) == "served"
         stations = _ids(where, "station_ids", self.station_ids)
         meters = _ids(where, "meter_ids", self.meter_ids)
         object.__setattr__(self, "station_ids", stations)
@@ -170,7 +227,7 @@ class Trajectory:
         u = _array(where, "u", self.u, (t - 1, m))
         flow = _array(where, "flow", self.flow, (t, n))
         _check_range(where, "x", x, 0.0, 100.0, "%")
-        _check_range(where, "u", u, 0.0, math.inf, "veh/h", strict_low=True)
+        _check_range(where, "u", u, 0.0, math.inf, "veh/h", strict_low=not served)
         _check_range(where, "flow", flow, 0.0, math.inf, "veh/h")
         object.__setattr__(self, "x", x)
         object.__setattr__(self, "u", u)
@@ -210,12 +267,14 @@ class Dataset:
     Parameters
     ----------
     trajectories : sequence of Trajectory
-        At least one; all with the same ``station_ids``, ``meter_ids`` and ``interval_s``.
+        At least one; all with the same ``station_ids``, ``meter_ids``, ``interval_s`` and
+        ``input_kind``.
 
     Raises
     ------
     DatasetError
-        If empty or the trajectories disagree on stations, meters or control interval.
+        If empty or the trajectories disagree on stations, meters, control interval or input
+        kind (rates and served flows cannot be fitted as one input).
     """
 
     trajectories: tuple[Trajectory, ...]
@@ -241,6 +300,12 @@ class Dataset:
                     f"{traj._where()} has interval_s = {traj.interval_s} s, but "
                     f"{first._where()} has {first.interval_s} s"
                 )
+            if traj.input_kind != first.input_kind:
+                raise DatasetError(
+                    f"{traj._where()} has input_kind {traj.input_kind!r}, but "
+                    f"{first._where()} has {first.input_kind!r}; a dataset's trajectories "
+                    f"must all carry rates or all served flows"
+                )
         object.__setattr__(self, "trajectories", trajs)
 
     def __len__(self) -> int:
@@ -264,6 +329,11 @@ class Dataset:
     def interval_s(self) -> float:
         """Control interval (s)."""
         return self.trajectories[0].interval_s
+
+    @property
+    def input_kind(self) -> str:
+        """What every trajectory's ``u`` is: ``"rate"`` or ``"served"``."""
+        return self.trajectories[0].input_kind
 
     @property
     def seeds(self) -> tuple[int, ...]:
@@ -321,6 +391,7 @@ class Dataset:
             "controllers": sorted({t.controller for t in self.trajectories}),
             "scenarios": list(self.scenarios),
             "interval_s": self.interval_s,
+            "input_kind": self.input_kind,
             "trajectories": [
                 {
                     "source": t.source,
@@ -345,6 +416,7 @@ def trajectory_from_measurements(
     seed: int,
     source: str | None = None,
     extra: Mapping[str, Any] | None = None,
+    input_kind: str = "rate",
 ) -> Trajectory:
     """Build a trajectory from consecutive interval measurements of one run.
 
@@ -353,18 +425,30 @@ def trajectory_from_measurements(
     measurements : sequence of sim.measurement.IntervalMeasurement
         Consecutive intervals (k increasing by 1), e.g. the last burn-in interval then the
         analysis window, as :func:`rampnet.runner.run_episode` returns them. Each one's
-        ``rate_veh_h`` is the rate applied *during* it.
+        ``rate_veh_h`` is the rate applied *during* it and ``discharged_veh`` the vehicles each
+        meter served during it.
     station_ids, meter_ids : sequence of str
         The order of the measurement arrays (the scenario's).
     scenario, controller, seed, source, extra
         Metadata, see :class:`Trajectory`.
+    input_kind : {"rate", "served"}
+        ``u`` from the commanded rates (default) or from the served flows.
 
     Returns
     -------
     Trajectory
         ``x[k] = measurements[k].occupancy_pct``, ``flow[k] = measurements[k].flow_veh_h`` and
-        ``u[k] = measurements[k + 1].rate_veh_h`` (the rate chosen after seeing ``x[k]``).
+        ``u[k]`` from interval k+1 (the one after ``x[k]`` was seen): with ``"rate"``
+        ``measurements[k + 1].rate_veh_h``, with ``"served"``
+        ``measurements[k + 1].discharged_veh * 3600 / T`` (veh/h, T the interval in s).
+
+    Raises
+    ------
+    DatasetError
+        On fewer than 2 measurements, a gap in k, intervals of different lengths, an unknown
+        ``input_kind`` (named in the message), or invalid values (see :class:`Trajectory`).
     """
+    check_input_kind("trajectory_from_measurements", input_kind)
     ms = list(measurements)
     if len(ms) < 2:
         raise DatasetError(f"need at least 2 consecutive measurements, got {len(ms)}")
@@ -375,18 +459,25 @@ def trajectory_from_measurements(
     intervals = {round(float(m.interval_s), 9) for m in ms}
     if len(intervals) != 1:
         raise DatasetError(f"measurements have different interval lengths {sorted(intervals)} s")
+    interval_s = intervals.pop()
+    if input_kind == "served":
+        per_hour = 3600.0 / interval_s
+        u = np.array([np.asarray(m.discharged_veh, dtype=float) * per_hour for m in ms[1:]])
+    else:
+        u = np.array([m.rate_veh_h for m in ms[1:]], dtype=float)
     return Trajectory(
         x=np.array([m.occupancy_pct for m in ms], dtype=float),
-        u=np.array([m.rate_veh_h for m in ms[1:]], dtype=float),
+        u=u,
         flow=np.array([m.flow_veh_h for m in ms], dtype=float),
         station_ids=tuple(station_ids),
         meter_ids=tuple(meter_ids),
-        interval_s=intervals.pop(),
+        interval_s=interval_s,
         scenario=scenario,
         controller=controller,
         seed=seed,
         source=source,
         extra=dict(extra or {}),
+        input_kind=input_kind,
     )
 
 
@@ -415,6 +506,7 @@ def save_trajectory(traj: Trajectory, path: str | Path) -> Path:
         "scenario": traj.scenario,
         "controller": traj.controller,
         "seed": traj.seed,
+        "input_kind": traj.input_kind,
         "extra": dict(traj.extra),
     }
     with path.open("wb") as fh:
@@ -432,7 +524,8 @@ def load_trajectory(path: str | Path) -> Trajectory:
     ------
     DatasetError
         If the file is missing or unreadable, lacks an array or metadata field (named in the
-        message), has another schema, or holds invalid data.
+        message), has another schema, or holds invalid data (an unknown ``input_kind``
+        included). A file without ``input_kind`` holds rates.
     """
     path = Path(path)
     where = f"trajectory file {str(path)!r}"
@@ -478,6 +571,7 @@ def load_trajectory(path: str | Path) -> Trajectory:
             seed=meta["seed"],
             source=str(path),
             extra=meta.get("extra") or {},
+            input_kind=meta.get("input_kind", "rate"),
         )
     except TypeError as exc:
         raise DatasetError(f"{where}: bad metadata: {exc}") from None

@@ -163,6 +163,7 @@ class DMDcModel:
         info = {
             "n_trajectories": len(dataset),
             "n_samples": dataset.n_pairs,
+            "input_kind": dataset.input_kind,
             "rank": keep,
             "singular_values": [float(s) for s in sing],
             "fit_time_s": time.perf_counter() - started,

@@ -470,9 +470,11 @@ class SINDYcModel:
     scenario : str or None
         Scenario name of the data.
     fit_info : mapping
-        JSON-ready: ``n_trajectories``, ``n_samples`` (transitions), ``n_candidate_terms``
-        (coefficients the regression could use, summed over stations), ``n_features``
-        (columns of ``coefficients``), ``n_nonzero``, ``fit_time_s``, ``warnings`` (pysindy's).
+        JSON-ready: ``n_trajectories``, ``n_samples`` (transitions), ``input_kind`` (what u
+        was in the data: ``"rate"``, the commanded rates, or ``"served"``, the served flows;
+        :mod:`coordinator.identification.dataset`), ``n_candidate_terms`` (coefficients the
+        regression could use, summed over stations), ``n_features`` (columns of
+        ``coefficients``), ``n_nonzero``, ``fit_time_s``, ``warnings`` (pysindy's).
 
     Raises
     ------
@@ -590,6 +592,7 @@ class SINDYcModel:
         info = {
             "n_trajectories": len(dataset),
             "n_samples": dataset.n_pairs,
+            "input_kind": dataset.input_kind,
             "n_candidate_terms": int(candidates),
             "n_features": int(powers.shape[0]),
             "n_nonzero": int(np.count_nonzero(coefficients)),

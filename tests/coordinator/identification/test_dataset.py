@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from pathlib import Path
 
@@ -227,3 +228,82 @@ def test_trajectory_from_measurements_pairs_rate_with_previous_state() -> None:
             controller="c",
             seed=0,
         )
+
+
+def _served_measurements() -> list[IntervalMeasurement]:
+    """Three intervals whose served flow differs from the commanded rate: the queue cannot
+    serve the 1800 and 900 veh/h (18 and 4 vehicles in 120 s: 540 and 120 veh/h), and the last
+    interval serves nothing."""
+    rates, discharged = (1800.0, 900.0, 700.0), (18.0, 4.0, 0.0)
+    return [
+        dataclasses.replace(_measurement(k, 10.0 + 2 * k, rate), discharged_veh=np.array([veh]))
+        for k, rate, veh in zip((-1, 0, 1), rates, discharged, strict=True)
+    ]
+
+
+def _from(ms, **changes) -> Trajectory:
+    kwargs = dict(
+        station_ids=("S1", "S2"), meter_ids=("M1",), scenario="single", controller="alinea",
+        seed=4,
+    )  # fmt: skip
+    kwargs.update(changes)
+    return trajectory_from_measurements(ms, **kwargs)
+
+
+def test_served_input_is_the_discharge_of_the_next_interval(tmp_path: Path) -> None:
+    ms = _served_measurements()
+    rate = _from(ms)
+    served = _from(ms, input_kind="served")
+    assert rate.input_kind == "rate" and rate.u[:, 0].tolist() == [900.0, 700.0]
+    # u[k] = discharged_veh[k+1] * 3600 / 120 s: 4 veh -> 120 veh/h, 0 veh -> 0 veh/h
+    assert served.input_kind == "served"
+    assert served.u[:, 0].tolist() == [120.0, 0.0]
+    assert np.array_equal(served.x, rate.x) and np.array_equal(served.flow, rate.flow)
+    # the kind goes into the file, back out of it, and into the dataset's provenance
+    path = save_trajectory(served, tmp_path / "served.npz")
+    with np.load(path) as npz:
+        assert json.loads(str(npz["meta"]))["input_kind"] == "served"
+    back = load_trajectory(path)
+    assert back.input_kind == "served" and back.u[:, 0].tolist() == [120.0, 0.0]
+    data = Dataset((back,))
+    assert data.input_kind == "served" and data.provenance()["input_kind"] == "served"
+
+
+def test_a_zero_input_is_a_served_flow_not_a_rate() -> None:
+    with pytest.raises(DatasetError, match=r"u\[1, 0\] = 0 veh/h is out of range"):
+        _traj(u=np.array([[600.0], [0.0], [600.0], [600.0]]))
+    assert _traj(u=np.array([[600.0], [0.0], [600.0], [600.0]]), input_kind="served").u[1, 0] == 0
+    with pytest.raises(DatasetError, match=r"u\[0, 0\] = -1 veh/h is out of range"):
+        _traj(u=np.array([[-1.0], [0.0], [600.0], [600.0]]), input_kind="served")
+
+
+@pytest.mark.parametrize("bad", ["commanded", "Served", "", None, 1])
+def test_an_unknown_input_kind_is_named(bad) -> None:
+    with pytest.raises(DatasetError) as info:
+        _from(_served_measurements(), input_kind=bad)
+    assert f"input_kind must be one of 'rate', 'served', got {bad!r}" in str(info.value)
+    assert "trajectory_from_measurements" in str(info.value)
+    with pytest.raises(DatasetError, match="input_kind must be one of") as info:
+        _traj(input_kind=bad)
+    assert repr(bad) in str(info.value)
+
+
+def test_rates_and_served_flows_do_not_mix() -> None:
+    with pytest.raises(DatasetError, match="input_kind 'served'.*'rate'"):
+        Dataset((_traj(0), _traj(1, input_kind="served")))
+    assert Dataset((_traj(0),)).provenance()["input_kind"] == "rate"
+
+
+def test_a_file_without_input_kind_holds_rates(tmp_path: Path) -> None:
+    traj = _traj()
+    meta = {
+        "schema": "rampnet.trajectory", "schema_version": 1, "station_ids": ["S1", "S2"],
+        "meter_ids": ["M1"], "interval_s": 120.0, "scenario": "s", "controller": "c", "seed": 1,
+    }  # fmt: skip
+    path = tmp_path / "old.npz"
+    np.savez(path, x=traj.x, u=traj.u, flow=traj.flow, meta=np.array(json.dumps(meta)))
+    assert load_trajectory(path).input_kind == "rate"
+    meta["input_kind"] = "commanded"
+    np.savez(path, x=traj.x, u=traj.u, flow=traj.flow, meta=np.array(json.dumps(meta)))
+    with pytest.raises(DatasetError, match=r"old.npz.*got 'commanded'"):
+        load_trajectory(path)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from pathlib import Path
 
@@ -121,3 +122,25 @@ def test_choose_holdout() -> None:
         choose_holdout([1, 2], [1, 2])
     with pytest.raises(ConfigError, match="fraction"):
         choose_holdout([1, 2], 1.5)
+
+
+@pytest.mark.parametrize("kind", ["sindyc", "dmdc"])
+def test_the_model_file_says_which_input_it_was_fitted_on(tmp_path: Path, kind: str) -> None:
+    """The same runs saved once as rates and once as served flows: each model records its
+    input kind in ``fit_info`` (kept by the file) and its data's in the provenance."""
+    for traj in corridor_dataset(CorridorConfig(n=3, steps=25), range(5)):
+        save_trajectory(traj, tmp_path / "rate" / f"alinea_seed{traj.seed}.npz")
+        served = dataclasses.replace(traj, input_kind="served")
+        save_trajectory(served, tmp_path / "served" / f"alinea_seed{traj.seed}.npz")
+    for input_kind in ("rate", "served"):
+        result = identify([tmp_path / input_kind], tmp_path / f"{input_kind}.json", kind=kind,
+                          threshold=0.1, rank=2)  # fmt: skip
+        assert result.model.fit_info["input_kind"] == input_kind
+        saved = read_model_file(result.model_path)
+        assert saved.model.fit_info["input_kind"] == input_kind
+        assert saved.provenance["fit"]["input_kind"] == input_kind
+        assert saved.provenance["holdout"]["input_kind"] == input_kind
+        report = json.loads(result.report_path.read_text())
+        assert report["fit_info"]["input_kind"] == input_kind
+    with pytest.raises(DatasetError, match="must all carry rates or all served flows"):
+        identify([tmp_path / "rate", tmp_path / "served"], tmp_path / "mixed.json", kind=kind)
