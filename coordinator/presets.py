@@ -18,6 +18,14 @@
 
 Both the in-process runner and the coordinator process build their MPC here, so a preset means
 the same thing in ``rampnet compare`` and ``rampnet launch``.
+
+What each preset feeds the model as u: ``study`` the commanded rates; ``rampnet`` the served
+flows q (the rate capped by what the ramp's queue holds,
+:class:`~coordinator.mpc.augment.RampQueueModel`). A model says what it was fitted on in
+``fit_info["input_kind"]``: ``"rate"`` (the default) or ``"served"`` (``rampnet compare
+--train-input served``; :mod:`coordinator.identification.dataset`). A served-flow model matches
+``rampnet``; under ``study`` it takes each commanded rate for a flow the ramp delivers in full,
+also where the queue cannot supply it. Neither preset checks the model's input kind.
 """
 
 from __future__ import annotations
