@@ -230,9 +230,24 @@ def test_no_turning_speed_limits_inside_junctions(built):
             if e.getFunction() == "internal"
             for lane in e.getLanes()
         ]
-        # bottleneck's arterials (50 km/h) meet their ramps at ramp<i>_n0: their own limit
+        # bottleneck's arterials (50 km/h) meet their ramps at ramp<i>_n0: the movement onto
+        # the ramp goes straight on at the arterial's own limit (nothing throttles the ramp's
+        # inflow); the arterial's through traffic turns right there, at netconvert's turning
+        # speed (about 8 m/s: still thousands of veh/h for the arterial's 400)
         arterial = [lane for lane in internal if re.match(r":ramp\d_n0_", lane.getID())]
         assert (spec == "bottleneck") == bool(arterial)
-        assert all(lane.getSpeed() >= 13.8 for lane in arterial)
+        checked = 0
+        for edge in net.getEdges():
+            if not re.fullmatch(r"ramp\d_art", edge.getID()):
+                continue
+            for target, connections in edge.getOutgoing().items():
+                for con in connections:
+                    via = net.getLane(con.getViaLaneID())
+                    if target.getID().endswith("_in"):
+                        assert con.getDirection() == "s" and via.getSpeed() >= 13.8, via.getID()
+                    else:
+                        assert con.getDirection() == "r" and via.getSpeed() >= 7.0, via.getID()
+                    checked += 1
+        assert checked == (8 if spec == "bottleneck" else 0)  # 4 arterials, 2 movements each
         slow = [x.getID() for x in internal if x not in arterial and x.getSpeed() < 19.9]
         assert not slow, slow
