@@ -8,6 +8,11 @@ conditions (ratios, not absolute times, carry over between machines)::
 
     OPENBLAS_NUM_THREADS=1 python benchmarks/preset_solve_time.py results/eval/glendale \
         --controller alinea --seed 1 --out results/preset_solve_time.csv
+
+A preset may carry MPC settings after a colon, ``rampnet:osqp_adaptive_rho_interval=25`` (several
+joined by ``;``, values as for ``launch --mpc``). With ``--repeat R`` each planner replays the run R
+times from a fresh solver; the summary's ``max_rate_diff_veh_h`` is the largest difference between
+the repeats' planned rates (0: the planner is bit-reproducible on these states).
 """
 
 from __future__ import annotations
@@ -28,13 +33,16 @@ def main() -> int:
     parser.add_argument("--seed", type=int, default=1, help="the recorded run's seed")
     parser.add_argument("--model", type=Path, default=None,
                         help="SINDYc model file (default: the scenario's shipped one)")  # fmt: skip
-    parser.add_argument("--presets", default="study,rampnet")
+    parser.add_argument("--presets", default="study,rampnet",
+                        help="comma-separated PRESET[:NAME=VALUE;...]")  # fmt: skip
+    parser.add_argument("--repeat", type=int, default=1, help="replays per preset")
     parser.add_argument("--out", type=Path, required=True, help="CSV of every solve")
     args = parser.parse_args()
     import networks
     from coordinator.identification.model_io import load_model
     from coordinator.mpc.planning import Planner, RampReadings
     from coordinator.presets import mpc_config
+    from rampnet.cli_processes import mpc_overrides
 
     spec = json.loads((args.folder / "runs.json").read_text())["scenario_file"]
     scenario = networks.load_scenario(spec)
@@ -63,18 +71,28 @@ def main() -> int:
     )
     bounds = (scenario.control.r_min_veh_h, scenario.control.r_max_veh_h)
     rows = []
-    for preset in args.presets.split(","):
-        planner = Planner(model, mpc_config(preset, scenario, model_path), linear=False)
-        for k in occ.index:
-            ramps = RampReadings(queue.loc[k].to_numpy(), served.loc[k].to_numpy())
-            outcome = planner.plan(
-                occ.loc[k].to_numpy(), np.clip(rate.loc[k].to_numpy(), *bounds), ramps
-            )
-            rows.append({"preset": preset, "k": int(k),
-                         "solve_ms": 1e3 * float(outcome.solver["solve_time_s"]),
-                         "iterations": outcome.solver["iterations"],
-                         "status": outcome.solver["status"]})  # fmt: skip
+    for label in args.presets.split(","):
+        preset, _, changes = label.partition(":")
+        overrides = mpc_overrides([c for c in changes.split(";") if c]) or None
+        config = mpc_config(preset, scenario, model_path, overrides=overrides)
+        for repeat in range(args.repeat):
+            planner = Planner(model, config, linear=False)
+            for k in occ.index:
+                ramps = RampReadings(queue.loc[k].to_numpy(), served.loc[k].to_numpy())
+                outcome = planner.plan(
+                    occ.loc[k].to_numpy(), np.clip(rate.loc[k].to_numpy(), *bounds), ramps
+                )
+                rows.append({"preset": label, "repeat": repeat, "k": int(k),
+                             "solve_ms": 1e3 * float(outcome.solver["solve_time_s"]),
+                             "iterations": outcome.solver["iterations"],
+                             "status": outcome.solver["status"],
+                             "rates": np.full(len(scenario.meter_ids), np.nan)
+                             if outcome.rates_veh_h is None else outcome.rates_veh_h})  # fmt: skip
     table = pd.DataFrame(rows)
+    spread = table.groupby(["preset", "k"], sort=False)["rates"].agg(
+        lambda plans: float(np.max(np.ptp(np.stack(list(plans)), axis=0)))
+    )
+    table["rates"] = table["rates"].map(lambda r: " ".join(f"{v:.6f}" for v in r))
     args.out.parent.mkdir(parents=True, exist_ok=True)
     table.to_csv(args.out, index=False)
     solves = table[table["k"] > -1]  # the first solve builds the solver
@@ -86,6 +104,7 @@ def main() -> int:
         optimal=("status", lambda s: int((s == "optimal").sum())),
         steps=("status", "size"),
     )
+    summary["max_rate_diff_veh_h"] = spread.groupby(level="preset", sort=False).max()
     text = summary.round(2).to_string()
     load = os.getloadavg()
     text += f"\nload average {load[0]:.2f} / {load[1]:.2f} / {load[2]:.2f}\n"

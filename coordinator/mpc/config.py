@@ -205,6 +205,9 @@ class MPCConfig:
         OSQP ADMM iteration cap per QP.
     osqp_adaptive_rho : bool
         OSQP's step-size adaptation (keep it on: a fixed ρ needs ~10x the ADMM iterations here).
+    osqp_adaptive_rho_interval : int
+        ADMM iterations between OSQP's ρ updates, >= 1 (OSQP 1.x's default, 50; counted in
+        iterations, so the iterates do not depend on the machine's speed).
     osqp_rho : float
         OSQP's initial ADMM step size ρ.
     osqp_check_termination : int
@@ -300,6 +303,7 @@ class MPCConfig:
     osqp_polish: bool = False
     osqp_max_iter: int = 4000
     osqp_adaptive_rho: bool = True
+    osqp_adaptive_rho_interval: int = 50
     osqp_rho: float = 0.1
     osqp_check_termination: int = 5
     osqp_scaling: int = 10
@@ -398,6 +402,7 @@ class MPCConfig:
         _check_int("osqp_max_iter", self.osqp_max_iter, 1)
         _check_positive("osqp_rho", self.osqp_rho)
         _check_int("osqp_check_termination", self.osqp_check_termination, 0)
+        _check_int("osqp_adaptive_rho_interval", self.osqp_adaptive_rho_interval, 1)
         _check_int("osqp_scaling", self.osqp_scaling, 0)
         if self.qp_solver != "osqp":
             from coordinator.mpc.qp_cross import check_backend
@@ -468,6 +473,7 @@ class MPCConfig:
             "polishing": self.osqp_polish,
             "max_iter": self.osqp_max_iter,
             "adaptive_rho": self.osqp_adaptive_rho,
+            "adaptive_rho_interval": self.osqp_adaptive_rho_interval,
             "rho": self.osqp_rho,
             "check_termination": self.osqp_check_termination,
             "scaling": self.osqp_scaling,

@@ -65,6 +65,8 @@ def test_defaults_are_the_studys() -> None:
         {"osqp_rho": -1.0},
         {"osqp_check_termination": -1},
         {"osqp_scaling": 1.5},
+        {"osqp_adaptive_rho_interval": 0},
+        {"osqp_adaptive_rho_interval": 2.5},
     ],
 )
 def test_invalid_config_raises(kwargs: dict) -> None:
@@ -160,3 +162,11 @@ def test_result_is_immutable_and_status_ok() -> None:
     assert res.ok
     assert not MPCStatus.SOLVER_ERROR.ok and not MPCStatus.INFEASIBLE.ok
     assert MPCStatus.OPTIMAL.ok and MPCStatus.STALLED.ok
+
+
+@pytest.mark.parametrize("interval", [1, 50])
+def test_the_rho_update_interval_reaches_osqp(interval: int) -> None:
+    """The setting is what OSQP runs with (a setup would silently drop an unknown name)."""
+    mpc = SQPMPC(corridor_model(3), MPCConfig(osqp_adaptive_rho_interval=interval))
+    assert mpc.solve([30.0, 25.0, 20.0], [900.0, 900.0, 900.0]).ok
+    assert mpc._qp._solver.settings.adaptive_rho_interval == interval
