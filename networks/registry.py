@@ -9,7 +9,7 @@ from pathlib import Path
 
 from common.errors import ConfigError
 
-from . import bottleneck, cache, corridor, glendale, single
+from . import bottleneck, cache, corridor, glendale, glendale_day, single
 from .model import Design
 
 
@@ -58,6 +58,12 @@ _BUNDLED = (
         "glendale",
     ),
     BundledScenario(
+        "glendale:day",
+        "As glendale over 4.5 h: 30 min burn-in, then 4 h of demand rising into a peak "
+        "(1.1x mainline, 1.2x ramps for an hour) and falling back below today's",
+        "glendale:day",
+    ),
+    BundledScenario(
         "bottleneck",
         "4 closely spaced metered on-ramps with short storage upstream of a lane drop "
         "(capacity drop; a peak the nearest ramp cannot hold alone)",
@@ -67,7 +73,7 @@ _BUNDLED = (
 
 _VALID = (
     "valid: single, single:merge, single:jam, "
-    f"corridor:N (1 <= N <= {corridor.MAX_RAMPS}), glendale, bottleneck, "
+    f"corridor:N (1 <= N <= {corridor.MAX_RAMPS}), glendale, glendale:day, bottleneck, "
     "or the path of an existing .toml scenario file"
 )
 
@@ -91,6 +97,8 @@ def _plan(spec: str) -> _Plan:
         return _Plan(spec, {"variant": variant}, lambda: single.design(variant))
     if name == "glendale" and not colon:
         return _Plan(spec, {}, glendale.design)
+    if name == "glendale" and arg == "day":
+        return _Plan(spec, {}, glendale_day.design)
     if name == "bottleneck" and not colon:
         return _Plan(spec, {}, bottleneck.design)
     if name == "corridor" and colon:
@@ -115,7 +123,8 @@ def resolve(spec: str) -> Path:
     ----------
     spec : str
         A bundled scenario (``"single"``, ``"single:merge"``, ``"corridor:25"``,
-        ``"glendale"``, ``"bottleneck"``) or the path of an existing ``.toml`` file.
+        ``"glendale"``, ``"glendale:day"``, ``"bottleneck"``) or the path of an existing
+        ``.toml`` file.
 
     Returns
     -------

@@ -13,7 +13,15 @@ from common.errors import ConfigError
 def test_bundled_lists_every_family():
     items = networks.bundled()
     names = [b.name for b in items]
-    assert names == ["single", "single:merge", "single:jam", "corridor", "glendale", "bottleneck"]
+    assert names == [
+        "single",
+        "single:merge",
+        "single:jam",
+        "corridor",
+        "glendale",
+        "glendale:day",
+        "bottleneck",
+    ]
     assert all(b.description and b.example_spec for b in items)
     with pytest.raises(AttributeError):
         items[0].name = "x"  # frozen
