@@ -13,7 +13,7 @@ from (h:mm)    length    mainline  ramps
 1:30           60 min    1.10      1.20    the peak
 2:30           30 min    1.05      1.10    falling
 3:00           30 min    0.90      0.80    below today's
-3:30           60 min    0.70      0.50    the evening: queues drain
+3:30           60 min    0.70      0.50    the evening
 =============  ========  ========  ======  ==============================
 
 Burn-in 30 min, analysis window 4 h (to 4:30). Mainline factors apply to every flow entering
