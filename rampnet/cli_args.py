@@ -20,7 +20,7 @@ __all__ = [
 #: holds them and the README together; building the parser imports no network module).
 SCENARIO_HELP = (
     "a bundled scenario (single, single:merge, single:jam, corridor:N with 1 <= N <= 200, "
-    "glendale, bottleneck; `rampnet scenarios` lists them) or a scenario .toml file"
+    "glendale, glendale:day, bottleneck; `rampnet scenarios` lists them) or a scenario .toml file"
 )
 #: ``compare --controllers``.
 CONTROLLERS_HELP = (

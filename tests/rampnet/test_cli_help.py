@@ -68,7 +68,15 @@ def test_identify_explains_kind_and_library() -> None:
 
 
 def test_scenario_and_controller_help_list_every_name() -> None:
-    for name in ("single,", "single:merge", "single:jam", "corridor:N", "glendale", "bottleneck"):
+    for name in (
+        "single,",
+        "single:merge",
+        "single:jam",
+        "corridor:N",
+        "glendale",
+        "glendale:day",
+        "bottleneck",
+    ):
         assert name in SCENARIO_HELP
     assert f"1 <= N <= {MAX_RAMPS}" in SCENARIO_HELP
     for name in ("none", "fixed:RATE", "alinea", "pi-alinea", "fl-alinea", "sindyc-mpc[:MODEL]",
