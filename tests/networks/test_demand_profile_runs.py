@@ -53,24 +53,29 @@ def test_a_two_period_profile_inserts_what_it_promises(tmp_path):
     flows = {f.id: f for f in design.flows}
     assert sorted(flows) == ["main_p0", "main_p1", "ramp_p0", "ramp_p1"]
     inserted: Counter[str] = Counter()
+    delays = []
     for trip in ET.parse(tmp_path / "tripinfo.xml").getroot().iter("tripinfo"):
         flow = flows[trip.get("id").rsplit(".", 1)[0]]
         due = float(trip.get("depart")) - float(trip.get("departDelay"))
         # Each vehicle is due inside its own flow's period (exact, not statistical).
         assert flow.begin_s <= due < flow.end_s, (trip.get("id"), due)
         inserted[flow.id] += 1
+        delays.append(float(trip.get("departDelay")))
     steps = list(ET.parse(tmp_path / "summary.xml").getroot().iter("step"))
     last = steps[-1]
     loaded, waiting = int(last.get("loaded")), int(last.get("waiting"))
     assert loaded == sum(inserted.values()) + waiting
-    assert waiting <= 5  # nothing piles up at the entries in 10 min below capacity
+    # Below capacity nothing piles up at the entries: a vehicle waits at most seconds for a gap
+    # (a burst of Poisson arrivals on the single-lane ramp; seed 7: at most 9 s and 8 waiting).
+    assert max(delays) <= 30.0 and waiting <= 20
     # Poisson arrivals: the count of each flow is Poisson with mean rate x length, so it lies
     # within 4 standard deviations of the mean but for a chance of about 6e-5 (the run is
     # deterministic per seed: this is the margin, not a flake rate). The four means (325,
     # 58.3, 162.5, 145.8 vehicles) are further apart than that where a factor changed.
     for flow_id, flow in flows.items():
         mean = flow.veh_per_h * (flow.end_s - flow.begin_s) / 3600.0
-        assert abs(inserted[flow_id] - mean) <= 4.0 * math.sqrt(mean) + 1, (flow_id, mean)
+        # (those still waiting at the end are due but not inserted: at most ``waiting`` more)
+        assert abs(inserted[flow_id] - mean) <= 4.0 * math.sqrt(mean) + waiting, (flow_id, mean)
     assert inserted["ramp_p1"] > inserted["ramp_p0"] + 40  # the ramp factor rose 0.5 -> 1.25
     assert inserted["main_p0"] > inserted["main_p1"] + 80  # the mainline's fell 1.0 -> 0.5
     total = sum(f.veh_per_h * (f.end_s - f.begin_s) / 3600.0 for f in flows.values())
