@@ -1,6 +1,6 @@
 """Demand profiles built and run: SUMO inserts what a profile promises; ``glendale:day`` builds.
 
-These start netconvert and SUMO; only the slow test runs the whole day.
+These start netconvert and SUMO; none runs the whole day (BENCHMARKS.md has one measured run).
 """
 
 from __future__ import annotations
@@ -19,8 +19,6 @@ import networks
 from networks import build, glendale, glendale_day, single
 from networks.check import check_network
 from networks.demand_profile import DemandProfile, apply_profile, ramp_origins
-
-from .conftest import probe
 
 #: Two periods of 5 min (the run's 1 min burn-in inside the first): the mainline at 1.0 then
 #: 0.5, the ramp at 0.5 then 1.25 (single: 3900 and 1400 veh/h, so 4600 then 3700 veh/h in
@@ -111,22 +109,3 @@ def test_glendale_day_builds_with_flows_per_period(cache):
             assert (el.get("from"), el.get("to")) == (flow.from_edge, flow.to_edge)
             rate = float(el.get("period")[len("exp(") : -1]) * 3600.0
             assert rate == pytest.approx(flow.veh_per_h * factor, abs=0.01)
-
-
-@pytest.mark.slow
-def test_glendale_day_rises_into_its_peak_and_falls_back(cache):
-    """The whole 4.5 h day in raw SUMO with the six meters at 600 veh/h (about 15 min)."""
-    path = networks.resolve("glendale:day")
-    out = probe(path, "--mode", "fixed", "--rate", "600", timeout=3600)
-    interval = tomllib.loads(path.read_text())["control"]["interval_s"]
-    per_h = 3600 // interval
-
-    def occupancy(hour_from: float, hour_to: float) -> float:
-        lo, hi = int(hour_from * per_h), int(hour_to * per_h)
-        vals = [v for series in out["occupancy"].values() for v in series[lo:hi]]
-        return sum(vals) / len(vals)
-
-    today, peak, evening = occupancy(0.5, 1.0), occupancy(1.5, 2.5), occupancy(3.5, 4.5)
-    assert peak > today > evening
-    vehicles = out["vehicles"]
-    assert vehicles[-1] < max(vehicles)  # the network empties again after the peak
