@@ -29,10 +29,10 @@ if TYPE_CHECKING:
     from rampnet.launch_config import LaunchConfig
     from rampnet.runner import EpisodeResult
 
-__all__ = ["format_fault_report", "write_fault_report"]
+__all__ = ["bridge_steps", "coordinator_data_loss", "format_fault_report", "write_fault_report"]
 
 
-def _bridge_steps(path: Path) -> tuple[list[dict[str, Any]], int]:
+def bridge_steps(path: Path) -> tuple[list[dict[str, Any]], int]:
     """Readable step records (first line excluded) and the number of unreadable lines."""
     if not path.is_file():
         return [], 0
@@ -45,7 +45,16 @@ def _bridge_steps(path: Path) -> tuple[list[dict[str, Any]], int]:
     return [r for r in good if r.get("k") is not None], bad
 
 
-def _coordinator_loss(folder: Path) -> dict[str, Any]:
+def coordinator_data_loss(folder: Path) -> dict[str, Any]:
+    """States the coordinator logged (``solve_log.csv``) against those in its data segments.
+
+    Returns
+    -------
+    dict
+        ``logged_states``, ``recorded_states``, ``unreadable_segments`` (names and errors),
+        ``lost`` (logged but in no segment), and from ``coordinator.json`` ``rejected``,
+        ``dropped`` and ``exit_reason``; empty if ``folder`` does not exist.
+    """
     if not folder.is_dir():
         return {}
     from coordinator.identification.dataset import load_trajectory
@@ -99,7 +108,7 @@ def write_fault_report(
         TTS of the fault-free run (veh·h); if not given, the fault-free in-process run of the
         same controller and seed is run now for it.
     """
-    steps, torn = _bridge_steps(out / "bridge" / STEPS_FILE)
+    steps, torn = bridge_steps(out / "bridge" / STEPS_FILE)
     meters = scenario.meter_ids
     per_meter: dict[str, Counter[str]] = {m: Counter() for m in meters}
     for record in steps:
@@ -111,7 +120,7 @@ def write_fault_report(
         agent_rejected.update(stats.get("rejected", {}))
     bridge_path = out / "bridge" / "bridge.json"
     bridge = json.loads(bridge_path.read_text()) if bridge_path.is_file() else {}
-    coordinator = _coordinator_loss(out / "coordinator")
+    coordinator = coordinator_data_loss(out / "coordinator")
     report: dict[str, Any] = {
         "scenario": scenario.name,
         "controller": config.controller.label,
