@@ -154,7 +154,8 @@ def _markdown(doc: dict, memory: pd.DataFrame, latency: pd.DataFrame, sizes: pd.
         f"{t['memory']['worst_growth_pct']:+.1f} % (limit {t['memory']['limit_pct']:.0f} %): "
         f"{'met' if t['memory']['met'] else 'missed: ' + ', '.join(t['memory']['over_limit'])}",
         f"- bridge RSS against vehicles held: {doc['bridge_vs_vehicles']['kib_per_vehicle']:.1f} "
-        f"KiB/veh, r = {doc['bridge_vs_vehicles']['r']:.3f}",
+        f"KiB/veh, r = {doc['bridge_vs_vehicles']['r']:.3f}; growth after the first period "
+        f"that the line leaves: {doc['bridge_vs_vehicles']['residual_growth_pct']:+.1f} %",
         f"- p99 latency, largest over smallest period: {t['latency_p99']['ratio']:.2f} (limit "
         f"{t['latency_p99']['limit_ratio']:.0f}): {'met' if t['latency_p99']['met'] else 'missed'}",
         f"- nothing lost: {t['nothing_lost']['problems']} problems, "
@@ -199,16 +200,17 @@ def main() -> int:
     if changes:
         scenario = scenario.with_control(**changes)
     args.out.mkdir(parents=True, exist_ok=True)
-    load_start = os.getloadavg()[0]
     if not args.analyse_only:
         if (args.out / "run").exists():
             parser.error(f"{args.out / 'run'} exists (a soak is there): use --analyse-only or "
                          "another --out")  # fmt: skip
+        load_start = os.getloadavg()[0]
         code, wall = watch(args, args.out, scenario.control.steps + 1)
         (args.out / "soak_run.json").write_text(json.dumps(
-            {"exit_code": code, "wall_s": wall, "load_start": load_start}) + "\n")  # fmt: skip
+            {"exit_code": code, "wall_s": wall, "load_start": load_start,
+             "load_end": os.getloadavg()[0]}) + "\n")  # fmt: skip
     before = json.loads((args.out / "soak_run.json").read_text())
-    code, wall, load_start = before["exit_code"], before["wall_s"], before["load_start"]
+    code, wall = before["exit_code"], before["wall_s"]
     run = args.out / "run"
     samples = pd.read_csv(args.out / "soak_samples.csv")
     memory = memory_per_period(samples, args.period)
@@ -219,11 +221,11 @@ def main() -> int:
     doc = {
         "scenario": scenario.name, "controller": args.controller, "seed": args.seed,
         "period_s": args.period, "exit_code": code, "wall_s": wall,
-        "load_1min": {"start": load_start, "end": os.getloadavg()[0]},
+        "load_1min": {"start": before["load_start"], "end": before.get("load_end", float("nan"))},
         "machine": {"platform": platform.platform(), "python": platform.python_version(),
                     "cpus": os.cpu_count()},
         "targets": verdict, "accounting": accounting,
-        "bridge_vs_vehicles": rss_against_vehicles(samples),
+        "bridge_vs_vehicles": rss_against_vehicles(samples, args.period),
         "final_sizes_mib": {d: folder_bytes(run / d) / 2**20
                             for d in ("bridge", "coordinator", "logs", "agents", "trajectories")},
     }  # fmt: skip

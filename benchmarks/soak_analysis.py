@@ -50,10 +50,15 @@ def _period(t_s: pd.Series | np.ndarray, period_s: float) -> np.ndarray:
 def memory_per_period(samples: pd.DataFrame, period_s: float) -> pd.DataFrame:
     """Peak resident memory per process and period, and each process's growth after period 1.
 
+    Only the samples taken while the bridge ran count for the periods and the growth; what the
+    launcher holds afterwards, while it assembles the results files from the processes'
+    records, is reported as ``results_peak_mib``.
+
     Parameters
     ----------
     samples : DataFrame
-        The sampler's rows: ``role``, ``pid``, ``sim_t_s`` (s), ``rss_mib`` (MiB).
+        The sampler's rows: ``wall_s`` (s), ``role``, ``pid``, ``sim_t_s`` (s), ``rss_mib``
+        (MiB).
     period_s : float
         Length of a period of simulated time (s).
 
@@ -62,10 +67,14 @@ def memory_per_period(samples: pd.DataFrame, period_s: float) -> pd.DataFrame:
     DataFrame
         Index: role; columns ``period_1`` … ``period_P`` (largest RSS seen in the period, MiB),
         ``first_mib`` (period 1's), ``later_max_mib`` (largest after period 1), ``growth_pct``
-        (``100 (later_max / first - 1)``; NaN with one period), ``pids`` (processes seen under
-        the role: more than one means it was restarted).
+        (``100 (later_max / first - 1)``; NaN with one period), ``results_peak_mib`` (after the
+        bridge ended), ``pids`` (processes seen under the role: more than one means it was
+        restarted).
     """
-    frame = samples.assign(period=_period(samples["sim_t_s"], period_s))
+    bridge_seen = samples.loc[samples["role"] == "bridge", "wall_s"]
+    until = bridge_seen.max() if len(bridge_seen) else samples["wall_s"].max()
+    running = samples[samples["wall_s"] <= until]
+    frame = running.assign(period=_period(running["sim_t_s"], period_s))
     peak = frame.pivot_table(index="role", columns="period", values="rss_mib", aggfunc="max")
     peak.columns = [f"period_{int(c)}" for c in peak.columns]
     first = peak["period_1"] if "period_1" in peak else pd.Series(np.nan, index=peak.index)
@@ -74,36 +83,50 @@ def memory_per_period(samples: pd.DataFrame, period_s: float) -> pd.DataFrame:
     out["first_mib"] = first
     out["later_max_mib"] = later
     out["growth_pct"] = 100.0 * (later / first - 1.0)
-    out["pids"] = frame.groupby("role")["pid"].nunique()
+    out["results_peak_mib"] = samples[samples["wall_s"] > until].groupby("role")["rss_mib"].max()
+    out["pids"] = samples.groupby("role")["pid"].nunique()
     return out
 
 
-def rss_against_vehicles(samples: pd.DataFrame, role: str = "bridge") -> dict[str, float]:
-    """Least-squares line of a process's RSS against the vehicles SUMO holds.
+def rss_against_vehicles(
+    samples: pd.DataFrame, period_s: float, role: str = "bridge"
+) -> dict[str, float]:
+    """Least-squares line of a process's RSS against the vehicles SUMO holds, and what is left.
 
     The bridge carries SUMO in-process (libsumo): every vehicle on the network or waiting to
     enter is an object in its memory, so its RSS follows the traffic, not only the framework.
+    What the line does not explain is the growth to look at for a leak.
 
     Parameters
     ----------
     samples : DataFrame
-        With ``role``, ``rss_mib`` (MiB) and ``vehicles`` (running + waiting to enter, veh).
+        With ``role``, ``sim_t_s`` (s), ``rss_mib`` (MiB) and ``vehicles`` (running + waiting
+        to enter, veh).
+    period_s : float
     role : str
 
     Returns
     -------
     dict
-        ``intercept_mib``, ``kib_per_vehicle``, ``r`` (Pearson), ``n`` (samples used); NaNs
-        where there are fewer than 3 samples with a vehicle count.
+        ``intercept_mib``, ``kib_per_vehicle``, ``r`` (Pearson), ``n`` (samples used) and
+        ``residual_growth_pct``: the largest residual (RSS − line) after period 1 minus the
+        largest in period 1, as a share of period 1's largest RSS (%); NaNs where there are
+        fewer than 3 samples with a vehicle count.
     """
     rows = samples[(samples["role"] == role) & samples["vehicles"].notna()]
     if len(rows) < 3 or rows["vehicles"].nunique() < 2:
         return {"intercept_mib": math.nan, "kib_per_vehicle": math.nan, "r": math.nan,
-                "n": float(len(rows))}  # fmt: skip
+                "n": float(len(rows)), "residual_growth_pct": math.nan}  # fmt: skip
     x, y = rows["vehicles"].to_numpy(float), rows["rss_mib"].to_numpy(float)
     slope, intercept = np.polyfit(x, y, 1)
+    residual = y - (intercept + slope * x)
+    first = _period(rows["sim_t_s"], period_s) == 1
+    growth = math.nan
+    if first.any() and (~first).any():
+        growth = 100.0 * (residual[~first].max() - residual[first].max()) / y[first].max()
     return {"intercept_mib": float(intercept), "kib_per_vehicle": float(slope * 1024.0),
-            "r": float(np.corrcoef(x, y)[0, 1]), "n": float(len(rows))}  # fmt: skip
+            "r": float(np.corrcoef(x, y)[0, 1]), "n": float(len(rows)),
+            "residual_growth_pct": float(growth)}  # fmt: skip
 
 
 def latency_per_period(run: Path, scenario: Scenario, period_s: float) -> pd.DataFrame:
@@ -214,20 +237,20 @@ def account_steps(run: Path, scenario: Scenario) -> dict[str, Any]:
         previous = rates
     mismatch = 0
     series = run / "timeseries.parquet"
+    seen: set[tuple[int, str]] = set()
     if series.is_file():
         frame = pd.read_parquet(series)
         meters = frame[(frame["element"] == "meter") & (frame["k"] >= 0)]
         for row in meters.itertuples():
-            rate, source = applied.get((int(row.k), row.id), (None, None))
+            seen.add((int(row.k), str(row.id)))
+            rate, source = applied.get((int(row.k), str(row.id)), (None, None))
             if (
                 rate is None
                 or not math.isclose(row.rate_veh_h, rate, abs_tol=1e-6)
                 or (row.source != source)
             ):
                 mismatch += 1
-        mismatch += len(applied) - len(meters)
-    else:
-        mismatch = len(applied)
+    mismatch += len(set(applied) - seen)  # recorded by the bridge, absent from the results
     agents = {p.stem: json.loads(p.read_text()) for p in sorted((run / "agents").glob("*.json"))}
     return {
         "steps_planned": planned,
