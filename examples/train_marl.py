@@ -15,6 +15,9 @@ Files written into ``--out``:
 * ``training_log.csv``: one row per episode: SUMO seed, timesteps so far, wall time (s) and the
   agents' undiscounted returns (mean, min, max; with ``shared_tts`` the return is −TTS of the
   analysis window in veh·h);
+* ``policy.json``: the environment options the policy was trained with (action mode, residual
+  scale, observation layout, reward, scenario; :class:`rampnet.policy_controller.PolicySettings`),
+  which the ``policy`` controller reads to act as the environment does;
 * ``training.json``: settings, timesteps, episodes, training wall time (s), the wall-time
   budget (``--budget-s``) and whether it ended the run before ``--timesteps``.
 
@@ -22,18 +25,30 @@ One env step is one control interval for every agent at once, and SB3 counts one
 agent: timesteps = intervals × meters. libsumo runs one SUMO per process, so the vector env holds
 one copy of the environment, in this process.
 
-The policy acts in a box mapped onto the scenario's [r_min, r_max] by SuperSuit's
-``action_lambda_v1`` with :func:`rampnet.policy_controller.rate_from_action` (the map the
-``policy`` controller applies). SB3's Gaussian policy starts at mean 0, so the box sets where
-training starts (``--start``): ``open`` ([−2, 0], the default) starts from r_max, i.e. no
-metering (with the bundled scenarios' r_max × green_s = 3600 s/h a meter at r_max shows green
-throughout), and explores metering from there; ``mid`` ([−1, 1]) starts from the middle of the
-rate range (1000 veh/h for [200, 1800]).
+Actions (``--action``):
+
+* ``rate`` (the default): the policy acts in a box mapped onto the scenario's [r_min, r_max] by
+  SuperSuit's ``action_lambda_v1`` with :func:`rampnet.policy_controller.rate_from_action` (the
+  map the ``policy`` controller applies). SB3's Gaussian policy starts at mean about 0, so the
+  box sets where training starts (``--start``): ``open`` ([−2, 0], the default) starts from
+  r_max, i.e. no metering (with the bundled scenarios' r_max × green_s = 3600 s/h a meter at
+  r_max shows green throughout), and explores metering from there; ``mid`` ([−1, 1]) starts
+  from the middle of the rate range (1000 veh/h for [200, 1800]).
+* ``residual``: the environment's residual mode: the policy acts in [−1, 1] and each meter's
+  rate is ALINEA's plus the action times ``--residual-scale`` (veh/h, default 400), clipped to
+  the bounds. The last layer of the policy's mean (``action_net``) starts at zero weights and
+  bias, so the untrained policy's mean is exactly 0: training starts from ALINEA. ``--start``
+  does not apply and is an error here (as ``--residual-scale`` is with ``rate``).
+
+``--observation neighbours`` adds the neighbouring stations' occupancies, the neighbouring
+meters' queues and the clock to each agent's observation (:mod:`sim.ramp_env`); ``--reward
+local_tts`` gives each meter its own share of the interval's TTS (:mod:`sim.rewards`).
 
 Every episode ends by truncation at the end of the analysis window (the environment never
-terminates), and the observation has no clock. The ends are handed to SB3 as time limits, so PPO
-bootstraps from the final observation; valued as terminal (0) instead, late states with long
-queues look good (a first ``corridor:3`` run that way drifted to r_min at every meter).
+terminates), and the ``local`` observation has no clock. The ends are handed to SB3 as time
+limits, so PPO bootstraps from the final observation; valued as terminal (0) instead, late
+states with long queues look good (a first ``corridor:3`` run that way drifted to r_min at
+every meter).
 Rewards are scaled by SB3's ``VecNormalize`` (observations are not: the policy needs no
 statistics to act). Training episodes run on SUMO seeds ``--seed`` + 1, + 2, … (the first reset
 seeds the chain; the environment takes the next seed at every reset), disjoint from the usual
@@ -59,12 +74,16 @@ from stable_baselines3 import PPO
 from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 from stable_baselines3.common.utils import set_random_seed
 from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper, VecMonitor, VecNormalize
-from stable_baselines3.common.vec_env.base_vec_env import VecEnvStepReturn
+from stable_baselines3.common.vec_env.base_vec_env import VecEnvObs, VecEnvStepReturn
 
 import sim
+from agents.baseline import alinea_baseline
+from common.errors import ConfigError
 from coordinator.identification.model_io import station_targets
 from networks import load_scenario
-from rampnet.policy_controller import rate_from_action
+from rampnet.policy_controller import PolicySettings, rate_from_action, settings_path
+from sim.actions import ACTION_MODES, DEFAULT_RESIDUAL_SCALE_VEH_H, ActionSettings
+from sim.observation import OBSERVATION_MODES
 from sim.rewards import REWARDS
 
 #: Action box of the policy by ``--start``: its mean 0 is r_max (``open``) or mid-range (``mid``).
@@ -161,7 +180,7 @@ class TimeLimitEnds(VecEnvWrapper):
     indices) and keeps the final observation in ``info["terminal_observation"]``.
     """
 
-    def reset(self) -> np.ndarray:
+    def reset(self) -> VecEnvObs:
         return self.venv.reset()
 
     def step_wait(self) -> VecEnvStepReturn:
@@ -182,6 +201,8 @@ def make_vec_env(
     duration_s: float | None = None,
     burn_in_s: float | None = None,
     start: str = "open",
+    actions: ActionSettings | None = None,
+    observation: str = "local",
 ) -> VecEnv:
     """The ParallelEnv as an SB3 vector env, one slot per agent, its SUMO seeds from ``seed``.
 
@@ -198,7 +219,12 @@ def make_vec_env(
     duration_s, burn_in_s : float, optional
         Override the scenario's analysis window and burn-in (s).
     start : {"open", "mid"}
-        The policy's action box, a key of :data:`ACTION_BOXES`.
+        The policy's action box in ``rate`` mode, a key of :data:`ACTION_BOXES`.
+    actions : ActionSettings, optional
+        The env's action mode and residual scale (default: ``rate``); in ``residual`` mode the
+        env adds the policy's action in [−1, 1] to ALINEA's rate and ``start`` is unused.
+    observation : {"local", "neighbours"}
+        The env's observation layout.
 
     Returns
     -------
@@ -209,15 +235,21 @@ def make_vec_env(
     scn = load_scenario(scenario)
     # under target = "auto" the rewards measure from the targets the controllers track
     targets = station_targets(scn) if scn.control.target == "auto" else None
+    actions = ActionSettings() if actions is None else actions
+    options: dict[str, Any] = {"observation": observation}
+    if actions.residual:  # ALINEA as the alinea controller builds it, the same targets
+        options.update(action="residual", residual_scale_veh_h=actions.residual_scale_veh_h,
+                       baseline=alinea_baseline(scn, targets))  # fmt: skip
     env = sim.parallel_env(scn, reward=reward, duration_s=duration_s, burn_in_s=burn_in_s,
-                           targets_pct=targets)  # fmt: skip
-    box = ACTION_BOXES[start]
-    low, high = float(box.low[0]), float(box.high[0])
-    env = ss.action_lambda_v1(
-        env,
-        lambda action, space: rate_from_action(action, low, high, space.low, space.high),
-        lambda space: box,
-    )
+                           targets_pct=targets, **options)  # fmt: skip
+    if not actions.residual:
+        box = ACTION_BOXES[start]
+        low, high = float(box.low[0]), float(box.high[0])
+        env = ss.action_lambda_v1(
+            env,
+            lambda action, space: rate_from_action(action, low, high, space.low, space.high),
+            lambda space: box,
+        )
     vec = ss.pettingzoo_env_to_vec_env_v1(env)
     # concat_vec_envs_v1 works on a pickled copy of ``env``; that copy is the one that runs.
     vec = ss.concat_vec_envs_v1(vec, 1, num_cpus=0, base_class="stable_baselines3")
@@ -235,11 +267,19 @@ def _parse_args(argv: list[str] | None) -> argparse.Namespace:
     parser.add_argument("--seed", type=int, default=1000,
                         help="torch/numpy seed; SUMO seeds of training: seed+1, ...")  # fmt: skip
     parser.add_argument("--reward", default="shared_tts", choices=sorted(REWARDS))
+    parser.add_argument("--action", default="rate", choices=ACTION_MODES,
+                        help="rate: the action is the rate; residual: an offset on ALINEA's "
+                        "rate")  # fmt: skip
+    parser.add_argument("--residual-scale", type=float,
+                        help=f"residual only: veh/h of an action of 1 (default "
+                        f"{DEFAULT_RESIDUAL_SCALE_VEH_H:g})")  # fmt: skip
+    parser.add_argument("--observation", default="local", choices=OBSERVATION_MODES,
+                        help="local: own station and ramp; neighbours: also the neighbouring "
+                        "stations and meters and the clock")  # fmt: skip
     parser.add_argument(
         "--start",
-        default="open",
         choices=sorted(ACTION_BOXES),
-        help="where training starts: open = r_max, mid = mid-range rate",
+        help="rate only: where training starts: open = r_max (default), mid = mid-range rate",
     )
     parser.add_argument("--duration", type=float, help="analysis window (s)")
     parser.add_argument("--burn-in", type=float, help="burn-in (s)")
@@ -259,17 +299,50 @@ def _parse_args(argv: list[str] | None) -> argparse.Namespace:
     return parser.parse_args(argv)
 
 
+def action_settings(args: argparse.Namespace) -> ActionSettings:
+    """The action mode and residual scale of the command line.
+
+    Raises
+    ------
+    SystemExit
+        ``--start`` with ``--action residual``, ``--residual-scale`` with ``--action rate``, or
+        a residual scale that is not > 0, with a message naming the option and its value.
+    """
+    if args.action == "residual" and args.start is not None:
+        raise SystemExit(
+            f"--start {args.start} is for --action rate only: a residual policy starts from ALINEA"
+        )
+    if args.action == "rate" and args.residual_scale is not None:
+        raise SystemExit(f"--residual-scale {args.residual_scale:g} is for --action residual only")
+    scale = DEFAULT_RESIDUAL_SCALE_VEH_H if args.residual_scale is None else args.residual_scale
+    try:
+        return ActionSettings(args.action, scale)
+    except ConfigError as exc:
+        raise SystemExit(f"--residual-scale {scale:g}: {exc}") from None
+
+
+def zero_action_mean(model: PPO) -> None:
+    """Zero the weights and bias of the policy's last mean layer (``action_net``), so that its
+    mean action is exactly 0 for every observation until the first update (a residual policy
+    then starts as ALINEA)."""
+    with torch.no_grad():
+        for parameter in model.policy.action_net.parameters():  # a Linear: weight, bias
+            parameter.zero_()
+
+
 def main(argv: list[str] | None = None) -> int:
     """Train, save ``policy.zip``, ``training_log.csv`` and ``training.json``; return 0."""
     args = _parse_args(argv)
     if args.budget_s is not None and not args.budget_s > 0:
         raise SystemExit(f"--budget-s must be > 0 s, got {args.budget_s}")
+    actions = action_settings(args)
+    start = "open" if args.start is None else args.start
     args.out.mkdir(parents=True, exist_ok=True)
     torch.set_num_threads(1)  # a small MLP; SUMO runs in this process between updates
     set_random_seed(args.seed)
     vec = make_vec_env(args.scenario, reward=args.reward, seed=args.seed, gamma=args.gamma,
-                       duration_s=args.duration, burn_in_s=args.burn_in,
-                       start=args.start)  # fmt: skip
+                       duration_s=args.duration, burn_in_s=args.burn_in, start=start,
+                       actions=actions, observation=args.observation)  # fmt: skip
     model = PPO(
         "MlpPolicy",
         vec,
@@ -281,6 +354,8 @@ def main(argv: list[str] | None = None) -> int:
         policy_kwargs={"log_std_init": args.log_std_init},
         device="cpu",
     )
+    if actions.residual:
+        zero_action_mean(model)
     log = EpisodeLog(args.out / "training_log.csv", first_seed=args.seed + 1)
     callbacks: list[BaseCallback] = [log]
     budget = None if args.budget_s is None else WallClockBudget(args.budget_s)
@@ -291,6 +366,13 @@ def main(argv: list[str] | None = None) -> int:
                 progress_bar=not args.no_progress)  # fmt: skip
     wall_s = time.perf_counter() - started
     model.save(args.out / "policy.zip")
+    PolicySettings(
+        action=actions.mode,
+        residual_scale_veh_h=actions.residual_scale_veh_h,
+        observation=args.observation,
+        reward=args.reward,
+        scenario=args.scenario,
+    ).write(settings_path(args.out / "policy.zip"))
     vec.close()
     settings = {k: str(v) if isinstance(v, Path) else v for k, v in vars(args).items()}
     info = {
@@ -303,6 +385,7 @@ def main(argv: list[str] | None = None) -> int:
         "budget_s": args.budget_s,
         "stopped_by_budget": bool(budget and budget.stopped_early),
         "policy": str(args.out / "policy.zip"),
+        "policy_settings": str(settings_path(args.out / "policy.zip")),
         "python": platform.python_version(),
         "torch": torch.__version__,
         "argv": sys.argv[1:] if argv is None else list(argv),

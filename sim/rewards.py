@@ -1,6 +1,14 @@
 """Reward functions for the ParallelEnv, by name.
 
-A reward function maps one interval's measurement to one reward per meter, shape (m,). Rewards
+A reward function maps one interval's measurement to one reward per meter, shape (m,):
+
+* ``shared_tts``: every meter gets −TTS of the interval (veh·h);
+* ``local_tts``: each meter gets minus its share of that TTS, its own ramp's vehicle-hours plus
+  the rest of the network's apportioned by its station's occupancy (:func:`tts_shares`); the
+  rewards sum to −TTS;
+* ``local_occupancy``: each meter gets −|occ − ô| of its own station (%).
+
+Rewards
 that measure occupancy from a target use the per-station targets the controllers track: under
 ``target = "auto"`` those come from a model file, which the world does not read; the caller
 passes them (``coordinator.identification.model_io.station_targets``).
@@ -16,7 +24,7 @@ from common.errors import ConfigError
 from common.scenario import Scenario
 from sim.measurement import IntervalMeasurement
 
-__all__ = ["REWARDS", "RewardFn", "make_reward"]
+__all__ = ["REWARDS", "RewardFn", "make_reward", "tts_shares"]
 
 RewardFn = Callable[[IntervalMeasurement], np.ndarray]
 
@@ -29,6 +37,46 @@ def _shared_tts(scenario: Scenario, targets_pct: np.ndarray) -> RewardFn:
         return np.full(m, -measurement.tts_veh_h)
 
     return reward
+
+
+def _local_tts(scenario: Scenario, targets_pct: np.ndarray) -> RewardFn:
+    """Each agent gets minus its share of the interval's TTS (veh·h); the shares sum to TTS.
+
+    Meter i's share is its own ramp's vehicle-hours plus a part of the rest::
+
+        ramp_i     = ramp_time_veh_s[i] / 3600                    (queue + backlog, veh·h)
+        rest       = tts_veh_h − Σ_j ramp_j                       (mainline and all else, veh·h)
+        w_i        = o_i / Σ_j o_j,  o_i = occupancy (%) of the station meter i reads
+        reward_i   = −(ramp_i + w_i · rest)
+
+    so the meter whose station is more occupied carries more of the mainline's time. A NaN
+    occupancy counts as 0; where every o_j is 0, the rest is split equally (w_i = 1/m). Meters
+    that read the same station each get that station's weight.
+    """
+    station_of = np.array([scenario.station_index(meter.station) for meter in scenario.meters])
+    return lambda measurement: -tts_shares(measurement, station_of)
+
+
+def tts_shares(measurement: IntervalMeasurement, station_of: np.ndarray) -> np.ndarray:
+    """Each meter's share of the interval's TTS (veh·h), shape (m,); they sum to TTS.
+
+    Parameters
+    ----------
+    measurement : IntervalMeasurement
+    station_of : ndarray of int, shape (m,)
+        The station each meter reads (scenario order).
+
+    Returns
+    -------
+    ndarray, shape (m,)
+        ``ramp_i + w_i · rest`` as :func:`_local_tts` defines them (veh·h).
+    """
+    ramp_veh_h = np.asarray(measurement.ramp_time_veh_s, dtype=float) / 3600.0
+    rest_veh_h = measurement.tts_veh_h - float(ramp_veh_h.sum())
+    occupancy = np.nan_to_num(np.asarray(measurement.occupancy_pct, dtype=float)[station_of])
+    total = float(occupancy.sum())
+    weights = occupancy / total if total > 0 else np.full(len(station_of), 1.0 / len(station_of))
+    return ramp_veh_h + weights * rest_veh_h
 
 
 def _local_occupancy(scenario: Scenario, targets_pct: np.ndarray) -> RewardFn:
@@ -45,6 +93,7 @@ def _local_occupancy(scenario: Scenario, targets_pct: np.ndarray) -> RewardFn:
 REWARDS: dict[str, Callable[[Scenario, np.ndarray], RewardFn]] = {
     "shared_tts": _shared_tts,
     "local_occupancy": _local_occupancy,
+    "local_tts": _local_tts,
 }
 _USE_TARGETS = frozenset({"local_occupancy"})
 

@@ -126,3 +126,55 @@ def sumocfg_scenario(
     path = tmp_path / "scenario.toml"
     path.write_text(text)
     return path
+
+
+def toy_scenario(tmp_path: Path, **control: object):
+    """A made-up scenario for tests that run no SUMO: stations S1-S4 (S2 with two loops) and
+    meters M1 at S1 (queue limit 30 veh), M2 at S3 (none) and M3 at S4 (50 veh); ``control``
+    overrides its ``[control]`` entries (default: 120 s intervals, 240 s burn-in, 1200 s
+    window, so 10 steps). The SUMO files are empty placeholders."""
+    from common.scenario import parse_scenario
+
+    for name in ("n.net.xml", "r.rou.xml"):
+        (tmp_path / name).write_text("<x/>")
+    station_loops = {"S1": ["a0"], "S2": ["b0", "b1"], "S3": ["c0"], "S4": ["d0"]}
+    meters = [("M1", "S1", 30.0), ("M2", "S3", None), ("M3", "S4", 50.0)]
+    data = {
+        "name": "toy",
+        "sumo": {"net": "n.net.xml", "routes": ["r.rou.xml"]},
+        "control": {"interval_s": 120, "burn_in_s": 240, "duration_s": 1200, **control},
+        "stations": [{"id": s, "loops": loops} for s, loops in station_loops.items()],
+        "meters": [
+            {"id": m, "tls": f"T{m}", "lanes": [f"r{m}_0"], "queue_edges": [f"r{m}"],
+             "station": s, **({} if limit is None else {"queue_limit_veh": limit})}
+            for m, s, limit in meters
+        ],
+    }  # fmt: skip
+    return parse_scenario(data, tmp_path / "toy.toml")
+
+
+def toy_measurement(**values: object):
+    """An interval measurement of :func:`toy_scenario` (4 stations, 3 meters) at k = 4, its
+    fields made up; ``values`` overrides them."""
+    import numpy as np
+
+    from sim.measurement import IntervalMeasurement
+
+    fields: dict[str, object] = {
+        "k": 4, "t_start_s": 720.0, "t_end_s": 840.0,
+        "occupancy_pct": np.array([10.0, 30.0, 20.0, 15.0]),
+        "flow_veh_h": np.array([1500.0, 3000.0, 1800.0, 1700.0]),
+        "speed_m_s": np.array([25.0, 12.0, np.nan, 20.0]),
+        "rate_veh_h": np.array([1800.0, 600.0, 200.0]),
+        "dark": np.array([False, False, False]),
+        "green_share_pct": np.array([100.0, 33.3, 11.1]),
+        "queue_veh": np.array([6.0, 20.0, 45.0]),
+        "max_queue_veh": np.array([8.0, 22.0, 50.0]),
+        "backlog_veh": np.array([0.0, 3.0, 12.0]),
+        "discharged_veh": np.array([50.0, 20.0, 7.0]),
+        "ramp_time_veh_s": np.array([360.0, 720.0, 5400.0]),
+        "tts_veh_h": 4.5, "arrived_veh": 100, "running_veh": 80, "waiting_veh": 15,
+        "teleports": 0,
+    }  # fmt: skip
+    fields.update(values)
+    return IntervalMeasurement(**fields)  # type: ignore[arg-type]

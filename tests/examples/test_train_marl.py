@@ -1,12 +1,16 @@
-"""examples/train_marl.py end to end: train a few steps on ``single``, act, run it in compare."""
+"""examples/train_marl.py end to end: train a few steps on ``single``, act, run it in compare;
+the same with residual actions, ``neighbours`` observations and the ``local_tts`` reward."""
 
 from __future__ import annotations
 
+import importlib.util
 import json
 import subprocess
 import sys
 from pathlib import Path
+from types import ModuleType
 
+import gymnasium
 import numpy as np
 import pandas as pd
 import pytest
@@ -14,10 +18,19 @@ import pytest
 from networks import load_scenario
 from rampnet.compare import run_comparison
 from rampnet.controllers import parse_controllers
-from rampnet.policy_controller import load_policy
+from rampnet.policy_controller import PolicySettings, load_policy
 from sim.observation import ObservationScales, agent_observation_space
 
 _SCRIPT = Path(__file__).resolve().parents[2] / "examples" / "train_marl.py"
+
+
+def _script() -> ModuleType:
+    """The training script as a module (for its functions; runs nothing on import)."""
+    spec = importlib.util.spec_from_file_location("train_marl", _SCRIPT)
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
 
 
 @pytest.fixture(scope="module")
@@ -117,3 +130,104 @@ def test_budget_must_be_positive(tmp_path: Path) -> None:
         capture_output=True, text=True, timeout=300,
     )  # fmt: skip
     assert result.returncode != 0 and "--budget-s must be > 0 s, got 0.0" in result.stderr
+
+
+@pytest.fixture(scope="module")
+def residual(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    out = tmp_path_factory.mktemp("marl_residual")
+    subprocess.run(
+        [sys.executable, str(_SCRIPT), "--scenario", "single", "--duration", "480",
+         "--burn-in", "120", "--timesteps", "240", "--n-steps", "40", "--batch-size", "40",
+         "--n-epochs", "2", "--action", "residual", "--residual-scale", "300",
+         "--observation", "neighbours", "--reward", "local_tts", "--out", str(out),
+         "--no-progress"],
+        check=True, timeout=600,
+    )  # fmt: skip
+    return out
+
+
+def test_residual_training_writes_its_settings(residual: Path) -> None:
+    assert json.loads((residual / "policy.json").read_text()) == {
+        "action": "residual", "residual_scale_veh_h": 300.0, "observation": "neighbours",
+        "reward": "local_tts", "scenario": "single",
+    }  # fmt: skip
+    info = json.loads((residual / "training.json").read_text())
+    assert info["timesteps"] == 240 and info["episodes"] == 60
+    assert info["settings"]["action"] == "residual" and info["settings"]["start"] is None
+    log = pd.read_csv(residual / "training_log.csv")
+    assert len(log) == 60 and (log["return_mean"] < 0).all()  # local_tts: −TTS of one meter
+    model = load_policy(residual / "policy.zip")
+    assert model.observation_space.shape == (11,)
+    assert (model.action_space.low[0], model.action_space.high[0]) == (-1.0, 1.0)
+    weights = next(model.policy.action_net.parameters())
+    assert float(weights.abs().max()) > 0  # trained away from the zero start
+
+
+def test_residual_policy_runs_in_compare_as_alinea_plus_its_action(
+    residual: Path, tmp_path: Path
+) -> None:
+    scenario = load_scenario("single").with_control(duration_s=600, burn_in_s=240)
+    specs = parse_controllers(f"policy:{residual / 'policy.zip'}")
+    output = run_comparison(scenario, specs, [1], tmp_path, progress=False)
+    assert not output.failures
+    ts = pd.read_parquet(tmp_path / "timeseries.parquet").set_index(["k", "element"])
+    model = load_policy(residual / "policy.zip")
+    scales = ObservationScales.for_scenario(scenario)
+    control = scenario.control
+    ks = [k for k, element in ts.index if element == "meter" and k >= 0]
+    assert ks == [0, 1, 2, 3, 4] and set(ts.xs("meter", level="element")["source"]) == {"policy"}
+    for k in ks:
+        station, ramp = ts.loc[(k - 1, "station")], ts.loc[(k - 1, "meter")]
+        speed = station["speed_m_s"] / scales.speed_m_s[0]
+        obs = np.array([
+            station["occupancy_pct"] / 100.0,
+            station["flow_veh_h"] / scales.flow_veh_h[0],
+            1.0 if np.isnan(speed) else speed,
+            ramp["queue_veh"] / scales.queue_veh[0],
+            ramp["backlog_veh"] / scales.queue_veh[0],
+            ramp["rate_veh_h"] / control.r_max_veh_h,
+            0.0, 0.0, 0.0, 0.0,  # one station, one meter: no neighbours
+            k / control.steps,  # the step the action runs, as a share of the window
+        ], dtype=np.float32)  # fmt: skip
+        action, _ = model.predict(obs, deterministic=True)
+        # ALINEA by hand (K_R = 70 veh/h/%, ô = 15 %) from the interval before, plus the residual
+        alinea = np.clip(ramp["rate_veh_h"] + 70.0 * (15.0 - station["occupancy_pct"]), 200, 1800)
+        expected = np.clip(alinea + 300.0 * float(np.clip(action[0], -1, 1)), 200.0, 1800.0)
+        assert ts.loc[(k, "meter"), "rate_veh_h"] == pytest.approx(expected, abs=1e-3)
+
+
+def test_zero_action_mean_starts_the_policy_at_zero() -> None:
+    from stable_baselines3 import PPO
+
+    class Spaces(gymnasium.Env):
+        def __init__(self) -> None:
+            self.observation_space = agent_observation_space("neighbours")
+            self.action_space = gymnasium.spaces.Box(-1.0, 1.0, shape=(1,), dtype=np.float32)
+
+    model = PPO("MlpPolicy", Spaces(), device="cpu", seed=3)
+    obs = np.stack([agent_observation_space("neighbours").sample() for _ in range(32)])
+    before, _ = model.predict(obs, deterministic=True)
+    assert np.abs(before).max() > 0  # SB3's own start is only near 0
+    _script().zero_action_mean(model)
+    after, _ = model.predict(obs, deterministic=True)
+    np.testing.assert_array_equal(after, np.zeros((32, 1)))
+
+
+@pytest.mark.parametrize(
+    ("flags", "message"),
+    [
+        (["--action", "residual", "--start", "mid"], "--start mid is for --action rate only"),
+        (["--residual-scale", "100"], "--residual-scale 100 is for --action residual only"),
+        (["--action", "residual", "--residual-scale", "-5"],
+         "--residual-scale -5: action.residual_scale_veh_h must be > 0, got -5.0"),
+    ],
+)  # fmt: skip
+def test_action_flags_are_checked(flags: list[str], message: str, tmp_path: Path) -> None:
+    with pytest.raises(SystemExit, match=message):
+        _script().main(["--scenario", "single", "--out", str(tmp_path / "x"), *flags])
+    assert not (tmp_path / "x").exists()  # refused before anything ran
+
+
+def test_rate_training_writes_default_settings(trained: Path) -> None:
+    settings = PolicySettings.read(trained / "policy.zip")
+    assert settings == PolicySettings("rate", 400.0, "local", "shared_tts", "single")

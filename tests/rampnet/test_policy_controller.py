@@ -2,19 +2,29 @@
 
 from __future__ import annotations
 
+import dataclasses
+import json
 import sys
 from pathlib import Path
 
 import gymnasium
 import numpy as np
+import pandas as pd
 import pytest
 
 import sim
 from common.errors import ConfigError
 from common.scenario import Scenario
 from networks import load_scenario
-from rampnet.controllers import ControllerSpec
-from rampnet.policy_controller import PolicyController, load_policy, rate_from_action
+from rampnet.compare import run_comparison
+from rampnet.controllers import ControllerSpec, parse_controllers
+from rampnet.policy_controller import (
+    PolicyController,
+    PolicySettings,
+    load_policy,
+    rate_from_action,
+    settings_path,
+)
 from sim.measurement import IntervalMeasurement
 from sim.observation import ObservationScales, agent_observation_space
 
@@ -26,11 +36,34 @@ class _Stub(gymnasium.Env):
         self.observation_space, self.action_space = observation_space, action_space
 
 
-def _save_policy(path: Path, observation_space: gymnasium.Space) -> Path:
+def _save_policy(
+    path: Path,
+    observation_space: gymnasium.Space,
+    *,
+    low: float = -1.0,
+    high: float = 1.0,
+    zero_mean: bool = False,
+) -> Path:
+    """An untrained PPO policy; with ``zero_mean`` its mean action is exactly 0 everywhere."""
+    import torch
     from stable_baselines3 import PPO
 
-    action_space = gymnasium.spaces.Box(-1.0, 1.0, shape=(1,), dtype=np.float32)
-    PPO("MlpPolicy", _Stub(observation_space, action_space), device="cpu", seed=0).save(path)
+    action_space = gymnasium.spaces.Box(low, high, shape=(1,), dtype=np.float32)
+    model = PPO("MlpPolicy", _Stub(observation_space, action_space), device="cpu", seed=0)
+    if zero_mean:
+        with torch.no_grad():
+            for parameter in model.policy.action_net.parameters():
+                parameter.zero_()
+    model.save(path)
+    return path
+
+
+def _residual_policy(folder: Path, observation: str = "neighbours", scale: float = 400.0) -> Path:
+    """A residual policy whose mean is 0, with its settings file."""
+    folder.mkdir(parents=True, exist_ok=True)
+    path = _save_policy(folder / "policy.zip", agent_observation_space(observation),
+                        zero_mean=True)  # fmt: skip
+    PolicySettings("residual", scale, observation, "local_tts", "single").write(settings_path(path))
     return path
 
 
@@ -46,6 +79,7 @@ def reset() -> tuple[Scenario, dict[str, np.ndarray], IntervalMeasurement]:
     env = sim.parallel_env(scenario)
     try:
         obs, _ = env.reset(seed=3)
+        assert env.last_measurement is not None
         return scenario, obs, env.last_measurement
     finally:
         env.close()
@@ -105,3 +139,95 @@ def test_clipped_rates_are_reported(
     decision = controller.decide(measurement)
     np.testing.assert_allclose(decision.rates_veh_h, [1800.0, 1000.0])
     assert decision.notes == (("M1", "policy rate 3400.0 veh/h clipped to 1800 veh/h"),)
+
+
+def test_settings_file_round_trip_defaults_and_errors(tmp_path: Path) -> None:
+    path = tmp_path / "policy.zip"
+    assert settings_path(path) == tmp_path / "policy.json"
+    assert PolicySettings.read(path) == PolicySettings("rate", 400.0, "local", None, None)
+    settings = PolicySettings("residual", 250.0, "neighbours", "local_tts", "corridor:3")
+    settings.write(settings_path(path))
+    assert json.loads((tmp_path / "policy.json").read_text()) == {
+        "action": "residual", "residual_scale_veh_h": 250.0, "observation": "neighbours",
+        "reward": "local_tts", "scenario": "corridor:3",
+    }  # fmt: skip
+    assert PolicySettings.read(path) == settings
+    for table, message in [
+        ({"action": "offset"}, r"action must be one of \['rate', 'residual'\], got 'offset'"),
+        (
+            {"action": "residual", "residual_scale_veh_h": 0},
+            "action.residual_scale_veh_h must be > 0, got 0.0",
+        ),
+        ({"observation": "global"}, "observation must be one of .*got 'global'"),
+        ({"reward": "speed"}, "reward must be one of .*got 'speed'"),
+        ({"scale": 3}, r"unknown key\(s\) \['scale'\]"),
+    ]:
+        (tmp_path / "policy.json").write_text(json.dumps(table))
+        with pytest.raises(ConfigError, match="policy settings .*policy.json.*: " + message):
+            PolicySettings.read(path)
+    (tmp_path / "policy.json").write_text("{not json")
+    with pytest.raises(ConfigError, match="cannot be read"):
+        PolicySettings.read(path)
+
+
+def test_spaces_must_fit_the_settings(tmp_path: Path) -> None:
+    local = _save_policy(tmp_path / "local.zip", agent_observation_space())
+    PolicySettings(observation="neighbours").write(settings_path(local))
+    with pytest.raises(ConfigError, match="observes .*observation 'neighbours'"):
+        load_policy(local)
+    wide = _save_policy(tmp_path / "open.zip", agent_observation_space("neighbours"), low=-2.0,
+                        high=0.0)  # fmt: skip
+    PolicySettings("residual", observation="neighbours").write(settings_path(wide))
+    with pytest.raises(ConfigError, match="is a residual policy .* acts in Box"):
+        load_policy(wide)
+    PolicySettings("rate", observation="neighbours").write(settings_path(wide))
+    assert load_policy(wide).observation_space.shape == (11,)
+
+
+def _busier(measurement: IntervalMeasurement) -> IntervalMeasurement:
+    """The same interval with 8 % more occupancy everywhere and metered rates (900, 1200 veh/h):
+    ALINEA lowers both rates from there."""
+    return dataclasses.replace(measurement, occupancy_pct=measurement.occupancy_pct + 8.0,
+                               rate_veh_h=np.array([900.0, 1200.0]))  # fmt: skip
+
+
+def test_zero_residual_policy_decides_alineas_rates(reset, tmp_path: Path) -> None:
+    scenario, _, measurement = reset  # corridor:2 after the burn-in: ALINEA meters from r_max
+    controller = PolicyController(scenario, _residual_policy(tmp_path / "zero"))
+    alinea = ControllerSpec.parse("alinea").build(scenario)
+    for m in (measurement, _busier(measurement)):
+        decision, expected = controller.decide(m), alinea.decide(m)
+        np.testing.assert_array_equal(decision.rates_veh_h, expected.rates_veh_h)
+        assert decision.sources == ("policy", "policy") and decision.notes == ()
+    assert (expected.rates_veh_h < [900.0, 1200.0]).all()  # ALINEA acted: the test can fail
+    scales = ObservationScales.for_scenario(scenario, observation="neighbours")
+    np.testing.assert_array_equal(controller.actions(scales.observations(measurement)), [0, 0])
+
+
+def test_residual_actions_are_added_to_alinea_and_clipped_with_a_note(
+    reset, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    scenario, _, measurement = reset
+    controller = PolicyController(scenario, _residual_policy(tmp_path / "r", "local", 300.0))
+    busier = _busier(measurement)
+    alinea = ControllerSpec.parse("alinea").build(scenario).decide(busier).rates_veh_h
+    monkeypatch.setattr(controller, "actions", lambda obs: np.array([3.0, -0.5]))
+    decision = controller.decide(busier)
+    expected = np.clip(alinea + np.array([300.0, -150.0]), 200.0, 1800.0)
+    np.testing.assert_allclose(decision.rates_veh_h, expected)
+    assert decision.notes == (("M1", "policy residual 3.000 clipped to 1"),)
+
+
+def test_zero_residual_policy_is_alinea_in_compare(tmp_path: Path) -> None:
+    scenario = load_scenario("single").with_control(duration_s=1200, burn_in_s=360)
+    path = _residual_policy(tmp_path / "zero")
+    specs = parse_controllers(f"alinea,policy:{path}")
+    output = run_comparison(scenario, specs, [2], tmp_path / "cmp", progress=False)
+    assert not output.failures
+    ts = pd.read_parquet(tmp_path / "cmp" / "timeseries.parquet")
+    meters = ts[(ts["element"] == "meter") & (ts["k"] >= 0)]
+    alinea = meters[meters["controller"] == "alinea"].set_index("k")
+    policy = meters[meters["controller"] == specs[1].label].set_index("k")
+    assert len(alinea) == len(policy) == 10 and set(policy["source"]) == {"policy"}
+    np.testing.assert_array_equal(policy["rate_veh_h"], alinea["rate_veh_h"])
+    assert alinea["rate_veh_h"].nunique() > 1  # ALINEA moved the rate: the comparison can fail
