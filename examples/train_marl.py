@@ -336,12 +336,13 @@ def main(argv: list[str] | None = None) -> int:
     if args.budget_s is not None and not args.budget_s > 0:
         raise SystemExit(f"--budget-s must be > 0 s, got {args.budget_s}")
     actions = action_settings(args)
-    start = "open" if args.start is None else args.start
+    if not actions.residual and args.start is None:
+        args.start = "open"  # recorded in training.json as before
     args.out.mkdir(parents=True, exist_ok=True)
     torch.set_num_threads(1)  # a small MLP; SUMO runs in this process between updates
     set_random_seed(args.seed)
     vec = make_vec_env(args.scenario, reward=args.reward, seed=args.seed, gamma=args.gamma,
-                       duration_s=args.duration, burn_in_s=args.burn_in, start=start,
+                       duration_s=args.duration, burn_in_s=args.burn_in, start=args.start or "open",
                        actions=actions, observation=args.observation)  # fmt: skip
     model = PPO(
         "MlpPolicy",

@@ -97,7 +97,9 @@ class PolicySettings:
         ActionSettings(self.action, self.residual_scale_veh_h)  # raises on a bad mode or scale
         object.__setattr__(self, "residual_scale_veh_h", float(self.residual_scale_veh_h))
         check_observation_mode(self.observation)
-        if self.reward is not None and self.reward not in REWARDS:
+        if self.reward is not None and (
+            not isinstance(self.reward, str) or self.reward not in REWARDS
+        ):
             raise ConfigError(f"reward must be one of {sorted(REWARDS)}, got {self.reward!r}")
         if self.scenario is not None and not isinstance(self.scenario, str):
             raise ConfigError(f"scenario must be a string, got {self.scenario!r}")

@@ -64,7 +64,7 @@ class ActionSettings:
     residual_scale_veh_h: float = DEFAULT_RESIDUAL_SCALE_VEH_H
 
     def __post_init__(self) -> None:
-        if self.mode not in ACTION_MODES:
+        if not isinstance(self.mode, str) or self.mode not in ACTION_MODES:
             raise ConfigError(f"action must be one of {list(ACTION_MODES)}, got {self.mode!r}")
         scale = config_positive("action", "residual_scale_veh_h", self.residual_scale_veh_h)
         object.__setattr__(self, "residual_scale_veh_h", scale)

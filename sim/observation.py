@@ -51,7 +51,7 @@ def check_observation_mode(observation: str) -> str:
     ConfigError
         Naming the value and the modes.
     """
-    if observation not in OBSERVATION_SIZES:
+    if not isinstance(observation, str) or observation not in OBSERVATION_SIZES:
         raise ConfigError(
             f"observation must be one of {list(OBSERVATION_MODES)}, got {observation!r}"
         )

@@ -231,3 +231,5 @@ def test_action_flags_are_checked(flags: list[str], message: str, tmp_path: Path
 def test_rate_training_writes_default_settings(trained: Path) -> None:
     settings = PolicySettings.read(trained / "policy.zip")
     assert settings == PolicySettings("rate", 400.0, "local", "shared_tts", "single")
+    info = json.loads((trained / "training.json").read_text())
+    assert info["settings"]["start"] == "open" and info["settings"]["action"] == "rate"

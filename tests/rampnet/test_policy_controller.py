@@ -160,6 +160,7 @@ def test_settings_file_round_trip_defaults_and_errors(tmp_path: Path) -> None:
         ),
         ({"observation": "global"}, "observation must be one of .*got 'global'"),
         ({"reward": "speed"}, "reward must be one of .*got 'speed'"),
+        ({"reward": ["shared_tts"]}, r"reward must be one of .*got \['shared_tts'\]"),
         ({"scale": 3}, r"unknown key\(s\) \['scale'\]"),
     ]:
         (tmp_path / "policy.json").write_text(json.dumps(table))
