@@ -250,9 +250,13 @@ def make_vec_env(
             lambda action, space: rate_from_action(action, low, high, space.low, space.high),
             lambda space: box,
         )
-    vec = ss.pettingzoo_env_to_vec_env_v1(env)
+    markov = ss.pettingzoo_env_to_vec_env_v1(env)
     # concat_vec_envs_v1 works on a pickled copy of ``env``; that copy is the one that runs.
-    vec = ss.concat_vec_envs_v1(vec, 1, num_cpus=0, base_class="stable_baselines3")
+    vec = ss.concat_vec_envs_v1(markov, 1, num_cpus=0, base_class="stable_baselines3")
+    # The copy shares the original's World work folder (its SUMO run files), and gymnasium's
+    # VectorEnv.__del__ (1.2) closes the original when it is collected, which deletes that
+    # folder: keep the original alive as long as the copy.
+    vec.rampnet_original = markov
     vec.venv.reset(seed=seed)  # SB3's VecEnv.seed() does not reach SuperSuit's envs
     monitored = VecMonitor(TimeLimitEnds(vec))
     return VecNormalize(monitored, norm_obs=False, norm_reward=True, gamma=gamma)

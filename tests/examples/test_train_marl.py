@@ -160,7 +160,7 @@ def test_residual_training_writes_its_settings(residual: Path) -> None:
     assert model.observation_space.shape == (11,)
     assert (model.action_space.low[0], model.action_space.high[0]) == (-1.0, 1.0)
     weights = next(model.policy.action_net.parameters())
-    assert float(weights.abs().max()) > 0  # trained away from the zero start
+    assert float(weights.detach().abs().max()) > 0  # trained away from the zero start
 
 
 def test_residual_policy_runs_in_compare_as_alinea_plus_its_action(
@@ -175,7 +175,8 @@ def test_residual_policy_runs_in_compare_as_alinea_plus_its_action(
     scales = ObservationScales.for_scenario(scenario)
     control = scenario.control
     ks = [k for k, element in ts.index if element == "meter" and k >= 0]
-    assert ks == [0, 1, 2, 3, 4] and set(ts.xs("meter", level="element")["source"]) == {"policy"}
+    assert ks == [0, 1, 2, 3, 4]
+    assert {ts.loc[(k, "meter"), "source"] for k in ks} == {"policy"}
     for k in ks:
         station, ramp = ts.loc[(k - 1, "station")], ts.loc[(k - 1, "meter")]
         speed = station["speed_m_s"] / scales.speed_m_s[0]
