@@ -1,7 +1,15 @@
-"""Parameter-shared PPO on the ramp-metering ParallelEnv (issue 8, MARL).
+"""Parameter-shared PPO on the ramp-metering ParallelEnv (issue 8, MARL; RLlib: issue 17).
 
 Every meter is one agent of :class:`sim.ramp_env.RampMeteringEnv`, and all agents share one
-Stable-Baselines3 PPO policy: SuperSuit turns the ParallelEnv into a vector env with one slot per
+PPO policy. ``--trainer rllib`` trains it with RLlib on Ray, ``--runners`` environment runners in
+parallel, one SUMO each (``examples/marl_rllib.py``, whose docstring says what it writes; the
+policy is the checkpoint folder ``OUT/policy``)::
+
+    python examples/train_marl.py --trainer rllib --scenario glendale --action residual \
+        --runners 2 --budget-s 3600 --out results/rllib_glendale
+
+The rest of this docstring is the default ``--trainer sb3``: one Stable-Baselines3 PPO in this
+process. SuperSuit turns the ParallelEnv into a vector env with one slot per
 agent (``pettingzoo_env_to_vec_env_v1``) and hands it to SB3 (``concat_vec_envs_v1``)::
 
     python examples/train_marl.py --scenario corridor:3 --timesteps 6000 --out results/marl
@@ -299,6 +307,15 @@ def _parse_args(argv: list[str] | None) -> argparse.Namespace:
         type=float,
         help="training wall-time budget (s): stop at whole episodes within it",
     )
+    parser.add_argument("--trainer", default="sb3", choices=["sb3", "rllib"],
+                        help="sb3: Stable-Baselines3 PPO in this process; rllib: RLlib PPO "
+                        "with --runners environment runners on Ray (marl_rllib.py)")  # fmt: skip
+    parser.add_argument("--runners", type=int, default=2,
+                        help="rllib: environment runners, one SUMO each")  # fmt: skip
+    parser.add_argument("--iterations", type=int, default=1000,
+                        help="rllib: training iterations (--runners episodes each)")  # fmt: skip
+    parser.add_argument("--ray-address", help="rllib: a Ray cluster (ray://HOST:PORT; default: "
+                        "RAY_ADDRESS, else a local Ray of --runners CPUs)")  # fmt: skip
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     return parser.parse_args(argv)
 
@@ -340,9 +357,11 @@ def main(argv: list[str] | None = None) -> int:
     if args.budget_s is not None and not args.budget_s > 0:
         raise SystemExit(f"--budget-s must be > 0 s, got {args.budget_s}")
     actions = action_settings(args)
+    args.out.mkdir(parents=True, exist_ok=True)
+    if args.trainer == "rllib":
+        return _main_rllib(args, actions, argv)
     if not actions.residual and args.start is None:
         args.start = "open"  # recorded in training.json as before
-    args.out.mkdir(parents=True, exist_ok=True)
     torch.set_num_threads(1)  # a small MLP; SUMO runs in this process between updates
     set_random_seed(args.seed)
     vec = make_vec_env(args.scenario, reward=args.reward, seed=args.seed, gamma=args.gamma,
@@ -398,6 +417,46 @@ def main(argv: list[str] | None = None) -> int:
     (args.out / "training.json").write_text(json.dumps(info, indent=2))
     print(f"{model.num_timesteps} timesteps, {log.episodes} episodes in {wall_s:.0f} s -> "
           f"{args.out / 'policy.zip'}")  # fmt: skip
+    return 0
+
+
+def _main_rllib(args: argparse.Namespace, actions: ActionSettings, argv: list[str] | None) -> int:
+    """``--trainer rllib``: train with :func:`marl_rllib.train`, write the settings and
+    ``training.json``."""
+    if args.start is not None:
+        raise SystemExit(f"--start {args.start} is for --trainer sb3: an RLlib policy acts in "
+                         "[-1, 1], its mean 0 the middle of the rate range or ALINEA")  # fmt: skip
+    if args.runners < 1 or args.iterations < 0:
+        raise SystemExit(f"--runners must be >= 1 and --iterations >= 0, got {args.runners} "
+                         f"and {args.iterations}")  # fmt: skip
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    import marl_rllib
+
+    env_kwargs: dict[str, Any] = {
+        "reward": args.reward, "observation": args.observation,
+        "duration_s": args.duration, "burn_in_s": args.burn_in,
+    }  # fmt: skip
+    if actions.residual:
+        env_kwargs.update(action="residual", residual_scale_veh_h=actions.residual_scale_veh_h)
+    env_kwargs = {k: v for k, v in env_kwargs.items() if v is not None}
+    info = marl_rllib.train(args, env_kwargs)
+    policy = args.out / "policy"
+    PolicySettings(
+        action=actions.mode,
+        residual_scale_veh_h=actions.residual_scale_veh_h,
+        observation=args.observation,
+        reward=args.reward,
+        scenario=args.scenario,
+    ).write(settings_path(policy))
+    settings = {k: str(v) if isinstance(v, Path) else v for k, v in vars(args).items()}
+    info.update({
+        "scenario": args.scenario, "settings": settings, "budget_s": args.budget_s,
+        "policy_settings": str(settings_path(policy)), "python": platform.python_version(),
+        "torch": torch.__version__, "argv": sys.argv[1:] if argv is None else list(argv),
+    })  # fmt: skip
+    (args.out / "training.json").write_text(json.dumps(info, indent=2))
+    print(f"{info['iterations']} iterations, {info['episodes']} episodes in "
+          f"{info['train_wall_s']:.0f} s -> {policy}")  # fmt: skip
     return 0
 
 

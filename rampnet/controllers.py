@@ -6,8 +6,9 @@ limit per meter comes from the scenario's ``queue_limit_veh``; or an MPC: ``sind
 a SINDYc model) or ``dmd-mpc`` (one QP on a DMDc model), with the model file after a colon
 (``sindyc-mpc:model.json``) or, without one, a model that ``rampnet compare`` identifies first
 from ALINEA runs on training seeds. MPC controllers fall back to ALINEA (with ``+q``, ALINEA with
-queue override) for any step whose solve fails. ``policy:PATH`` runs a Stable-Baselines3 policy
-trained on the ParallelEnv (:mod:`rampnet.policy_controller`, needs the ``marl`` extra).
+queue override) for any step whose solve fails. ``policy:PATH`` runs a policy trained on the
+ParallelEnv, a Stable-Baselines3 zip or an RLlib checkpoint folder
+(:mod:`rampnet.policy_controller`; needs the ``marl`` extra, RLlib also the ``scale`` extra).
 ``hero`` (HERO: ALINEA with queue control, coordinated along each freeway's chain of ramps) and
 ``metaline`` (METALINE: ALINEA with gain matrices over all stations) are network laws; a TOML file
 after the colon sets HERO's parameters (``hero:params.toml``, the fields of
@@ -165,9 +166,10 @@ class ControllerSpec:
             return cls(label=label, law=name, queue_override=override, model_path=model,
                        mpc_preset=preset if at else None)  # fmt: skip
         if name == _POLICY:
-            if override or not (arg and Path(arg).is_file()):
-                raise ConfigError(f"controller {label!r}: needs an existing policy file, "
-                                  f"'policy:PATH' (and takes no '+q')")  # fmt: skip
+            if override or not (arg and (Path(arg).is_file() or Path(arg).is_dir())):
+                raise ConfigError(f"controller {label!r}: needs an existing policy, "
+                                  f"'policy:PATH' (a Stable-Baselines3 zip or an RLlib "
+                                  f"checkpoint folder; and takes no '+q')")  # fmt: skip
             return cls(label=label, law=name, model_path=Path(arg))
         if name in NETWORK_LAWS:
             if override and name == "hero":

@@ -1,8 +1,11 @@
 """A trained policy as a controller: ``policy:PATH`` in ``rampnet compare``.
 
-The policy is a Stable-Baselines3 PPO zip trained on :class:`~sim.ramp_env.RampMeteringEnv` with
-one set of parameters shared by every meter (``examples/train_marl.py``). The trainer writes the
-environment's options beside the zip (``policy.zip`` → ``policy.json``, :class:`PolicySettings`):
+The policy is a Stable-Baselines3 PPO zip or an RLlib PPO checkpoint folder (its module
+``shared``, :mod:`rampnet.rllib_policy`) trained on :class:`~sim.ramp_env.RampMeteringEnv` with
+one set of parameters shared by every meter (``examples/train_marl.py --trainer sb3|rllib``); an
+RLlib policy acts in [−1, 1], mapped like a zip's box. The trainer writes the environment's
+options beside the policy (``policy.zip`` or ``policy/`` → ``policy.json``,
+:class:`PolicySettings`):
 action mode, residual scale, observation layout, reward and scenario; without that file the
 policy is taken to be a ``rate`` policy on ``local`` observations (what older zips are).
 
@@ -19,8 +22,8 @@ deterministic action (its mean) becomes a rate:
 
 Every rate's source is ``policy``.
 
-Stable-Baselines3 and torch come with the ``marl`` extra (``pip install 'rampnet[marl]'``);
-they are imported only when a policy is loaded.
+Stable-Baselines3 and torch come with the ``marl`` extra (``pip install 'rampnet[marl]'``), RLlib
+with the ``scale`` extra; they are imported only when a policy is loaded.
 """
 
 from __future__ import annotations
@@ -37,6 +40,7 @@ from gymnasium import spaces
 from agents.baseline import alinea_baseline
 from common.errors import ConfigError
 from common.scenario import Scenario
+from rampnet.rllib_policy import RllibPolicy
 from rampnet.step_controllers import StepController, StepDecision
 from sim.actions import DEFAULT_RESIDUAL_SCALE_VEH_H, ActionSettings, ResidualActions
 from sim.measurement import IntervalMeasurement
@@ -59,7 +63,8 @@ RESIDUAL_BOX = spaces.Box(-1.0, 1.0, shape=(1,), dtype=np.float32)
 
 
 def settings_path(policy_path: Path) -> Path:
-    """The settings file of a policy zip: same folder and name, suffix ``.json``."""
+    """The settings file of a policy: beside it, its name with suffix ``.json`` (a zip
+    ``OUT/policy.zip`` or an RLlib checkpoint folder ``OUT/policy``: ``OUT/policy.json``)."""
     return Path(policy_path).with_suffix(".json")
 
 
@@ -229,8 +234,9 @@ class PolicyController(StepController):
     ----------
     scenario : Scenario
     path : Path
-        Stable-Baselines3 PPO zip (see :func:`load_policy`), with its settings file beside it
-        when it was trained with other options than ``rate`` and ``local``.
+        Stable-Baselines3 PPO zip (see :func:`load_policy`) or RLlib checkpoint folder
+        (:class:`rampnet.rllib_policy.RllibPolicy`), with its settings file beside it when it
+        was trained with other options than ``rate`` and ``local``.
 
     Raises
     ------
@@ -241,16 +247,21 @@ class PolicyController(StepController):
 
     def __init__(self, scenario: Scenario, path: Path) -> None:
         self.settings = PolicySettings.read(path)
-        self._model = load_policy(path, self.settings)
-        import torch  # there once Stable-Baselines3 is
+        self._rllib: RllibPolicy | None = None
+        if Path(path).is_dir():
+            self._rllib = _load_rllib(path, self.settings)
+            self._action_box = (-1.0, 1.0)  # the box the RLlib trainer's env maps from
+        else:
+            self._model = load_policy(path, self.settings)
+            import torch  # there once Stable-Baselines3 is
 
-        torch.set_num_threads(1)  # a small MLP per step; one compare worker per core
+            torch.set_num_threads(1)  # a small MLP per step; one compare worker per core
+            space = self._model.action_space
+            self._action_box = (float(space.low[0]), float(space.high[0]))
         self.scenario = scenario
         self._scales = ObservationScales.for_scenario(
             scenario, observation=self.settings.observation
         )
-        space = self._model.action_space
-        self._action_box = (float(space.low[0]), float(space.high[0]))
         self._residual = _residual_actions(scenario, self.settings)
 
     def actions(self, observations: np.ndarray) -> np.ndarray:
@@ -260,6 +271,8 @@ class PolicyController(StepController):
         ----------
         observations : ndarray, shape (m, 6) or (m, 11)
         """
+        if self._rllib is not None:
+            return self._rllib.actions(observations)
         import torch
 
         policy = self._model.policy
@@ -304,6 +317,18 @@ class PolicyController(StepController):
                 bound = float(np.clip(actions[i], -1.0, 1.0))
                 notes.append((meter.id, f"policy residual {actions[i]:.3f} clipped to {bound:g}"))
         return StepDecision(rates, (POLICY_SOURCE,) * len(rates), tuple(notes))
+
+
+def _load_rllib(path: Path, settings: PolicySettings) -> RllibPolicy:
+    """The RLlib checkpoint in folder ``path``, its observation checked against ``settings``."""
+    policy = RllibPolicy(path)
+    expected = agent_observation_space(settings.observation)
+    if policy.observation_shape != expected.shape:
+        raise ConfigError(
+            f"policy {str(path)!r} observes shape {policy.observation_shape}, not the agents' "
+            f"{expected.shape} (observation {settings.observation!r})"
+        )
+    return policy
 
 
 def _residual_actions(scenario: Scenario, settings: PolicySettings) -> ResidualActions | None:
