@@ -13,10 +13,8 @@ its bias to (0, ``--log-std-init``): the untrained policy's mean is 0 (mid-range
 ``--action residual`` exactly ALINEA) and it explores with std exp(log_std_init).
 
 Episodes run on SUMO seeds ``--seed`` + 1 + 1000 × runner index + episode, disjoint from the
-evaluation seeds (1–10) for ``--seed`` ≥ 10. One training iteration samples one window of
-control steps per runner (``rollout_fragment_length`` = the window's steps, episodes carried
-across iterations: an iteration's steps are one episode's, in two parts where a reset falls in
-it). Written into ``--out``: ``policy/`` (the RLlib
+evaluation seeds (1–10) for ``--seed`` ≥ 10. One training iteration samples one whole episode
+per runner (``batch_mode = complete_episodes``, no sample timeout). Written into ``--out``: ``policy/`` (the RLlib
 checkpoint; ``policy:OUT/policy`` runs it), ``policy.json`` (what it observes and how it acts),
 ``training_log.csv`` (one row per iteration: episodes and env steps so far, wall time, mean /
 min / max episode return), ``training_seeds.csv`` (runner and SUMO seed of every episode
@@ -134,10 +132,8 @@ def train(args: argparse.Namespace, env_kwargs: dict[str, Any]) -> dict[str, Any
             num_envs_per_env_runner=1,
             num_cpus_per_env_runner=1,
             rollout_fragment_length=steps,
-            # An episode of glendale takes minutes: episodes run on across sample calls (one
-            # window of steps per runner per iteration), and no sample call times out.
-            batch_mode="truncate_episodes",
-            sample_timeout_s=None,
+            batch_mode="complete_episodes",
+            sample_timeout_s=None,  # a glendale episode takes minutes, past RLlib's 60 s
         )  # fmt: skip
         .multi_agent(
             policies={SHARED_MODULE}, policy_mapping_fn=lambda agent_id, *a, **k: SHARED_MODULE

@@ -313,7 +313,7 @@ def _parse_args(argv: list[str] | None) -> argparse.Namespace:
     parser.add_argument("--runners", type=int, default=2,
                         help="rllib: environment runners, one SUMO each")  # fmt: skip
     parser.add_argument("--iterations", type=int, default=1000,
-                        help="rllib: iterations (one window of steps per runner)")  # fmt: skip
+                        help="rllib: iterations (one episode per runner)")  # fmt: skip
     parser.add_argument("--ray-address", help="rllib: a Ray cluster (ray://HOST:PORT; default: "
                         "RAY_ADDRESS, else a local Ray of --runners CPUs)")  # fmt: skip
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
