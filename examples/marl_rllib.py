@@ -17,9 +17,9 @@ evaluation seeds (1–10) for ``--seed`` ≥ 10. One training iteration samples 
 per runner (``batch_mode = complete_episodes``, no sample timeout). Written into ``--out``:
 ``policy/`` (the RLlib checkpoint; ``policy:OUT/policy`` runs it), ``policy.json`` (what it
 observes and how it acts), ``training_log.csv`` (one row per iteration: episodes and env steps
-so far, wall time, mean / min / max episode return), ``training_seeds.csv`` (runner and SUMO seed of every episode
-started, the last one per runner possibly unfinished), ``training_curve.png`` and
-``training.json``.
+so far, wall time, mean / min / max episode return), ``training_seeds.csv`` (runner and SUMO
+seed of every episode started, the last one per runner possibly unfinished),
+``training_curve.png`` and ``training.json``.
 """
 
 from __future__ import annotations
