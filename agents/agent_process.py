@@ -27,7 +27,15 @@ from agents.laws import ControlLaw, Decision, LocalMeasurement
 from common.errors import ConfigError, ProtocolError, RampnetError
 from common.rates import RateBounds
 from common.scenario import Scenario
-from common.wire.bus import BRIDGE_GRACE_S, BusConfig, Inbox, Outbox, Presence, RejectLog
+from common.wire.bus import (
+    BRIDGE_GRACE_S,
+    BusConfig,
+    Inbox,
+    Outbox,
+    Presence,
+    RejectLog,
+    on_the_bus,
+)
 from common.wire.faults import FaultInjector, FaultSpec
 from common.wire.protocol import Applied, Codec, EndOfRun, Plan, RampMeasurement, Source
 from networks import ScenarioRef
@@ -360,7 +368,7 @@ def run_agent(
     deadline: float | None = None
     received_at = 0.0
     bridge_gone_at: float | None = None
-    seen_bridge = False
+    seen_bridge = cut_off = False
     with bus.open() as session:
         subscribers = [
             session.declare_subscriber(
@@ -395,6 +403,12 @@ def run_agent(
                     reply(None, "no plan before the deadline")
                     continue
                 if bridge_gone_at is not None and now - bridge_gone_at > config.bridge_grace_s:
+                    if not on_the_bus(session):  # our own link is down: wait for it
+                        if not cut_off:
+                            log.warning("agent %s: cut off from the bus, waiting for the link",
+                                        config.meter_id)  # fmt: skip
+                        cut_off, bridge_gone_at = True, now
+                        continue
                     core.stats.exit_reason = "bridge gone"
                     log.warning(
                         "agent %s: bridge gone for %.0f s, exiting",
@@ -412,6 +426,7 @@ def run_agent(
                     if bridges.update(item):
                         seen_bridge = seen_bridge or bool(bridges.up)
                         bridge_gone_at = None if bridges.up or not seen_bridge else time.monotonic()
+                        cut_off = cut_off and not bridges.up
                     if deadline is not None and not coordinators.up:
                         reply(None, "coordinator gone")
                     continue

@@ -43,7 +43,7 @@ import secrets
 import shutil
 import threading
 import time
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -53,7 +53,7 @@ import numpy as np
 from common.configfile import write_config
 from common.errors import ConfigError, ProtocolError, RampnetError
 from common.scenario import Scenario
-from common.wire.bus import BusConfig, Inbox, InboxItem, Outbox, Presence, RejectLog
+from common.wire.bus import BusConfig, Inbox, InboxItem, Outbox, Presence, RejectLog, on_the_bus
 from common.wire.faults import FaultInjector, FaultSpec
 from common.wire.protocol import Codec, EndOfRun, NetworkState, Plan
 from coordinator.config import CoordinatorConfig
@@ -480,7 +480,8 @@ def run_coordinator(
                  config.planner)  # fmt: skip
         try:
             exit_reason = _serve(coordinator, inbox, codec, outbox, keys.plan,
-                                 Presence(keys, "bridge"), rejected)  # fmt: skip
+                                 Presence(keys, "bridge"), rejected,
+                                 lambda: on_the_bus(session))  # fmt: skip
         finally:
             counters = {"rejected": dict(rejected.counts), "sent": dict(outbox.sent),
                         "dropped": dict(outbox.dropped)}  # fmt: skip
@@ -499,13 +500,24 @@ def _serve(
     plan_key: str,
     bridges: Presence,
     rejected: RejectLog,
+    connected: Callable[[], bool],
 ) -> str:
-    """Answer every network state until the run ends; the exit reason."""
+    """Answer every network state until the run ends; the exit reason.
+
+    The bridge counts as gone after ``bridge_grace_s`` without its token while ``connected()``
+    (on the bus); cut off from the bus, the coordinator waits for its link.
+    """
     grace_s = coordinator.config.bridge_grace_s
     bridge_gone_at: float | None = None
+    cut_off = False
     while True:
         coordinator.take_fit()
         if bridge_gone_at is not None and time.monotonic() - bridge_gone_at > grace_s:
+            if not connected():
+                if not cut_off:
+                    log.warning("coordinator: cut off from the bus, waiting for the link")
+                cut_off, bridge_gone_at = True, time.monotonic()
+                continue
             log.warning("coordinator: bridge gone for %.0f s, exiting", grace_s)
             return "bridge gone"
         item = inbox.get(0.5)
@@ -514,6 +526,7 @@ def _serve(
         if item.channel == "alive":
             bridges.update(item)
             bridge_gone_at = None if bridges.up else time.monotonic()
+            cut_off = cut_off and not bridges.up
             continue
         try:
             message = _decode(item, codec, coordinator.scenario)

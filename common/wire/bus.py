@@ -35,12 +35,25 @@ __all__ = [
     "Presence",
     "RejectLog",
     "free_tcp_endpoint",
+    "on_the_bus",
 ]
 
 Mode = Literal["peer", "client", "router"]
 
-#: How long agents and the coordinator wait for a bridge that went away before exiting (s).
+#: How long agents and the coordinator wait for a bridge that went away before exiting (s),
+#: counted while they are on the bus (:func:`on_the_bus`): a process cut off from every router
+#: and peer sees every token vanish, the bridge's with them, and waits for its link instead.
 BRIDGE_GRACE_S = 30.0
+
+
+def on_the_bus(session: zenoh.Session) -> bool:
+    """Whether ``session`` is connected to at least one router or peer.
+
+    A process whose link is down sees the bridge's liveliness token go like everyone else's;
+    this tells that apart from a bridge that is gone while the bus is there.
+    """
+    info = session.info
+    return bool(list(info.routers_zid()) or list(info.peers_zid()))
 
 
 def free_tcp_endpoint(host: str = "127.0.0.1") -> str:

@@ -53,7 +53,7 @@ from netns import Hosts, can_make_namespaces, cleanup_stale  # noqa: E402
 
 from common.errors import BusError, ConfigError, SimulationError  # noqa: E402
 from common.scenario import Scenario  # noqa: E402
-from common.wire.bus import BusConfig  # noqa: E402
+from common.wire.bus import BRIDGE_GRACE_S, BusConfig  # noqa: E402
 from networks import load_scenario  # noqa: E402
 from rampnet.child_configs import ChildFile, child_configs, write_child_configs  # noqa: E402
 from rampnet.children import Children  # noqa: E402
@@ -185,6 +185,7 @@ def run_case(
     *,
     seed: int = 1,
     pace_s: float = 1.0,
+    bridge_grace_s: float = BRIDGE_GRACE_S,
     baseline_tts_veh_h: float | None = None,
     timeout_s: float = 900.0,
 ) -> CaseRun:
@@ -203,6 +204,8 @@ def run_case(
         SUMO seed.
     pace_s : float
         Least wall time per control step (s), so that wall-clock faults span steps.
+    bridge_grace_s : float
+        How long agents and coordinator wait, on the bus, for a bridge whose token is gone (s).
     baseline_tts_veh_h : float, optional
         TTS of the fault-free run for the report (None: this is the fault-free run, compared
         with itself).
@@ -218,7 +221,8 @@ def run_case(
     (out / "logs").mkdir(exist_ok=True)
     meters = scenario.meter_ids
     names = ["router", "bridge", "coord", *(f"agent{i + 1}" for i in range(len(meters)))]
-    config = LaunchConfig(spec, seed=seed, pace_s=pace_s, fault_report=True)
+    config = LaunchConfig(spec, seed=seed, pace_s=pace_s, fault_report=True,
+                          bridge_grace_s=bridge_grace_s)  # fmt: skip
     key = secrets.token_bytes(32)
     env = {**os.environ, "RAMPNET_KEY": key.hex(), "PYTHONUNBUFFERED": "1"}
     started = time.perf_counter()
@@ -314,6 +318,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--duration", type=float, help="analysis window (s)")
     parser.add_argument("--burn-in", type=float, help="burn-in (s)")
     parser.add_argument("--pace", type=float, default=2.0, help="least wall s per step")
+    parser.add_argument("--bridge-grace", type=float, default=BRIDGE_GRACE_S,
+                        help="agents' and coordinator's wait for a gone bridge (s)")  # fmt: skip
     parser.add_argument("--cases", help="comma-separated case names (default: all)")
     parser.add_argument("--out", type=Path, required=True)
     parser.add_argument("--tabulate-only", action="store_true",
@@ -366,7 +372,8 @@ def main(argv: list[str] | None = None) -> int:
                 runs.append(load_case_run(case, args.out / case.slug))
             continue
         run = run_case(scenario, spec, case, args.out / case.slug, seed=args.seed,
-                       pace_s=args.pace, baseline_tts_veh_h=baseline)  # fmt: skip
+                       pace_s=args.pace, bridge_grace_s=args.bridge_grace,
+                       baseline_tts_veh_h=baseline)  # fmt: skip
         load.append(os.getloadavg()[0])
         if case.kind == "none":
             baseline = run.report["tts_veh_h"]

@@ -166,7 +166,7 @@ def matrix(tmp_path_factory: pytest.TempPathFactory) -> Path:
     out = tmp_path_factory.mktemp("hosts")
     subprocess.run(
         [sys.executable, str(_HOSTS / "run_hosts.py"), "--scenario", "single",
-         "--duration", "1800", "--burn-in", "360", "--pace", "1.5",
+         "--duration", "1800", "--burn-in", "360", "--pace", "2.5", "--bridge-grace", "2",
          "--cases", "coordinator link cut,router restart", "--out", str(out)],
         check=True, timeout=600,
     )  # fmt: skip
@@ -207,6 +207,13 @@ def test_coordinator_link_cut_falls_back_then_plans_again(matrix: Path) -> None:
     assert after > 0 and planned == after  # the MPC plans every step again after the restore
     events = json.loads((matrix / "machine.json").read_text())["events"]["coordinator link cut"]
     assert [e["event"] for e in events] == ["coord link down", "coord link up"]
+    # The cut (6 steps at >= 2.5 s) outlasts Zenoh's 10 s lease plus the 2 s bridge grace: cut
+    # off from the bus, the coordinator took the bridge's vanished token for its own link's
+    # loss and waited for the link, instead of exiting as if the bridge were gone.
+    down_s = events[1]["wall_s"] - events[0]["wall_s"]
+    log = (matrix / "coordinator_link_cut" / "logs" / "coordinator.log").read_text()
+    assert down_s > 12.0 and "cut off from the bus, waiting for the link" in log
+    assert "bridge gone" not in log
 
 
 @needs_namespaces
