@@ -67,7 +67,7 @@ class RllibRampEnv(MultiAgentEnv):
 
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
-    ) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+    ) -> tuple[Any, Any]:
         # Our own seed chain (RLlib's seed argument is ignored): disjoint per runner.
         sumo_seed = self._seed + self._episodes
         obs, infos = self.env.reset(seed=sumo_seed, options=options)
@@ -78,7 +78,7 @@ class RllibRampEnv(MultiAgentEnv):
         self.agents = list(self.env.agents)
         return obs, infos
 
-    def step(self, action_dict: dict[str, np.ndarray]) -> tuple[dict, dict, dict, dict, dict]:
+    def step(self, action_dict: dict[Any, Any]) -> tuple[Any, Any, Any, Any, Any]:
         actions = {}
         for agent, action in action_dict.items():
             space = self.env.action_space(agent)

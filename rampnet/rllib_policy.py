@@ -57,14 +57,16 @@ class RllibPolicy:
                               f"(pip install 'rampnet[scale,marl]'): {exc}") from None  # fmt: skip
         torch.set_num_threads(1)
         try:
-            self._module: Any = RLModule.from_checkpoint(str(path / RLLIB_MODULE_PATH))
+            module: Any = RLModule.from_checkpoint(str(path / RLLIB_MODULE_PATH))
         except Exception as exc:  # noqa: BLE001 - RLlib raises many kinds for a bad checkpoint
             raise ConfigError(f"{str(path)!r}: the RLlib module cannot be loaded: "
                               f"{type(exc).__name__}: {exc}") from None  # fmt: skip
-        self._module.eval()
+        module.eval()  # a torch module: inference mode
+        self._module = module
         self._obs_key = Columns.OBS
         space = self._module.observation_space
-        self.observation_shape: tuple[int, ...] = tuple(space.shape) if space is not None else ()
+        shape = getattr(space, "shape", None)
+        self.observation_shape: tuple[int, ...] = tuple(shape) if shape is not None else ()
 
     def actions(self, observations: np.ndarray) -> np.ndarray:
         """Deterministic actions, shape (m,), in [-1, 1] (the Gaussian's means, clipped).
