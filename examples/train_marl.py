@@ -342,6 +342,17 @@ def action_settings(args: argparse.Namespace) -> ActionSettings:
         raise SystemExit(f"--residual-scale {scale:g}: {exc}") from None
 
 
+def write_settings(args: argparse.Namespace, actions: ActionSettings, policy: Path) -> None:
+    """Write what the policy at ``policy`` was trained with beside it (``policy.json``)."""
+    PolicySettings(
+        action=actions.mode,
+        residual_scale_veh_h=actions.residual_scale_veh_h,
+        observation=args.observation,
+        reward=args.reward,
+        scenario=args.scenario,
+    ).write(settings_path(policy))
+
+
 def zero_action_mean(model: PPO) -> None:
     """Zero the weights and bias of the policy's last mean layer (``action_net``), so that its
     mean action is exactly 0 for every observation until the first update (a residual policy
@@ -390,13 +401,7 @@ def main(argv: list[str] | None = None) -> int:
                 progress_bar=not args.no_progress)  # fmt: skip
     wall_s = time.perf_counter() - started
     model.save(args.out / "policy.zip")
-    PolicySettings(
-        action=actions.mode,
-        residual_scale_veh_h=actions.residual_scale_veh_h,
-        observation=args.observation,
-        reward=args.reward,
-        scenario=args.scenario,
-    ).write(settings_path(args.out / "policy.zip"))
+    write_settings(args, actions, args.out / "policy.zip")
     vec.close()
     settings = {k: str(v) if isinstance(v, Path) else v for k, v in vars(args).items()}
     info = {
@@ -441,13 +446,7 @@ def _main_rllib(args: argparse.Namespace, actions: ActionSettings, argv: list[st
     env_kwargs = {k: v for k, v in env_kwargs.items() if v is not None}
     info = marl_rllib.train(args, env_kwargs)
     policy = args.out / "policy"
-    PolicySettings(
-        action=actions.mode,
-        residual_scale_veh_h=actions.residual_scale_veh_h,
-        observation=args.observation,
-        reward=args.reward,
-        scenario=args.scenario,
-    ).write(settings_path(policy))
+    write_settings(args, actions, policy)
     settings = {k: str(v) if isinstance(v, Path) else v for k, v in vars(args).items()}
     info.update({
         "scenario": args.scenario, "settings": settings, "budget_s": args.budget_s,
