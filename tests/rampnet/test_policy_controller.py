@@ -94,7 +94,7 @@ def test_spec_parse_and_errors(policy_file: Path, tmp_path: Path) -> None:
     spec = ControllerSpec.parse(f"policy:{policy_file}")
     assert spec.law == "policy" and spec.model_path == policy_file and not spec.is_mpc
     for bad in ["policy", f"policy:{tmp_path / 'missing.zip'}", f"policy:{policy_file}+q"]:
-        with pytest.raises(ConfigError, match="needs an existing policy file"):
+        with pytest.raises(ConfigError, match="needs an existing policy"):
             ControllerSpec.parse(bad)
 
 
