@@ -148,6 +148,7 @@ def train(args: argparse.Namespace, env_kwargs: dict[str, Any]) -> dict[str, Any
         )  # fmt: skip
         .learners(num_learners=0)
         .resources(num_cpus_for_main_process=0)
+        .reporting(metrics_num_episodes_for_smoothing=max(1, args.runners))  # per iteration
         .debugging(seed=args.seed)
     )
     algo = config.build_algo()
@@ -180,6 +181,8 @@ def train(args: argparse.Namespace, env_kwargs: dict[str, Any]) -> dict[str, Any
             writer.writerow(row)
             fh.flush()
             rows.append(row)
+            # a checkpoint every iteration: a run cut off keeps what it learned so far
+            algo.save_to_path(str((args.out / "policy").resolve()))
             if not args.no_progress:
                 print(f"iteration {row['iteration']}: {row['episodes']} episodes, return "
                       f"{row['return_mean']:.1f}, {row['wall_s']:.0f} s", flush=True)  # fmt: skip

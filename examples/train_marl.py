@@ -444,9 +444,9 @@ def _main_rllib(args: argparse.Namespace, actions: ActionSettings, argv: list[st
     if actions.residual:
         env_kwargs.update(action="residual", residual_scale_veh_h=actions.residual_scale_veh_h)
     env_kwargs = {k: v for k, v in env_kwargs.items() if v is not None}
-    info = marl_rllib.train(args, env_kwargs)
     policy = args.out / "policy"
-    write_settings(args, actions, policy)
+    write_settings(args, actions, policy)  # first: the checkpoint of every iteration needs it
+    info = marl_rllib.train(args, env_kwargs)
     settings = {k: str(v) if isinstance(v, Path) else v for k, v in vars(args).items()}
     info.update({
         "scenario": args.scenario, "settings": settings, "budget_s": args.budget_s,
