@@ -9,6 +9,10 @@ signed when the deployment has a key), else its local rate; and it publishes wha
 where it came from (``local``, or the source the plan gives for its meter: ``mpc``, ``metaline``,
 ``hero-master`` …).
 
+An agent given a state law (a trained policy, :mod:`agents.state_law`) waits instead for the
+bridge's network state of step ``k``, for as long as it would wait for a plan, and applies the
+rate the law sets from it (source ``policy``), else its local rate.
+
 Invalid messages are counted by reason and logged, never raised out of the loop.
 """
 
@@ -24,6 +28,7 @@ from pathlib import Path
 
 from agents.law_spec import LawSpec
 from agents.laws import ControlLaw, Decision, LocalMeasurement
+from agents.state_law import StateDecision, StateLaw
 from common.errors import ConfigError, ProtocolError, RampnetError
 from common.rates import RateBounds
 from common.scenario import Scenario
@@ -37,7 +42,15 @@ from common.wire.bus import (
     on_the_bus,
 )
 from common.wire.faults import FaultInjector, FaultSpec
-from common.wire.protocol import Applied, Codec, EndOfRun, Plan, RampMeasurement, Source
+from common.wire.protocol import (
+    Applied,
+    Codec,
+    EndOfRun,
+    NetworkState,
+    Plan,
+    RampMeasurement,
+    Source,
+)
 from networks import ScenarioRef
 
 __all__ = ["AgentConfig", "AgentCore", "AgentProcessConfig", "AgentStats", "run_agent"]
@@ -64,6 +77,11 @@ class AgentConfig:
         a bridge that comes back within it is served as before.
     target_pct : float, optional
         Its station's target occupancy (%) instead of the scenario's ô (per-station targets).
+    policy_path : Path, optional
+        A trained policy (``policy:PATH``: a Stable-Baselines3 zip or an RLlib checkpoint
+        folder) the agent runs on the network state as its law, ``law`` its fallback; the
+        ``rampnet agent`` command builds it (:mod:`rampnet.policy_state_law`). Not with
+        ``expect_plans``.
     """
 
     meter_id: str
@@ -72,8 +90,14 @@ class AgentConfig:
     plan_timeout_s: float = 1.0
     bridge_grace_s: float = BRIDGE_GRACE_S
     target_pct: float | None = None
+    policy_path: Path | None = None
 
     def __post_init__(self) -> None:
+        if self.policy_path is not None and self.expect_plans:
+            raise ConfigError(
+                f"agent {self.meter_id!r}: a policy agent ({str(self.policy_path)!r}) runs its "
+                f"own law on the network state and takes no coordinator plans"
+            )
         if self.target_pct is not None and not 0.0 < self.target_pct < 100.0:
             raise ConfigError(f"target_pct must be in (0, 100) %, got {self.target_pct!r}")
         if not 0.0 < self.plan_timeout_s <= 600.0:
@@ -289,8 +313,15 @@ class AgentCore:
         """A plan for the open step that arrived before its measurement."""
         return self._early.pop(self.current.k, None) if self.current is not None else None
 
-    def answer(self, plan: Plan | None, plan_wait_s: float = 0.0, why: str = "") -> Applied:
-        """The applied message for the open step: the plan's rate if given (and ok), else local."""
+    def answer(
+        self,
+        plan: Plan | None,
+        plan_wait_s: float = 0.0,
+        why: str = "",
+        decided: StateDecision | None = None,
+    ) -> Applied:
+        """The applied message for the open step: the plan's rate if given (and ok), else the
+        state law's ``decided`` rate if given, else local."""
         if self.current is None or self.local is None:
             raise RuntimeError("AgentCore.answer called before any measurement")
         m, local = self.current, self.local
@@ -300,6 +331,9 @@ class AgentCore:
         source: Source
         if planned is not None and planned_by is not None:
             rate, source = planned, planned_by
+            self.stats.plan_wait_s.append(plan_wait_s)
+        elif decided is not None:
+            rate, source, note = decided.rate_veh_h, decided.source, decided.note
             self.stats.plan_wait_s.append(plan_wait_s)
         else:
             rate, source = local.rate_veh_h, "local"
@@ -333,6 +367,7 @@ def run_agent(
     key: bytes | None = None,
     faults: FaultSpec | None = None,
     stats_path: Path | None = None,
+    state_law: StateLaw | None = None,
 ) -> AgentStats:
     """Run one agent on the bus until the bridge ends the run (or goes away for good).
 
@@ -347,11 +382,19 @@ def run_agent(
         Faults to inject into what this agent publishes.
     stats_path : Path, optional
         Where to write the run's :class:`AgentStats` as JSON (at exit).
+    state_law : StateLaw, optional
+        The law built from ``config.policy_path`` (given exactly when that is): the agent
+        answers each step with its rate on the step's network state.
     """
     if config.meter_id not in scenario.meter_ids:
         raise ConfigError(
             f"meter {config.meter_id!r} is not in scenario {scenario.name!r} "
             f"(meters: {list(scenario.meter_ids)})"
+        )
+    if (state_law is None) != (config.policy_path is None):
+        raise ConfigError(
+            f"agent {config.meter_id!r}: a state law must be given exactly when the config "
+            f"names a policy (policy_path {config.policy_path!r})"
         )
     index = scenario.meter_ids.index(config.meter_id)
     control = scenario.control
@@ -369,12 +412,19 @@ def run_agent(
     received_at = 0.0
     bridge_gone_at: float | None = None
     seen_bridge = cut_off = False
+    states: dict[int, NetworkState] = {}  # network states that came before their measurement
+    waits_for = "network state" if state_law is not None else "plan"
     with bus.open() as session:
         subscribers = [
             session.declare_subscriber(
                 keys.measurement(config.meter_id), inbox.callback("measurement")
             ),
             session.declare_subscriber(keys.plan, inbox.callback("plan")),
+            *(
+                [session.declare_subscriber(keys.state, inbox.callback("state"))]
+                if state_law is not None
+                else []
+            ),
             session.declare_subscriber(keys.control, inbox.callback("control")),
             session.liveliness().declare_subscriber(
                 keys.all_alive(), inbox.liveliness_callback(), history=True
@@ -384,23 +434,40 @@ def run_agent(
         outbox = Outbox(session, codec, injector)
         applied_key = keys.applied(config.meter_id)
 
-        def reply(plan: Plan | None, why: str = "") -> None:
+        def reply(plan: Plan | None, why: str = "", decided: StateDecision | None = None) -> None:
             nonlocal deadline
-            wait = max(0.0, time.monotonic() - received_at) if plan is not None else 0.0
-            outbox.put(applied_key, core.answer(plan, wait, why))
+            answered = plan is not None or decided is not None
+            wait = max(0.0, time.monotonic() - received_at) if answered else 0.0
+            outbox.put(applied_key, core.answer(plan, wait, why, decided))
             deadline = None
+
+        def reply_state(law: StateLaw, state: NetworkState) -> None:
+            """Answer the open step with the state law's rate, or locally if it fails."""
+            try:
+                decided = law.decide(state)
+                if not bounds.contains(decided.rate_veh_h):
+                    raise ProtocolError(f"state law rate {decided.rate_veh_h!r} veh/h is outside "
+                                        f"{bounds}", reason="range")  # fmt: skip
+            except RampnetError as exc:
+                log.warning("agent %s: %s failed on step %d: %s", config.meter_id,
+                            law.label, state.k, exc)  # fmt: skip
+                reply(None, f"{law.label} failed: {exc}")
+                return
+            reply(None, decided=decided)
 
         log.info(
             "agent %s up (law %s, plans %s)",
             config.meter_id,
-            config.law.label,
+            config.law.label
+            if state_law is None
+            else f"{state_law.label}, {config.law.label} without a network state",
             "expected" if config.expect_plans else "off",
         )
         try:
             while True:
                 now = time.monotonic()
                 if deadline is not None and now >= deadline:
-                    reply(None, "no plan before the deadline")
+                    reply(None, f"no {waits_for} before the deadline")
                     continue
                 if bridge_gone_at is not None and now - bridge_gone_at > config.bridge_grace_s:
                     if not on_the_bus(session):  # our own link is down: wait for it
@@ -427,7 +494,7 @@ def run_agent(
                         seen_bridge = seen_bridge or bool(bridges.up)
                         bridge_gone_at = None if bridges.up or not seen_bridge else time.monotonic()
                         cut_off = cut_off and not bridges.up
-                    if deadline is not None and not coordinators.up:
+                    if deadline is not None and state_law is None and not coordinators.up:
                         reply(None, "coordinator gone")
                     continue
                 try:
@@ -440,6 +507,13 @@ def run_agent(
                         early = core.early_plan()
                         if early is not None:
                             reply(early)
+                        elif state_law is not None:
+                            states = {k: v for k, v in states.items() if k >= message.k}
+                            state = states.pop(message.k, None)
+                            if state is not None:
+                                reply_state(state_law, state)
+                            else:
+                                deadline = received_at + config.plan_timeout_s
                         elif not config.expect_plans or not coordinators.up:
                             reply(None)
                         else:
@@ -448,6 +522,16 @@ def run_agent(
                         plan = core.check_plan(codec.decode(item.payload, Plan))
                         if plan is not None and core.open:
                             reply(plan)
+                    elif item.channel == "state" and state_law is not None:
+                        state = codec.decode(item.payload, NetworkState)
+                        current = core.current
+                        if current is not None and state.k == current.k and core.open:
+                            reply_state(state_law, state)
+                        elif current is not None and state.k <= current.k:
+                            raise ProtocolError(f"network state for step {state.k}, current "
+                                                f"step {current.k}", reason="stale")  # fmt: skip
+                        elif len(states) < 8:
+                            states[state.k] = state
                     elif item.channel == "control":
                         end = codec.decode(item.payload, EndOfRun)
                         core.stats.exit_reason = f"end of run: {end.reason}"

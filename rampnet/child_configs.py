@@ -96,6 +96,7 @@ def child_configs(
                 plan_timeout_s=config.plan_timeout_s,
                 bridge_grace_s=config.bridge_grace_s,
                 target_pct=meter_target(scenario, i, targets),
+                policy_path=spec.model_path if spec.law == "policy" else None,
             ),
             bus=bus,
             faults=config.faults.for_role("agent"),

@@ -268,13 +268,20 @@ def _cmd_agent(args: argparse.Namespace) -> int:
 
     _logging()
     config = process_config_from_args(args, AgentProcessConfig)
+    scenario = config.scenario.load()
+    state_law = None
+    if config.agent.policy_path is not None:
+        from rampnet.policy_state_law import PolicyStateLaw
+
+        state_law = PolicyStateLaw(scenario, config.agent.policy_path, config.agent.meter_id)
     stats = run_agent(
-        config.scenario.load(),
+        scenario,
         config.agent,
         config.bus,
         key=_key(config.key_file),
         faults=config.faults,
         stats_path=config.stats_path,
+        state_law=state_law,
     )
     print(
         f"agent {stats.meter_id}: {stats.steps} steps, sources {dict(stats.sources)}, "
@@ -389,6 +396,14 @@ def _add_agent(sub: Any) -> None:
         to="agent.target_pct",
         type=float,
         help="its station's target occupancy (%%; default: the scenario's)",
+    )
+    config_flag(
+        p,
+        "--policy",
+        to="agent.policy_path",
+        type=Path,
+        help="run this trained policy (an SB3 zip or an RLlib checkpoint folder) on the "
+        "network state, --law its fallback; with --no-plans (default: none, the local law)",
     )
     config_flag(
         p,

@@ -138,9 +138,11 @@ class ControllerSpec:
 
     @property
     def local_law(self) -> LawSpec:
-        """The law every agent runs: the controller's own, or the ALINEA fallback of an MPC or a
-        network law. HERO's is ``alinea+q``: its own per-ramp layer is ALINEA with queue
-        control."""
+        """The law every agent runs: the controller's own, or the ALINEA fallback of an MPC, a
+        network law or a policy (a residual policy's baseline). HERO's is ``alinea+q``: its own
+        per-ramp layer is ALINEA with queue control."""
+        if self.law == _POLICY:
+            return LawSpec("alinea")
         if self.uses_coordinator:
             return LawSpec("alinea", queue_override=self.queue_override or self.law == "hero")
         return LawSpec(self.law, self.fixed_rate_veh_h, self.queue_override)

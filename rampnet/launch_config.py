@@ -91,11 +91,6 @@ class LaunchConfig:
                 f"the bridge's deadline ({self.deadline_s} s) must exceed the agents' plan "
                 f"timeout ({self.plan_timeout_s} s)"
             )
-        if self.controller.law == "policy":
-            raise ConfigError(
-                f"controller {self.controller.label!r}: a policy runs in-process only "
-                f"(rampnet compare), not distributed"
-            )
         if self.learn_online and not self.controller.is_mpc:
             raise ConfigError(
                 f"--learn-online needs an MPC controller; {self.controller.label!r} learns no model"

@@ -32,7 +32,7 @@ import dataclasses
 import json
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, Final
 
 import numpy as np
 from gymnasium import spaces
@@ -43,7 +43,7 @@ from common.scenario import Scenario
 from rampnet.rllib_policy import RllibPolicy
 from rampnet.step_controllers import StepController, StepDecision
 from sim.actions import DEFAULT_RESIDUAL_SCALE_VEH_H, ActionSettings, ResidualActions
-from sim.measurement import IntervalMeasurement
+from sim.measurement import IntervalReading
 from sim.observation import ObservationScales, agent_observation_space, check_observation_mode
 from sim.rewards import REWARDS
 
@@ -57,7 +57,7 @@ __all__ = [
 ]
 
 #: The ``source`` of every rate a policy sets.
-POLICY_SOURCE = "policy"
+POLICY_SOURCE: Final = "policy"
 #: The action box of a ``residual`` policy.
 RESIDUAL_BOX = spaces.Box(-1.0, 1.0, shape=(1,), dtype=np.float32)
 
@@ -283,7 +283,7 @@ class PolicyController(StepController):
         actions = actions.cpu().numpy().reshape(-1)
         return policy.unscale_action(actions) if policy.squash_output else actions
 
-    def decide(self, measurement: IntervalMeasurement) -> StepDecision:
+    def decide(self, measurement: IntervalReading) -> StepDecision:
         if self._residual is not None:
             return self._decide_residual(self._residual, measurement)
         control = self.scenario.control
@@ -302,7 +302,7 @@ class PolicyController(StepController):
         return StepDecision(rates, (POLICY_SOURCE,) * len(rates), notes)
 
     def _decide_residual(
-        self, residual: ResidualActions, measurement: IntervalMeasurement
+        self, residual: ResidualActions, measurement: IntervalReading
     ) -> StepDecision:
         """ALINEA's rates from ``measurement`` plus the policy's residuals, as the env applies
         them; notes for ALINEA's own notes and for actions outside [−1, 1]."""

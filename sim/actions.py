@@ -24,7 +24,7 @@ import numpy as np
 from common.checks import config_positive
 from common.errors import ConfigError, RateOutOfRangeError
 from common.scenario import Scenario
-from sim.measurement import IntervalMeasurement
+from sim.measurement import IntervalReading
 
 __all__ = [
     "ACTION_MODES",
@@ -211,7 +211,7 @@ class ResidualActions:
         """Reset the baseline's laws (start of an episode)."""
         self.baseline.reset()
 
-    def baseline_rates(self, measurement: IntervalMeasurement) -> BaselineRates:
+    def baseline_rates(self, measurement: IntervalReading) -> BaselineRates:
         """The baseline's rates for the interval after ``measurement``.
 
         Each law reads its meter's station (occupancy, flow), its ramp's queue and the rate

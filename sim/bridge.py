@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import json
 import logging
+import math
 import os
 import time
 from collections import Counter
@@ -174,6 +175,7 @@ def _publish(outbox: Outbox, keys: Keys, scenario: Scenario, m: IntervalMeasurem
             sender="bridge",
             occupancy_pct=tuple(map(float, m.occupancy_pct)),
             flow_veh_h=tuple(map(float, m.flow_veh_h)),
+            speed_m_s=tuple(None if math.isnan(v) else float(v) for v in m.speed_m_s),
             queue_veh=tuple(map(float, m.queue_veh)),
             rate_veh_h=tuple(map(float, m.rate_veh_h)),
             backlog_veh=tuple(map(float, m.backlog_veh)),

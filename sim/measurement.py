@@ -3,11 +3,35 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, fields
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 
-__all__ = ["IntervalMeasurement"]
+__all__ = ["IntervalMeasurement", "IntervalReading"]
+
+
+class IntervalReading(Protocol):
+    """What a policy's observation and its ALINEA baseline read of one interval.
+
+    :class:`IntervalMeasurement` has it, and so has a network state an agent received on the bus
+    (:class:`rampnet.policy_state_law.StateReading`); shapes and units as in
+    :class:`IntervalMeasurement` (n stations, m meters).
+    """
+
+    @property
+    def k(self) -> int: ...
+    @property
+    def occupancy_pct(self) -> np.ndarray: ...
+    @property
+    def flow_veh_h(self) -> np.ndarray: ...
+    @property
+    def speed_m_s(self) -> np.ndarray: ...
+    @property
+    def queue_veh(self) -> np.ndarray: ...
+    @property
+    def backlog_veh(self) -> np.ndarray: ...
+    @property
+    def rate_veh_h(self) -> np.ndarray: ...
 
 
 @dataclass(frozen=True)

@@ -17,7 +17,7 @@ from gymnasium import spaces
 from common.errors import ConfigError
 from common.scenario import Scenario
 from networks.check import NetworkIndex, check_network
-from sim.measurement import IntervalMeasurement
+from sim.measurement import IntervalMeasurement, IntervalReading
 
 __all__ = [
     "OBSERVATION_MODES",
@@ -155,7 +155,7 @@ class ObservationScales:
         """Length of one agent's observation."""
         return OBSERVATION_SIZES[self.observation]
 
-    def observations(self, measurement: IntervalMeasurement) -> np.ndarray:
+    def observations(self, measurement: IntervalReading) -> np.ndarray:
         """Every agent's observation, shape (m, 6) or (m, 11), float32, clipped into its Box."""
         m, s = measurement, self.station_of
         speed = m.speed_m_s[s]
@@ -172,7 +172,7 @@ class ObservationScales:
         obs = np.stack(columns, axis=1).astype(np.float32)
         return obs.clip(0.0, _HIGH[self.observation])
 
-    def _neighbour_columns(self, m: IntervalMeasurement) -> list[np.ndarray]:
+    def _neighbour_columns(self, m: IntervalReading) -> list[np.ndarray]:
         """Columns 6-10 of ``neighbours`` (see :mod:`sim.ramp_env`), shape (m,) each."""
         n, meters = len(self.flow_veh_h), np.arange(len(self.station_of))
         occupancy = m.occupancy_pct / 100.0

@@ -72,15 +72,16 @@ __all__ = [
 ]
 
 #: Version of the message schema; a message with another version is rejected.
-SCHEMA_VERSION = 3
+SCHEMA_VERSION = 4
 #: Roles that declare liveliness tokens.
 ROLES: tuple[str, ...] = ("agent", "coordinator", "bridge", "launcher")
 #: A message's ``type`` on the wire (each :class:`Message` subclass's ``TYPE``).
 MessageType = Literal["measurement", "state", "plan", "applied", "end"]
-#: Where an agent's applied rate came from: ``local`` (its own law) or the law that made the
+#: Where an agent's applied rate came from: ``local`` (its own law), ``policy`` (a trained
+#: policy the agent runs on the network state, :mod:`agents.state_law`) or the law that made the
 #: coordinator's plan: ``mpc``, ``metaline``, or HERO with the ramp's role (``hero-master``,
 #: ``hero-slave``, ``hero`` for a ramp with no role). A plan says it per meter.
-Source = Literal["mpc", "local", "hero", "hero-master", "hero-slave", "metaline"]
+Source = Literal["mpc", "local", "policy", "hero", "hero-master", "hero-slave", "metaline"]
 #: A plan's status; only ``ok`` carries rates.
 PlanStatus = Literal["ok", "no_plan"]
 #: The ``type`` of each message class.
@@ -88,7 +89,7 @@ MESSAGE_TYPES: tuple[MessageType, ...] = get_args(MessageType)
 #: Where an agent's applied rate came from.
 SOURCES: tuple[Source, ...] = get_args(Source)
 #: The sources that mean a coordinator's plan was applied.
-PLAN_SOURCES: tuple[Source, ...] = tuple(s for s in SOURCES if s != "local")
+PLAN_SOURCES: tuple[Source, ...] = tuple(s for s in SOURCES if s not in ("local", "policy"))
 #: Plan statuses; only ``ok`` carries rates.
 PLAN_STATUSES: tuple[PlanStatus, ...] = get_args(PlanStatus)
 
@@ -210,6 +211,11 @@ def _occupancy(name: str, value: Any) -> float:
 
 def _nonnegative(name: str, value: Any) -> float:
     return _real(name, value, 0.0, _MAX_ABS)
+
+
+def _speed(name: str, value: Any) -> float | None:
+    """A mean speed (m/s, >= 0), or None (JSON ``null``): no vehicle passed, no reading."""
+    return None if value is None else _real(name, value, 0.0, _MAX_ABS)
 
 
 def _rate(name: str, value: Any) -> float:
@@ -336,12 +342,14 @@ class RampMeasurement(Message):
 
 @dataclass(frozen=True)
 class NetworkState(Message):
-    """The whole network's state after interval ``k`` (bridge → coordinator).
+    """The whole network's state after interval ``k`` (bridge → coordinator, policy agents).
 
     Attributes
     ----------
     occupancy_pct, flow_veh_h : tuple of float, shape (n,)
         Per station in scenario order (%, veh/h).
+    speed_m_s : tuple of float or None, shape (n,)
+        Per station: mean speed over the interval (m/s); None where no vehicle passed.
     queue_veh, rate_veh_h : tuple of float, shape (m,)
         Per meter in scenario order: queue (veh) and the rate applied in the interval (veh/h).
     backlog_veh, served_veh_h : tuple of float, shape (m,)
@@ -354,6 +362,7 @@ class NetworkState(Message):
         **_HEADER,
         "occupancy_pct": _array(_occupancy),
         "flow_veh_h": _array(_nonnegative),
+        "speed_m_s": _array(_speed),
         "queue_veh": _array(_nonnegative),
         "rate_veh_h": _array(_rate),
         "backlog_veh": _array(_nonnegative),
@@ -362,6 +371,7 @@ class NetworkState(Message):
 
     occupancy_pct: tuple[float, ...]
     flow_veh_h: tuple[float, ...]
+    speed_m_s: tuple[float | None, ...]
     queue_veh: tuple[float, ...]
     rate_veh_h: tuple[float, ...]
     backlog_veh: tuple[float, ...]

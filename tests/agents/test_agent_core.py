@@ -2,11 +2,14 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import pytest
 
-from agents.agent_process import AgentCore
+from agents.agent_process import AgentConfig, AgentCore
 from agents.laws import Alinea
-from common.errors import ProtocolError
+from agents.state_law import StateDecision
+from common.errors import ConfigError, ProtocolError
 from common.rates import RateBounds
 from common.wire.protocol import Plan, RampMeasurement
 
@@ -171,3 +174,21 @@ def test_bad_measurements_are_refused_without_touching_the_law() -> None:
     assert info.value.reason == "stale"
     with pytest.raises(RuntimeError, match="before any measurement"):
         core().answer(None)
+
+
+def test_a_state_law_rate_is_applied_with_its_source_and_note() -> None:
+    c = core()
+    c.on_measurement(meas(0))
+    applied = c.answer(None, 0.02, decided=StateDecision(812.5, "policy", "clipped"))
+    assert (applied.rate_veh_h, applied.source, applied.note) == (812.5, "policy", "clipped")
+    assert c.stats.sources["policy"] == 1 and c.stats.plan_wait_s == [0.02]
+    c.on_measurement(meas(1))
+    fallback = c.answer(None, why="no network state before the deadline")
+    assert fallback.source == "local" and fallback.rate_veh_h == c.local.rate_veh_h
+    assert "no network state" in fallback.note
+
+
+def test_a_policy_agent_takes_no_plans() -> None:
+    with pytest.raises(ConfigError, match="takes no coordinator plans"):
+        AgentConfig("M1", policy_path=Path("policy.zip"))
+    assert AgentConfig("M1", expect_plans=False, policy_path=Path("policy.zip")).policy_path

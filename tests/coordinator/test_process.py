@@ -20,7 +20,8 @@ BOUNDS = RateBounds(200.0, 1800.0)
 
 def state(k: int) -> NetworkState:
     return NetworkState(k=k, t_s=120.0 * (k + 4), sender="bridge", occupancy_pct=(20.0,),
-                        flow_veh_h=(4000.0,), queue_veh=(2.0,), rate_veh_h=(900.0,),
+                        flow_veh_h=(4000.0,), speed_m_s=(25.0,), queue_veh=(2.0,),
+                        rate_veh_h=(900.0,),
                         backlog_veh=(0.0,), served_veh_h=(900.0,))  # fmt: skip
 
 

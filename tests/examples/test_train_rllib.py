@@ -1,5 +1,6 @@
 """examples/train_marl.py --trainer rllib: RLlib PPO on a local Ray, one SUMO per environment
-runner; the untrained residual policy is ALINEA rate for rate, a trained one runs in compare."""
+runner; the untrained residual policy is ALINEA rate for rate, a trained one runs in compare and
+as the agents' law in launch."""
 
 from __future__ import annotations
 
@@ -15,8 +16,11 @@ import pytest
 from common.errors import ConfigError
 from networks import load_scenario
 from rampnet.compare import run_comparison
-from rampnet.controllers import parse_controllers
+from rampnet.controllers import ControllerSpec, parse_controllers
+from rampnet.launch import launch
+from rampnet.launch_config import LaunchConfig
 from rampnet.rllib_policy import RllibPolicy
+from rampnet.runner import run_episode
 
 pytest.importorskip("ray.rllib")
 
@@ -80,6 +84,18 @@ def test_trained_rllib_policy_runs_in_compare(trained: Path, tmp_path: Path) -> 
     ours = ts[(ts["element"] == "meter") & (ts["k"] >= 0) & (ts["controller"] != "alinea")]
     assert set(ours["source"]) == {"policy"} and len(ours) == 5
     assert ours["rate_veh_h"].between(200.0, 1800.0).all()
+
+
+def test_trained_rllib_policy_is_the_agents_law_in_launch(trained: Path, tmp_path: Path) -> None:
+    """Each agent process loads the checkpoint and applies the in-process run's rates."""
+    scenario = load_scenario("single").with_control(duration_s=600, burn_in_s=240)
+    spec = ControllerSpec.parse(f"policy:{trained / 'policy'}")
+    in_process = run_episode(scenario, spec, seed=3)
+    config = LaunchConfig(spec, seed=3, plan_timeout_s=20.0, deadline_s=30.0)
+    out = launch(scenario, config, tmp_path / "run", progress=False)
+    applied = [[m.rate_veh_h for m in r.measurements] for r in (out.result, in_process)]
+    np.testing.assert_array_equal(*applied)
+    assert out.distributed["sources"]["policy"] == 5 and out.distributed["misses"] == {}
 
 
 def test_untrained_rllib_residual_policy_is_alinea(tmp_path: Path) -> None:

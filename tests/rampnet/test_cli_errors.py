@@ -134,12 +134,13 @@ def test_a_model_of_other_stations_is_named(tmp_path: Path, capsys, models) -> N
     assert not out.exists()
 
 
-def test_launch_refuses_a_policy(tmp_path: Path, capsys) -> None:
+def test_launch_refuses_a_file_that_is_no_policy_before_any_start(tmp_path: Path, capsys) -> None:
     policy = tmp_path / "policy.zip"
-    policy.write_bytes(b"not used")
+    policy.write_bytes(b"not a zip")
     assert main(["launch", "--scenario", "single", "--controller", f"policy:{policy}",
                  "--out", str(tmp_path / "out"), *SHORT]) == 2  # fmt: skip
-    assert "a policy runs in-process only" in _error(capsys)
+    assert f"{str(policy)!r} is not a Stable-Baselines3 PPO policy" in _error(capsys)
+    assert not (tmp_path / "out" / "bridge").exists()
 
 
 def test_identify_never_writes_a_rejected_model_to_out(tmp_path: Path, capsys) -> None:

@@ -200,3 +200,29 @@ def test_ctrl_c_stops_every_child(tmp_path) -> None:
     launcher.wait(timeout=60)
     assert launcher.returncode != 0
     assert wait_for(lambda: children() == [], 30), children()
+
+
+def test_distributed_policy_matches_the_in_process_run(tmp_path) -> None:
+    """Each agent runs the policy on the bridge's network state: the in-process rates, every
+    step, for a residual policy whose corrections are not zero (an untrained head)."""
+    pytest.importorskip("stable_baselines3")
+    from rampnet.policy_controller import PolicySettings, settings_path
+    from sim.observation import agent_observation_space
+    from tests.rampnet.policy_files import save_policy
+
+    policy = save_policy(tmp_path / "policy.zip", agent_observation_space("neighbours"))
+    PolicySettings("residual", 400.0, "neighbours").write(settings_path(policy))
+    scenario = load_scenario("corridor:3").with_control(duration_s=960.0, burn_in_s=360.0)
+    spec = ControllerSpec.parse(f"policy:{policy}")
+    in_process = run_episode(scenario, spec, seed=4)
+    alinea = run_episode(scenario, ControllerSpec.parse("alinea"), seed=4)
+    assert not np.allclose(rates(in_process), rates(alinea))  # the policy does correct ALINEA
+    config = LaunchConfig(spec, seed=4, plan_timeout_s=20.0, deadline_s=30.0)
+    out = launch(scenario, config, tmp_path / "run", progress=False)
+    np.testing.assert_array_equal(rates(out.result), rates(in_process))
+    assert out.result.metrics.tts_veh_h == in_process.metrics.tts_veh_h
+    d = out.distributed
+    assert d["sources"]["policy"] == 8 * 3 and sum(d["sources"].values()) == 8 * 3
+    assert d["misses"] == {} and set(d["exit_codes"].values()) == {0}
+    ts = pd.read_parquet(tmp_path / "run" / "timeseries.parquet")
+    assert set(ts[(ts.element == "meter") & (ts.k >= 0)].source) == {"policy"}

@@ -105,6 +105,7 @@ def test_coordinator_planner_from_the_coordinators_config(corridor, tmp_path: Pa
 def _state(k: int, queue: tuple[float, ...], backlog: tuple[float, ...]) -> NetworkState:
     return NetworkState(k=k, t_s=120.0 * (k + 5), sender="bridge",
                         occupancy_pct=tuple(OCCUPANCY), flow_veh_h=(4000.0,) * 3,
+                        speed_m_s=(25.0,) * 3,
                         queue_veh=queue, rate_veh_h=tuple(APPLIED), backlog_veh=backlog,
                         served_veh_h=tuple(RAMPS.served_veh_h))  # fmt: skip
 

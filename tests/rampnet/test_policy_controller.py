@@ -27,41 +27,13 @@ from rampnet.policy_controller import (
 )
 from sim.measurement import IntervalMeasurement
 from sim.observation import ObservationScales, agent_observation_space
-
-
-class _Stub(gymnasium.Env):
-    """Spaces only: enough for SB3 to build and save an (untrained) policy."""
-
-    def __init__(self, observation_space: gymnasium.Space, action_space: gymnasium.Space):
-        self.observation_space, self.action_space = observation_space, action_space
-
-
-def _save_policy(
-    path: Path,
-    observation_space: gymnasium.Space,
-    *,
-    low: float = -1.0,
-    high: float = 1.0,
-    zero_mean: bool = False,
-) -> Path:
-    """An untrained PPO policy; with ``zero_mean`` its mean action is exactly 0 everywhere."""
-    import torch
-    from stable_baselines3 import PPO
-
-    action_space = gymnasium.spaces.Box(low, high, shape=(1,), dtype=np.float32)
-    model = PPO("MlpPolicy", _Stub(observation_space, action_space), device="cpu", seed=0)
-    if zero_mean:
-        with torch.no_grad():
-            for parameter in model.policy.action_net.parameters():
-                parameter.zero_()
-    model.save(path)
-    return path
+from tests.rampnet.policy_files import save_policy
 
 
 def _residual_policy(folder: Path, observation: str = "neighbours", scale: float = 400.0) -> Path:
     """A residual policy whose mean is 0, with its settings file."""
     folder.mkdir(parents=True, exist_ok=True)
-    path = _save_policy(folder / "policy.zip", agent_observation_space(observation),
+    path = save_policy(folder / "policy.zip", agent_observation_space(observation),
                         zero_mean=True)  # fmt: skip
     PolicySettings("residual", scale, observation, "local_tts", "single").write(settings_path(path))
     return path
@@ -69,7 +41,7 @@ def _residual_policy(folder: Path, observation: str = "neighbours", scale: float
 
 @pytest.fixture(scope="module")
 def policy_file(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    return _save_policy(tmp_path_factory.mktemp("policy") / "policy.zip", agent_observation_space())
+    return save_policy(tmp_path_factory.mktemp("policy") / "policy.zip", agent_observation_space())
 
 
 @pytest.fixture(scope="module")
@@ -105,7 +77,7 @@ def test_bad_files_and_missing_extra(
     junk.write_text("not a zip")
     with pytest.raises(ConfigError, match="not a Stable-Baselines3 PPO policy"):
         load_policy(junk)
-    wrong = _save_policy(tmp_path / "wrong.zip", gymnasium.spaces.Box(0, 1, shape=(4,)))
+    wrong = save_policy(tmp_path / "wrong.zip", gymnasium.spaces.Box(0, 1, shape=(4,)))
     with pytest.raises(ConfigError, match="observes"):
         load_policy(wrong)
     monkeypatch.setitem(sys.modules, "stable_baselines3", None)
@@ -172,11 +144,11 @@ def test_settings_file_round_trip_defaults_and_errors(tmp_path: Path) -> None:
 
 
 def test_spaces_must_fit_the_settings(tmp_path: Path) -> None:
-    local = _save_policy(tmp_path / "local.zip", agent_observation_space())
+    local = save_policy(tmp_path / "local.zip", agent_observation_space())
     PolicySettings(observation="neighbours").write(settings_path(local))
     with pytest.raises(ConfigError, match="observes .*observation 'neighbours'"):
         load_policy(local)
-    wide = _save_policy(tmp_path / "open.zip", agent_observation_space("neighbours"), low=-2.0,
+    wide = save_policy(tmp_path / "open.zip", agent_observation_space("neighbours"), low=-2.0,
                         high=0.0)  # fmt: skip
     PolicySettings("residual", observation="neighbours").write(settings_path(wide))
     with pytest.raises(ConfigError, match="is a residual policy .* acts in Box"):

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 
 import pytest
@@ -41,7 +42,8 @@ def plan(**changes) -> Plan:
 MESSAGES = [
     measurement(),
     NetworkState(k=-1, t_s=120.0, sender="bridge", occupancy_pct=(1.0, 99.5),
-                 flow_veh_h=(0.0, 7000.0), queue_veh=(0.0,), rate_veh_h=(1800.0,),
+                 flow_veh_h=(0.0, 7000.0), speed_m_s=(None, 12.5), queue_veh=(0.0,),
+                 rate_veh_h=(1800.0,),
                  backlog_veh=(3.0,), served_veh_h=(1650.0,)),
     plan(),
     plan(status="no_plan", rates_veh_h=(), detail="collecting", sources=()),
@@ -188,3 +190,12 @@ def test_every_message_class_has_its_wire_type() -> None:
 
     classes = (RampMeasurement, NetworkState, Plan, Applied, EndOfRun)
     assert sorted(cls.TYPE for cls in classes) == sorted(MESSAGE_TYPES)
+
+
+def test_a_station_without_a_speed_reading_is_null_and_a_bad_speed_is_refused() -> None:
+    state = MESSAGES[1]
+    assert isinstance(state, NetworkState) and state.speed_m_s == (None, 12.5)
+    assert b'"speed_m_s":[null,12.5]' in Codec().encode(state)
+    for bad, match in [((-1.0, 12.5), "speed_m_s\\[0\\]"), (("fast", 1.0), "not a number")]:
+        with pytest.raises(ProtocolError, match=match):
+            dataclasses.replace(state, speed_m_s=bad)
