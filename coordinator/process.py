@@ -51,7 +51,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from common.configfile import write_config
-from common.errors import ConfigError, ProtocolError, RampnetError
+from common.errors import ConfigError, RampnetError
 from common.scenario import Scenario
 from common.wire.bus import BusConfig, Inbox, InboxItem, Outbox, Presence, RejectLog, on_the_bus
 from common.wire.faults import FaultInjector, FaultSpec
@@ -548,24 +548,8 @@ def _decode(item: InboxItem, codec: Codec, scenario: Scenario) -> NetworkState |
     if item.channel == "control":
         return codec.decode(item.payload, EndOfRun)
     state = codec.decode(item.payload, NetworkState)
-    _check_sizes(state, scenario)
+    state.check_sizes(len(scenario.station_ids), len(scenario.meter_ids))
     return state
-
-
-def _check_sizes(state: NetworkState, scenario: Scenario) -> None:
-    n, m = len(scenario.station_ids), len(scenario.meter_ids)
-    sizes = (
-        len(state.occupancy_pct),
-        len(state.flow_veh_h),
-        len(state.queue_veh),
-        len(state.rate_veh_h),
-        len(state.backlog_veh),
-        len(state.served_veh_h),
-    )
-    if sizes != (n, n, m, m, m, m):
-        raise ProtocolError(
-            f"state sizes {sizes}, scenario has {n} stations and {m} meters", reason="value"
-        )
 
 
 def _fit_due(config: CoordinatorConfig, phase: Phase, steps: int, fitted_at: int) -> bool:

@@ -52,16 +52,10 @@ class StateReading:
 
         Raises
         ------
-        ConfigError
-            A per-station or per-meter field whose length is not the scenario's, named with it.
+        ProtocolError
+            A field whose length is not the scenario's (:meth:`NetworkState.check_sizes`).
         """
-        n, m = len(scenario.stations), len(scenario.meters)
-        for name, size in [("occupancy_pct", n), ("flow_veh_h", n), ("speed_m_s", n),
-                           ("queue_veh", m), ("backlog_veh", m), ("rate_veh_h", m)]:  # fmt: skip
-            got = len(getattr(state, name))
-            if got != size:
-                raise ConfigError(f"network state of step {state.k}: {name} has {got} entries, "
-                                  f"scenario {scenario.name!r} has {size}")  # fmt: skip
+        state.check_sizes(len(scenario.stations), len(scenario.meters))
         speed = [np.nan if v is None else v for v in state.speed_m_s]
         return cls(
             k=state.k,

@@ -377,6 +377,26 @@ class NetworkState(Message):
     backlog_veh: tuple[float, ...]
     served_veh_h: tuple[float, ...]
 
+    def check_sizes(self, n_stations: int, n_meters: int) -> None:
+        """Check every field's length against a network of ``n_stations`` and ``n_meters``.
+
+        Raises
+        ------
+        ProtocolError
+            Reason ``value``, naming the first field of another length, its length and the
+            network's.
+        """
+        per_station = ("occupancy_pct", "flow_veh_h", "speed_m_s")
+        for f in fields(self)[3:]:  # after the header
+            size = n_stations if f.name in per_station else n_meters
+            got = len(getattr(self, f.name))
+            if got != size:
+                raise ProtocolError(
+                    f"network state of step {self.k}: {f.name} has {got} entries, the network "
+                    f"has {n_stations} stations and {n_meters} meters",
+                    reason="value",
+                )
+
 
 @dataclass(frozen=True)
 class Plan(Message):

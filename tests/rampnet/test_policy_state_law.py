@@ -9,7 +9,7 @@ import pytest
 
 from agents.law_spec import LawSpec
 from agents.laws import LocalMeasurement
-from common.errors import ConfigError
+from common.errors import ConfigError, ProtocolError
 from common.wire.protocol import NetworkState
 from networks import load_scenario
 from rampnet.policy_controller import PolicySettings, settings_path
@@ -53,7 +53,7 @@ def test_an_untrained_residual_policy_agent_applies_its_alinea_rate(tmp_path: Pa
 def test_a_state_that_does_not_fit_the_scenario_is_named(tmp_path: Path) -> None:
     law = PolicyStateLaw(SCENARIO, _zero_residual(tmp_path / "zero"), "M2")
     short = dataclasses.replace(STATE, speed_m_s=(27.0,))
-    with pytest.raises(ConfigError, match="step 4: speed_m_s has 1 entries.*has 3"):
+    with pytest.raises(ProtocolError, match="step 4: speed_m_s has 1 entries.*3 stations"):
         law.decide(short)
     reading = StateReading.of(STATE, SCENARIO)
     assert reading.speed_m_s[1] != reading.speed_m_s[1]  # no reading: NaN, as the world gives
