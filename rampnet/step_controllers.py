@@ -16,8 +16,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from agents.baseline import LocalLawBaseline
 from agents.hero import Hero
-from agents.laws import ControlLaw, LocalMeasurement
+from agents.laws import ControlLaw
 from agents.metaline import Metaline
 from agents.queue_override import QueueControl
 from common.errors import ConfigError
@@ -59,23 +60,6 @@ class StepDecision:
     solver: dict[str, object] = field(default_factory=dict)
 
 
-def local_measurements(
-    scenario: Scenario, measurement: IntervalMeasurement
-) -> list[LocalMeasurement]:
-    """What each meter's agent sees of an interval, in scenario order."""
-    result = []
-    for i, meter in enumerate(scenario.meters):
-        s = scenario.station_index(meter.station)
-        result.append(
-            LocalMeasurement(
-                occupancy_pct=float(measurement.occupancy_pct[s]),
-                flow_veh_h=float(measurement.flow_veh_h[s]),
-                queue_veh=float(measurement.queue_veh[i]),
-            )
-        )
-    return result
-
-
 class StepController(abc.ABC):
     """Maps interval k's measurement to interval k + 1's rates."""
 
@@ -84,22 +68,26 @@ class StepController(abc.ABC):
 
 
 class LocalLawsController(StepController):
-    """One local law per meter, each reading its own station and ramp."""
+    """One local law per meter, each reading its own station and ramp (the laws stepped by
+    :class:`agents.baseline.LocalLawBaseline`, the residual policies' baseline)."""
 
     def __init__(self, scenario: Scenario, laws: list[ControlLaw]) -> None:
         self.scenario = scenario
         self.laws = laws
+        self._baseline = LocalLawBaseline(laws)
+        self._station_of = np.array([scenario.station_index(m.station) for m in scenario.meters])
 
     def decide(self, measurement: IntervalMeasurement) -> StepDecision:
-        rates = np.empty(len(self.laws))
-        notes = []
-        locals_ = local_measurements(self.scenario, measurement)
-        for i, (law, local) in enumerate(zip(self.laws, locals_, strict=True)):
-            decision = law.decide(local, float(measurement.rate_veh_h[i]))
-            rates[i] = decision.rate_veh_h
-            if decision.note:
-                notes.append((self.scenario.meters[i].id, decision.note))
-        return StepDecision(rates, ("local",) * len(self.laws), tuple(notes))
+        s = self._station_of
+        rates, notes = self._baseline.decide(
+            measurement.occupancy_pct[s],
+            measurement.flow_veh_h[s],
+            measurement.queue_veh,
+            measurement.rate_veh_h,
+        )
+        meters = self.scenario.meters
+        named = tuple((m.id, note) for m, note in zip(meters, notes, strict=True) if note)
+        return StepDecision(rates, ("local",) * len(self.laws), named)
 
 
 class MPCController(StepController):

@@ -33,6 +33,20 @@ def _script() -> ModuleType:
     return module
 
 
+def _local_observation(station: pd.Series, ramp: pd.Series, scales, control) -> list[float]:
+    """The 6 ``local`` values (sim.ramp_env's layout) rebuilt by hand from the time series rows
+    of one station and its meter."""
+    speed = station["speed_m_s"] / scales.speed_m_s[0]
+    return [
+        station["occupancy_pct"] / 100.0,
+        station["flow_veh_h"] / scales.flow_veh_h[0],
+        1.0 if np.isnan(speed) else speed,
+        ramp["queue_veh"] / scales.queue_veh[0],
+        ramp["backlog_veh"] / scales.queue_veh[0],
+        ramp["rate_veh_h"] / control.r_max_veh_h,
+    ]
+
+
 @pytest.fixture(scope="module")
 def trained(tmp_path_factory: pytest.TempPathFactory) -> Path:
     out = tmp_path_factory.mktemp("marl")
@@ -78,15 +92,7 @@ def test_policy_runs_in_compare(trained: Path, tmp_path: Path) -> None:
     control = scenario.control
     for k in meter["k"]:
         station, ramp = mine.loc[(k - 1, "station")], mine.loc[(k - 1, "meter")]
-        speed = station["speed_m_s"] / scales.speed_m_s[0]
-        obs = np.array([
-            station["occupancy_pct"] / 100.0,
-            station["flow_veh_h"] / scales.flow_veh_h[0],
-            1.0 if np.isnan(speed) else speed,
-            ramp["queue_veh"] / scales.queue_veh[0],
-            ramp["backlog_veh"] / scales.queue_veh[0],
-            ramp["rate_veh_h"] / control.r_max_veh_h,
-        ], dtype=np.float32)  # fmt: skip
+        obs = np.array(_local_observation(station, ramp, scales, control), dtype=np.float32)
         action, _ = model.predict(obs, deterministic=True)
         expected = control.r_min_veh_h + (float(action[0]) - low) / (high - low) * (
             control.r_max_veh_h - control.r_min_veh_h
@@ -179,14 +185,8 @@ def test_residual_policy_runs_in_compare_as_alinea_plus_its_action(
     assert {ts.loc[(k, "meter"), "source"] for k in ks} == {"policy"}
     for k in ks:
         station, ramp = ts.loc[(k - 1, "station")], ts.loc[(k - 1, "meter")]
-        speed = station["speed_m_s"] / scales.speed_m_s[0]
         obs = np.array([
-            station["occupancy_pct"] / 100.0,
-            station["flow_veh_h"] / scales.flow_veh_h[0],
-            1.0 if np.isnan(speed) else speed,
-            ramp["queue_veh"] / scales.queue_veh[0],
-            ramp["backlog_veh"] / scales.queue_veh[0],
-            ramp["rate_veh_h"] / control.r_max_veh_h,
+            *_local_observation(station, ramp, scales, control),
             0.0, 0.0, 0.0, 0.0,  # one station, one meter: no neighbours
             k / control.steps,  # the step the action runs, as a share of the window
         ], dtype=np.float32)  # fmt: skip
