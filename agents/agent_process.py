@@ -9,7 +9,7 @@ signed when the deployment has a key), else its local rate; and it publishes wha
 where it came from (``local``, or the source the plan gives for its meter: ``mpc``, ``metaline``,
 ``hero-master`` …).
 
-An agent given a state law (a trained policy, :mod:`agents.state_law`) waits instead for the
+An agent given a state law (a trained policy, :mod:`rampnet.agents.state_law`) waits instead for the
 bridge's network state of step ``k``, for as long as it would wait for a plan, and applies the
 rate the law sets from it (source ``policy``), else its local rate.
 
@@ -26,13 +26,13 @@ from collections import Counter
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from agents.law_spec import LawSpec
-from agents.laws import ControlLaw, Decision, LocalMeasurement
-from agents.state_law import StateDecision, StateLaw
-from common.errors import ConfigError, ProtocolError, RampnetError
-from common.rates import RateBounds
-from common.scenario import Scenario
-from common.wire.bus import (
+from rampnet.agents.law_spec import LawSpec
+from rampnet.agents.laws import ControlLaw, Decision, LocalMeasurement
+from rampnet.agents.state_law import StateDecision, StateLaw
+from rampnet.common.errors import ConfigError, ProtocolError, RampnetError
+from rampnet.common.rates import RateBounds
+from rampnet.common.scenario import Scenario
+from rampnet.common.wire.bus import (
     BRIDGE_GRACE_S,
     BusConfig,
     Inbox,
@@ -41,8 +41,8 @@ from common.wire.bus import (
     RejectLog,
     on_the_bus,
 )
-from common.wire.faults import FaultInjector, FaultSpec
-from common.wire.protocol import (
+from rampnet.common.wire.faults import FaultInjector, FaultSpec
+from rampnet.common.wire.protocol import (
     Applied,
     Codec,
     EndOfRun,
@@ -51,9 +51,19 @@ from common.wire.protocol import (
     RampMeasurement,
     Source,
 )
-from networks import ScenarioRef
+from rampnet.networks import ScenarioRef
 
-__all__ = ["AgentConfig", "AgentCore", "AgentProcessConfig", "AgentStats", "run_agent"]
+__all__ = [
+    "BURN_IN_NOTE",
+    "AgentConfig",
+    "AgentCore",
+    "AgentProcessConfig",
+    "AgentStats",
+    "run_agent",
+]
+
+#: The note of a burn-in step under ``[control] burn_in = "alinea"``.
+BURN_IN_NOTE = "burn-in: ALINEA"
 
 log = logging.getLogger("rampnet.agent")
 
@@ -80,7 +90,7 @@ class AgentConfig:
     policy_path : Path, optional
         A trained policy (``policy:PATH``: a Stable-Baselines3 zip or an RLlib checkpoint
         folder) the agent runs on the network state as its law, ``law`` its fallback; the
-        ``rampnet agent`` command builds it (:mod:`rampnet.policy_state_law`). Not with
+        ``rampnet agent`` command builds it (:mod:`rampnet.control.policies.state_law`). Not with
         ``expect_plans``.
     """
 
@@ -180,7 +190,10 @@ def _peak_rss_mib(usage: resource.struct_rusage) -> float:
     """Peak resident memory of this process (MiB).
 
     ``/proc/self/status`` VmHWM where there is one: ``ru_maxrss`` survives ``exec`` on Linux,
-    so a child of a large launcher would report the launcher's peak.
+    so a child of a large launcher would report the launcher's peak. Read by hand: psutil has
+    the resident memory now but not its peak on Linux (only Windows' ``peak_wset``), and the
+    CPU time comes from ``getrusage`` (the standard library's, in microseconds; psutil's
+    ``cpu_times`` reads the same counters from ``/proc`` in clock ticks).
     """
     try:
         for line in Path("/proc/self/status").read_text().splitlines():
@@ -200,11 +213,21 @@ class AgentCore:
     law : ControlLaw
     bounds : RateBounds
         The meter's admissible rates; a plan rate outside them is refused.
+    burn_in_law : ControlLaw, optional
+        The law of the burn-in's steps (k < 0) under ``[control] burn_in = "alinea"`` (ALINEA):
+        it sets those steps' rates whatever plans or a state law say (source ``local``).
     """
 
-    def __init__(self, meter_id: str, law: ControlLaw, bounds: RateBounds) -> None:
+    def __init__(
+        self,
+        meter_id: str,
+        law: ControlLaw,
+        bounds: RateBounds,
+        burn_in_law: ControlLaw | None = None,
+    ) -> None:
         self.meter_id = meter_id
         self.law = law
+        self.burn_in_law = burn_in_law
         self.bounds = bounds
         self.stats = AgentStats(meter_id)
         self.incarnation: str | None = None
@@ -239,7 +262,8 @@ class AgentCore:
             raise ProtocolError(
                 f"measurement for step {m.k} after step {self.current.k}", reason="stale"
             )
-        local = self.law.decide(
+        law = self.burn_in_law if self.burn_in_law is not None and m.k < 0 else self.law
+        local = law.decide(
             LocalMeasurement(m.occupancy_pct, m.flow_veh_h, m.queue_veh), m.rate_veh_h
         )
         self.current, self.local = m, local
@@ -326,6 +350,8 @@ class AgentCore:
             raise RuntimeError("AgentCore.answer called before any measurement")
         m, local = self.current, self.local
         note = local.note or ""
+        if self.in_burn_in:  # the study's start: ALINEA through the burn-in, whatever is planned
+            plan, decided, why = None, None, why or BURN_IN_NOTE
         planned = plan.rate_for(self.meter_id) if plan is not None else None
         planned_by = plan.source_for(self.meter_id) if plan is not None else None
         source: Source
@@ -352,6 +378,11 @@ class AgentCore:
             note=note,
             plan_wait_s=plan_wait_s,
         )
+
+    @property
+    def in_burn_in(self) -> bool:
+        """Whether the open step belongs to a burn-in the burn-in law meters (k < 0)."""
+        return self.burn_in_law is not None and self.current is not None and self.current.k < 0
 
     @property
     def open(self) -> bool:
@@ -399,7 +430,13 @@ def run_agent(
     index = scenario.meter_ids.index(config.meter_id)
     control = scenario.control
     bounds = RateBounds(control.r_min_veh_h, control.r_max_veh_h)
-    core = AgentCore(config.meter_id, config.law.build(scenario, index, config.target_pct), bounds)
+    burn_in_law = (
+        LawSpec.parse("alinea").build(scenario, index, config.target_pct)
+        if control.burn_in == "alinea"
+        else None
+    )
+    law = config.law.build(scenario, index, config.target_pct)
+    core = AgentCore(config.meter_id, law, bounds, burn_in_law)
     rejects = RejectLog(log, f"agent {config.meter_id}")
     rejects.counts = core.stats.rejected
     codec = Codec(key)
@@ -505,7 +542,10 @@ def run_agent(
                         core.on_measurement(message)
                         received_at = item.received
                         early = core.early_plan()
-                        if early is not None:
+                        if core.in_burn_in:
+                            states = {k: v for k, v in states.items() if k > message.k}
+                            reply(None)
+                        elif early is not None:
                             reply(early)
                         elif state_law is not None:
                             states = {k: v for k, v in states.items() if k >= message.k}
@@ -525,7 +565,9 @@ def run_agent(
                     elif item.channel == "state" and state_law is not None:
                         state = codec.decode(item.payload, NetworkState)
                         current = core.current
-                        if current is not None and state.k == current.k and core.open:
+                        if core.burn_in_law is not None and state.k < 0:
+                            pass  # the burn-in's steps are the burn-in law's
+                        elif current is not None and state.k == current.k and core.open:
                             reply_state(state_law, state)
                         elif current is not None and state.k <= current.k:
                             raise ProtocolError(f"network state for step {state.k}, current "

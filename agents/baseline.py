@@ -1,9 +1,10 @@
 """A baseline for residual control: one local law per meter, stepped on plain arrays.
 
-A residual policy (``sim.actions.ResidualActions``, ``action = "residual"`` of the ParallelEnv)
-adds its action to the rate these laws set. :func:`alinea_baseline` builds ALINEA per meter
-exactly as the in-process ``alinea`` controller does (:meth:`agents.law_spec.LawSpec.build_all`
-with the same per-station targets), so a zero residual is ALINEA, rate for rate.
+A residual policy (``rampnet.sim.actions.ResidualActions``, ``action = "residual"`` of the
+ParallelEnv) adds its action to the rate these laws set. :func:`alinea_baseline` builds ALINEA per
+meter exactly as the in-process ``alinea`` controller does
+(:meth:`rampnet.agents.law_spec.LawSpec.build_all` with the same per-station targets), so a zero
+residual is ALINEA, rate for rate.
 
 Pure Python over NumPy arrays (no ``sim`` import): the caller passes each meter's station
 readings and the rates applied last.
@@ -15,16 +16,16 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from agents.law_spec import LawSpec
-from agents.laws import ControlLaw, LocalMeasurement
-from common.errors import ConfigError, MeasurementError
-from common.scenario import Scenario
+from rampnet.agents.law_spec import LawSpec
+from rampnet.agents.laws import ControlLaw, LocalMeasurement
+from rampnet.common.errors import ConfigError, MeasurementError
+from rampnet.common.scenario import Scenario
 
 __all__ = ["LocalLawBaseline", "alinea_baseline"]
 
 
 class LocalLawBaseline:
-    """One local law per meter, in scenario order (satisfies ``sim.actions.BaselineLaws``).
+    """One local law per meter, in scenario order (satisfies ``rampnet.sim.actions.BaselineLaws``).
 
     Parameters
     ----------
@@ -110,10 +111,10 @@ def alinea_baseline(
     ----------
     scenario : Scenario
         Rate bounds and ô (``target_occupancy_pct``) from its control settings; K_R = 70
-        veh/h/% (:class:`agents.laws.AlineaParams`).
+        veh/h/% (:class:`rampnet.agents.laws.AlineaParams`).
     station_targets_pct : array_like of shape (n,), optional
         Per-station targets (%), each law regulating its station to its entry; required under
-        ``target = "auto"`` (``coordinator.identification.model_io.station_targets``).
+        ``target = "auto"`` (``rampnet.coordinator.identification.model_io.station_targets``).
 
     Returns
     -------

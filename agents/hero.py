@@ -17,7 +17,8 @@ r_i(k-1) last applied (veh/h) and the flow q_i its meter served over the interva
    - ramp demand by vehicle conservation: d̂_i = q_i + (w_i(k) - w_i(k-1)) * 3600 / T
      (d̂_i = q_i on the first step, or after a step whose queue was unusable);
    - queue control (keeps the queue within its storage):
-     r_Q,i = (w_i - w_max,i) * 3600 / T + d̂_i, see :func:`agents.queue_override.queue_control_rate`;
+     r_Q,i = (w_i - w_max,i) * 3600 / T + d̂_i, see
+     :func:`rampnet.agents.queue_override.queue_control_rate`;
    - local rate r_L,i = max(r_A,i, r_Q,i), clipped.
 
 2. Masters (relative queue ρ_i = w_i / w_max,i): a ramp that was not a slave in the last step
@@ -61,11 +62,11 @@ from dataclasses import dataclass, field
 from numbers import Integral
 from typing import TYPE_CHECKING
 
-from agents.laws import check_applied_rate, field_problem
-from agents.queue_override import queue_control_rate
-from common.checks import config_positive, config_real
-from common.errors import ConfigError, MeasurementError
-from common.rates import RateBounds
+from rampnet.agents.laws import check_applied_rate, field_problem
+from rampnet.agents.queue_override import queue_control_rate
+from rampnet.common.checks import config_positive, config_real
+from rampnet.common.errors import ConfigError, MeasurementError
+from rampnet.common.rates import RateBounds
 
 __all__ = [
     "ROLES",

@@ -12,11 +12,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from agents.laws import LAW_NAMES, ControlLaw, make_law
-from agents.queue_override import QueueOverride
-from common.errors import ConfigError
-from common.rates import RateBounds
-from common.scenario import Scenario
+from rampnet.agents.laws import LAW_NAMES, ControlLaw, make_law
+from rampnet.agents.queue_override import QueueOverride
+from rampnet.common.errors import ConfigError
+from rampnet.common.rates import RateBounds
+from rampnet.common.scenario import Scenario
 
 __all__ = ["DEFAULT_FIXED_RATE_VEH_H", "LawSpec", "meter_target"]
 
@@ -30,7 +30,7 @@ class LawSpec:
     Attributes
     ----------
     name : str
-        A name from :data:`agents.laws.LAW_NAMES`.
+        A name from :data:`rampnet.agents.laws.LAW_NAMES`.
     fixed_rate_veh_h : float or None
         Rate of a ``fixed`` law (veh/h).
     queue_override : bool
@@ -77,7 +77,7 @@ class LawSpec:
         """A fresh law for meter ``meter_index`` of ``scenario``.
 
         ``target_pct`` overrides the scenario's ô for the ALINEA laws (a per-station target,
-        see ``target = "auto"`` in :class:`common.scenario.ControlSettings`).
+        see ``target = "auto"`` in :class:`rampnet.common.scenario.ControlSettings`).
         """
         control = scenario.control
         meter = scenario.meters[meter_index]

@@ -11,10 +11,10 @@ Rules shared by all laws:
   last applied rate; the :class:`Decision` note names the field and its value. The bad value is
   never propagated, never raised, and never stored in the law's state.
 * A non-finite ``last_applied_veh_h`` or one outside the bounds is a caller bug and raises
-  :class:`~common.errors.RateOutOfRangeError`.
+  :class:`~rampnet.common.errors.RateOutOfRangeError`.
 * The returned rate is always finite and within ``[r_min, r_max]``.
 
-The ramp-queue override that wraps any of these laws lives in :mod:`agents.queue_override`.
+The ramp-queue override that wraps any of these laws lives in :mod:`rampnet.agents.queue_override`.
 The module is pure Python (no SUMO, no ``sim`` import) so it runs inside each agent process.
 """
 
@@ -28,9 +28,9 @@ from dataclasses import dataclass
 from numbers import Real
 from typing import Any, ClassVar
 
-from common.checks import config_integer, config_nonnegative, config_positive, config_real
-from common.errors import ConfigError, RateOutOfRangeError
-from common.rates import RateBounds
+from rampnet.common.checks import config_integer, config_nonnegative, config_positive, config_real
+from rampnet.common.errors import ConfigError, RateOutOfRangeError
+from rampnet.common.rates import RateBounds
 
 __all__ = [
     "LAW_NAMES",

@@ -35,10 +35,10 @@ from pathlib import Path
 
 import numpy as np
 
-from agents.laws import check_applied_rate, field_problem
-from common.checks import config_nonnegative, config_positive
-from common.errors import ConfigError, MeasurementError
-from common.rates import RateBounds
+from rampnet.agents.laws import check_applied_rate, field_problem
+from rampnet.common.checks import config_nonnegative, config_positive
+from rampnet.common.errors import ConfigError, MeasurementError
+from rampnet.common.rates import RateBounds
 
 __all__ = [
     "Metaline",

@@ -19,16 +19,16 @@ import math
 from dataclasses import dataclass
 from typing import ClassVar
 
-from agents.laws import (
+from rampnet.agents.laws import (
     ControlLaw,
     Decision,
     LocalMeasurement,
     check_applied_rate,
     field_problem,
 )
-from common.checks import config_nonnegative, config_positive
-from common.errors import ConfigError
-from common.rates import RateBounds
+from rampnet.common.checks import config_nonnegative, config_positive
+from rampnet.common.errors import ConfigError
+from rampnet.common.rates import RateBounds
 
 __all__ = ["QueueControl", "QueueOverride", "QueueOverrideParams", "queue_control_rate"]
 
@@ -210,7 +210,7 @@ class QueueOverride(ControlLaw):
     Raises
     ------
     ConfigError
-        If ``inner`` is not a :class:`~agents.laws.ControlLaw` or a setting is invalid.
+        If ``inner`` is not a :class:`~rampnet.agents.laws.ControlLaw` or a setting is invalid.
     """
 
     name: ClassVar[str] = "queue-override"

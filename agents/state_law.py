@@ -1,11 +1,11 @@
 """A law an agent runs on the whole network's state instead of its own measurement.
 
-A trained policy (``policy:PATH``, built by :mod:`rampnet.policy_state_law`) observes more than
-its own station: neighbouring stations and ramps, speeds, backlogs, the clock. Such an agent
-subscribes to the bridge's :class:`~common.wire.protocol.NetworkState` as the coordinator does,
-and each step applies the rate its state law sets from the state of the step it is answering.
-Its own local law (ALINEA) stays the fallback: a state that does not come within the plan
-timeout, or a law that fails on it, gives the local rate, with the reason in the applied note.
+A trained policy (``policy:PATH``, built by :mod:`rampnet.control.policies.state_law`) observes more
+than its own station: neighbouring stations and ramps, speeds, backlogs, the clock. Such an agent
+subscribes to the bridge's :class:`~rampnet.common.wire.protocol.NetworkState` as the coordinator
+does, and each step applies the rate its state law sets from the state of the step it is answering.
+Its own local law (ALINEA) stays the fallback: a state that does not come within the plan timeout,
+or a law that fails on it, gives the local rate, with the reason in the applied note.
 """
 
 from __future__ import annotations
@@ -13,7 +13,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Protocol
 
-from common.wire.protocol import NetworkState, Source
+from rampnet.common.wire.protocol import NetworkState, Source
 
 __all__ = ["StateDecision", "StateLaw"]
 

@@ -26,9 +26,9 @@ DEFAULT_OUT = Path(__file__).parent / "data" / "glendale_states.npz"
 
 
 def main() -> None:
-    from coordinator.identification.dataset import load_trajectory
-    from coordinator.identification.model_io import read_model_file
-    from networks import bundled_model
+    from rampnet.coordinator.identification.dataset import load_trajectory
+    from rampnet.coordinator.identification.model_io import read_model_file
+    from rampnet.networks import bundled_model
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("trajectories", nargs="+", type=Path, help="trajectory .npz files")

@@ -26,7 +26,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from rampnet.tables import paired_ci, ramp_figures
+from rampnet.results.tables import markdown_table, paired_ci, ramp_figures
 
 __all__ = ["coordination_table", "paired_ci", "ramp_figures"]
 
@@ -61,13 +61,13 @@ def coordination_table(
             raise ValueError(f"controller {needed!r} is not among {names}")
     ref = data[data["controller"] == reference].set_index("seed")
     dark = data[data["controller"] == none].set_index("seed") if none else None
-    header = (
-        f"| controller | seeds | TTS (veh·h) | ΔTTS vs {reference} [95 % CI] | throughput (veh) "
-        f"| Δthroughput vs {reference} [95 % CI] | mean / max ramp queue (veh) | max queue / "
-        "storage | final backlog (veh) | mean ramp delay (s) | mean \\|occ − ô\\| (%) "
-        "| flow gain vs none (veh/h) |"
-    )
-    lines = [header, "|" + "---|" * 12]
+    header = [
+        "controller", "seeds", "TTS (veh·h)", f"ΔTTS vs {reference} [95 % CI]",
+        "throughput (veh)", f"Δthroughput vs {reference} [95 % CI]",
+        "mean / max ramp queue (veh)", "max queue / storage", "final backlog (veh)",
+        "mean ramp delay (s)", "mean |occ − ô| (%)", "flow gain vs none (veh/h)",
+    ]  # fmt: skip
+    lines = []
     out_rows = []
     for name in names:
         runs = data[data["controller"] == name].set_index("seed")
@@ -85,14 +85,20 @@ def coordination_table(
         )
         same = name == reference
         lines.append(
-            f"| {name} | {len(seeds)} | {_pm(runs['tts_veh_h'])} "
-            f"| {'—' if same else _ci(d_tts, ref.loc[seeds, 'tts_veh_h'])} "
-            f"| {_pm(runs['throughput_veh'], 0)} "
-            f"| {'—' if same else _ci(d_thr, ref.loc[seeds, 'throughput_veh'], 0)} "
-            f"| {_pm(runs['mean_total_queue_veh'], 0)} / {_pm(runs['max_total_queue_veh'], 0)} "
-            f"| {_pm(runs['max_queue_over_storage'], 2)} | {_pm(runs['final_backlog_veh'], 0)} "
-            f"| {_pm(runs['mean_ramp_delay_s'])} | {_pm(runs['mean_occ_dev_pct'], 2)} "
-            f"| {'—' if gain is None else _pm(gain, 0)} |"
+            [
+                name,
+                len(seeds),
+                _pm(runs["tts_veh_h"]),
+                "—" if same else _ci(d_tts, ref.loc[seeds, "tts_veh_h"]),
+                _pm(runs["throughput_veh"], 0),
+                "—" if same else _ci(d_thr, ref.loc[seeds, "throughput_veh"], 0),
+                f"{_pm(runs['mean_total_queue_veh'], 0)} / {_pm(runs['max_total_queue_veh'], 0)}",
+                _pm(runs["max_queue_over_storage"], 2),
+                _pm(runs["final_backlog_veh"], 0),
+                _pm(runs["mean_ramp_delay_s"]),
+                _pm(runs["mean_occ_dev_pct"], 2),
+                "—" if gain is None else _pm(gain, 0),
+            ]
         )
         for seed in seeds:
             out_rows.append(
@@ -105,7 +111,7 @@ def coordination_table(
                     "flow_gain_vs_none_veh_h": None if gain is None else gain.loc[seed],
                 }
             )
-    return "\n".join(lines) + "\n", pd.DataFrame(out_rows)
+    return markdown_table(lines, header) + "\n", pd.DataFrame(out_rows)
 
 
 def main() -> int:
@@ -122,7 +128,7 @@ def main() -> int:
     args = parser.parse_args()
     import json
 
-    from networks import load_scenario
+    from rampnet.networks import load_scenario
 
     summaries, series, seen = [], [], set()
     spec = args.scenario

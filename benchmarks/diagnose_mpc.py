@@ -136,7 +136,7 @@ def main() -> int:
     parser.add_argument("--reference", default="alinea", help="label of the local law")
     parser.add_argument("--out", type=Path, required=True, help="folder for the figures and tables")
     args = parser.parse_args()
-    from networks import load_scenario
+    from rampnet.networks import load_scenario
 
     series = pd.read_parquet(args.folder / "timeseries.parquet")
     runs = json.loads((args.folder / "runs.json").read_text())

@@ -121,7 +121,7 @@ def main() -> int:
     parser.add_argument("--burn-in", type=float, help="burn-in (s; default: the scenario's)")
     parser.add_argument("--out", type=Path, default=Path("results/bench_distributed"))
     args = parser.parse_args()
-    from networks import load_scenario
+    from rampnet.networks import load_scenario
 
     control = load_scenario(args.scenario).control
     window_s = args.duration or control.duration_s

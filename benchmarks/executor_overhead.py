@@ -1,8 +1,8 @@
 """Benchmark: what the executors themselves cost, without SUMO (no simulation slot needed).
 
-Each side runs the same batch through :func:`rampnet.executors.open_executor` with ``jobs``
+Each side runs the same batch through :func:`rampnet.compare.executors.open_executor` with ``jobs``
 calls at once: ``--calls`` calls of a task that imports what a run imports
-(``rampnet.runner``, i.e. libsumo, the laws, the coordinator's model layer) and then sleeps
+(``rampnet.control.episode``, i.e. libsumo, the laws, the coordinator's model layer) and then sleeps
 ``--sleep`` seconds (standing in for the simulation without using the CPU, so the figure is
 the executor's own cost even on a machine busy with other runs). Timed per side, alternating,
 ``--repeat`` times: the whole ``open_executor`` block (for Ray: start-up of a local Ray of
@@ -39,7 +39,7 @@ def imported_and_slept(seconds: float, started: float, folder: Path) -> tuple[fl
     """Import what a run imports, sleep; (import time, time from ``started`` to this call's
     start) in s."""
     t0 = time.time()
-    import rampnet.runner  # noqa: F401 - the import is the point
+    import rampnet.control.episode  # noqa: F401 - the import is the point
 
     imported = time.time() - t0
     time.sleep(seconds)
@@ -47,7 +47,7 @@ def imported_and_slept(seconds: float, started: float, folder: Path) -> tuple[fl
 
 
 def one_side(side: str, calls: int, sleep_s: float, jobs: int) -> dict:
-    from rampnet.executors import ExecutorSpec, Task, open_executor
+    from rampnet.compare.executors import ExecutorSpec, Task, open_executor
 
     folder = Path(os.environ.get("TMPDIR", "/tmp")) / "rampnet-executor-overhead"
     load0 = os.getloadavg()[0]

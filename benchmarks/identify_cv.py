@@ -1,12 +1,12 @@
 """Benchmark: sparsity chosen by cross-validation, against the fixed settings, on recorded runs.
 
-Runs :func:`coordinator.identification.identify.identify` for SINDYc (full and local library)
-and DMDc with ``threshold="cv"`` / ``rank="cv"`` (leave-one-seed-out over the fitting seeds),
-and, for comparison, with the fixed values given by ``--fixed-threshold`` and ``--fixed-rank``.
-Every fit holds out the same ``--holdout`` seeds. Writes each model and its validation report
-into ``--out`` and a Markdown file ``tables.md`` there with the CV tables, the chosen values
-(and the values AIC and BIC would choose), the held-out 1/4/7-step RMSE against persistence
-and the wall time of each identification::
+Runs :func:`rampnet.coordinator.identification.identify.identify` for SINDYc (full and local
+library) and DMDc with ``threshold="cv"`` / ``rank="cv"`` (leave-one-seed-out over the fitting
+seeds), and, for comparison, with the fixed values given by ``--fixed-threshold`` and
+``--fixed-rank``. Every fit holds out the same ``--holdout`` seeds. Writes each model and its
+validation report into ``--out`` and a Markdown file ``tables.md`` there with the CV tables, the
+chosen values (and the values AIC and BIC would choose), the held-out 1/4/7-step RMSE against
+persistence and the wall time of each identification::
 
     python benchmarks/identify_cv.py --data /work/results/train_new/trajectories \\
         --holdout 109,110 --scenario glendale --out results/identify_cv
@@ -19,6 +19,8 @@ import math
 import time
 from pathlib import Path
 from typing import Any
+
+from tabulate import tabulate
 
 
 def _seeds(text: str) -> list[int]:
@@ -49,8 +51,8 @@ def main() -> int:
     parser.add_argument("--out", type=Path, required=True)
     args = parser.parse_args()
 
-    from coordinator.identification.identify import identify
-    from coordinator.identification.selection import SelectionConfig
+    from rampnet.coordinator.identification.identify import identify
+    from rampnet.coordinator.identification.selection import SelectionConfig
 
     grid = SelectionConfig(score_horizons=tuple(args.score_horizons or ()) or None)
 
@@ -94,13 +96,9 @@ def main() -> int:
             sel.table(),
             "",
         ]
-    lines += [
-        "#### Held-out validation",
-        "",
-        "| model | setting | parameters | RMSE 1 / 4 / 7 (%) | persistence 1 / 4 / 7 (%) | "
-        "accepted | wall (s) |",
-        "|---|---|---|---|---|---|---|",
-    ]
+    header = ["model", "setting", "parameters", "RMSE 1 / 4 / 7 (%)",
+              "persistence 1 / 4 / 7 (%)", "accepted", "wall (s)"]  # fmt: skip
+    held_out = []
     for label, _stem, result, wall in results:
         v = result.validation
         model = result.model
@@ -114,9 +112,9 @@ def main() -> int:
         pers = " / ".join(_fmt(v.mean_persistence(h)) for h in v.horizons)
         verdict = "yes" if v.accepted else "no: " + "; ".join(v.reasons)
         params = int(model.parameter_counts().sum())
-        lines.append(
-            f"| {label} | {setting} | {params} | {rmse} | {pers} | {verdict} | {wall:.1f} |"
-        )
+        held_out.append([label, setting, str(params), rmse, pers, verdict, f"{wall:.1f}"])
+    lines += ["#### Held-out validation", "",
+              tabulate(held_out, header, tablefmt="github", disable_numparse=True)]  # fmt: skip
     text = "\n".join(lines) + "\n"
     (args.out / "tables.md").write_text(text, encoding="utf-8")
     print(text)

@@ -45,10 +45,11 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from tabulate import tabulate
 
 
 def _metrics(model: Any, test: Any, fit_s: float) -> dict:
-    from coordinator.identification.validation import validate
+    from rampnet.coordinator.identification.validation import validate
 
     report = validate(model, test)
     info = dict(getattr(model, "fit_info", {}))
@@ -70,8 +71,8 @@ def _metrics(model: Any, test: Any, fit_s: float) -> dict:
 def _fit_and_validate(kind: str, train: Any, test: Any, config: Any, topology: Any,
                       repeat: int = 1) -> dict:  # fmt: skip
     """Fit ``repeat`` times (median wall time), validate the last fit."""
-    from coordinator.identification.dmdc import DMDcModel
-    from coordinator.identification.sindyc import SINDYcModel
+    from rampnet.coordinator.identification.dmdc import DMDcModel
+    from rampnet.coordinator.identification.sindyc import SINDYcModel
 
     times = []
     with warnings.catch_warnings():
@@ -125,8 +126,8 @@ def _with_timeout(timeout_s: float, *args: Any) -> dict:
 
 def _warm_up() -> None:
     """One tiny fit first, so that no timed fit (or forked child) pays for lazy imports."""
-    from coordinator.identification.dataset import Dataset, Trajectory
-    from coordinator.identification.sindyc import SINDYcConfig, SINDYcModel
+    from rampnet.coordinator.identification.dataset import Dataset, Trajectory
+    from rampnet.coordinator.identification.sindyc import SINDYcConfig, SINDYcModel
 
     rng = np.random.default_rng(0)
     traj = Trajectory(x=rng.uniform(5, 30, (12, 2)), u=rng.uniform(200, 1800, (11, 1)),
@@ -150,7 +151,7 @@ def _row(name: str, model: str, settings: str, n: int, m: int, samples: int, out
 
 def _run_loso(name: str, paths: list[Path], args: argparse.Namespace) -> list[dict]:
     """Every seed held out in turn; one row per model and settings, averaged over the folds."""
-    from coordinator.identification.dataset import load_dataset
+    from rampnet.coordinator.identification.dataset import load_dataset
 
     data = load_dataset(paths)
     folds = [_run_set(name, data, argparse.Namespace(**{**vars(args), "holdout": [seed]}))
@@ -182,10 +183,10 @@ def _run_loso(name: str, paths: list[Path], args: argparse.Namespace) -> list[di
 
 
 def _run_set(name: str, data: Any, args: argparse.Namespace) -> list[dict]:
-    from coordinator.identification.identify import choose_holdout
-    from coordinator.identification.sindyc import SINDYcConfig
-    from coordinator.identification.topology import topology_from_scenario
-    from networks import load_scenario
+    from rampnet.coordinator.identification.identify import choose_holdout
+    from rampnet.coordinator.identification.sindyc import SINDYcConfig
+    from rampnet.coordinator.identification.topology import topology_from_scenario
+    from rampnet.networks import load_scenario
 
     held = choose_holdout(data.seeds, args.holdout)
     train, test = data.split_by_seed(held)
@@ -258,25 +259,21 @@ def _verdict(row: dict) -> str:
 
 
 def _markdown(rows: list[dict]) -> str:
-    head = (
-        "| data | model | settings | fit (s) | local/full fit time | terms | non-zeros | "
-        "RMSE 1/4/7 (%) | persistence 1/4/7 (%) | accepted |"
-    )
-    lines = [head, "|" + "---|" * 10]
+    head = ["data", "model", "settings", "fit (s)", "local/full fit time", "terms", "non-zeros",
+            "RMSE 1/4/7 (%)", "persistence 1/4/7 (%)", "accepted"]  # fmt: skip
+    lines = []
     for r in rows:
         if "fit_s" not in r:
-            lines.append(f"| {r['data']} | {r['model']} | {r['settings']} | "
-                         f"{r.get('skipped') or r.get('error')} | | | | | | |")  # fmt: skip
+            lines.append([r["data"], r["model"], r["settings"],
+                          str(r.get("skipped") or r.get("error")), *[""] * 6])  # fmt: skip
             continue
         rmse = "/".join(_num(r[f"rmse_{h}"]) for h in (1, 4, 7))
         pers = "/".join(_num(r[f"persistence_{h}"]) for h in (1, 4, 7))
         ratio = r.get("local_over_full")
-        lines.append(
-            f"| {r['data']} | {r['model']} | {r['settings']} | {r['fit_s']:.3g} | "
-            f"{f'{ratio:.3g}' if ratio else ''} | {r['terms'] or '-'} | {r['nonzero']} | "
-            f"{rmse} | {pers} | {_verdict(r)} |"
-        )
-    return "\n".join(lines)
+        lines.append([r["data"], r["model"], r["settings"], f"{r['fit_s']:.3g}",
+                      f"{ratio:.3g}" if ratio else "", str(r["terms"] or "-"), str(r["nonzero"]),
+                      rmse, pers, _verdict(r)])  # fmt: skip
+    return tabulate(lines, head, tablefmt="github", disable_numparse=True)
 
 
 def _holdout(text: str | None) -> Any:
@@ -348,7 +345,7 @@ def main(argv: list[str] | None = None) -> int:
             if args.loso:
                 rows += _run_loso(name, files, args)
             else:
-                from coordinator.identification.dataset import load_dataset
+                from rampnet.coordinator.identification.dataset import load_dataset
 
                 rows += _run_set(name, load_dataset(files), args)
     print(_markdown(rows))

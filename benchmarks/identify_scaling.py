@@ -1,6 +1,6 @@
 """Benchmark: SINDYc full vs local library (and DMDc), fit time and held-out accuracy vs size.
 
-By default on synthetic corridor data (:mod:`coordinator.identification.synthetic`, a
+By default on synthetic corridor data (:mod:`rampnet.coordinator.identification.synthetic`, a
 cell-transmission model with one metered ramp per cell, ALINEA + dither), for
 ``corridor:25/50/100``-sized networks::
 
@@ -33,6 +33,7 @@ import timeit
 from pathlib import Path
 
 import numpy as np
+from tabulate import tabulate
 
 
 def _time_call(fn, repeat: int = 200) -> float:
@@ -43,7 +44,7 @@ def _time_call(fn, repeat: int = 200) -> float:
 
 
 def _evaluate(name: str, fit, test, n_stations: int) -> dict:
-    from coordinator.identification.validation import validate
+    from rampnet.coordinator.identification.validation import validate
 
     started = time.perf_counter()
     model = fit()
@@ -68,8 +69,8 @@ def _evaluate(name: str, fit, test, n_stations: int) -> dict:
 
 
 def _run(train, test, topology, args) -> list[dict]:
-    from coordinator.identification.dmdc import DMDcModel
-    from coordinator.identification.sindyc import SINDYcConfig, SINDYcModel
+    from rampnet.coordinator.identification.dmdc import DMDcModel
+    from rampnet.coordinator.identification.sindyc import SINDYcConfig, SINDYcModel
 
     n = len(train.station_ids)
     changes = {}
@@ -108,20 +109,17 @@ def _num(value: float) -> str:
 
 
 def _markdown(rows: list[dict]) -> str:
-    head = (
-        "| stations | model | fit (s) | terms | non-zeros | RMSE 1/4/7 (%) | "
-        "persistence 1/4/7 (%) | accepted | predict (ms) | jacobians (ms) |"
-    )
-    lines = [head, "|" + "---|" * 10]
+    head = ["stations", "model", "fit (s)", "terms", "non-zeros", "RMSE 1/4/7 (%)",
+            "persistence 1/4/7 (%)", "accepted", "predict (ms)", "jacobians (ms)"]  # fmt: skip
+    lines = []
     for r in rows:
         rmse = "/".join(_num(r[f"rmse_{h}"]) for h in (1, 4, 7))
         pers = "/".join(_num(r[f"persistence_{h}"]) for h in (1, 4, 7))
-        lines.append(
-            f"| {r['stations']} | {r['model']} | {r['fit_s']:.2f} | {r['terms'] or '-'} | "
-            f"{r['nonzero']} | {rmse} | {pers} | {'yes' if r['accepted'] else 'no'} | "
-            f"{r['predict_ms']:.3f} | {r['jacobians_ms']:.3f} |"
-        )
-    return "\n".join(lines)
+        lines.append([str(r["stations"]), r["model"], f"{r['fit_s']:.2f}",
+                      str(r["terms"] or "-"), str(r["nonzero"]), rmse, pers,
+                      "yes" if r["accepted"] else "no", f"{r['predict_ms']:.3f}",
+                      f"{r['jacobians_ms']:.3f}"])  # fmt: skip
+    return tabulate(lines, head, tablefmt="github", disable_numparse=True)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -159,7 +157,7 @@ def main(argv: list[str] | None = None) -> int:
     import pysindy  # noqa: F401  (imported up front so that no fit time includes it)
     from threadpoolctl import threadpool_limits
 
-    from coordinator.identification.synthetic import (
+    from rampnet.coordinator.identification.synthetic import (
         CorridorConfig,
         corridor_dataset,
         corridor_topology,
@@ -168,10 +166,10 @@ def main(argv: list[str] | None = None) -> int:
     rows: list[dict] = []
     with threadpool_limits(limits=args.blas_threads, user_api="blas"):
         if args.data:
-            from coordinator.identification.dataset import load_dataset
-            from coordinator.identification.identify import choose_holdout
-            from coordinator.identification.topology import topology_from_scenario
-            from networks import load_scenario
+            from rampnet.coordinator.identification.dataset import load_dataset
+            from rampnet.coordinator.identification.identify import choose_holdout
+            from rampnet.coordinator.identification.topology import topology_from_scenario
+            from rampnet.networks import load_scenario
 
             data = load_dataset(args.data)
             held = choose_holdout(data.seeds, 0.25)

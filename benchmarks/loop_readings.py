@@ -3,7 +3,7 @@
 Runs one scenario with every meter open (no red) through the world, with the stations' loops
 writing SUMO's E1 file into ``--out``, and compares per loop and interval
 
-* occupancy (%): the world's reading (:mod:`sim.loop_reading`) and TraCI's
+* occupancy (%): the world's reading (:mod:`rampnet.sim.loop_reading`) and TraCI's
   ``getLastIntervalOccupancy`` (the reading rampnet used before) against the file's;
 * vehicle count and mean speed: the world's against the file's ``nVehContrib`` and ``speed``.
 
@@ -30,9 +30,9 @@ def main() -> int:
     parser.add_argument("--seed", type=int, default=1)
     parser.add_argument("--out", type=Path, required=True)
     args = parser.parse_args()
-    from networks import load_scenario
-    from sim.runfiles import STATION_E1_FILE
-    from sim.world import World
+    from rampnet.networks import load_scenario
+    from rampnet.sim.runfiles import STATION_E1_FILE
+    from rampnet.sim.world import World
 
     scenario = load_scenario(args.scenario)
     loops = [d for s in scenario.stations for d in s.loops]

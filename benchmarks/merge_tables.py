@@ -14,7 +14,7 @@ from pathlib import Path
 
 import pandas as pd
 
-from rampnet.tables import comparison_tables
+from rampnet.results.tables import comparison_tables
 
 
 def main() -> int:

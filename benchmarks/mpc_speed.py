@@ -1,16 +1,16 @@
 """Benchmark: MPC solve time per control step, SQP-over-OSQP against CasADi/IPOPT, same problems.
 
-For each case (a synthetic model, see :mod:`coordinator.mpc.synthetic`), a receding-horizon
+For each case (a synthetic model, see :mod:`rampnet.coordinator.mpc.synthetic`), a receding-horizon
 closed loop of ``--steps`` control steps runs with the model itself as the plant plus an AR(1)
 occupancy disturbance (so every step poses a fresh problem). At every step the same (x0, u_prev)
 is solved, in the same process and interleaved, by:
 
-* ``sqp``: :class:`coordinator.mpc.SQPMPC` (warm-started from its shifted previous plan; its
+* ``sqp``: :class:`rampnet.coordinator.mpc.SQPMPC` (warm-started from its shifted previous plan; its
   first move is the one applied to the plant), once per ``--formulations`` entry;
-* ``ipopt``: :class:`coordinator.mpc.reference.IpoptMPC` (the same NLP, exact Hessian; warm
+* ``ipopt``: :class:`rampnet.coordinator.mpc.reference.IpoptMPC` (the same NLP, exact Hessian; warm
   started from its own shifted previous primal solution);
-* ``dmd``: :class:`coordinator.mpc.LinearMPC` on the model linearised at the first state (the
-  DMD-MPC baseline's cost: one QP a step).
+* ``dmd``: :class:`~rampnet.coordinator.mpc.LinearMPC` on the model linearised at the first state
+  (the DMD-MPC baseline's cost: one QP a step).
 
 Cases: ``glendale`` (8 stations, 6 meters, dense 120-term quadratic model like an
 under-determined SINDYc fit) at N = 4, 5, 7; ``corridor:25/50/100`` (n = m, local structure) at
@@ -62,7 +62,7 @@ def _parse_cases(spec: str) -> list[Case]:
 
 
 def _model(case: Case, seed: int):  # noqa: ANN202
-    from coordinator.mpc.synthetic import corridor_model, glendale_like_model
+    from rampnet.coordinator.mpc.synthetic import corridor_model, glendale_like_model
 
     if case.name == "glendale":
         return glendale_like_model(seed=seed)
@@ -70,7 +70,7 @@ def _model(case: Case, seed: int):  # noqa: ANN202
 
 
 def _linearised(model, x: np.ndarray, u: np.ndarray):  # noqa: ANN001, ANN202
-    from coordinator.mpc.synthetic import AffineModel
+    from rampnet.coordinator.mpc.synthetic import AffineModel
 
     a, b = model.jacobians(x, u)
     c = model.predict(x, u) - a @ x - b @ u
@@ -86,8 +86,8 @@ def _timed(solver, x0: np.ndarray, u_prev: np.ndarray):  # noqa: ANN001, ANN202
 def run_case(case: Case, steps: int, formulations: list[str], seed: int, bar,  # noqa: ANN001
              sqp_options: dict | None = None) -> list[dict]:  # fmt: skip
     """Closed loop on one case; returns per-step records."""
-    from coordinator.mpc import SQPMPC, LinearMPC, MPCConfig
-    from coordinator.mpc.reference import IpoptMPC
+    from rampnet.coordinator.mpc import SQPMPC, LinearMPC, MPCConfig
+    from rampnet.coordinator.mpc.reference import IpoptMPC
 
     model = _model(case, seed)
     n, m = len(model.station_ids), len(model.meter_ids)

@@ -4,11 +4,12 @@ For every recorded state (x(k), u(k-1)) and every model, the same MPC problem (s
 horizon, bounds, soft state bounds, weights: the study's formulation, ``MPCConfig()``) is solved
 by
 
-* ``sqp``: :class:`coordinator.mpc.SQPMPC` (plus any ``--sqp-option`` overrides, e.g.
+* ``sqp``: :class:`rampnet.coordinator.mpc.SQPMPC` (plus any ``--sqp-option`` overrides, e.g.
   ``qp_solver="clarabel"``);
-* ``ipopt``: :class:`coordinator.mpc.reference.IpoptMPC` (multiple shooting, exact Hessian) from
+* ``ipopt``: :class:`~rampnet.coordinator.mpc.reference.IpoptMPC` (multiple shooting, exact Hessian)
+  from
   its default initial guess (u_prev held and its rollout);
-* ``casadi_<qpsol>`` for each ``--anchors`` entry: :class:`coordinator.mpc.reference.CasadiSQPMPC`,
+* ``casadi_<qpsol>`` for each ``--anchors`` entry: :class:`CasadiSQPMPC`,
   CasADi's ``sqpmethod`` on the same NLP as IPOPT with ``<qpsol>`` (``osqp`` and CasADi's
   active-set ``qrqp`` by default) solving its QPs: a maintained SQP as a second anchor;
 
@@ -49,9 +50,11 @@ import time
 from collections import Counter
 from dataclasses import replace
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from mpc_bench_output import machine_info, write_results
+from tabulate import tabulate
 
 STATES = Path(__file__).resolve().parent / "data" / "glendale_states.npz"
 
@@ -77,7 +80,7 @@ def bundled_states(path: Path) -> list[tuple[str, int, np.ndarray, np.ndarray]]:
 
 def recorded_states(paths: list[str]) -> list[tuple[str, int, np.ndarray, np.ndarray]]:
     """(trajectory label, k, x(k) %, u(k-1) veh/h) for k >= 1 of each trajectory file."""
-    from coordinator.identification.dataset import load_trajectory
+    from rampnet.coordinator.identification.dataset import load_trajectory
 
     states = []
     for path in paths:
@@ -102,9 +105,9 @@ def run_model(path: str, states: list, horizon: int, target: str, sqp_options: d
               anchors: list[str], ipopt_starts: bool, polish: bool,
               bar) -> list[dict]:  # noqa: ANN001  # fmt: skip
     """Solve every state with every solver on one model; per-state records."""
-    from coordinator.identification.model_io import load_model, read_model_file
-    from coordinator.mpc import SQPMPC, MPCConfig, MPCStatus
-    from coordinator.mpc.reference import CasadiSQPMPC, IpoptMPC
+    from rampnet.coordinator.identification.model_io import load_model, read_model_file
+    from rampnet.coordinator.mpc import SQPMPC, MPCConfig, MPCStatus
+    from rampnet.coordinator.mpc.reference import CasadiSQPMPC, IpoptMPC
 
     model = load_model(path)
     if target == "auto":
@@ -253,70 +256,71 @@ def summarise(records: list[dict], anchors: list[str]) -> list[dict]:
     return out
 
 
+def _table(rows: list[list[Any]], head: list[str]) -> str:
+    return tabulate([[str(c) for c in row] for row in rows], head, tablefmt="github",
+                    disable_numparse=True)  # fmt: skip
+
+
 def markdown(summary: list[dict], anchors: list[str]) -> str:
     """The summary as markdown tables: correctness, then time."""
-    lines = [
-        "| model | states | IPOPT failed | SQP within 1 % of IPOPT or lower | SQP lower by > 0.1 % "
-        "| worst SQP / IPOPT | unclipped rate-bound violation SQP / IPOPT (veh/h) | max "
-        "state-bound violation SQP / IPOPT (%) | SQP statuses |",
-        "|---|---|---|---|---|---|---|---|---|",
-    ]
-    for s in summary:
-        lines.append(
-            f"| {s['model']} | {s['states']} | {s['ipopt_failed']} | {s['within_1pct']} of "
-            f"{s['compared']} | {s['sqp_lower']} | {s['worst_ratio']:.5g} | "
-            f"{s['sqp_rate_violation_max']:.2g} / {s['ipopt_rate_violation_max']:.2g} | "
-            f"{s['sqp_state_violation_max']:.3g} / {s['ipopt_state_violation_max']:.3g} | "
-            f"{s['sqp_statuses']} |"
-        )
+    head = ["model", "states", "IPOPT failed", "SQP within 1 % of IPOPT or lower",
+            "SQP lower by > 0.1 %", "worst SQP / IPOPT",
+            "unclipped rate-bound violation SQP / IPOPT (veh/h)",
+            "max state-bound violation SQP / IPOPT (%)", "SQP statuses"]  # fmt: skip
+    rows = [
+        [s["model"], s["states"], s["ipopt_failed"], f"{s['within_1pct']} of {s['compared']}",
+         s["sqp_lower"], f"{s['worst_ratio']:.5g}",
+         f"{s['sqp_rate_violation_max']:.2g} / {s['ipopt_rate_violation_max']:.2g}",
+         f"{s['sqp_state_violation_max']:.3g} / {s['ipopt_state_violation_max']:.3g}",
+         s["sqp_statuses"]]
+        for s in summary
+    ]  # fmt: skip
+    lines = [_table(rows, head)]
     if anchors:
-        lines += ["", "| model | anchor | failed | within 1 % of IPOPT or lower | anchor / IPOPT "
-                  "best – worst | worst rampnet SQP / anchor | unclipped rate-bound violation, "
-                  "successful solves (veh/h) | statuses |",
-                  "|---|---|---|---|---|---|---|---|"]  # fmt: skip
+        head = ["model", "anchor", "failed", "within 1 % of IPOPT or lower",
+                "anchor / IPOPT best – worst", "worst rampnet SQP / anchor",
+                "unclipped rate-bound violation, successful solves (veh/h)",
+                "statuses"]  # fmt: skip
+        rows = []
         for s in summary:
             for q in anchors:
                 key = f"casadi_{q}"
-                lines.append(
-                    f"| {s['model']} | CasADi sqpmethod + {q} | {s[f'{key}_failed']} | "
-                    f"{s[f'{key}_within_1pct']} of {s[f'{key}_compared']} | "
-                    f"{s[f'{key}_best_ratio']:.5g} – {s[f'{key}_worst_ratio']:.5g} | "
-                    f"{s[f'sqp_vs_{key}_worst_ratio']:.5g} | "
-                    f"{s[f'{key}_rate_violation_max']:.2g} | {s[f'{key}_statuses']} |"
-                )
-    head = "| model | rampnet SQP median / p99 (ms) | IPOPT median / p99 (ms) | IPOPT / SQP |"
-    sep = "|---|---|---|---|"
-    for q in anchors:
-        head += f" CasADi SQP + {q} median / p99 (ms) |"
-        sep += "---|"
-    lines += ["", head, sep]
-    for s in summary:
-        row = (f"| {s['model']} | {s['sqp_median_ms']:.2f} / {s['sqp_p99_ms']:.1f} | "
-               f"{s['ipopt_median_ms']:.1f} / {s['ipopt_p99_ms']:.1f} | "
-               f"{s['ipopt_median_ms'] / s['sqp_median_ms']:.1f}× |")  # fmt: skip
-        for q in anchors:
-            row += f" {s[f'casadi_{q}_median_ms']:.1f} / {s[f'casadi_{q}_p99_ms']:.1f} |"
-        lines.append(row)
+                rows.append([s["model"], f"CasADi sqpmethod + {q}", s[f"{key}_failed"],
+                             f"{s[f'{key}_within_1pct']} of {s[f'{key}_compared']}",
+                             f"{s[f'{key}_best_ratio']:.5g} – {s[f'{key}_worst_ratio']:.5g}",
+                             f"{s[f'sqp_vs_{key}_worst_ratio']:.5g}",
+                             f"{s[f'{key}_rate_violation_max']:.2g}",
+                             s[f"{key}_statuses"]])  # fmt: skip
+        lines += ["", _table(rows, head)]
+    head = ["model", "rampnet SQP median / p99 (ms)", "IPOPT median / p99 (ms)", "IPOPT / SQP",
+            *(f"CasADi SQP + {q} median / p99 (ms)" for q in anchors)]  # fmt: skip
+    rows = [
+        [s["model"], f"{s['sqp_median_ms']:.2f} / {s['sqp_p99_ms']:.1f}",
+         f"{s['ipopt_median_ms']:.1f} / {s['ipopt_p99_ms']:.1f}",
+         f"{s['ipopt_median_ms'] / s['sqp_median_ms']:.1f}×",
+         *(f"{s[f'casadi_{q}_median_ms']:.1f} / {s[f'casadi_{q}_p99_ms']:.1f}" for q in anchors)]
+        for s in summary
+    ]  # fmt: skip
+    lines += ["", _table(rows, head)]
     extra = [s for s in summary if "within_1pct_of_ipopt_multistart" in s or "polish_gain_max"
              in s]  # fmt: skip
     if extra:
-        lines += ["", "| model | SQP within 1 % of IPOPT's best of its multi-start | IPOPT default "
-                  "within 1 % of its own multi-start | IPOPT multi-start median (ms) | IPOPT "
-                  "polish from the SQP's plan gains > 1 % | largest polish gain |",
-                  "|---|---|---|---|---|---|"]  # fmt: skip
-        for s in extra:
-            lines.append(
-                f"| {s['model']} | {s.get('within_1pct_of_ipopt_multistart', '-')} | "
-                f"{s.get('ipopt_default_within_1pct_of_its_multistart', '-')} | "
-                f"{s.get('ipopt_multistart_median_ms', float('nan')):.0f} | "
-                f"{s.get('polish_gain_over_1pct', '-')} | "
-                f"{s.get('polish_gain_max', float('nan')):.1%} |"
-            )
+        head = ["model", "SQP within 1 % of IPOPT's best of its multi-start",
+                "IPOPT default within 1 % of its own multi-start", "IPOPT multi-start median (ms)",
+                "IPOPT polish from the SQP's plan gains > 1 %", "largest polish gain"]  # fmt: skip
+        rows = [
+            [s["model"], s.get("within_1pct_of_ipopt_multistart", "-"),
+             s.get("ipopt_default_within_1pct_of_its_multistart", "-"),
+             f"{s.get('ipopt_multistart_median_ms', float('nan')):.0f}",
+             s.get("polish_gain_over_1pct", "-"), f"{s.get('polish_gain_max', float('nan')):.1%}"]
+            for s in extra
+        ]  # fmt: skip
+        lines += ["", _table(rows, head)]
     return "\n".join(lines)
 
 
 def main() -> None:
-    import networks
+    from rampnet import networks
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--states", type=Path, default=STATES, help="bundled state file")

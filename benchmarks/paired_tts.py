@@ -17,6 +17,7 @@ import argparse
 from pathlib import Path
 
 import pandas as pd
+from tabulate import tabulate
 
 
 def _pm(values: pd.Series, digits: int = 1, signed: bool = False) -> str:
@@ -36,11 +37,9 @@ def paired_table(summary: pd.DataFrame, baseline: str) -> str:
     if baseline not in set(summary["controller"]):
         raise ValueError(f"baseline {baseline!r} is not among {sorted(set(summary['controller']))}")
     base = summary[summary["controller"] == baseline].set_index("seed")
-    lines = [
-        f"| controller | TTS (veh·h) | ΔTTS vs {baseline}, paired (veh·h) | ΔTTS (%) "
-        "| throughput (veh) | mean ramp delay (s) | green share (%) |",
-        "|---|---|---|---|---|---|---|",
-    ]
+    header = ["controller", "TTS (veh·h)", f"ΔTTS vs {baseline}, paired (veh·h)", "ΔTTS (%)",
+              "throughput (veh)", "mean ramp delay (s)", "green share (%)"]  # fmt: skip
+    rows = []
     for name, runs in summary.groupby("controller", sort=False):
         runs = runs.set_index("seed")
         if not set(runs.index) <= set(base.index):
@@ -48,12 +47,10 @@ def paired_table(summary: pd.DataFrame, baseline: str) -> str:
             raise ValueError(f"{name!r} ran on seeds {seeds}, not all of them the baseline's")
         delta = runs["tts_veh_h"] - base.loc[runs.index, "tts_veh_h"]
         pct = 100.0 * delta / base.loc[runs.index, "tts_veh_h"]
-        lines.append(
-            f"| {name} | {_pm(runs['tts_veh_h'])} | {_pm(delta, signed=True)} "
-            f"| {_pm(pct, signed=True)} | {_pm(runs['throughput_veh'], 0)} "
-            f"| {_pm(runs['mean_ramp_delay_s'])} | {_pm(runs['mean_green_share_pct'])} |"
-        )
-    return "\n".join(lines) + "\n"
+        rows.append([name, _pm(runs["tts_veh_h"]), _pm(delta, signed=True), _pm(pct, signed=True),
+                     _pm(runs["throughput_veh"], 0), _pm(runs["mean_ramp_delay_s"]),
+                     _pm(runs["mean_green_share_pct"])])  # fmt: skip
+    return tabulate(rows, header, tablefmt="github", disable_numparse=True) + "\n"
 
 
 def main() -> int:

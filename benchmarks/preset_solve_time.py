@@ -38,11 +38,11 @@ def main() -> int:
     parser.add_argument("--repeat", type=int, default=1, help="replays per preset")
     parser.add_argument("--out", type=Path, required=True, help="CSV of every solve")
     args = parser.parse_args()
-    import networks
-    from coordinator.identification.model_io import load_model
-    from coordinator.mpc.planning import Planner, RampReadings
-    from coordinator.presets import mpc_config
-    from rampnet.cli_processes import mpc_overrides
+    from rampnet import networks
+    from rampnet.cli.processes import mpc_overrides
+    from rampnet.coordinator.identification.model_io import load_model
+    from rampnet.coordinator.mpc.planning import Planner, RampReadings
+    from rampnet.coordinator.presets import mpc_config
 
     spec = json.loads((args.folder / "runs.json").read_text())["scenario_file"]
     scenario = networks.load_scenario(spec)

@@ -55,7 +55,7 @@ from soak_analysis import (  # noqa: E402
 )
 from soak_sampler import BridgeProgress, folder_bytes, process_tree_memory  # noqa: E402
 
-from networks import load_scenario  # noqa: E402
+from rampnet.networks import load_scenario  # noqa: E402
 
 #: Watched file groups: column -> (folder under the run, glob).
 WATCHED = {

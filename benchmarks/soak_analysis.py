@@ -22,9 +22,9 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from common.scenario import Scenario
-from rampnet.fault_report import bridge_steps, coordinator_data_loss
-from sim.bridge import STEPS_FILE
+from rampnet.common.scenario import Scenario
+from rampnet.launch.fault_report import bridge_steps, coordinator_data_loss
+from rampnet.sim.bridge import STEPS_FILE
 
 __all__ = [
     "GROWTH_LIMIT_PCT",
@@ -210,7 +210,7 @@ def account_steps(run: Path, scenario: Scenario) -> dict[str, Any]:
         k), ``torn_lines``, ``steps_without_rate`` (meter-steps with no finite in-range rate),
         ``holds_changed`` (held meter-steps whose rate moved), ``results_mismatch`` (meter-steps
         where the results files differ from the bridge's record), ``coordinator`` (its data
-        loss, :func:`rampnet.fault_report.coordinator_data_loss`) and ``agents_steps`` (steps
+        loss, :func:`rampnet.launch.fault_report.coordinator_data_loss`) and ``agents_steps`` (steps
         each agent answered).
     """
     control = scenario.control

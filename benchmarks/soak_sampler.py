@@ -1,7 +1,7 @@
 """Sample a running distributed deployment: memory per process, the bridge's progress, file sizes.
 
 Used by ``benchmarks/soak.py``. Processes are found as the descendants of the launcher's PID
-through ``/proc`` (Linux); each is named by its role from its command line
+with psutil; each is named by its role from its command line
 (``python -m rampnet.cli <role> --config <folder>/config/<role>[-<id>].json``): ``launcher``,
 ``bridge``, ``coordinator``, ``agent:<meter id>``.
 """
@@ -9,10 +9,11 @@ through ``/proc`` (Linux); each is named by its role from its command line
 from __future__ import annotations
 
 import json
-import os
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
+
+import psutil
 
 __all__ = ["BridgeProgress", "ProcessMemory", "folder_bytes", "process_tree_memory"]
 
@@ -27,9 +28,9 @@ class ProcessMemory:
     role : str
         ``launcher``, ``bridge``, ``coordinator`` or ``agent:<meter id>``.
     rss_mib : float
-        Resident set size now (``VmRSS``, MiB).
+        Resident set size now (psutil's ``rss``, the kernel's ``VmRSS``; MiB).
     hwm_mib : float
-        Peak resident set size so far (``VmHWM``, MiB).
+        Peak resident set size so far (``VmHWM``, MiB; ``rss_mib`` where there is none).
     """
 
     pid: int
@@ -38,31 +39,15 @@ class ProcessMemory:
     hwm_mib: float
 
 
-def _children(pid: int) -> list[int]:
-    """Direct children of ``pid`` (every thread's ``children`` list)."""
-    found: list[int] = []
-    try:
-        tasks = os.listdir(f"/proc/{pid}/task")
-    except OSError:
-        return found
-    for task in tasks:
-        try:
-            text = Path(f"/proc/{pid}/task/{task}/children").read_text()
-        except OSError:
-            continue
-        found.extend(int(p) for p in text.split())
-    return found
-
-
-def _role(pid: int, root: int, cache: dict[int, str]) -> str | None:
-    if pid in cache:
-        return cache[pid]
-    if pid == root:
-        cache[pid] = "launcher"
+def _role(proc: psutil.Process, root: int, cache: dict[int, str]) -> str | None:
+    if proc.pid in cache:
+        return cache[proc.pid]
+    if proc.pid == root:
+        cache[proc.pid] = "launcher"
         return "launcher"
     try:
-        argv = Path(f"/proc/{pid}/cmdline").read_bytes().decode().split("\0")
-    except OSError:
+        argv = proc.cmdline()
+    except psutil.Error:
         return None
     role: str | None = None
     if "rampnet.cli" in argv:
@@ -76,23 +61,37 @@ def _role(pid: int, root: int, cache: dict[int, str]) -> str | None:
             except (OSError, KeyError, ValueError):
                 role = f"agent:{config.stem}"
     if role is not None:
-        cache[pid] = role
+        cache[proc.pid] = role
     return role
 
 
-def _status_mib(pid: int) -> tuple[float, float] | None:
+def _hwm_mib(pid: int) -> float | None:
+    """Peak resident set size so far (``VmHWM``, MiB), read from ``/proc/<pid>/status``.
+
+    Kept by hand: psutil reports the resident set size now but not its peak on Linux.
+    """
     try:
         text = Path(f"/proc/{pid}/status").read_text()
     except OSError:
         return None
-    values: dict[str, float] = {}
     for line in text.splitlines():
         key, _, rest = line.partition(":")
-        if key in ("VmRSS", "VmHWM"):
-            values[key] = float(rest.split()[0]) / 1024.0  # kB -> MiB
-    if "VmRSS" not in values:
-        return None  # a zombie
-    return values["VmRSS"], values.get("VmHWM", values["VmRSS"])
+        if key == "VmHWM":
+            return float(rest.split()[0]) / 1024.0  # kB -> MiB
+    return None
+
+
+def _memory_mib(proc: psutil.Process) -> tuple[float, float] | None:
+    """Resident set size now and its peak (MiB); None for a process gone or a zombie."""
+    try:
+        with proc.oneshot():
+            if proc.status() == psutil.STATUS_ZOMBIE:
+                return None
+            rss = proc.memory_info().rss / 2**20  # bytes -> MiB
+    except psutil.Error:
+        return None
+    hwm = _hwm_mib(proc.pid)
+    return rss, rss if hwm is None else hwm
 
 
 def process_tree_memory(root: int, cache: dict[int, str] | None = None) -> list[ProcessMemory]:
@@ -112,18 +111,17 @@ def process_tree_memory(root: int, cache: dict[int, str] | None = None) -> list[
         shell) are walked through but not listed.
     """
     cache = {} if cache is None else cache
+    try:
+        top = psutil.Process(root)
+        tree = [top, *top.children(recursive=True)]
+    except psutil.Error:
+        return []
     out: list[ProcessMemory] = []
-    todo, seen = [root], set()
-    while todo:
-        pid = todo.pop(0)
-        if pid in seen:
-            continue
-        seen.add(pid)
-        todo.extend(_children(pid))
-        role = _role(pid, root, cache)
-        mem = _status_mib(pid) if role is not None else None
+    for proc in tree:
+        role = _role(proc, root, cache)
+        mem = _memory_mib(proc) if role is not None else None
         if role is not None and mem is not None:
-            out.append(ProcessMemory(pid, role, *mem))
+            out.append(ProcessMemory(proc.pid, role, *mem))
     return out
 
 

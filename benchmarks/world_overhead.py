@@ -9,7 +9,7 @@ For each scenario, on the same SUMO inputs, options and seed, each variant in it
   calls at all;
 * ``env``: the PettingZoo ParallelEnv over the whole run (burn-in + analysis window) with every
   meter at r_max (no red), with all its per-step measurement, including the E1-equivalent
-  occupancy reading (:mod:`sim.loop_reading`), and per-interval actuation;
+  occupancy reading (:mod:`rampnet.sim.loop_reading`), and per-interval actuation;
 * ``env_no_e1``: the same env with the occupancy reading's per-step work switched off
   (``LoopIntervalReader.after_step`` replaced by a no-op in that subprocess; its occupancies are
   then wrong, the traffic is not affected): ``env`` − ``env_no_e1`` is what the reading costs;
@@ -48,10 +48,10 @@ from pathlib import Path
 _RAW = """
 import json, pathlib, sys, tempfile, time
 import libsumo
-from networks import load_scenario
-from networks.check import check_network
-from sim.backend import sumo_binary
-from sim.runfiles import write_run_files
+from rampnet.networks import load_scenario
+from rampnet.networks.check import check_network
+from rampnet.sim.backend import sumo_binary
+from rampnet.sim.runfiles import write_run_files
 scn = load_scenario(sys.argv[1])
 index = check_network(scn)
 add = write_run_files(scn, index, pathlib.Path(tempfile.mkdtemp()))
@@ -85,9 +85,9 @@ print(json.dumps({"wall_s": wall, "startup_s": t1 - t0, "sim_s": end}))
 
 _ENV = """
 import json, sys, time
-import sim
+from rampnet import sim
 if sys.argv[3] == "no_e1":
-    from sim.loop_reading import LoopIntervalReader
+    from rampnet.sim.loop_reading import LoopIntervalReader
     LoopIntervalReader.after_step = lambda self, api, t_now_s: None
 env = sim.parallel_env(sys.argv[1], sumo_args=("--statistic-output", sys.argv[2],
                                                 "--duration-log.statistics", "true"))
@@ -188,7 +188,7 @@ def main() -> None:
     args = parser.parse_args()
     from tqdm import tqdm
 
-    import networks
+    from rampnet import networks
 
     args.out.mkdir(parents=True, exist_ok=True)
     variants = [v for v in args.variants.split(",") if v]

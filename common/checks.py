@@ -1,9 +1,9 @@
 """Checks of configuration numbers, in one place: finite reals, > 0, >= 0, integers, never a bool.
 
 Each check returns the value as a float (an int for :func:`config_integer`) or raises ``error``
-(default :class:`~common.errors.ConfigError`; e.g. :class:`~common.errors.DatasetError` for a
-trajectory's fields) naming ``owner.name`` and the value. NumPy scalars count as the numbers
-they are.
+(default :class:`~rampnet.common.errors.ConfigError`; e.g.
+:class:`~rampnet.common.errors.DatasetError` for a trajectory's fields) naming ``owner.name`` and
+the value. NumPy scalars count as the numbers they are.
 """
 
 from __future__ import annotations
@@ -11,7 +11,7 @@ from __future__ import annotations
 import math
 from numbers import Integral, Real
 
-from common.errors import ConfigError, RampnetError
+from rampnet.common.errors import ConfigError, RampnetError
 
 __all__ = ["config_integer", "config_nonnegative", "config_positive", "config_real"]
 

@@ -5,7 +5,7 @@ optional values inside), validated in its own ``__post_init__``. :func:`write_co
 as JSON; :func:`read_config` reads it back into an equal object. Reading checks every field's
 type (with dacite: unknown or missing fields, a string where a number belongs, a Literal's
 choices) and then runs the dataclasses' own validation, so a bad value anywhere in the file is
-a :class:`~common.errors.ConfigError` naming the file, the field and the value.
+a :class:`~rampnet.common.errors.ConfigError` naming the file, the field and the value.
 """
 
 from __future__ import annotations
@@ -21,7 +21,7 @@ from typing import Any, TypeVar
 
 import dacite
 
-from common.errors import ConfigError
+from rampnet.common.errors import ConfigError
 
 __all__ = ["config_from_dict", "config_to_dict", "default_of", "read_config", "write_config"]
 

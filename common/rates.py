@@ -5,8 +5,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from common.checks import config_real
-from common.errors import ConfigError, RateOutOfRangeError
+from rampnet.common.checks import config_real
+from rampnet.common.errors import ConfigError, RateOutOfRangeError
 
 __all__ = ["RateBounds"]
 

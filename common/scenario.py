@@ -13,7 +13,8 @@ A scenario file looks like this (paths are relative to the file)::
     [control]
     interval_s = 120            # control interval (s)
     burn_in_s = 300             # before the analysis window (s)
-    burn_in = "dark"            # meters dark during the burn-in, or "law": the controller runs
+    burn_in = "dark"            # meters dark in the burn-in; "law": the controller runs;
+                                # "alinea": ALINEA runs it (the study's start)
     duration_s = 1800           # analysis window (s)
     r_min_veh_h = 200
     r_max_veh_h = 1800
@@ -30,13 +31,14 @@ A scenario file looks like this (paths are relative to the file)::
     station = "S1"              # station its local law reads
     queue_limit_veh = 40        # optional, for queue override
 
-Instead of ``net`` and ``routes``, ``[sumo]`` may name the user's own SUMO configuration,
-``config = "my.sumocfg"`` (see :mod:`common.sumocfg`): network, routes, additional files, step
-length and every other option come from it; ``routes`` and ``additional`` given beside it are
-loaded after the configuration's, and ``extra_args`` are SUMO options on top of it.
+Instead of ``net`` and ``routes``, ``[sumo]`` may name the user's own SUMO configuration, ``config =
+"my.sumocfg"`` (see :mod:`rampnet.common.sumocfg`): network, routes, additional files, step length
+and every other option come from it; ``routes`` and ``additional`` given beside it are loaded after
+the configuration's, and ``extra_args`` are SUMO options on top of it.
 
-:func:`load_scenario` parses and checks the file on its own; :func:`networks.check.check_network`
-then checks every id against the SUMO files before a simulation starts.
+:func:`load_scenario` parses and checks the file on its own;
+:func:`rampnet.networks.check.check_network` then checks every id against the SUMO files before a
+simulation starts.
 """
 
 from __future__ import annotations
@@ -49,10 +51,11 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from common.errors import ScenarioError
-from common.sumocfg import read_sumo_config
+from rampnet.common.errors import ScenarioError
+from rampnet.common.sumocfg import read_sumo_config
 
 __all__ = [
+    "BURN_IN_MODES",
     "ControlSettings",
     "MeterSpec",
     "Scenario",
@@ -60,6 +63,10 @@ __all__ = [
     "SumoFiles",
     "load_scenario",
 ]
+
+
+#: How the meters run through the burn-in (:class:`ControlSettings`).
+BURN_IN_MODES = ("dark", "law", "alinea")
 
 
 def _positive(where: str, name: str, value: Any, *, allow_zero: bool = False) -> float:
@@ -137,9 +144,13 @@ class ControlSettings:
         Control interval t_c (s); a whole multiple of the SUMO step.
     burn_in_s : float
         Time before the analysis window (s), excluded from every metric.
-    burn_in : {"dark", "law"}
-        ``dark``: meters show green throughout the burn-in; ``law``: the controller meters from
-        the second burn-in interval on (the first one gives its first measurement).
+    burn_in : {"dark", "law", "alinea"}
+        ``dark``: meters show green throughout the burn-in (the stress case: the hour starts in a
+        network that broke down unmetered); ``law``: the controller meters from the second
+        burn-in interval on (the first one gives its first measurement); ``alinea``: the study's
+        start, ALINEA at every meter from the second burn-in interval on whatever the controller,
+        which takes over at the first step of the analysis window (its own first rate from
+        ALINEA's last, so the switch is bumpless).
     duration_s : float
         Length of the analysis window (s); a whole number of control intervals.
     r_min_veh_h, r_max_veh_h : float
@@ -169,8 +180,10 @@ class ControlSettings:
 
     def __post_init__(self) -> None:
         where = "[control]"
-        if self.burn_in not in ("dark", "law"):
-            raise ScenarioError(f'{where}: burn_in must be "dark" or "law", got {self.burn_in!r}')
+        if self.burn_in not in BURN_IN_MODES:
+            raise ScenarioError(
+                f"{where}: burn_in must be one of {list(BURN_IN_MODES)}, got {self.burn_in!r}"
+            )
         if self.target not in ("fixed", "auto"):
             raise ScenarioError(f'{where}: target must be "fixed" or "auto", got {self.target!r}')
         if self.targets_file is not None and not isinstance(self.targets_file, str):

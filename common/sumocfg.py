@@ -4,7 +4,7 @@ SUMO takes every element with a ``value`` attribute as an option named by its ta
 (the section elements ``<input>``, ``<time>`` … only group them), and resolves relative file
 names against the configuration file's folder. :func:`read_sumo_config` splits the options into
 what a scenario needs (network, routes, additional files, step length) and the rest, which the
-world passes on to SUMO (see :mod:`networks.sumo_options` for their types).
+world passes on to SUMO (see :mod:`rampnet.networks.sumo_options` for their types).
 
 Options rampnet sets itself are dropped: ``begin`` (it must be 0), ``end`` (the scenario's
 burn-in plus analysis window), ``seed`` and ``random`` (the seed of each run).
@@ -16,7 +16,7 @@ import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 from pathlib import Path
 
-from common.errors import ScenarioError
+from rampnet.common.errors import ScenarioError
 
 __all__ = ["SumoConfig", "read_sumo_config"]
 
@@ -75,17 +75,29 @@ def _files(cfg: Path, option: str, value: str) -> tuple[Path, ...]:
 
 
 def _seconds(cfg: Path, option: str, value: str) -> float:
-    """A SUMO time value: seconds, or ``[[days:]hours:]minutes:seconds``."""
-    parts = value.strip().split(":")
-    try:
-        if len(parts) > 4:
-            raise ValueError(value)
-        factors = (1.0, 60.0, 3600.0, 86400.0)
-        return sum(f * float(p) for f, p in zip(factors, reversed(parts), strict=False))
-    except ValueError:
+    """A SUMO time value (s): seconds, ``hours:minutes:seconds`` or ``days:hours:minutes:seconds``.
+
+    Read by sumolib's ``parseTime``. Kept here, where parseTime is more lenient than SUMO: SUMO
+    refuses five or more ``:`` parts (parseTime takes the last four) and the words that
+    parseTime maps to None (``triggered``, ``begin`` …), and reads the sign of ``-h:m:s`` on
+    the hours only (parseTime on the whole value), so a negative ``h:m:s`` is refused (neither
+    ``begin`` nor ``step-length`` may be negative).
+    """
+    from sumolib.miscutils import parseTime
+
+    text = value.strip()
+    seconds = None
+    if text.count(":") <= 3 and not (":" in text and text.startswith("-")):
+        try:
+            seconds = parseTime(text)
+        except ValueError:
+            seconds = None
+    if seconds is None:
         raise ScenarioError(
-            f"SUMO configuration {str(cfg)!r}: {option} must be a number of seconds, got {value!r}"
-        ) from None
+            f"SUMO configuration {str(cfg)!r}: {option} must be a number of seconds or "
+            f"[days:]hours:minutes:seconds, got {value!r}"
+        )
+    return float(seconds)
 
 
 def read_sumo_config(path: str | Path) -> SumoConfig:
@@ -119,6 +131,8 @@ def read_sumo_config(path: str | Path) -> SumoConfig:
     step: float | None = None
     options: list[tuple[str, str]] = []
     seen: set[str] = set()
+    # Not sumolib.options.readOptions: it takes only ``value`` attributes, and SUMO's options
+    # loader also takes the short ``v`` (``<n v="net.xml"/>``); that one loop is all it would do.
     for el in root.iter():
         value = el.get("value", el.get("v"))
         if value is None or el is root:

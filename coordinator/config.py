@@ -1,12 +1,12 @@
 """The coordinator's settings and the config of its process.
 
 :class:`CoordinatorProcessConfig` is everything ``rampnet coordinator`` needs: the launcher writes
-it as a file (``--config FILE``) and the command's flags fill in the same object. The MPC is
-either given whole (``CoordinatorConfig.mpc``) or built from a preset for every model the
-coordinator loads (:func:`coordinator.presets.mpc_config`, the one place MPCs are configured, for
-the coordinator process and the in-process runner alike). With ``planner`` HERO or METALINE the
-coordinator plans with that network law instead, which the application builds from the scenario
-and these settings (see :mod:`coordinator.planner`).
+it as a file (``--config FILE``) and the command's flags fill in the same object. The MPC is either
+given whole (``CoordinatorConfig.mpc``) or built from a preset for every model the coordinator loads
+(:func:`rampnet.coordinator.presets.mpc_config`, the one place MPCs are configured, for the
+coordinator process and the in-process runner alike). With ``planner`` HERO or METALINE the
+coordinator plans with that network law instead, which the application builds from the scenario and
+these settings (see :mod:`rampnet.coordinator.planner`).
 """
 
 from __future__ import annotations
@@ -15,12 +15,12 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Literal
 
-from common.errors import ConfigError
-from common.wire.bus import BRIDGE_GRACE_S, BusConfig
-from common.wire.faults import FaultSpec
-from coordinator.mpc import MPCConfig
-from coordinator.mpc.config import DEFAULT_PRESET
-from networks import ScenarioRef
+from rampnet.common.errors import ConfigError
+from rampnet.common.wire.bus import BRIDGE_GRACE_S, BusConfig
+from rampnet.common.wire.faults import FaultSpec
+from rampnet.coordinator.mpc import MPCConfig
+from rampnet.coordinator.mpc.config import DEFAULT_PRESET
+from rampnet.networks import ScenarioRef
 
 __all__ = ["PLANNERS", "CoordinatorConfig", "CoordinatorProcessConfig", "ModelKind", "PlannerKind"]
 
@@ -58,7 +58,7 @@ class CoordinatorConfig:
         Every MPC setting; None: those of ``mpc_preset`` for each model it loads (so
         per-station targets follow a refitted model's).
     mpc_preset : {"study", "rampnet"}
-        The preset (:mod:`coordinator.presets`) when ``mpc`` is None.
+        The preset (:mod:`rampnet.coordinator.presets`) when ``mpc`` is None.
     planner : {"mpc", "hero", "metaline"}
         Plan with the MPC, or with HERO or METALINE computed from each network state (it plans
         from the first step: no model, no MPC settings).

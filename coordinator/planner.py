@@ -1,11 +1,11 @@
 """What the coordinator plans with each step: the MPC, or a network law the application injects.
 
-The coordinator process answers every network state with the plan of a :class:`StepPlanner`.
-For the MPC that is :class:`coordinator.mpc.planning.Planner`, which the process builds from its
-model. The network laws (HERO, METALINE) live in ``agents``, which the coordinator does not
-import; the application layer (``rampnet coordinator``) builds them as planners and hands them
-in. A law's step says per meter which law made each rate and what it noted
-(:class:`LawOutcome`); an MPC plan's rates are all ``mpc``.
+The coordinator process answers every network state with the plan of a :class:`StepPlanner`. For the
+MPC that is :class:`rampnet.coordinator.mpc.planning.Planner`, which the process builds from its
+model. The network laws (HERO, METALINE) live in ``agents``, which the coordinator does not import;
+the application layer (``rampnet coordinator``) builds them as planners and hands them in. A law's
+step says per meter which law made each rate and what it noted (:class:`LawOutcome`); an MPC plan's
+rates are all ``mpc``.
 """
 
 from __future__ import annotations
@@ -15,9 +15,9 @@ from typing import Protocol
 
 import numpy as np
 
-from common.errors import ConfigError
-from common.wire.protocol import SOURCES, Source
-from coordinator.mpc.planning import PlanOutcome, RampReadings
+from rampnet.common.errors import ConfigError
+from rampnet.common.wire.protocol import SOURCES, Source
+from rampnet.coordinator.mpc.planning import PlanOutcome, RampReadings
 
 __all__ = ["LawOutcome", "StepPlanner", "plan_sources"]
 
@@ -61,8 +61,8 @@ class LawOutcome(PlanOutcome):
     Attributes
     ----------
     sources : tuple of str, shape (m,)
-        One of :data:`common.wire.protocol.SOURCES` per meter (``hero-master``, ``metaline``,
-        ``local`` for a ramp the law left to ALINEA …); empty without rates.
+        One of :data:`rampnet.common.wire.protocol.SOURCES` per meter (``hero-master``,
+        ``metaline``, ``local`` for a ramp the law left to ALINEA …); empty without rates.
     notes : tuple of (str or None), shape (m,)
         What the law reported per meter (roles taken, queue control, fallbacks); empty
         without rates.

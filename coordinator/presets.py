@@ -5,41 +5,44 @@
     Q = P = I, R = 0, N = 4, soft bounds 0..80 %, the scenario's target (its uniform ô, or
     per-station targets when the scenario says ``target = "auto"``).
 ``rampnet``
-    The study's tracking, made ramp-aware (:mod:`coordinator.mpc.config`): per metered ramp a
-    queue state w (vehicles on the ramp plus those waiting to enter, w_{k+1} = w_k + T (d_k −
+    The study's tracking, made ramp-aware (:mod:`rampnet.coordinator.mpc.config`): per metered ramp
+    a queue state w (vehicles on the ramp plus those waiting to enter, w_{k+1} = w_k + T (d_k −
     q_k), demand estimated from the counts), with the ramp's storage (the scenario's
-    ``queue_limit_veh``, else the ramp length's) as a soft upper bound, at ``queue_penalty``
-    per vehicle over, wherever r_max could bring the queue back within it over the horizon
-    (``queue_limits_where = "reachable"``). Chosen on tuning seeds 201 and 202 of ``glendale``
-    among the options BENCHMARKS.md ("Coordination that pays") lists: with the bounds where
-    reachable, as TTS-efficient as ``study`` there (−3.4 % against ALINEA), where the first
-    rule, bounds wherever d < r_max (``"servable"``), cost 0.9 points; offset-free prediction
-    and the economic TTS objective lost.
+    ``queue_limit_veh``, else the ramp length's) as a soft upper bound, at ``queue_penalty`` per
+    vehicle over, wherever r_max could bring the queue back within it over the horizon
+    (``queue_limits_where = "reachable"``). Chosen on tuning seeds 201 and 202 of ``glendale`` among
+    the options BENCHMARKS.md ("Coordination that pays") lists: with the bounds where reachable, as
+    TTS-efficient as ``study`` there (−3.4 % against ALINEA), where the first rule, bounds wherever
+    d < r_max (``"servable"``), cost 0.9 points; offset-free prediction and the economic TTS
+    objective lost.
 
 Both the in-process runner and the coordinator process build their MPC here, so a preset means
 the same thing in ``rampnet compare`` and ``rampnet launch``.
 
-What each preset feeds the model as u: ``study`` the commanded rates; ``rampnet`` the served
-flows q (the rate capped by what the ramp's queue holds,
-:class:`~coordinator.mpc.augment.RampQueueModel`). A model says what it was fitted on in
+What each preset feeds the model as u: ``study`` the commanded rates; ``rampnet`` the served flows q
+(the rate capped by what the ramp's queue holds,
+:class:`~rampnet.coordinator.mpc.augment.RampQueueModel`). A model says what it was fitted on in
 ``fit_info["input_kind"]``: ``"rate"`` (the default) or ``"served"`` (``rampnet compare
---train-input served``; :mod:`coordinator.identification.dataset`). A served-flow model matches
-``rampnet``; under ``study`` it takes each commanded rate for a flow the ramp delivers in full,
-also where the queue cannot supply it. Neither preset checks the model's input kind.
+--train-input served``; :mod:`rampnet.coordinator.identification.dataset`). A served-flow model
+matches ``rampnet``; under ``study`` it takes each commanded rate for a flow the ramp delivers in
+full, also where the queue cannot supply it. Neither preset checks the model's input kind.
 """
 
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from common.errors import ConfigError
-from common.scenario import Scenario
-from coordinator.mpc.config import DEFAULT_PRESET, PRESETS, MPCConfig, PresetName
+from rampnet.common.errors import ConfigError
+from rampnet.common.scenario import Scenario
+from rampnet.coordinator.mpc.config import DEFAULT_PRESET, PRESETS, MPCConfig, PresetName
+
+if TYPE_CHECKING:
+    from rampnet.coordinator.identification.model_io import SavedModel
 
 __all__ = ["DEFAULT_PRESET", "PRESETS", "PresetName", "RAMPNET", "mpc_config"]
 
@@ -52,13 +55,17 @@ RAMPNET: Mapping[str, Any] = {
 }
 
 
-def _model_targets(path: Path | None) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
-    """Per-station (target %, critical occupancy %, capacity veh/h) saved with a model, if any."""
-    if path is None:
-        return None
-    from coordinator.identification.model_io import read_model_file
+def _model_targets(
+    path: Path | None, saved: SavedModel | None = None
+) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+    """Per-station (target %, critical occupancy %, capacity veh/h) saved with a model, if any
+    (from ``saved``, the file already read, else read from ``path``)."""
+    if saved is None:
+        if path is None:
+            return None
+        from rampnet.coordinator.identification.model_io import read_model_file
 
-    saved = read_model_file(path)
+        saved = read_model_file(path)
     if saved.targets is None:
         return None
     target = np.array([t.target_pct for t in saved.targets], dtype=float)
@@ -73,6 +80,8 @@ def mpc_config(
     model_path: str | Path | None = None,
     *,
     overrides: Mapping[str, Any] | None = None,
+    targets_pct: Sequence[float] | np.ndarray | None = None,
+    saved: SavedModel | None = None,
 ) -> MPCConfig:
     """The MPC configuration of ``preset`` for a scenario and its controller's model file.
 
@@ -87,6 +96,14 @@ def mpc_config(
     overrides : mapping, optional
         :class:`MPCConfig` fields to set after the preset (the preset name becomes
         ``"<preset>+custom"``).
+    targets_pct : array_like of shape (n,), optional
+        Under ``target = "auto"``: the per-station targets already resolved for the run (%), so
+        that no file is read for them here; default: read from the scenario's ``targets_file``
+        or the model file. Unused under ``target = "fixed"``.
+    saved : SavedModel, optional
+        The model file ``model_path`` already read
+        (:func:`~rampnet.coordinator.identification.model_io.read_model_file`): its saved targets
+        and fundamental-diagram fits are taken from it instead of reading the file again.
 
     Raises
     ------
@@ -103,15 +120,16 @@ def mpc_config(
         "r_max": control.r_max_veh_h,
         "interval_s": float(control.interval_s),
     }
-    from coordinator.identification.model_io import station_targets
+    if control.target != "auto":
+        base["target"] = control.target_occupancy_pct
+    elif targets_pct is not None:
+        base["target"] = tuple(float(t) for t in targets_pct)
+    else:
+        from rampnet.coordinator.identification.model_io import station_targets
 
-    base["target"] = (
-        control.target_occupancy_pct
-        if control.target != "auto"
-        else tuple(station_targets(scenario, path))
-    )
+        base["target"] = tuple(station_targets(scenario, path, saved=saved))
     if preset == "rampnet":
-        from networks.geometry import scenario_geometry
+        from rampnet.networks.geometry import scenario_geometry
 
         geometry = scenario_geometry(scenario)
         limits = [
@@ -124,9 +142,9 @@ def mpc_config(
             queue_limits=tuple(float(v) for v in limits),
             vehicles_per_pct=tuple(geometry.vehicles_per_pct),
         )
-        saved = _model_targets(path)
-        if saved is not None and np.all(saved[2] > 0):
-            base.update(fd_critical_pct=tuple(saved[1]), fd_capacity_veh_h=tuple(saved[2]))
+        fits = _model_targets(path, saved)
+        if fits is not None and np.all(fits[2] > 0):
+            base.update(fd_critical_pct=tuple(fits[1]), fd_capacity_veh_h=tuple(fits[2]))
     if overrides:
         names = {f.name for f in dataclasses.fields(MPCConfig)}
         unknown = sorted(set(overrides) - names)

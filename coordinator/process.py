@@ -2,23 +2,23 @@
 
 Life cycle (:class:`Phase`):
 
-* ``COLLECTING``: every :class:`~common.wire.protocol.NetworkState` is recorded as (x(k), u(k))
-  while the agents run their local laws; the coordinator answers each step with a ``no_plan`` so the
-  agents need not wait for their deadline.
+* ``COLLECTING``: every :class:`~rampnet.common.wire.protocol.NetworkState` is recorded as
+  (x(k), u(k)) while the agents run their local laws; the coordinator answers each step with a
+  ``no_plan`` so the agents need not wait for their deadline.
 * ``FITTING`` (fit, then validation): once ``min_steps`` are recorded, a background thread fits
-  the model (:func:`coordinator.identification.identify.identify`) on the recorded data cut into
-  chunks and validates it on the last ones, held out; recording and answering go on meanwhile. The
-  validation verdict takes the coordinator to ``CONTROLLING`` (accepted) or back to
-  ``COLLECTING`` (rejected, reasons logged); both steps run in the one thread, so the solve log
-  shows ``fitting`` for the whole time.
+  the model (:func:`~rampnet.coordinator.identification.identify.identify`) on the recorded data
+  cut into chunks and validates it on the last ones, held out; recording and answering go on
+  meanwhile. The validation verdict takes the coordinator to ``CONTROLLING`` (accepted) or back
+  to ``COLLECTING`` (rejected, reasons logged); both steps run in the one thread, so the solve
+  log shows ``fitting`` for the whole time.
 * ``CONTROLLING``: an accepted model drives the MPC, which plans every step. With
   ``refit_every`` the model is refitted on the data collected since, and replaced when the new
   one is accepted.
 
-Started with a model file the coordinator goes straight to ``CONTROLLING``. So does a
-coordinator whose planner is a network law (``CoordinatorConfig.planner`` HERO or METALINE,
-built by the application and handed in, :mod:`coordinator.planner`): it plans every step from
-the network state alone, records the data as ever, and fits nothing.
+Started with a model file the coordinator goes straight to ``CONTROLLING``. So does a coordinator
+whose planner is a network law (``CoordinatorConfig.planner`` HERO or METALINE, built by the
+application and handed in, :mod:`rampnet.coordinator.planner`): it plans every step from the network
+state alone, records the data as ever, and fits nothing.
 
 Everything it learns is on disk in its state folder as it goes: ``data/segment_*.npz`` (one
 trajectory per uninterrupted run of steps, rewritten atomically each step), ``model.json`` (the
@@ -50,21 +50,29 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from common.configfile import write_config
-from common.errors import ConfigError, RampnetError
-from common.scenario import Scenario
-from common.wire.bus import BusConfig, Inbox, InboxItem, Outbox, Presence, RejectLog, on_the_bus
-from common.wire.faults import FaultInjector, FaultSpec
-from common.wire.protocol import Codec, EndOfRun, NetworkState, Plan
-from coordinator.config import CoordinatorConfig
-from coordinator.identification.dataset import Trajectory, load_trajectory, save_trajectory
-from coordinator.identification.model_io import load_model
-from coordinator.mpc.planning import Planner, PlanOutcome, RampReadings
-from coordinator.planner import StepPlanner, plan_sources
-from coordinator.presets import mpc_config as preset_config
+from rampnet.common.configfile import write_config
+from rampnet.common.errors import ConfigError, RampnetError
+from rampnet.common.scenario import Scenario
+from rampnet.common.wire.bus import (
+    BusConfig,
+    Inbox,
+    InboxItem,
+    Outbox,
+    Presence,
+    RejectLog,
+    on_the_bus,
+)
+from rampnet.common.wire.faults import FaultInjector, FaultSpec
+from rampnet.common.wire.protocol import Codec, EndOfRun, NetworkState, Plan
+from rampnet.coordinator.config import CoordinatorConfig
+from rampnet.coordinator.identification.dataset import Trajectory, load_trajectory, save_trajectory
+from rampnet.coordinator.identification.model_io import load_model
+from rampnet.coordinator.mpc.planning import Planner, PlanOutcome, RampReadings
+from rampnet.coordinator.planner import StepPlanner, plan_sources
+from rampnet.coordinator.presets import mpc_config as preset_config
 
 if TYPE_CHECKING:
-    from coordinator.identification.identify import IdentifyResult
+    from rampnet.coordinator.identification.identify import IdentifyResult
 
 __all__ = [
     "CoordinatorCore",
@@ -241,7 +249,7 @@ class _Fitter(threading.Thread):
         self.error: str | None = None
 
     def run(self) -> None:
-        from coordinator.identification.identify import identify
+        from rampnet.coordinator.identification.identify import identify
 
         try:
             self.result = identify(
@@ -322,7 +330,7 @@ class CoordinatorCore:
         self.phase = Phase.CONTROLLING if self.planner is not None else Phase.COLLECTING
         self.fitted_at = self.store.steps if self.planner is not None else -1
         if config.learn_online:
-            import coordinator.identification.identify  # noqa: F401 - now, not in the first fit's time
+            import rampnet.coordinator.identification.identify  # noqa: F401 - now, not in the first fit's time
 
     def _resume(self) -> None:
         """Plan with the model of an earlier run on this folder, else with the given one."""
@@ -351,7 +359,9 @@ class CoordinatorCore:
     def answer(self, state: NetworkState) -> StepAnswer:
         """Record ``state`` and answer it: a plan (or no plan) and the solver's record."""
         self.store.record(state)
-        if self.planner is not None:
+        if state.k < 0 and self.scenario.control.burn_in == "alinea":
+            outcome = PlanOutcome(None, {"status": "burn-in"})  # the study's start: ALINEA's steps
+        elif self.planner is not None:
             ramps = RampReadings(
                 np.array(state.queue_veh) + np.array(state.backlog_veh),
                 np.array(state.served_veh_h),

@@ -30,17 +30,18 @@ import time
 from pathlib import Path
 
 import pandas as pd
+from tabulate import tabulate
 from tqdm import tqdm
 
-import networks
-from common.errors import BusError
-from common.wire.bus import free_tcp_endpoint
-from networks import load_scenario
-from rampnet.controllers import MPC_KINDS, ControllerSpec
-from rampnet.fault_plan import FaultPlan
-from rampnet.launch import launch
-from rampnet.launch_config import LaunchConfig
-from rampnet.runner import run_episode
+from rampnet import networks
+from rampnet.common.errors import BusError
+from rampnet.common.wire.bus import free_tcp_endpoint
+from rampnet.control.episode import run_episode
+from rampnet.control.specs import MPC_KINDS, ControllerSpec
+from rampnet.launch.config import LaunchConfig
+from rampnet.launch.fault_plan import FaultPlan
+from rampnet.launch.run import launch
+from rampnet.networks import load_scenario
 
 ROGUE = Path(__file__).resolve().parent / "rogue_publisher.py"
 #: Models bundled with the examples, ``<scenario>_<kind>.json``.
@@ -133,17 +134,16 @@ def main() -> int:
     table = pd.DataFrame(rows)
     args.out.mkdir(parents=True, exist_ok=True)
     table.to_csv(args.out / "fault_matrix.csv", index=False)
-    lines = ["| " + " | ".join(table.columns) + " |", "|" + "---|" * len(table.columns)]
-    for row in table.itertuples(index=False):
-        lines.append("| " + " | ".join(f"{v:.2f}" if isinstance(v, float) else str(v)
-                                       for v in row) + " |")  # fmt: skip
-    (args.out / "fault_matrix.md").write_text("\n".join(lines) + "\n")
+    cells = [[f"{v:.2f}" if isinstance(v, float) else str(v) for v in row]
+             for row in table.itertuples(index=False)]  # fmt: skip
+    text = tabulate(cells, list(table.columns), tablefmt="github", disable_numparse=True)
+    (args.out / "fault_matrix.md").write_text(text + "\n")
     machine = {"platform": platform.platform(), "python": platform.python_version(),
                "cpus": os.cpu_count(), "date": time.strftime("%Y-%m-%d %H:%M"),
                "command": " ".join(sys.argv), "model": str(spec.model_path),
                "wall_s": round(time.perf_counter() - started, 1)}  # fmt: skip
     (args.out / "machine.json").write_text(json.dumps(machine, indent=1) + "\n")
-    print("\n".join(lines))
+    print(text)
     return 0
 
 

@@ -23,8 +23,8 @@ import random
 import time
 from collections import Counter
 
-from common.wire.bus import BusConfig, Inbox
-from common.wire.protocol import SCHEMA_VERSION, Applied, Codec, Plan, RampMeasurement
+from rampnet.common.wire.bus import BusConfig, Inbox
+from rampnet.common.wire.protocol import SCHEMA_VERSION, Applied, Codec, Plan, RampMeasurement
 
 
 def _json(doc: dict) -> bytes:

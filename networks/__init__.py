@@ -10,10 +10,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
-from common.checks import config_nonnegative, config_positive
-from common.errors import ConfigError
-from common.scenario import Scenario
-from common.scenario import load_scenario as _load_scenario_file
+from rampnet.common.checks import config_nonnegative, config_positive
+from rampnet.common.errors import ConfigError
+from rampnet.common.scenario import Scenario
+from rampnet.common.scenario import load_scenario as _load_scenario_file
 
 from .cache import cache_root
 from .registry import BundledScenario, bundled, bundled_model, resolve

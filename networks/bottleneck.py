@@ -41,7 +41,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from common.errors import ConfigError
+from rampnet.common.errors import ConfigError
 
 from .freeway import (
     RAMP_DEPART_SPEED,

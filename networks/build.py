@@ -1,4 +1,4 @@
-"""Turn a :class:`~networks.model.Design` into a scenario directory: sources, netconvert, files.
+"""A :class:`~rampnet.networks.model.Design` made into a scenario folder by netconvert.
 
 The directory gets ``<stem>.nod.xml``, ``<stem>.edg.xml``, ``<stem>.con.xml`` (the sources),
 ``<stem>.net.xml`` (netconvert's output with its date/options header comment removed, so the
@@ -13,7 +13,7 @@ import re
 import subprocess
 from pathlib import Path
 
-from common.errors import NetworkBuildError
+from rampnet.common.errors import NetworkBuildError
 
 from . import tomlout, xmlout
 from .model import Design

@@ -18,7 +18,7 @@ import tempfile
 from collections.abc import Callable
 from pathlib import Path
 
-from common.errors import NetworkBuildError
+from rampnet.common.errors import NetworkBuildError
 
 from . import build
 from .model import Design
@@ -80,7 +80,7 @@ def ensure_built(spec: str, params: dict[str, object], design: Callable[[], Desi
     params : dict
         The builder's parameters (JSON-serialisable); part of the cache key.
     design : callable
-        Returns the network's :class:`~networks.model.Design`; called only on a cache miss.
+        Returns the network's :class:`~rampnet.networks.model.Design`; called only on a cache miss.
 
     Returns
     -------

@@ -10,9 +10,9 @@ import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 from pathlib import Path
 
-from common.errors import ScenarioError
-from common.scenario import Scenario
-from networks.sumo_options import OptionSetting, scenario_settings
+from rampnet.common.errors import ScenarioError
+from rampnet.common.scenario import Scenario
+from rampnet.networks.sumo_options import OptionSetting, scenario_settings
 
 __all__ = ["InductionLoop", "MeterLinks", "NetworkIndex", "check_network"]
 
@@ -71,7 +71,7 @@ class NetworkIndex:
         Highest speed limit over each station's loop lanes (m/s), for normalising speeds.
     sumo_options : tuple of OptionSetting
         The scenario's own SUMO options (its configuration's, then ``extra_args``), checked
-        against SUMO's option table (:func:`networks.sumo_options.scenario_settings`).
+        against SUMO's option table (:func:`rampnet.networks.sumo_options.scenario_settings`).
     """
 
     meters: tuple[MeterLinks, ...]

@@ -20,8 +20,8 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass
 
-from common.checks import config_integer, config_nonnegative
-from common.errors import ConfigError
+from rampnet.common.checks import config_integer, config_nonnegative
+from rampnet.common.errors import ConfigError
 
 from .model import Control, Design, Flow
 

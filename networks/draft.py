@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
-from common.scenario import ControlSettings
+import tomlkit
+
+from rampnet.common.scenario import ControlSettings
 
 from .inspect import DraftSumo, NetworkInspection
-from .tomlout import toml_value
+from .tomlout import array_of_tables, toml_table
 
 __all__ = ["draft_scenario", "format_inspection"]
 
@@ -43,48 +45,56 @@ def format_inspection(found: NetworkInspection) -> str:
     return "\n".join(lines) + "\n"
 
 
-def _table(header: str, items: list[tuple[str, object]]) -> list[str]:
-    return [header, *(f"{k} = {toml_value(v)}" for k, v in items), ""]
-
-
 def draft_scenario(found: NetworkInspection, source: DraftSumo, name: str) -> str:
     """A draft scenario TOML from an inspection: every loop group a station, every ramp
     candidate with a light a meter; paths relative to ``source.base``."""
     c = ControlSettings()
-    lines = [
-        "# Draft scenario written by `rampnet inspect --toml`. Paths are relative to",
-        f"# {source.base}: save it there, check every id and number, then run",
-        "# `rampnet check FILE`.",
-        f"name = {toml_value(name)}",
-        "",
-    ]
-    lines += _table("[sumo]", [(k, v) for k, v in source.sumo.items() if v != []])
-    lines += _table("[control]", [
+    doc = tomlkit.document()
+    for line in [
+        "Draft scenario written by `rampnet inspect --toml`. Paths are relative to",
+        f"{source.base}: save it there, check every id and number, then run",
+        "`rampnet check FILE`.",
+    ]:
+        doc.add(tomlkit.comment(line))
+    doc.add("name", name)
+    doc.add(tomlkit.nl())
+    doc.add("sumo", toml_table((k, v) for k, v in source.sumo.items() if v != []))
+    doc.add("control", toml_table([
         ("interval_s", c.interval_s), ("burn_in_s", c.burn_in_s), ("burn_in", c.burn_in),
         ("duration_s", c.duration_s), ("r_min_veh_h", c.r_min_veh_h),
         ("r_max_veh_h", c.r_max_veh_h), ("green_s", c.green_s),
         ("target_occupancy_pct", c.target_occupancy_pct),
-    ])  # fmt: skip
-    for g in found.loop_groups:
-        lines += _table("[[stations]]", [("id", g.id), ("loops", list(g.loops))])
+    ]))  # fmt: skip
+    if found.loop_groups:
+        doc.add("stations", array_of_tables(
+            toml_table([("id", g.id), ("loops", list(g.loops))]) for g in found.loop_groups
+        ))  # fmt: skip
     metered = [(r, r.tls) for r in found.ramps if r.tls is not None]
     per_light = {tls: sum(t == tls for _, t in metered) for _, tls in metered}
+    meters = []
     for r, tls in metered:
-        items: list[tuple[str, object]] = [
+        meter = toml_table([
             ("id", tls if per_light[tls] == 1 else f"{tls}:{r.edge}"),
             ("tls", tls),
             ("lanes", list(r.meter_lanes)),
             ("queue_edges", list(r.queue_edges)),
-        ]
+        ])  # fmt: skip
         if r.station is not None:
-            items.append(("station", r.station))
-        lines += _table("[[meters]]", items)
-        if r.station is None:
-            lines.insert(-1, "# station = ...  (no loop group found downstream)")
+            meter.add("station", r.station)
+        else:
+            meter.add(tomlkit.comment("station = ...  (no loop group found downstream)"))
+        meters.append(meter)
+    if meters:
+        doc.add("meters", array_of_tables(meters))
     unmetered = [r for r in found.ramps if r.tls is None]
+    notes = []
     if unmetered:
-        lines.append("# Ramp candidates without a traffic light (give one a light to meter it):")
-        lines += [f"#   {r.edge} joins {r.joins} into {r.into}" for r in unmetered]
+        notes.append("Ramp candidates without a traffic light (give one a light to meter it):")
+        notes += [f"  {r.edge} joins {r.joins} into {r.into}" for r in unmetered]
     if not found.loop_groups:
-        lines.append("# No induction loops found: add stations' loops in an additional file.")
-    return "\n".join(lines).rstrip("\n") + "\n"
+        notes.append("No induction loops found: add stations' loops in an additional file.")
+    if notes:
+        doc.add(tomlkit.nl())
+        for note in notes:
+            doc.add(tomlkit.comment(note))
+    return tomlkit.dumps(doc)

@@ -2,7 +2,7 @@
 
 A freeway is described by its entry lane count and a list of features at distances from its
 entry. :func:`lay_out` turns it into nodes, edges and explicit lane connections in a
-:class:`~networks.plain.NetBuilder` and returns the ids a scenario needs.
+:class:`~rampnet.networks.plain.NetBuilder` and returns the ids a scenario needs.
 
 Conventions (SUMO drives on the right; lane 0 is the rightmost lane):
 
@@ -26,7 +26,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from common.errors import NetworkBuildError
+from rampnet.common.errors import NetworkBuildError
 
 from .model import Edge, Loop, Node
 from .plain import NetBuilder
@@ -49,7 +49,7 @@ RAMP_APPROACH_M = 50.0
 RAMP_MERGE_M = 40.0
 #: Off-ramp edge length (m).
 OFF_RAMP_M = 250.0
-#: ``departSpeed`` of vehicles entering on a ramp (see :class:`~networks.model.Flow`).
+#: ``departSpeed`` of vehicles entering on a ramp (see :class:`~rampnet.networks.model.Flow`).
 RAMP_DEPART_SPEED = "avg"
 #: Lateral gap (m) between the mainline and a parallel ramp.
 RAMP_GAP_M = 1.0

@@ -14,9 +14,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from common.errors import ScenarioError
-from common.scenario import Scenario
-from networks.check import read_induction_loops
+from rampnet.common.errors import ScenarioError
+from rampnet.common.scenario import Scenario
+from rampnet.networks.check import read_induction_loops
 
 __all__ = [
     "MAX_SEGMENT_M",

@@ -35,6 +35,11 @@ station occupancy 26.4 %, mean |occupancy - 15 %| 13.6, stations between 11 % an
 falling). With the six meters at 600 veh/h the mean station occupancy is 10.3 % (1969 to 2597
 vehicles; I-5N #1, which is not metered, still congests to about 25 %). The study reports
 20.64 for the mean |occupancy - 15 %| without control on its own network.
+
+Start: the study's (``[control] burn_in = "alinea"``): as the study's code, ALINEA meters the
+burn-in from its second interval whatever the controller, which takes over for the analysis
+hour. ``glendale:dark`` keeps the meters dark through the burn-in instead: the stress case, an
+hour that starts in a network that broke down unmetered.
 """
 
 from __future__ import annotations
@@ -262,8 +267,8 @@ def _flows(i: int, road: _Road, ids: FreewayIds, exits: dict[str, str]) -> list[
     return flows
 
 
-def design() -> Design:
-    """The ``glendale`` scenario."""
+def design(start: str = "alinea") -> Design:
+    """The ``glendale`` scenario (``start="alinea"``, the study's) or ``glendale:dark``."""
     net = NetBuilder()
     corners = _corners()
     laid: dict[str, FreewayIds] = {}
@@ -310,8 +315,9 @@ def design() -> Design:
                         ramp.queue_limit_veh,
                     )
                 )
+    dark = start == "dark"
     return Design(
-        name="glendale",
+        name="glendale:dark" if dark else "glendale",
         stem="glendale",
         description=(
             "Glendale case study: CA-134 E, CA-2 S and I-5 N in a triangle, 8 on-ramps with a "
@@ -322,5 +328,5 @@ def design() -> Design:
         loops=tuple(loops),
         stations=tuple(stations),
         meters=tuple(meters),
-        control=Control(burn_in_s=1800, duration_s=3600),
+        control=Control(burn_in_s=1800, duration_s=3600, burn_in=start),
     )

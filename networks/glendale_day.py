@@ -1,8 +1,8 @@
 """``glendale:day``: the ``glendale`` network over 4.5 simulated hours with a peak.
 
-The network, stations, meters and control settings of :mod:`networks.glendale`; its demand
+The network, stations, meters and control settings of :mod:`rampnet.networks.glendale`; its demand
 (mainline entries 3250 / 3400 / 4200 veh/h, every on-ramp 2000 veh/h, "today's demand") scaled
-per period by :data:`DAY_PROFILE` through :func:`networks.demand_profile.apply_profile`:
+per period by :data:`DAY_PROFILE` through :func:`rampnet.networks.demand_profile.apply_profile`:
 
 =============  ========  ========  ======  ==============================
 from (h:mm)    length    mainline  ramps
@@ -47,7 +47,7 @@ BURN_IN_S = 1800
 def design() -> Design:
     """The ``glendale:day`` scenario."""
     return apply_profile(
-        glendale.design(),
+        glendale.design(start="dark"),
         DAY_PROFILE,
         burn_in_s=BURN_IN_S,
         name="glendale:day",

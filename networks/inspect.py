@@ -10,7 +10,8 @@
 * the induction loops of the additional files, grouped by a common prefix (``S1_0``, ``S1_1``
   → ``S1``) and edge: the station candidates.
 
-:mod:`networks.draft` lists it as text and turns it into a scenario TOML for the user to edit.
+:mod:`rampnet.networks.draft` lists it as text and turns it into a scenario TOML for the user to
+edit.
 """
 
 from __future__ import annotations
@@ -21,9 +22,9 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from common.errors import ScenarioError
-from common.scenario import Scenario
-from common.sumocfg import read_sumo_config
+from rampnet.common.errors import ScenarioError
+from rampnet.common.scenario import Scenario
+from rampnet.common.sumocfg import read_sumo_config
 
 from .check import read_induction_loops
 

@@ -1,8 +1,8 @@
 """Plain data describing a network design before it is written to disk.
 
-A builder (``single``, ``corridor``, ``glendale``) returns a :class:`Design`; :mod:`networks.build`
-writes it as plain-XML sources, runs netconvert and writes routes, detectors and the scenario
-file. Everything here is immutable and free of SUMO imports.
+A builder (``single``, ``corridor``, ``glendale``) returns a :class:`Design`;
+:mod:`rampnet.networks.build` writes it as plain-XML sources, runs netconvert and writes routes,
+detectors and the scenario file. Everything here is immutable and free of SUMO imports.
 """
 
 from __future__ import annotations
@@ -139,7 +139,9 @@ class Meter:
 class Control:
     """Controller defaults written to the scenario's ``[control]`` table.
 
-    Times are in seconds, rates in veh/h, occupancy in percent.
+    Times are in seconds, rates in veh/h, occupancy in percent; ``burn_in`` is how the meters
+    run through the burn-in (``dark``, ``law`` or ``alinea``, see
+    :class:`rampnet.common.scenario.ControlSettings`).
     """
 
     burn_in_s: int
@@ -149,6 +151,7 @@ class Control:
     r_max_veh_h: int = 1800
     green_s: int = 2
     target_occupancy_pct: float = 15
+    burn_in: str = "dark"
 
 
 @dataclass(frozen=True)
@@ -186,7 +189,7 @@ class Design:
         Extra SUMO command-line arguments.
     vtype_attrs : tuple of (str, str), or None
         Attributes of the one vehicle type every flow uses (besides its id); ``None`` for
-        :data:`networks.xmlout.VTYPE_ATTRS`.
+        :data:`rampnet.networks.xmlout.VTYPE_ATTRS`.
     """
 
     name: str

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from common.errors import NetworkBuildError
+from rampnet.common.errors import NetworkBuildError
 
 from .model import Connection, Edge, Node, PlainNet
 

@@ -7,7 +7,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
-from common.errors import ConfigError
+from rampnet.common.errors import ConfigError
 
 from . import bottleneck, cache, corridor, glendale, glendale_day, single
 from .model import Design
@@ -58,6 +58,12 @@ _BUNDLED = (
         "glendale",
     ),
     BundledScenario(
+        "glendale:dark",
+        "As glendale with the meters dark through the burn-in: the stress case, an hour that "
+        "starts in a network that broke down unmetered",
+        "glendale:dark",
+    ),
+    BundledScenario(
         "glendale:day",
         "As glendale over 4.5 h: 30 min burn-in, then 4 h of demand rising into a peak "
         "(1.1x mainline, 1.2x ramps for an hour) and falling back below today's",
@@ -73,7 +79,8 @@ _BUNDLED = (
 
 _VALID = (
     "valid: single, single:merge, single:jam, "
-    f"corridor:N (1 <= N <= {corridor.MAX_RAMPS}), glendale, glendale:day, bottleneck, "
+    f"corridor:N (1 <= N <= {corridor.MAX_RAMPS}), glendale, glendale:dark, glendale:day, "
+    "bottleneck, "
     "or the path of an existing .toml scenario file"
 )
 
@@ -97,6 +104,8 @@ def _plan(spec: str) -> _Plan:
         return _Plan(spec, {"variant": variant}, lambda: single.design(variant))
     if name == "glendale" and not colon:
         return _Plan(spec, {}, glendale.design)
+    if name == "glendale" and arg == "dark":
+        return _Plan(spec, {"start": "dark"}, lambda: glendale.design(start="dark"))
     if name == "glendale" and arg == "day":
         return _Plan(spec, {}, glendale_day.design)
     if name == "bottleneck" and not colon:
@@ -130,7 +139,7 @@ def resolve(spec: str) -> Path:
     -------
     Path
         A path given is returned as is; a bundled scenario is built into the cache on first use
-        (see :mod:`networks.cache`) and its ``scenario.toml`` returned.
+        (see :mod:`rampnet.networks.cache`) and its ``scenario.toml`` returned.
 
     Raises
     ------

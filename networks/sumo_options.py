@@ -10,9 +10,9 @@ says which option exists, what type it has and which section it belongs to
   see :attr:`SumoOption.writes_file`) is redirected into the run's output folder, or dropped
   when the run keeps no SUMO output, so that nothing lands in the user's folder;
 * options rampnet sets per run (:data:`SET_BY_RAMPNET`) are refused in ``extra_args`` (the
-  configuration's are dropped when it is read, see :mod:`common.sumocfg`); options that would
-  stop SUMO from running (``save-configuration`` …) or make it wait for a TraCI client, and the
-  output name prefix and suffix, are refused or dropped (:data:`DROPPED`).
+  configuration's are dropped when it is read, see :mod:`rampnet.common.sumocfg`); options that
+  would stop SUMO from running (``save-configuration`` …) or make it wait for a TraCI client, and
+  the output name prefix and suffix, are refused or dropped (:data:`DROPPED`).
 
 Route files whose trips start or end at junctions (``fromJunction``, ``toJunction``) get
 ``junction-taz`` switched on unless the options set it.
@@ -30,8 +30,8 @@ from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
-from common.errors import ScenarioError
-from common.scenario import SumoFiles
+from rampnet.common.errors import ScenarioError
+from rampnet.common.scenario import SumoFiles
 
 __all__ = [
     "DROPPED",

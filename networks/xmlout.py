@@ -1,4 +1,4 @@
-"""Write a :class:`~networks.model.Design` as SUMO XML files.
+"""Write a :class:`~rampnet.networks.model.Design` as SUMO XML files.
 
 Plain-XML network sources (``.nod.xml``, ``.edg.xml``, ``.con.xml``), routes (``.rou.xml``)
 and detectors (``.det.add.xml``). Output depends only on the design, so it is byte-stable.

@@ -13,8 +13,8 @@ if TYPE_CHECKING:
 
     from pettingzoo import AECEnv
 
-    from common.scenario import Scenario
-    from sim.ramp_env import RampMeteringEnv
+    from rampnet.common.scenario import Scenario
+    from rampnet.sim.ramp_env import RampMeteringEnv
 
 __all__ = ["env", "parallel_env"]
 
@@ -22,9 +22,9 @@ __all__ = ["env", "parallel_env"]
 def parallel_env(scenario: Scenario | str | Path, **options: Any) -> RampMeteringEnv:
     """The ramp-metering ParallelEnv for a bundled spec or a scenario file.
 
-    See :mod:`sim.ramp_env` for observations, actions and rewards.
+    See :mod:`rampnet.sim.ramp_env` for observations, actions and rewards.
     """
-    from sim.ramp_env import RampMeteringEnv
+    from rampnet.sim.ramp_env import RampMeteringEnv
 
     return RampMeteringEnv(scenario, **options)
 

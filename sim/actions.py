@@ -8,10 +8,10 @@ Two action modes (:data:`ACTION_MODES`):
   law (ALINEA) would set for the next interval from this meter's station and the rate applied
   last. A zero action is the baseline, rate for rate.
 
-The baseline's laws live in :mod:`agents` (``agents.baseline.alinea_baseline``), which ``sim``
-does not import: the caller builds them and hands them in as a :class:`BaselineLaws`.
+The baseline's laws live in :mod:`agents` (``rampnet.agents.baseline.alinea_baseline``), which
+``sim`` does not import: the caller builds them and hands them in as a :class:`BaselineLaws`.
 :class:`ResidualActions` is the one code path from a measurement and actions to rates, used by
-:class:`~sim.ramp_env.RampMeteringEnv` and by :mod:`rampnet.policy_controller`.
+:class:`~rampnet.sim.ramp_env.RampMeteringEnv` and by :mod:`rampnet.control.policies.controller`.
 """
 
 from __future__ import annotations
@@ -21,10 +21,10 @@ from typing import Protocol
 
 import numpy as np
 
-from common.checks import config_positive
-from common.errors import ConfigError, RateOutOfRangeError
-from common.scenario import Scenario
-from sim.measurement import IntervalReading
+from rampnet.common.checks import config_positive
+from rampnet.common.errors import ConfigError, RateOutOfRangeError
+from rampnet.common.scenario import Scenario
+from rampnet.sim.measurement import IntervalReading
 
 __all__ = [
     "ACTION_MODES",
@@ -94,8 +94,8 @@ class BaselineRates:
 class BaselineLaws(Protocol):
     """One local law per meter, in scenario order, that a residual is added to.
 
-    ``agents.baseline.LocalLawBaseline`` is one (ALINEA's laws, built as the in-process ALINEA
-    controller builds them).
+    ``rampnet.agents.baseline.LocalLawBaseline`` is one (ALINEA's laws, built as the in-process
+    ALINEA controller builds them).
     """
 
     def __len__(self) -> int:
@@ -216,7 +216,7 @@ class ResidualActions:
 
         Each law reads its meter's station (occupancy, flow), its ramp's queue and the rate
         applied in the interval measured, exactly as the in-process local-law controller
-        (``rampnet.step_controllers.LocalLawsController``) hands them to it. Call once per
+        (``rampnet.control.step_controllers.LocalLawsController``) hands them to it. Call once per
         measurement: a law with memory (PI-ALINEA) steps at every call.
         """
         s = self._station_of

@@ -9,7 +9,7 @@ import itertools
 import os
 from typing import Any, Literal
 
-from common.errors import ConfigError, SimulationError
+from rampnet.common.errors import ConfigError, SimulationError
 
 __all__ = ["Backend", "BackendName", "sumo_binary"]
 

@@ -1,11 +1,12 @@
 """The world's bridge to the bus: runs the SUMO world and trades measurements for applied rates.
 
-Each control step the bridge publishes every ramp's :class:`~common.wire.protocol.RampMeasurement`
-and the network's :class:`~common.wire.protocol.NetworkState` for interval ``k``, then collects the
-agents' :class:`~common.wire.protocol.Applied` rates for step ``k`` until every live agent
-answered or the deadline passed. A meter whose agent did not answer (or answered with an
-invalid rate) holds the rate it had, as field hardware does; that is a miss, recorded with
-source ``hold``. Then it advances the world one interval.
+Each control step the bridge publishes every ramp's
+:class:`~rampnet.common.wire.protocol.RampMeasurement` and the network's
+:class:`~rampnet.common.wire.protocol.NetworkState` for interval ``k``, then collects the agents'
+:class:`~rampnet.common.wire.protocol.Applied` rates for step ``k`` until every live agent answered
+or the deadline passed. A meter whose agent did not answer (or answered with an invalid rate) holds
+the rate it had, as field hardware does; that is a miss, recorded with source ``hold``. Then it
+advances the world one interval.
 
 Every step is appended to ``steps.jsonl`` (one JSON object per line, flushed and fsynced), so a
 run killed midway keeps all the steps it finished.
@@ -23,12 +24,12 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from common.errors import BusError, ConfigError, ProtocolError
-from common.rates import RateBounds
-from common.scenario import Scenario
-from common.wire.bus import BusConfig, Inbox, Outbox, Presence, RejectLog
-from common.wire.faults import FaultInjector, FaultSpec
-from common.wire.protocol import (
+from rampnet.common.errors import BusError, ConfigError, ProtocolError
+from rampnet.common.rates import RateBounds
+from rampnet.common.scenario import Scenario
+from rampnet.common.wire.bus import BusConfig, Inbox, Outbox, Presence, RejectLog
+from rampnet.common.wire.faults import FaultInjector, FaultSpec
+from rampnet.common.wire.protocol import (
     Applied,
     Codec,
     EndOfRun,
@@ -37,9 +38,9 @@ from common.wire.protocol import (
     RampMeasurement,
     key_chunk,
 )
-from networks import ScenarioRef
-from sim.measurement import IntervalMeasurement
-from sim.world import World
+from rampnet.networks import ScenarioRef
+from rampnet.sim.measurement import IntervalMeasurement
+from rampnet.sim.world import World
 
 __all__ = ["BridgeConfig", "BridgeProcessConfig", "read_steps", "run_bridge"]
 

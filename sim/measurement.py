@@ -14,7 +14,7 @@ class IntervalReading(Protocol):
     """What a policy's observation and its ALINEA baseline read of one interval.
 
     :class:`IntervalMeasurement` has it, and so has a network state an agent received on the bus
-    (:class:`rampnet.policy_state_law.StateReading`); shapes and units as in
+    (:class:`rampnet.control.policies.state_law.StateReading`); shapes and units as in
     :class:`IntervalMeasurement` (n stations, m meters).
     """
 

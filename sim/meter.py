@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from common.errors import RateOutOfRangeError
+from rampnet.common.errors import RateOutOfRangeError
 
 __all__ = ["MeterClock", "check_rate", "program_phases"]
 

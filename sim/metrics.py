@@ -27,8 +27,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from common.errors import ConfigError
-from sim.measurement import IntervalMeasurement
+from rampnet.common.errors import ConfigError
+from rampnet.sim.measurement import IntervalMeasurement
 
 __all__ = ["RunMetrics", "flow_gain_veh_h", "run_metrics"]
 

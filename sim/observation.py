@@ -1,8 +1,8 @@
 """Observations of the ramp-metering agents, built from one interval's measurement.
 
-One source for :class:`~sim.ramp_env.RampMeteringEnv` and for controllers that run a policy
-trained on it (:mod:`rampnet.policy_controller`). The layout is documented in
-:mod:`sim.ramp_env`: ``local`` (6 values from the meter's own station and ramp) or
+One source for :class:`~rampnet.sim.ramp_env.RampMeteringEnv` and for controllers that run a policy
+trained on it (:mod:`rampnet.control.policies.controller`). The layout is documented in
+:mod:`rampnet.sim.ramp_env`: ``local`` (6 values from the meter's own station and ramp) or
 ``neighbours`` (those 6, then the neighbouring stations' occupancies, the neighbouring meters'
 queues and the control step's share of the window: 11 values).
 """
@@ -14,10 +14,10 @@ from dataclasses import dataclass
 import numpy as np
 from gymnasium import spaces
 
-from common.errors import ConfigError
-from common.scenario import Scenario
-from networks.check import NetworkIndex, check_network
-from sim.measurement import IntervalMeasurement, IntervalReading
+from rampnet.common.errors import ConfigError
+from rampnet.common.scenario import Scenario
+from rampnet.networks.check import NetworkIndex, check_network
+from rampnet.sim.measurement import IntervalMeasurement, IntervalReading
 
 __all__ = [
     "OBSERVATION_MODES",
@@ -99,7 +99,7 @@ class ObservationScales:
     r_max_veh_h : float
         Rate scale: the scenario's upper rate bound (veh/h).
     observation : {"local", "neighbours"}
-        The layout (see :mod:`sim.ramp_env`).
+        The layout (see :mod:`rampnet.sim.ramp_env`).
     steps : int
         Control steps of the analysis window (the clock's scale in ``neighbours``).
     """
@@ -173,7 +173,7 @@ class ObservationScales:
         return obs.clip(0.0, _HIGH[self.observation])
 
     def _neighbour_columns(self, m: IntervalReading) -> list[np.ndarray]:
-        """Columns 6-10 of ``neighbours`` (see :mod:`sim.ramp_env`), shape (m,) each."""
+        """Columns 6-10 of ``neighbours`` (see :mod:`rampnet.sim.ramp_env`), shape (m,) each."""
         n, meters = len(self.flow_veh_h), np.arange(len(self.station_of))
         occupancy = m.occupancy_pct / 100.0
         queue = m.queue_veh / self.queue_veh
@@ -187,7 +187,7 @@ class ObservationScales:
         ]
 
     def state(self, measurement: IntervalMeasurement) -> np.ndarray:
-        """The global state, shape (3n + 3m,), float32 (see :mod:`sim.ramp_env`)."""
+        """The global state, shape (3n + 3m,), float32 (see :mod:`rampnet.sim.ramp_env`)."""
         m = measurement
         speed = np.where(np.isnan(m.speed_m_s), self.speed_m_s, m.speed_m_s)
         parts = [

@@ -31,16 +31,16 @@ Action (``action``):
   [r_min, r_max] veh/h.
 * ``"residual"``: a Box of shape (1,) in [−1, 1]; the rate applied is
   ``clip(b + a · residual_scale_veh_h, r_min, r_max)``, ``b`` the rate the meter's baseline law
-  (ALINEA, handed in as ``baseline``) sets for the next interval from this meter's station and
-  the rate applied last (:class:`sim.actions.ResidualActions`). A zero action is ALINEA, rate
-  for rate, as the in-process ``alinea`` controller runs it. Infos carry ``alinea_rate_veh_h``,
-  that rate for the next interval (veh/h), and ``alinea_note`` (what the law reported, or None).
-  The burn-in is dark, as in rate mode: under ``[control] burn_in = "law"`` the in-process
-  ALINEA meters part of the burn-in and the two differ.
+  (ALINEA, handed in as ``baseline``) sets for the next interval from this meter's station and the
+  rate applied last (:class:`rampnet.sim.actions.ResidualActions`). A zero action is ALINEA, rate
+  for rate, as the in-process ``alinea`` controller runs it. Infos carry ``alinea_rate_veh_h``, that
+  rate for the next interval (veh/h), and ``alinea_note`` (what the law reported, or None). The
+  burn-in is dark, as in rate mode: under ``[control] burn_in = "law"`` the in-process ALINEA meters
+  part of the burn-in and the two differ.
 
 As usual for continuous-control environments (and as PettingZoo's API test requires), an action
 outside the Box is clipped into it; the agent's info then says so (``action_clipped``) and gives
-the rate applied. A NaN action is rejected with :class:`~common.errors.RateOutOfRangeError`.
+the rate applied. A NaN action is rejected with :class:`~rampnet.common.errors.RateOutOfRangeError`.
 (The world's own rate setter below the environment never clips.) Infos carry each agent's raw
 measurements.
 """
@@ -56,21 +56,25 @@ import numpy as np
 from gymnasium import spaces
 from pettingzoo import ParallelEnv
 
-from common.errors import ConfigError, RateOutOfRangeError, SimulationError
-from common.scenario import Scenario
-from networks import load_scenario
-from sim.actions import (
+from rampnet.common.errors import ConfigError, RateOutOfRangeError, SimulationError
+from rampnet.common.scenario import Scenario
+from rampnet.networks import load_scenario
+from rampnet.sim.actions import (
     DEFAULT_RESIDUAL_SCALE_VEH_H,
     ActionSettings,
     BaselineLaws,
     BaselineRates,
     ResidualActions,
 )
-from sim.backend import BackendName
-from sim.measurement import IntervalMeasurement
-from sim.observation import ObservationScales, agent_observation_space, check_observation_mode
-from sim.rewards import make_reward
-from sim.world import World
+from rampnet.sim.backend import BackendName
+from rampnet.sim.measurement import IntervalMeasurement
+from rampnet.sim.observation import (
+    ObservationScales,
+    agent_observation_space,
+    check_observation_mode,
+)
+from rampnet.sim.rewards import make_reward
+from rampnet.sim.world import World
 
 __all__ = ["RampMeteringEnv"]
 
@@ -83,7 +87,7 @@ class RampMeteringEnv(ParallelEnv):
     scenario : Scenario, str or Path
         A bundled spec (``"single"``, ``"corridor:25"``, ``"glendale"``) or a scenario file.
     reward : str
-        A name from :data:`sim.rewards.REWARDS` (default ``"shared_tts"``).
+        A name from :data:`rampnet.sim.rewards.REWARDS` (default ``"shared_tts"``).
     backend : {"libsumo", "traci"}
     gui : bool
     duration_s, burn_in_s : float, optional
@@ -92,7 +96,7 @@ class RampMeteringEnv(ParallelEnv):
         Extra SUMO options.
     targets_pct : array_like of shape (n,), optional
         Per-station target occupancy (%) of the rewards that use one; required under the
-        scenario's ``target = "auto"`` (see :func:`sim.rewards.make_reward`).
+        scenario's ``target = "auto"`` (see :func:`rampnet.sim.rewards.make_reward`).
     action : {"rate", "residual"}
         What an action is (see the module docstring); default ``"rate"``.
     residual_scale_veh_h : float
@@ -101,7 +105,7 @@ class RampMeteringEnv(ParallelEnv):
         The observation layout (see the module docstring); default ``"local"``.
     baseline : BaselineLaws, optional
         In ``residual`` mode (required there), one law per meter the residual is added to:
-        ``agents.baseline.alinea_baseline(scenario, targets)``, which builds ALINEA as the
+        ``rampnet.agents.baseline.alinea_baseline(scenario, targets)``, which builds ALINEA as the
         in-process controller does (``sim`` does not import ``agents``, so the caller builds
         it). The env resets it at every :meth:`reset`. Not allowed in ``rate`` mode.
 
@@ -305,6 +309,6 @@ def _residual_actions(
     if baseline is None:
         raise ConfigError(
             "action='residual' needs baseline=: the laws the residual is added to, e.g. "
-            "agents.baseline.alinea_baseline(scenario, targets_pct)"
+            "rampnet.agents.baseline.alinea_baseline(scenario, targets_pct)"
         )
     return ResidualActions(scenario, baseline, settings.residual_scale_veh_h)

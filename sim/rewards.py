@@ -11,7 +11,7 @@ A reward function maps one interval's measurement to one reward per meter, shape
 Rewards
 that measure occupancy from a target use the per-station targets the controllers track: under
 ``target = "auto"`` those come from a model file, which the world does not read; the caller
-passes them (``coordinator.identification.model_io.station_targets``).
+passes them (``rampnet.coordinator.identification.model_io.station_targets``).
 """
 
 from __future__ import annotations
@@ -20,9 +20,9 @@ from collections.abc import Callable, Sequence
 
 import numpy as np
 
-from common.errors import ConfigError
-from common.scenario import Scenario
-from sim.measurement import IntervalMeasurement
+from rampnet.common.errors import ConfigError
+from rampnet.common.scenario import Scenario
+from rampnet.sim.measurement import IntervalMeasurement
 
 __all__ = ["REWARDS", "RewardFn", "make_reward", "tts_shares"]
 

@@ -1,7 +1,7 @@
 """Per-run SUMO input files the world writes beside a scenario's own.
 
 * Every loop must aggregate over exactly one control interval, so that SUMO's own
-  ``getLastInterval*`` values are the interval's (see :mod:`sim.loop_reading`). A user's
+  ``getLastInterval*`` values are the interval's (see :mod:`rampnet.sim.loop_reading`). A user's
   additional file whose loops use another period is copied with that period changed.
 * SUMO's outputs never land in the user's network folder: in the copy of each additional file,
   every element with a ``file`` attribute writes into the run's output folder (``NUL`` when the
@@ -16,8 +16,8 @@ from __future__ import annotations
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
-from common.scenario import Scenario
-from networks.check import NetworkIndex
+from rampnet.common.scenario import Scenario
+from rampnet.networks.check import NetworkIndex
 
 __all__ = ["STATION_E1_FILE", "meter_loop_ids", "write_run_files"]
 

@@ -1,10 +1,11 @@
 """The SUMO world: advance one control interval at a time, actuate meters, measure stations.
 
 One :meth:`World.step` applies a metering rate per meter for one control interval and returns an
-:class:`~sim.measurement.IntervalMeasurement`. Meter programs are handed to SUMO once per interval;
-per SUMO step the world only advances the simulation, reads a few subscribed values (vehicles in
-the network, waiting insertions, arrivals, vehicles on each ramp edge) and integrates the loops'
-occupied time (:mod:`sim.loop_reading`), so that station occupancy is SUMO's E1 output value.
+:class:`~rampnet.sim.measurement.IntervalMeasurement`. Meter programs are handed to SUMO once per
+interval; per SUMO step the world only advances the simulation, reads a few subscribed values
+(vehicles in the network, waiting insertions, arrivals, vehicles on each ramp edge) and integrates
+the loops' occupied time (:mod:`rampnet.sim.loop_reading`), so that station occupancy is SUMO's E1
+output value.
 """
 
 from __future__ import annotations
@@ -16,16 +17,16 @@ from pathlib import Path
 
 import numpy as np
 
-from common.errors import ConfigError, RateOutOfRangeError, SimulationError
-from common.scenario import Scenario
-from networks import load_scenario
-from networks.check import NetworkIndex, check_network
-from networks.sumo_options import command_line, parse_args
-from sim.backend import Backend, BackendName
-from sim.loop_reading import LoopIntervalReader, LoopReadings
-from sim.measurement import IntervalMeasurement
-from sim.meter import MeterClock, check_rate, program_phases
-from sim.runfiles import meter_loop_ids, write_run_files
+from rampnet.common.errors import ConfigError, RateOutOfRangeError, SimulationError
+from rampnet.common.scenario import BURN_IN_MODES, Scenario
+from rampnet.networks import load_scenario
+from rampnet.networks.check import NetworkIndex, check_network
+from rampnet.networks.sumo_options import command_line, parse_args
+from rampnet.sim.backend import Backend, BackendName
+from rampnet.sim.loop_reading import LoopIntervalReader, LoopReadings
+from rampnet.sim.measurement import IntervalMeasurement
+from rampnet.sim.meter import MeterClock, check_rate, program_phases
+from rampnet.sim.runfiles import meter_loop_ids, write_run_files
 
 __all__ = ["World"]
 
@@ -157,20 +158,20 @@ class World:
         ----------
         seed : int
             SUMO random seed (arrivals, driver imperfection).
-        burn_in : {"dark", "law"}
-            ``dark``: run the whole burn-in with the meters dark; ``law``: only its first
-            interval, so that the caller meters the rest with :meth:`step` (k < 0), as a
-            scenario's ``[control] burn_in = "law"`` asks.
+        burn_in : {"dark", "law", "alinea"}
+            ``dark``: run the whole burn-in with the meters dark; ``law`` or ``alinea``: only its
+            first interval, so that the caller meters the rest with :meth:`step` (k < 0), as a
+            scenario's ``[control] burn_in`` asks (with its controller's law or with ALINEA).
 
         Returns
         -------
         IntervalMeasurement
-            The last interval run: k = -1 for a dark burn-in, k = -burn_in_steps for ``law``;
+            The last interval run: k = -1 for a dark burn-in, k = -burn_in_steps otherwise;
             either way the first measurement a law acts on.
         """
         control = self.scenario.control
-        if burn_in not in ("dark", "law"):
-            raise ConfigError(f'burn_in must be "dark" or "law", got {burn_in!r}')
+        if burn_in not in BURN_IN_MODES:
+            raise ConfigError(f"burn_in must be one of {list(BURN_IN_MODES)}, got {burn_in!r}")
         if control.burn_in_steps < 1:
             raise SimulationError(
                 f"scenario {self.scenario.name!r}: burn_in_s must be at least one control "

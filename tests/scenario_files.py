@@ -12,7 +12,7 @@ def scenario_copy(tmp_path: Path, spec: str, edit) -> Path:
     """
     import tomllib
 
-    import networks
+    from rampnet import networks
 
     source = networks.resolve(spec)
     data = tomllib.loads(source.read_text())
@@ -89,7 +89,7 @@ def sumocfg_scenario(
     import shutil
     import tomllib
 
-    import networks
+    from rampnet import networks
 
     source = networks.resolve(spec)
     data = tomllib.loads(source.read_text())
@@ -133,7 +133,7 @@ def toy_scenario(tmp_path: Path, **control: object):
     meters M1 at S1 (queue limit 30 veh), M2 at S3 (none) and M3 at S4 (50 veh); ``control``
     overrides its ``[control]`` entries (default: 120 s intervals, 240 s burn-in, 1200 s
     window, so 10 steps). The SUMO files are empty placeholders."""
-    from common.scenario import parse_scenario
+    from rampnet.common.scenario import parse_scenario
 
     for name in ("n.net.xml", "r.rou.xml"):
         (tmp_path / name).write_text("<x/>")
@@ -158,7 +158,7 @@ def toy_measurement(**values: object):
     fields made up; ``values`` overrides them."""
     import numpy as np
 
-    from sim.measurement import IntervalMeasurement
+    from rampnet.sim.measurement import IntervalMeasurement
 
     fields: dict[str, object] = {
         "k": 4, "t_start_s": 720.0, "t_end_s": 840.0,

@@ -18,13 +18,13 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Literal
 
-from common.errors import BusError, ConfigError
-from common.wire.protocol import Codec, Keys, Message
+from rampnet.common.errors import BusError, ConfigError
+from rampnet.common.wire.protocol import Codec, Keys, Message
 
 if TYPE_CHECKING:
     import zenoh
 
-    from common.wire.faults import FaultInjector
+    from rampnet.common.wire.faults import FaultInjector
 
 __all__ = [
     "BRIDGE_GRACE_S",
@@ -80,7 +80,7 @@ class BusConfig:
         Discover peers by UDP multicast (off in tests and whenever explicit endpoints suffice);
         None leaves Zenoh's default (on) or the config file's setting.
     prefix : str
-        Deployment prefix of every key (see :class:`common.wire.protocol.Keys`).
+        Deployment prefix of every key (see :class:`rampnet.common.wire.protocol.Keys`).
     config_file : Path, optional
         A Zenoh JSON5 configuration (TLS, access control, …) the settings above are applied on
         top of (see ``examples/zenoh/``).

@@ -1,12 +1,12 @@
 """A fault layer for the bus: drop a share of outgoing messages, delay the others, stall.
 
-``--inject drop=0.3,delay=2s,seed=7`` on any process makes its :class:`~common.wire.bus.Outbox` drop
-30 % of what it publishes (chosen by a seeded generator) and send the rest 2 s late. ``types=plan``
-limits the faults to some message types (``plan``, ``applied``, ``measurement``, ``state``).
-``stall=5s,steps=3-6`` makes the process itself slow: before it sends a message of steps 3..6 it
-blocks for 5 s, as a process busy that long would, so whatever it does next is late too (the
-launcher's ``slow-coordinator`` fault). The fault layer lives in the outbox, so no process's own
-loop knows about it.
+``--inject drop=0.3,delay=2s,seed=7`` on any process makes its
+:class:`~rampnet.common.wire.bus.Outbox` drop 30 % of what it publishes (chosen by a seeded
+generator) and send the rest 2 s late. ``types=plan`` limits the faults to some message types
+(``plan``, ``applied``, ``measurement``, ``state``). ``stall=5s,steps=3-6`` makes the process itself
+slow: before it sends a message of steps 3..6 it blocks for 5 s, as a process busy that long would,
+so whatever it does next is late too (the launcher's ``slow-coordinator`` fault). The fault layer
+lives in the outbox, so no process's own loop knows about it.
 """
 
 from __future__ import annotations
@@ -17,8 +17,8 @@ import time
 from dataclasses import dataclass
 from typing import Any
 
-from common.errors import ConfigError
-from common.wire.protocol import MESSAGE_TYPES, EndOfRun, MessageType
+from rampnet.common.errors import ConfigError
+from rampnet.common.wire.protocol import MESSAGE_TYPES, EndOfRun, MessageType
 
 __all__ = ["FaultInjector", "FaultSpec"]
 

@@ -49,7 +49,7 @@ from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 from typing import Any, ClassVar, Literal, TypeVar, get_args, overload
 
-from common.errors import ConfigError, ProtocolError
+from rampnet.common.errors import ConfigError, ProtocolError
 
 __all__ = [
     "MESSAGE_TYPES",
@@ -77,10 +77,10 @@ SCHEMA_VERSION = 4
 ROLES: tuple[str, ...] = ("agent", "coordinator", "bridge", "launcher")
 #: A message's ``type`` on the wire (each :class:`Message` subclass's ``TYPE``).
 MessageType = Literal["measurement", "state", "plan", "applied", "end"]
-#: Where an agent's applied rate came from: ``local`` (its own law), ``policy`` (a trained
-#: policy the agent runs on the network state, :mod:`agents.state_law`) or the law that made the
-#: coordinator's plan: ``mpc``, ``metaline``, or HERO with the ramp's role (``hero-master``,
-#: ``hero-slave``, ``hero`` for a ramp with no role). A plan says it per meter.
+#  Where an agent's applied rate came from: ``local`` (its own law), ``policy`` (a trained  policy
+# the agent runs on the network state, :mod:`rampnet.agents.state_law`) or the law that made the
+# coordinator's plan: ``mpc``, ``metaline``, or HERO with the ramp's role (``hero-master``,
+# ``hero-slave``, ``hero`` for a ramp with no role). A plan says it per meter.
 Source = Literal["mpc", "local", "policy", "hero", "hero-master", "hero-slave", "metaline"]
 #: A plan's status; only ``ok`` carries rates.
 PlanStatus = Literal["ok", "no_plan"]
@@ -412,7 +412,7 @@ class Plan(Message):
         reject a plan whose ``seq`` is not above the last one they accepted from that
         incarnation, and a plan of another incarnation unless the coordinator they followed went
         away and the plan is for a later step (see
-        :meth:`agents.agent_process.AgentCore.check_plan`).
+        :meth:`rampnet.agents.agent_process.AgentCore.check_plan`).
     status : str
         ``ok`` (rates for every meter) or ``no_plan`` (the coordinator has none for this step,
         e.g. while it collects data or after a failed solve: agents apply their local rate now

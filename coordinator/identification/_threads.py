@@ -5,7 +5,7 @@ from __future__ import annotations
 import contextlib
 from collections.abc import Iterator
 
-from common.checks import config_integer
+from rampnet.common.checks import config_integer
 
 __all__ = ["blas_limit"]
 

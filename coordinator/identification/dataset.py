@@ -7,7 +7,8 @@ Pairing convention (one control step k = one control interval t_c):
   the controller chose after seeing ``x[k]``. So ``x[k+1]`` is the response to ``(x[k], u[k])``:
   a trajectory of T states carries T-1 rates, and the model is x(k+1) = F(x(k), u(k)).
 
-In a run recorded by :func:`rampnet.runner.run_episode`, measurement k carries the rate applied
+In a run recorded by :func:`rampnet.control.episode.run_episode`, measurement k carries the rate
+applied
 *during* interval k, so ``u[k] = measurements[k + 1].rate_veh_h``;
 :func:`trajectory_from_measurements` does that shift.
 
@@ -18,7 +19,7 @@ What ``u`` is (:attr:`Trajectory.input_kind`, one of :data:`INPUT_KINDS`):
   with the same k+1 shift. Where the queue cannot supply the commanded rate (ramp demand below
   the rate, or a dither above what the queue holds) the two differ, and a model fitted on rates
   learns the effect of a rate the ramp never delivered. The ``rampnet`` MPC preset feeds its
-  model the served flow (:class:`coordinator.mpc.augment.RampQueueModel`: the rate capped by
+  model the served flow (:class:`rampnet.coordinator.mpc.augment.RampQueueModel`: the rate capped by
   what the queue holds), so a model fitted on served flows is the consistent one there. The
   ``study`` preset feeds the model the commanded rate itself; a served-flow model then reads
   every rate as if the ramp delivered it in full, i.e. it over-predicts the ramp's inflow
@@ -46,8 +47,8 @@ from typing import Any
 
 import numpy as np
 
-from common.checks import config_integer, config_positive
-from common.errors import DatasetError
+from rampnet.common.checks import config_integer, config_positive
+from rampnet.common.errors import DatasetError
 
 __all__ = [
     "INPUT_KINDS",
@@ -422,9 +423,9 @@ def trajectory_from_measurements(
 
     Parameters
     ----------
-    measurements : sequence of sim.measurement.IntervalMeasurement
+    measurements : sequence of rampnet.sim.measurement.IntervalMeasurement
         Consecutive intervals (k increasing by 1), e.g. the last burn-in interval then the
-        analysis window, as :func:`rampnet.runner.run_episode` returns them. Each one's
+        analysis window, as :func:`rampnet.control.episode.run_episode` returns them. Each one's
         ``rate_veh_h`` is the rate applied *during* it and ``discharged_veh`` the vehicles each
         meter served during it.
     station_ids, meter_ids : sequence of str

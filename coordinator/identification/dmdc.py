@@ -16,10 +16,10 @@ from typing import Any
 
 import numpy as np
 
-from common.checks import config_integer, config_positive
-from common.errors import ConfigError, ModelError
-from coordinator.identification._threads import blas_limit
-from coordinator.identification.dataset import Dataset
+from rampnet.common.checks import config_integer, config_positive
+from rampnet.common.errors import ConfigError, ModelError
+from rampnet.coordinator.identification._threads import blas_limit
+from rampnet.coordinator.identification.dataset import Dataset
 
 __all__ = ["DMDcConfig", "DMDcModel"]
 
@@ -63,7 +63,7 @@ class DMDcConfig:
 
 @dataclass(frozen=True, eq=False)
 class DMDcModel:
-    """Linear model x(k+1) = A x + B u + c; implements :class:`coordinator.model.DynamicsModel`.
+    """Linear model x(k+1) = A x + B u + c; a :class:`~rampnet.coordinator.model.DynamicsModel`.
 
     Parameters
     ----------
@@ -76,7 +76,7 @@ class DMDcModel:
     c : ndarray, shape (n,)
         Constant term (%); zeros when not affine.
     config, interval_s, scenario, fit_info
-        As for :class:`coordinator.identification.sindyc.SINDYcModel`.
+        As for :class:`rampnet.coordinator.identification.sindyc.SINDYcModel`.
 
     Raises
     ------

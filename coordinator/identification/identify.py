@@ -1,14 +1,15 @@
 """The identification pipeline behind ``rampnet identify``: load, split, fit, validate, save.
 
 1. Load every trajectory under the given paths
-   (:func:`coordinator.identification.dataset.load_dataset`).
+   (:func:`rampnet.coordinator.identification.dataset.load_dataset`).
 2. Split by seed: every trajectory of a held-out seed is kept for validation and never used for
    fitting (default: the two largest seeds).
 3. Fit a SINDYc (full or local library) or DMDc model on the rest, by default with its STLSQ
    threshold or rank chosen by leave-one-seed-out cross-validation over the fitting seeds
-   (:mod:`coordinator.identification.selection`); estimate per-station target occupancies from
-   the same fitting data.
-4. Validate on the held-out trajectories (:func:`coordinator.identification.validation.validate`,
+   (:mod:`rampnet.coordinator.identification.selection`); estimate per-station target occupancies
+   from the same fitting data.
+4. Validate on the held-out trajectories
+   (:func:`rampnet.coordinator.identification.validation.validate`,
    which also refuses a model with more terms than its data can carry).
 5. Write the model JSON to ``out`` and, next to it, ``<stem>.validation.json`` and
    ``<stem>.derivative_fit.png``; both carry the selection (chosen value and CV table) in
@@ -30,20 +31,20 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from common.errors import ConfigError, DatasetError
-from coordinator.identification.dataset import Dataset, load_dataset
-from coordinator.identification.dmdc import DMDcConfig, DMDcModel
-from coordinator.identification.model_io import json_ready, save_model
-from coordinator.identification.selection import (
+from rampnet.common.errors import ConfigError, DatasetError
+from rampnet.coordinator.identification.dataset import Dataset, load_dataset
+from rampnet.coordinator.identification.dmdc import DMDcConfig, DMDcModel
+from rampnet.coordinator.identification.model_io import json_ready, save_model
+from rampnet.coordinator.identification.selection import (
     Selection,
     SelectionConfig,
     select_rank,
     select_threshold,
 )
-from coordinator.identification.sindyc import SINDYcConfig, SINDYcModel
-from coordinator.identification.targets import StationTarget, TargetConfig, estimate_targets
-from coordinator.identification.topology import Topology, topology_from_scenario
-from coordinator.identification.validation import (
+from rampnet.coordinator.identification.sindyc import SINDYcConfig, SINDYcModel
+from rampnet.coordinator.identification.targets import StationTarget, TargetConfig, estimate_targets
+from rampnet.coordinator.identification.topology import Topology, topology_from_scenario
+from rampnet.coordinator.identification.validation import (
     ValidationConfig,
     ValidationReport,
     plot_derivative_fit,
@@ -51,7 +52,7 @@ from coordinator.identification.validation import (
 )
 
 if TYPE_CHECKING:
-    from common.scenario import Scenario
+    from rampnet.common.scenario import Scenario
 
 __all__ = ["IdentifyResult", "choose_holdout", "identify"]
 
@@ -161,8 +162,8 @@ def choose_holdout(
 
 
 def _scenario(spec: Scenario | str | Path | None, dataset: Dataset) -> Scenario | None:
-    from common.scenario import Scenario
-    from networks import load_scenario
+    from rampnet.common.scenario import Scenario
+    from rampnet.networks import load_scenario
 
     if isinstance(spec, Scenario):
         return spec

@@ -27,7 +27,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import scipy.sparse as sp
 
-from common.errors import ModelError
+from rampnet.common.errors import ModelError
 
 __all__ = ["PolynomialTerms", "feature_name", "sort_powers"]
 

@@ -28,14 +28,14 @@ from typing import TYPE_CHECKING, Any, TypeVar
 
 import numpy as np
 
-from common.errors import ConfigError, ModelError
-from coordinator.identification.dmdc import DMDcConfig, DMDcModel
-from coordinator.identification.sindyc import SINDYcConfig, SINDYcModel, variable_names
-from coordinator.identification.targets import StationTarget, targets_from_dicts
-from coordinator.identification.validation import ValidationReport
+from rampnet.common.errors import ConfigError, ModelError
+from rampnet.coordinator.identification.dmdc import DMDcConfig, DMDcModel
+from rampnet.coordinator.identification.sindyc import SINDYcConfig, SINDYcModel, variable_names
+from rampnet.coordinator.identification.targets import StationTarget, targets_from_dicts
+from rampnet.coordinator.identification.validation import ValidationReport
 
 if TYPE_CHECKING:
-    from common.scenario import Scenario
+    from rampnet.common.scenario import Scenario
 
 __all__ = [
     "MODEL_SCHEMA",
@@ -393,7 +393,9 @@ def load_model(
     return saved.model
 
 
-def station_targets(scenario: Scenario, model_path: str | Path | None = None) -> np.ndarray:
+def station_targets(
+    scenario: Scenario, model_path: str | Path | None = None, *, saved: SavedModel | None = None
+) -> np.ndarray:
     """Each station's target occupancy (%) under the scenario's ``target`` setting.
 
     Parameters
@@ -402,6 +404,10 @@ def station_targets(scenario: Scenario, model_path: str | Path | None = None) ->
     model_path : path, optional
         For ``target = "auto"`` without a ``targets_file``: take the targets saved with this
         model (an MPC's own).
+    saved : SavedModel, optional
+        The model file ``model_path`` already read (:func:`read_model_file`, against the
+        scenario's stations): without a ``targets_file`` its targets are taken and no file is
+        read here, so that a run reads its model file once.
 
     Returns
     -------
@@ -418,13 +424,22 @@ def station_targets(scenario: Scenario, model_path: str | Path | None = None) ->
     n = len(scenario.station_ids)
     if control.target != "auto":
         return np.full(n, control.target_occupancy_pct)
-    path = control.targets_file or model_path
-    if path is None:
-        raise ModelError(
-            f'scenario {scenario.name!r} has target = "auto" but no targets_file (and the '
-            f"controller has no model file to take targets from)"
-        )
-    saved = read_model_file(path, expect_stations=scenario.station_ids)
+    if control.targets_file is None and saved is not None:
+        path: str | Path | None = saved.path
+        if tuple(saved.model.station_ids) != tuple(scenario.station_ids):
+            raise ModelError(
+                f"model file {str(path)!r}: field 'station_ids' is "
+                f"{list(saved.model.station_ids)}, but the caller expects "
+                f"{list(scenario.station_ids)}"
+            )
+    else:
+        path = control.targets_file or model_path
+        if path is None:
+            raise ModelError(
+                f'scenario {scenario.name!r} has target = "auto" but no targets_file (and the '
+                f"controller has no model file to take targets from)"
+            )
+        saved = read_model_file(path, expect_stations=scenario.station_ids)
     if saved.targets is None:
         raise ModelError(f"model file {str(path)!r} holds no per-station targets")
     return np.array([t.target_pct for t in saved.targets], dtype=float)

@@ -1,18 +1,17 @@
 """Sparsity chosen from the data: cross-validated STLSQ threshold (SINDYc) or rank (DMDc).
 
-Leave-one-seed-out over the *fitting* seeds only (the held-out seeds of the final validation
-never enter): for every candidate value and every fold, the model is fitted on the other seeds
-and validated on the fold's seeds (:func:`coordinator.identification.validation.validate`). A
+Leave-one-seed-out over the *fitting* seeds only (the held-out seeds of the final validation never
+enter): for every candidate value and every fold, the model is fitted on the other seeds and
+validated on the fold's seeds (:func:`rampnet.coordinator.identification.validation.validate`). A
 fold's score is the mean over the validation horizons (default 1, 4 and 7 steps; or
-``score_horizons``) of the mean-over-stations rollout RMSE (%); a candidate's score is the mean
-over folds (infinite if a fold's rollouts were not finite). With more fitting seeds than
-``max_folds``, the sorted seeds are cut into ``max_folds`` contiguous groups and one group is
-left out at a time.
+``score_horizons``) of the mean-over-stations rollout RMSE (%); a candidate's score is the mean over
+folds (infinite if a fold's rollouts were not finite). With more fitting seeds than ``max_folds``,
+the sorted seeds are cut into ``max_folds`` contiguous groups and one group is left out at a time.
 
 Every candidate is also fitted on all fitting seeds. That fit gives the table's parameter
 count, AIC and BIC (from the one-step residuals on the fitting data, per station
 N ln(RSS/N) + 2k and N ln(RSS/N) + k ln N, summed over stations; reported, not used) and the
-capacity verdict (:func:`coordinator.identification.validation.capacity_reason`). The chosen
+capacity verdict (:func:`rampnet.coordinator.identification.validation.capacity_reason`). The chosen
 value has the lowest score among the candidates that pass the capacity rule and that the
 validation accepted in the most folds (ties go to fewer parameters; if no candidate passes the
 capacity rule, among all with a score): a value whose rollouts leave the physical range in some
@@ -32,13 +31,14 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+from tabulate import tabulate
 
-from common.errors import ConfigError
-from coordinator.identification.dataset import Dataset
-from coordinator.identification.dmdc import DMDcConfig, DMDcModel
-from coordinator.identification.sindyc import SINDYcConfig, SINDYcModel
-from coordinator.identification.topology import Topology
-from coordinator.identification.validation import (
+from rampnet.common.errors import ConfigError
+from rampnet.coordinator.identification.dataset import Dataset
+from rampnet.coordinator.identification.dmdc import DMDcConfig, DMDcModel
+from rampnet.coordinator.identification.sindyc import SINDYcConfig, SINDYcModel
+from rampnet.coordinator.identification.topology import Topology
+from rampnet.coordinator.identification.validation import (
     ValidationConfig,
     capacity_reason,
     predict_batch,
@@ -224,20 +224,23 @@ class Selection:
         shown = tuple(self.rows[0].rmse_pct)
         h = "/".join(str(v) for v in shown)
         scored = "/".join(str(v) for v in self.horizons)
-        lines = [
-            f"| {self.parameter} | score {scored} (%) | RMSE {h} (%) | folds accepted | parameters "
-            f"(max per station) | fits data | AIC | BIC |",
-            "|---|---|---|---|---|---|---|---|",
+        headers = [self.parameter, f"score {scored} (%)", f"RMSE {h} (%)", "folds accepted",
+                   "parameters (max per station)", "fits data", "AIC", "BIC"]  # fmt: skip
+        rows = [
+            [
+                f"{r.value:g}{' **chosen**' if r.value == self.chosen else ''}",
+                f"{r.score_pct:.3f}",
+                " / ".join(f"{r.rmse_pct[k]:.3f}" for k in shown),
+                f"{r.folds_accepted}/{len(self.folds)}",
+                f"{r.n_parameters} ({r.max_station_parameters})",
+                "yes" if r.fits_data else "no",
+                f"{r.aic:.1f}",
+                f"{r.bic:.1f}",
+            ]
+            for r in self.rows
         ]
-        for r in self.rows:
-            mark = " **chosen**" if r.value == self.chosen else ""
-            rmse = " / ".join(f"{r.rmse_pct[k]:.3f}" for k in shown)
-            lines.append(
-                f"| {r.value:g}{mark} | {r.score_pct:.3f} | {rmse} | {r.folds_accepted}/"
-                f"{len(self.folds)} | {r.n_parameters} ({r.max_station_parameters}) | "
-                f"{'yes' if r.fits_data else 'no'} | {r.aic:.1f} | {r.bic:.1f} |"
-            )
-        return "\n".join(lines)
+        # The cells are formatted above; tabulate must not parse them back into numbers.
+        return tabulate(rows, headers, tablefmt="github", disable_numparse=True)
 
 
 def _finite(value: float | None) -> float | None:

@@ -37,13 +37,13 @@ Libraries:
   study's settings, coefficient for coefficient what ``SINDy(PolynomialLibrary(degree), STLSQ)``
   gives); C(n+m+degree, degree) terms per station (120 for the study's 8 stations and 6 meters).
 * ``"local"``: station i's derivative may only use the stations and meters within
-  ``neighbourhood`` hops of it (:mod:`coordinator.identification.topology`). Each station is one
-  small STLSQ regression on the pysindy ``PolynomialLibrary`` of its own variables, so the
-  terms grow linearly with the network. The result is one coefficient matrix over the union of
-  all stations' monomials, zero outside each station's neighbourhood.
+  ``neighbourhood`` hops of it (:mod:`rampnet.coordinator.identification.topology`). Each station is
+  one small STLSQ regression on the pysindy ``PolynomialLibrary`` of its own variables, so the terms
+  grow linearly with the network. The result is one coefficient matrix over the union of all
+  stations' monomials, zero outside each station's neighbourhood.
 
 After fitting, prediction and Jacobians are plain numpy on the stored coefficients and exponents
-(:class:`coordinator.identification.library.PolynomialTerms`); pysindy is not called at
+(:class:`rampnet.coordinator.identification.library.PolynomialTerms`); pysindy is not called at
 prediction time.
 """
 
@@ -61,12 +61,12 @@ from typing import Any
 import numpy as np
 import scipy.sparse as sp
 
-from common.checks import config_integer, config_nonnegative, config_positive
-from common.errors import ConfigError, ModelError
-from coordinator.identification._threads import blas_limit
-from coordinator.identification.dataset import Dataset, Trajectory
-from coordinator.identification.library import PolynomialTerms, feature_name, sort_powers
-from coordinator.identification.topology import Topology
+from rampnet.common.checks import config_integer, config_nonnegative, config_positive
+from rampnet.common.errors import ConfigError, ModelError
+from rampnet.coordinator.identification._threads import blas_limit
+from rampnet.coordinator.identification.dataset import Dataset, Trajectory
+from rampnet.coordinator.identification.library import PolynomialTerms, feature_name, sort_powers
+from rampnet.coordinator.identification.topology import Topology
 
 __all__ = [
     "DIFFERENTIATION_METHODS",
@@ -451,7 +451,7 @@ def _fit_local(
 
 @dataclass(frozen=True, eq=False)
 class SINDYcModel:
-    """A fitted (or loaded) SINDYc model; implements :class:`coordinator.model.DynamicsModel`.
+    """A fitted (or loaded) SINDYc model, a :class:`~rampnet.coordinator.model.DynamicsModel`.
 
     Parameters
     ----------
@@ -472,7 +472,7 @@ class SINDYcModel:
     fit_info : mapping
         JSON-ready: ``n_trajectories``, ``n_samples`` (transitions), ``input_kind`` (what u
         was in the data: ``"rate"``, the commanded rates, or ``"served"``, the served flows;
-        :mod:`coordinator.identification.dataset`), ``n_candidate_terms`` (coefficients the
+        :mod:`rampnet.coordinator.identification.dataset`), ``n_candidate_terms`` (coefficients the
         regression could use, summed over stations), ``n_features`` (columns of
         ``coefficients``), ``n_nonzero``, ``fit_time_s``, ``warnings`` (pysindy's).
 

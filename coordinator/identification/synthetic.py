@@ -22,10 +22,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from common.checks import config_integer
-from common.errors import ConfigError
-from coordinator.identification.dataset import Dataset, Trajectory
-from coordinator.identification.topology import Topology
+from rampnet.common.checks import config_integer
+from rampnet.common.errors import ConfigError
+from rampnet.coordinator.identification.dataset import Dataset, Trajectory
+from rampnet.coordinator.identification.topology import Topology
 
 __all__ = ["CorridorConfig", "corridor_dataset", "corridor_topology", "simulate_corridor"]
 
@@ -187,7 +187,7 @@ def simulate_corridor(config: CorridorConfig, seed: int) -> Trajectory:
         else ("alinea+dither" if c.dither_veh_h > 0 else "alinea"),
         seed=seed,
         extra={
-            "generator": "coordinator.identification.synthetic",
+            "generator": "rampnet.coordinator.identification.synthetic",
             "demand_level": level,
             "dither_veh_h": c.dither_veh_h,
         },

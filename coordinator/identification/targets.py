@@ -27,9 +27,9 @@ from typing import Any
 
 import numpy as np
 
-from common.checks import config_integer, config_nonnegative, config_positive
-from common.errors import ConfigError, ModelError
-from coordinator.identification.dataset import Dataset
+from rampnet.common.checks import config_integer, config_nonnegative, config_positive
+from rampnet.common.errors import ConfigError, ModelError
+from rampnet.coordinator.identification.dataset import Dataset
 
 __all__ = [
     "FDFit",

@@ -26,11 +26,11 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from common.checks import config_integer
-from common.errors import ConfigError
+from rampnet.common.checks import config_integer
+from rampnet.common.errors import ConfigError
 
 if TYPE_CHECKING:
-    from common.scenario import Scenario
+    from rampnet.common.scenario import Scenario
 
 __all__ = ["Neighbourhood", "Topology", "topology_from_scenario"]
 
@@ -242,7 +242,7 @@ def topology_from_scenario(scenario: Scenario) -> Topology:
 
     Parameters
     ----------
-    scenario : common.scenario.Scenario
+    scenario : rampnet.common.scenario.Scenario
 
     Returns
     -------
@@ -256,7 +256,7 @@ def topology_from_scenario(scenario: Scenario) -> Topology:
     """
     import sumolib
 
-    from networks.check import read_induction_loops
+    from rampnet.networks.check import read_induction_loops
 
     try:
         net = sumolib.net.readNet(str(scenario.sumo.net))

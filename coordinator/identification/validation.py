@@ -34,10 +34,10 @@ from typing import Any
 
 import numpy as np
 
-from common.checks import config_integer, config_nonnegative, config_real
-from common.errors import ConfigError, ModelError
-from coordinator.identification.dataset import Dataset, Trajectory
-from coordinator.model import DynamicsModel
+from rampnet.common.checks import config_integer, config_nonnegative, config_real
+from rampnet.common.errors import ConfigError, ModelError
+from rampnet.coordinator.identification.dataset import Dataset, Trajectory
+from rampnet.coordinator.model import DynamicsModel
 
 __all__ = [
     "ClosedLoopError",
@@ -536,7 +536,7 @@ def plot_derivative_fit(
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
-    from coordinator.identification.sindyc import differentiate
+    from rampnet.coordinator.identification.sindyc import differentiate
 
     method = differentiation or str(
         getattr(getattr(model, "config", None), "differentiation", "forward")

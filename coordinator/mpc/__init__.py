@@ -3,13 +3,16 @@
 The study's MPC (the paper cited in README, its MPC section): quadratic tracking of the desired
 occupancy ô over a horizon of N control steps with a terminal weight, a rate-change penalty,
 soft occupancy bounds and hard rate bounds, on an identified
-:class:`~coordinator.model.DynamicsModel`.
+:class:`~rampnet.coordinator.model.DynamicsModel`.
 
 * :class:`SQPMPC` (``sindyc-mpc``): SQP over OSQP for a nonlinear model (:mod:`.sqp`).
 * :class:`LinearMPC` (``dmd-mpc``): one QP per step for an affine model (:mod:`.linear`).
 * :class:`MPCConfig`, :class:`MPCResult`, :class:`MPCStatus`: settings and outcome
-  (:mod:`.config`).
-* The CasADi/IPOPT reference lives in :mod:`coordinator.mpc.reference` (imported on use only).
+  (:mod:`.config`); a result checks itself (``res.is_optimal()``, ``res.check()``, which raises
+  :class:`SolverError`), as does each QP solution it carries (:class:`QPSolution`,
+  :mod:`.solution`).
+* The CasADi/IPOPT reference lives in :mod:`rampnet.coordinator.mpc.reference` (imported on
+  use only).
 
 Typical use::
 
@@ -20,9 +23,10 @@ Typical use::
 
 from __future__ import annotations
 
-from coordinator.mpc.config import MPCConfig, MPCResult, MPCStatus
-from coordinator.mpc.linear import LinearMPC
-from coordinator.mpc.sqp import JACOBIAN_SPARSITY, SQPMPC, probe_sparsity
+from rampnet.coordinator.mpc.config import MPCConfig, MPCResult, MPCStatus
+from rampnet.coordinator.mpc.linear import LinearMPC
+from rampnet.coordinator.mpc.solution import QPSolution, SolverError
+from rampnet.coordinator.mpc.sqp import JACOBIAN_SPARSITY, SQPMPC, probe_sparsity
 
 __all__ = [
     "JACOBIAN_SPARSITY",
@@ -30,6 +34,8 @@ __all__ = [
     "MPCConfig",
     "MPCResult",
     "MPCStatus",
+    "QPSolution",
     "SQPMPC",
+    "SolverError",
     "probe_sparsity",
 ]

@@ -1,7 +1,7 @@
 """Models the ramp-aware MPC predicts with: ramp queue states and an offset-free correction.
 
-Both wrap an identified :class:`~coordinator.model.DynamicsModel` of the station occupancies and
-are themselves DynamicsModels, so the SQP and the linear MPC solve them unchanged.
+Both wrap an identified :class:`~rampnet.coordinator.model.DynamicsModel` of the station occupancies
+and are themselves DynamicsModels, so the SQP and the linear MPC solve them unchanged.
 
 :class:`RampQueueModel`
     State z = [x (n, %), w (m, veh)], w the vehicles queued at each metered ramp (on the ramp
@@ -26,8 +26,8 @@ from typing import Any
 
 import numpy as np
 
-from common.errors import MeasurementError
-from coordinator.model import DynamicsModel
+from rampnet.common.errors import MeasurementError
+from rampnet.coordinator.model import DynamicsModel
 
 __all__ = ["OffsetFreeModel", "RampQueueModel"]
 
@@ -113,7 +113,7 @@ class RampQueueModel:
         A rate above what its queue can supply serves no more than that supply, so the
         prediction is (nearly) the same with the served flow in its place, while the cap's
         gradient with respect to the rate is zero there: an SQP linearised at such a plan sees
-        no effect of metering. :class:`coordinator.mpc.sqp.SQPMPC` starts from this plan
+        no effect of metering. :class:`rampnet.coordinator.mpc.sqp.SQPMPC` starts from this plan
         instead.
         """
         w = np.asarray(x0, dtype=float)[self.n :]

@@ -18,11 +18,11 @@ convex when R = 0 and, at the default 1e-5, costs at most ~3e-3 per meter and st
 200 → 1800 veh/h swing: negligible against the tracking cost.
 
 Ramp-aware options (all off in the study's formulation, :func:`study`; see
-:mod:`coordinator.presets` for the ``rampnet`` preset):
+:mod:`rampnet.coordinator.presets` for the ``rampnet`` preset):
 
 * ``ramp_queues``: the state becomes [occupancies (n), ramp queues w (m, veh)] with
   w_{l+1} = w_l + T (d − q_l), T = ``interval_s``, the ramp demand d estimated from the counts
-  (:mod:`coordinator.mpc.planning`), q_l the served flow (the rate, capped by what the queue
+  (:mod:`rampnet.coordinator.mpc.planning`), q_l the served flow (the rate, capped by what the queue
   holds, ``queue_cap``); queue soft bounds 0 <= w <= ``queue_limits`` (storage, veh) with their
   own exact penalty ``queue_penalty`` per vehicle and stage.
 * ``queue_weight``: a linear cost per queued vehicle and stage (a ramp-delay term).
@@ -48,7 +48,9 @@ from typing import Literal
 
 import numpy as np
 
-from common.errors import ConfigError
+from rampnet.common.errors import ConfigError
+from rampnet.coordinator.model import DynamicsModel
+from rampnet.coordinator.mpc.solution import QPSolution, SolverError
 
 __all__ = [
     "DEFAULT_PRESET",
@@ -58,11 +60,12 @@ __all__ = [
     "MPCResult",
     "MPCStatus",
     "PresetName",
+    "SolverError",
     "Weight",
     "study",
 ]
 
-#: The MPC presets' names (built in :mod:`coordinator.presets`).
+#: The MPC presets' names (built in :mod:`rampnet.coordinator.presets`).
 PresetName = Literal["study", "rampnet"]
 PRESETS: tuple[str, ...] = ("study", "rampnet")
 #: The preset of ``sindyc-mpc`` and ``dmd-mpc`` when none is named.
@@ -148,7 +151,7 @@ class MPCConfig:
         curvature weighted by the dynamics' multipliers ("exact", the Lagrangian's Hessian,
         convexified). Both are the same for an affine model; on the nonconvex recorded SINDYc
         model Gauss-Newton reached IPOPT's objective far more often (see
-        :mod:`coordinator.mpc.sqp`).
+        :mod:`rampnet.coordinator.mpc.sqp`).
     hessian_dense_max : int
         Stage blocks (n + m variables) up to this size are convexified by clipping their negative
         eigenvalues (dense blocks); larger ones by a diagonal shift that keeps their sparsity.
@@ -217,16 +220,16 @@ class MPCConfig:
         OSQP's Ruiz equilibration passes (0: none). OSQP redoes them on every matrix update,
         which is a third of the update's cost on glendale-sized problems.
     qp_solver : str
-        ``"osqp"``: the QPs on OSQP directly (set up once, updated and warm started: the fast
-        path). Any other installed qpsolvers backend (e.g. ``"clarabel"``, ``"piqp"``,
-        ``"proxqp"``) solves each QP afresh through qpsolvers' ``Problem`` API, for
-        cross-checks (:mod:`coordinator.mpc.qp_cross`); the ``osqp_*`` settings do not apply.
+        ``"osqp"``: the QPs on OSQP directly (set up once, updated and warm started: the fast path).
+        Any other installed qpsolvers backend (e.g. ``"clarabel"``, ``"piqp"``, ``"proxqp"``) solves
+        each QP afresh through qpsolvers' ``Problem`` API, for cross-checks
+        (:mod:`rampnet.coordinator.mpc.qp_cross`); the ``osqp_*`` settings do not apply.
     preset : str
         Name of the preset these settings came from (informational: ``"study"``, ``"rampnet"``
         or ``"custom"``).
     ramp_queues : bool
         Ramp queue states in the prediction (see the module docstring). The model the MPC gets
-        must then be augmented (:class:`coordinator.mpc.augment.RampQueueModel`).
+        must then be augmented (:class:`rampnet.coordinator.mpc.augment.RampQueueModel`).
     interval_s : float
         Control interval T (s) of the queue dynamics and the TTS cost.
     queue_limits : float or array_like, shape (m,), or None
@@ -405,7 +408,7 @@ class MPCConfig:
         _check_int("osqp_adaptive_rho_interval", self.osqp_adaptive_rho_interval, 1)
         _check_int("osqp_scaling", self.osqp_scaling, 0)
         if self.qp_solver != "osqp":
-            from coordinator.mpc.qp_cross import check_backend
+            from rampnet.coordinator.mpc.qp_cross import check_backend
 
             check_backend(self.qp_solver)
         if not isinstance(self.osqp_polish, bool):
@@ -547,6 +550,16 @@ class MPCResult:
         Wall time of the solve (s).
     message : str
         Human-readable detail (e.g. the QP solver's status on failure).
+    config : MPCConfig or None
+        The settings of the solve: the rate bounds and the tolerance :meth:`check` measures
+        against (None for a result built by hand: the bounds are then not checked).
+    qp : QPSolution or None
+        The last QP solution of the run the plan came from, with its residuals (None when no QP
+        was solved: the IPOPT reference, or a model that failed before the first QP).
+
+    The result checks itself, as qpsolvers' ``Solution`` does: :meth:`primal_residual` (the
+    plan's hard constraints), :meth:`dual_residual` (the last QP's), :meth:`is_optimal` and
+    :meth:`check`, which raises :class:`SolverError` naming what is not optimal.
     """
 
     rates: np.ndarray
@@ -561,6 +574,8 @@ class MPCResult:
     qp_setups: int
     solve_time: float
     message: str = ""
+    config: MPCConfig | None = None
+    qp: QPSolution | None = None
 
     def __post_init__(self) -> None:
         for name in ("rates", "u_plan", "x_pred"):
@@ -570,3 +585,142 @@ class MPCResult:
     def ok(self) -> bool:
         """Shorthand for ``status.ok``."""
         return self.status.ok
+
+    def _violations(self, model: DynamicsModel | None) -> list[tuple[float, bool, str]]:
+        """Each hard constraint's largest violation, whether it is in rates (veh/h; else in
+        states, %) and where it is (see :meth:`primal_residual`)."""
+        u, x = self.u_plan, self.x_pred
+        if not (np.all(np.isfinite(u)) and np.all(np.isfinite(x))):
+            return [(math.inf, False, "the plan or its prediction is not finite")]
+        out: list[tuple[float, bool, str]] = []
+        if u.size:
+            first = np.abs(self.rates - u[0])
+            j = int(np.argmax(first))
+            where = f"rates[{j}] = {float(self.rates[j])!r} veh/h is not u_plan[0]"
+            out.append((float(first[j]), True, where))
+        cfg = self.config
+        if cfg is not None and u.size:
+            over = np.maximum(u - cfg.r_max, cfg.r_min - u)
+            at = np.unravel_index(int(np.argmax(over)), u.shape)
+            where = f"u_plan[{at[0]}, {at[1]}] = {float(u[at])!r} veh/h against {cfg.r_min:g}"
+            out.append((max(0.0, float(over[at])), True, f"{where}..{cfg.r_max:g} veh/h"))
+            blocks = np.repeat(np.arange(len(cfg.move_blocks)), cfg.move_blocks)
+            tied = np.flatnonzero(blocks[1:] == blocks[:-1]) + 1  # stages tied to the previous
+            if tied.size:
+                step = np.abs(u[tied] - u[tied - 1])
+                at = np.unravel_index(int(np.argmax(step)), step.shape)
+                where = f"u_plan[{int(tied[at[0]])}, {at[1]}] leaves its move block"
+                out.append((float(step[at]), True, where))
+        if model is not None and u.shape[0]:
+            with np.errstate(all="ignore"):
+                pred = [np.asarray(model.predict(x[k], u[k]), dtype=float) for k in range(len(u))]
+                defect = np.abs(x[1:] - np.array(pred))
+            if not np.all(np.isfinite(defect)):
+                return [*out, (math.inf, False, "the model's prediction of the plan is not finite")]
+            at = np.unravel_index(int(np.argmax(defect)), defect.shape)
+            where = f"x_pred[{at[0] + 1}, {at[1]}] is off the model's prediction"
+            out.append((float(defect[at]), False, where))
+        return out
+
+    def primal_residual(self, model: DynamicsModel | None = None) -> float:
+        """Largest violation of the plan's hard constraints, each in its own unit.
+
+        The terms: ``rates`` against ``u_plan[0]`` (veh/h); ``u_plan`` outside [r_min, r_max]
+        and rates that leave their move block (veh/h, needs :attr:`config`; the QP ties blocked
+        rates only to its tolerance); and with ``model`` the dynamics,
+        max |x_pred[l+1] − F(x_pred[l], u_plan[l])| (%). The soft state bounds are not
+        constraints (their violation is :attr:`max_violation`).
+
+        Parameters
+        ----------
+        model : DynamicsModel, optional
+            The model the MPC predicted with (with ramp queues or offset-free correction: the
+            augmented model it was given).
+
+        Returns
+        -------
+        float
+            0 for a consistent plan; inf when the plan, its prediction or the model's
+            prediction of it is not finite.
+        """
+        return max((value for value, _, _ in self._violations(model)), default=0.0)
+
+    def dual_residual(self) -> float:
+        """The last QP's dual residual ‖Pz + q + A'y‖_∞ (QP units, see :class:`QPSolution`);
+        NaN when the result carries no QP solution (its optimality then rests on the status)."""
+        return math.nan if self.qp is None else self.qp.dual_residual()
+
+    def _failure(
+        self, rate_tol: float | None, state_tol: float | None, model: DynamicsModel | None
+    ) -> str | None:
+        """What keeps the solve from being optimal (None when nothing does)."""
+        if self.status is not MPCStatus.OPTIMAL:
+            detail = f": {self.message}" if self.message else ""
+            return f"MPC solve ended {self.status.value!r}, not optimal{detail}"
+        cfg = self.config
+        tol_rate = (
+            float(rate_tol)
+            if rate_tol is not None
+            else (cfg.tol_step if cfg is not None else MPCConfig.tol_step)
+        )
+        tol_state = (
+            float(state_tol)
+            if state_tol is not None
+            else (cfg.tol_defect if cfg is not None else MPCConfig.tol_defect)
+        )
+        for value, in_rates, where in self._violations(model):
+            tol, unit = (tol_rate, "veh/h") if in_rates else (tol_state, "%")
+            if not value <= tol:
+                return (
+                    f"MPC plan's primal residual {value:.6g} exceeds its tolerance {tol:.6g} "
+                    f"{unit}: {where}"
+                )
+        if self.qp is not None:
+            try:
+                self.qp.check()
+            except SolverError as exc:
+                return f"MPC solve's last QP is not optimal: {exc}"
+        return None
+
+    def is_optimal(
+        self,
+        rate_tol: float | None = None,
+        state_tol: float | None = None,
+        *,
+        model: DynamicsModel | None = None,
+    ) -> bool:
+        """Whether the status is ``OPTIMAL``, every hard constraint of the plan holds to its
+        tolerance (see :meth:`primal_residual`) and the last QP, when there is one, is optimal
+        to its own tolerances (:meth:`QPSolution.is_optimal`).
+
+        Parameters
+        ----------
+        rate_tol : float, optional
+            Tolerance of the rate terms (veh/h); default ``config.tol_step`` (the SQP's
+            resolution in rates; 0.5 veh/h by default).
+        state_tol : float, optional
+            Tolerance of the dynamics term (%); default ``config.tol_defect`` (1e-4 %).
+        model : DynamicsModel, optional
+            Also check the prediction against this model (see :meth:`primal_residual`).
+        """
+        return self._failure(rate_tol, state_tol, model) is None
+
+    def check(
+        self,
+        rate_tol: float | None = None,
+        state_tol: float | None = None,
+        *,
+        model: DynamicsModel | None = None,
+    ) -> None:
+        """Raise :class:`SolverError` naming what is not optimal (see :meth:`is_optimal`).
+
+        Raises
+        ------
+        SolverError
+            The status is not ``OPTIMAL`` (the message gives it and :attr:`message`), a hard
+            constraint is violated beyond its tolerance (the message gives the value and
+            where), or the last QP is not optimal (the message gives its status or residual).
+        """
+        failure = self._failure(rate_tol, state_tol, model)
+        if failure is not None:
+            raise SolverError(failure)

@@ -1,6 +1,6 @@
 """Linear MPC (DMD-MPC): the same problem on x(k+1) = A x + B u + c, one QP per control step.
 
-The QP (:mod:`coordinator.mpc.qp`) is set up once with the constant A, B; each step only the
+The QP (:mod:`rampnet.coordinator.mpc.qp`) is set up once with the constant A, B; each step only the
 right-hand sides (A x0 + c in the first dynamics row), the linear cost term of u_prev and the
 warm start change, so OSQP keeps its factorisation from step to step. The soft-bounded linear
 problem is a convex QP, so its OSQP solution is the MPC's optimum (status ``OPTIMAL`` when OSQP
@@ -13,11 +13,11 @@ import time
 
 import numpy as np
 
-from common.errors import ConfigError
-from coordinator.model import DynamicsModel
-from coordinator.mpc.config import MPCConfig, MPCResult, MPCStatus
-from coordinator.mpc.problem import Problem, check_u_prev
-from coordinator.mpc.qp import make_qp
+from rampnet.common.errors import ConfigError
+from rampnet.coordinator.model import DynamicsModel
+from rampnet.coordinator.mpc.config import MPCConfig, MPCResult
+from rampnet.coordinator.mpc.problem import Problem, check_u_prev
+from rampnet.coordinator.mpc.qp import make_qp, qp_status
 
 __all__ = ["LinearMPC"]
 
@@ -112,7 +112,7 @@ class LinearMPC:
         Raises
         ------
         MeasurementError, RateOutOfRangeError
-            Bad ``x0`` / ``u_prev`` (see :func:`coordinator.mpc.problem.check_x0`).
+            Bad ``x0`` / ``u_prev`` (see :func:`rampnet.coordinator.mpc.problem.check_x0`).
         """
         t0 = time.perf_counter()
         cfg, pr = self.config, self.problem
@@ -126,17 +126,18 @@ class LinearMPC:
         qp.set_dynamics(self._As, self._Bs, c, matrices_changed=self._first)
         self._first = False
         qp.set_u_prev(u_prev / su)
-        start = qp.shifted_start() if warm and self._prev_plan is not None else None
+        start: tuple[np.ndarray, np.ndarray | None] | None = (
+            qp.shifted_start() if warm and self._prev_plan is not None else None
+        )
         if start is None or pr.blocked:
             v0 = np.tile(u_prev / su, (pr.horizon, 1))
             start = (qp.primal(qp.propagate(v0), v0), None)
         sol = qp.solve(warm=start)
+        status = qp_status(sol)
         if sol.usable:
             u = pr.clip_rates(sol.v * su)
-            status = MPCStatus.OPTIMAL if sol.solved else MPCStatus.MAX_ITER
             message = f"OSQP status {sol.status!r}"
         else:
-            status = MPCStatus.INFEASIBLE if sol.infeasible else MPCStatus.SOLVER_ERROR
             message = f"OSQP status {sol.status!r}; fallback plan"
             if self._prev_plan is not None:
                 u = np.vstack([self._prev_plan[1:], self._prev_plan[-1:]])
@@ -158,4 +159,6 @@ class LinearMPC:
             qp_setups=qp.setups - setups0,
             solve_time=time.perf_counter() - t0,
             message=message,
+            config=cfg,
+            qp=sol,
         )

@@ -19,10 +19,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from common.errors import MeasurementError, RateOutOfRangeError
-from coordinator.model import DynamicsModel
-from coordinator.mpc import SQPMPC, LinearMPC, MPCConfig
-from coordinator.mpc.augment import OffsetFreeModel, RampQueueModel
+from rampnet.common.errors import MeasurementError, RateOutOfRangeError
+from rampnet.coordinator.model import DynamicsModel
+from rampnet.coordinator.mpc import SQPMPC, LinearMPC, MPCConfig
+from rampnet.coordinator.mpc.augment import OffsetFreeModel, RampQueueModel
 
 __all__ = ["DEMAND_FILTER", "PlanOutcome", "Planner", "RampReadings", "make_mpc"]
 
@@ -93,8 +93,8 @@ class Planner:
         The identified occupancy model (n stations, m meters).
     config : MPCConfig
         The formulation; with ``ramp_queues`` the model is augmented by the ramp queues
-        (:class:`~coordinator.mpc.augment.RampQueueModel`), with ``offset_free`` corrected by
-        the last prediction error (:class:`~coordinator.mpc.augment.OffsetFreeModel`).
+        (:class:`~rampnet.coordinator.mpc.augment.RampQueueModel`), with ``offset_free`` corrected
+        by the last prediction error (:class:`~rampnet.coordinator.mpc.augment.OffsetFreeModel`).
     linear : bool
         One QP per step (DMD-MPC: the model must be affine; the queue cap then acts through
         the soft bound w >= 0) instead of the SQP.

@@ -7,15 +7,17 @@ exactly the same function.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Protocol
 
 import numpy as np
 
-from common.errors import ConfigError, MeasurementError, RateOutOfRangeError
-from coordinator.model import DynamicsModel
-from coordinator.mpc.config import MPCConfig
+from rampnet.common.errors import ConfigError, MeasurementError, RateOutOfRangeError
+from rampnet.coordinator.model import DynamicsModel
+from rampnet.coordinator.mpc.config import MPCConfig, Weight
 
 __all__ = [
     "Costs",
+    "Predictor",
     "Problem",
     "check_u_prev",
     "check_x0",
@@ -26,7 +28,16 @@ __all__ = [
 RATE_TOLERANCE = 1.0e-6
 
 
-def _vector(name: str, value: float | tuple[float, ...], size: int, what: str) -> np.ndarray:
+class Predictor(Protocol):
+    """What :func:`rollout` needs of a model: the one-step prediction of a
+    :class:`~rampnet.coordinator.model.DynamicsModel` (which satisfies it)."""
+
+    def predict(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """x(k+1) (%, shape (n,)) from occupancy ``x`` (%, (n,)) and rates ``u`` (veh/h, (m,))."""
+        ...
+
+
+def _vector(name: str, value: Weight, size: int, what: str) -> np.ndarray:
     arr = np.asarray(value, dtype=float)
     if arr.ndim == 0:
         return np.full(size, float(arr))
@@ -37,7 +48,7 @@ def _vector(name: str, value: float | tuple[float, ...], size: int, what: str) -
 
 @dataclass(frozen=True)
 class Costs:
-    """Costs of a plan (see :class:`coordinator.mpc.config.MPCConfig` for the terms)."""
+    """Costs of a plan (see :class:`rampnet.coordinator.mpc.config.MPCConfig` for the terms)."""
 
     objective: float
     """The study's J (tracking + R-weighted rate changes)."""
@@ -407,13 +418,14 @@ def check_u_prev(u_prev: object, m: int, r_min: float, r_max: float) -> np.ndarr
     return np.clip(u, r_min, r_max)
 
 
-def rollout(model: DynamicsModel, x0: np.ndarray, u_plan: np.ndarray) -> np.ndarray:
+def rollout(model: Predictor, x0: np.ndarray, u_plan: np.ndarray) -> np.ndarray:
     """Simulate the model under a rate plan.
 
     Parameters
     ----------
-    model : DynamicsModel
-        The model F.
+    model : Predictor
+        The model F (a :class:`~rampnet.coordinator.model.DynamicsModel`, or anything with its
+        ``predict``).
     x0 : ndarray, shape (n,)
         Initial occupancy (%).
     u_plan : ndarray, shape (N, m)

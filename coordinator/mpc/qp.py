@@ -24,29 +24,32 @@ changes only bounds (no refactorisation).
 
 Move blocking (``MPCConfig.move_blocks``) adds rows v_l − v_{l−1} = 0 for the stages whose rates
 are tied to the previous stage's (after every other row). Every state has its own soft bounds,
-penalties and linear cost (:class:`~coordinator.mpc.problem.Problem`).
+penalties and linear cost (:class:`~rampnet.coordinator.mpc.problem.Problem`).
 
 The sparsity structure (and the OSQP setup, i.e. the symbolic factorisation) is built once per
 mask pair; ``set_masks`` rebuilds it when a Jacobian grows a new nonzero.
 
 ``MPCConfig.qp_solver`` other than ``"osqp"`` puts a qpsolvers backend in OSQP's place for
-cross-checks (:class:`coordinator.mpc.qp_cross.QpsolversQP`, same calls, a fresh solve each time).
+cross-checks (:class:`rampnet.coordinator.mpc.qp_cross.QpsolversQP`, same calls, a fresh solve each
+time).
 """
 
 from __future__ import annotations
 
 import abc
-from dataclasses import dataclass
 
 import numpy as np
 import osqp
 import scipy.sparse as sp
 
-from common.errors import ConfigError
-from coordinator.mpc.problem import Problem
-from coordinator.mpc.qp_cross import QpsolversQP
+from rampnet.common.errors import ConfigError
+from rampnet.coordinator.mpc.config import MPCStatus
+from rampnet.coordinator.mpc.problem import Problem
+from rampnet.coordinator.mpc.qp_cross import QpsolversQP
+from rampnet.coordinator.mpc.solution import QPData, QPSolution
 
-__all__ = ["CondensedQP", "LinearisedQP", "QPSolution", "SparseQP", "make_qp"]
+__all__ = ["CondensedQP", "LinearisedQP", "QPData", "QPSolution", "SparseQP", "make_qp",
+           "qp_status"]  # fmt: skip
 
 _INF = np.inf
 _OK_STATUSES = frozenset(
@@ -65,35 +68,16 @@ _INFEASIBLE_STATUSES = frozenset(
 )
 
 
-@dataclass(frozen=True)
-class QPSolution:
-    """One QP solve.
+def qp_status(solution: QPSolution) -> MPCStatus:
+    """The MPC status a QP solve amounts to on its own.
 
-    Attributes
-    ----------
-    v : ndarray, shape (N, m)
-        Scaled rates of the solution (NaN when unusable).
-    x : ndarray, shape (N, n)
-        States x_1..x_N (%) of the solution under the QP's linear dynamics (NaN when unusable).
-    usable : bool
-        The solution is finite and OSQP ended solved / inaccurate / at its iteration cap.
-    solved : bool
-        OSQP ended with status "solved" (to its tolerances).
-    infeasible : bool
-        OSQP certified primal infeasibility.
-    status : str
-        OSQP's status text.
-    iterations : int
-        ADMM iterations.
+    ``OPTIMAL`` when OSQP reported "solved", ``MAX_ITER`` for a usable answer short of its
+    tolerances (inaccurate, iteration or time cap), ``INFEASIBLE`` for certified primal
+    infeasibility and ``SOLVER_ERROR`` otherwise.
     """
-
-    v: np.ndarray
-    x: np.ndarray
-    usable: bool
-    solved: bool
-    infeasible: bool
-    status: str
-    iterations: int
+    if solution.usable:
+        return MPCStatus.OPTIMAL if solution.solved else MPCStatus.MAX_ITER
+    return MPCStatus.INFEASIBLE if solution.infeasible else MPCStatus.SOLVER_ERROR
 
 
 def _structure(
@@ -199,7 +183,7 @@ class LinearisedQP(abc.ABC):
         self._Bs = np.zeros((n_h, n, m))
         self._c = np.zeros((n_h, n))
         self._v_prev = np.full(m, problem.v_lo)
-        self._solver: osqp.OSQP | None = None
+        self._solver: osqp.OSQP | QpsolversQP | None = None
         self._mat_dirty = True
         self._last: tuple[np.ndarray, np.ndarray] | None = None
         d = n + m
@@ -276,7 +260,8 @@ class LinearisedQP(abc.ABC):
         Raises
         ------
         ConfigError
-            If the QP was built without a curvature mask and ``K`` is not None.
+            If the QP was built without a curvature mask and ``K`` is not None, or ``K`` is
+            given without ``w_ref``.
         """
         if self._K is None:
             if K is not None:
@@ -285,6 +270,8 @@ class LinearisedQP(abc.ABC):
         if K is None:
             self._K = np.zeros_like(self._K)
         else:
+            if w_ref is None:
+                raise ConfigError("set_curvature needs the reference point w_ref with K")
             self._K = K
             self._w_ref = w_ref
         self._curv_dirty = True
@@ -365,8 +352,9 @@ class LinearisedQP(abc.ABC):
         QPSolution
         """
         self._fill()
+        cfg = self.problem.config
         try:
-            self._push(warm)
+            solver = self._push(warm)
         except (osqp.OSQPException, ValueError) as exc:  # bad data: report, set up afresh next time
             self._solver = None
             n_h, m, n = self.problem.horizon, self.problem.m, self.problem.n
@@ -378,15 +366,21 @@ class LinearisedQP(abc.ABC):
                 infeasible=False,
                 status=f"OSQP setup/update failed: {exc}",
                 iterations=0,
+                z=None,
+                y=None,
+                data=None,
+                eps_abs=cfg.osqp_eps_abs,
+                eps_rel=cfg.osqp_eps_rel,
             )
-        res = self._solver.solve(raise_error=False)
+        res = solver.solve(raise_error=False)
         status = res.info.status_val
         n_h, m = self.problem.horizon, self.problem.m
         x = np.asarray(res.x, dtype=float)
+        y = np.asarray(res.y, dtype=float)
         usable = status in _OK_STATUSES and x.shape == (self._p_shape[0],)
         usable = usable and bool(np.isfinite(x).all())
         if usable:  # res.x, res.y are fresh arrays (OSQP copies its solution out)
-            self._last = (x, np.asarray(res.y, dtype=float))
+            self._last = (x, y)
             v = x[self._v_slice].reshape(n_h, m)
             states = self._states(x, v)
         else:
@@ -400,11 +394,35 @@ class LinearisedQP(abc.ABC):
             infeasible=status in _INFEASIBLE_STATUSES,
             status=str(res.info.status),
             iterations=int(res.info.iter),
+            z=x,
+            y=y,
+            data=self._snapshot(),
+            eps_abs=cfg.osqp_eps_abs,
+            eps_rel=cfg.osqp_eps_rel,
         )
 
-    def _push(self, warm: tuple[np.ndarray, np.ndarray | None] | None) -> None:
-        """Set OSQP up (first time / new masks) or update its values; apply the warm start."""
-        if self._solver is None:
+    def _snapshot(self) -> QPData:
+        """The QP as last sent to the solver (its value buffers copied: they change in place)."""
+        return QPData(
+            p_data=self._p_data.copy(),
+            p_indices=self._p_ind,
+            p_indptr=self._p_ptr,
+            a_data=self._a_data.copy(),
+            a_indices=self._a_ind,
+            a_indptr=self._a_ptr,
+            shape=self._a_shape,
+            q=self._q.copy(),
+            lo=self._lo.copy(),
+            hi=self._hi.copy(),
+        )
+
+    def _push(self, warm: tuple[np.ndarray, np.ndarray | None] | None) -> osqp.OSQP | QpsolversQP:
+        """Set OSQP up (first time / new masks) or update its values; apply the warm start.
+
+        Returns the solver (an ``osqp.OSQP``, or its qpsolvers stand-in) ready to solve.
+        """
+        solver = self._solver
+        if solver is None:
             backend = self.problem.config.qp_solver
             solver = osqp.OSQP() if backend == "osqp" else QpsolversQP(backend)
             p_mat = sp.csc_matrix((self._p_data, self._p_ind, self._p_ptr), self._p_shape)
@@ -415,22 +433,23 @@ class LinearisedQP(abc.ABC):
         else:
             p_changed = self._p_changed()
             if self._mat_dirty and p_changed:
-                self._solver.update(q=self._q, l=self._lo, u=self._hi, Px=self._p_data,
-                                    Ax=self._a_data)  # fmt: skip
+                solver.update(q=self._q, l=self._lo, u=self._hi, Px=self._p_data,
+                              Ax=self._a_data)  # fmt: skip
             elif self._mat_dirty:
-                self._solver.update(q=self._q, l=self._lo, u=self._hi, Ax=self._a_data)
+                solver.update(q=self._q, l=self._lo, u=self._hi, Ax=self._a_data)
             elif p_changed:
-                self._solver.update(q=self._q, l=self._lo, u=self._hi, Px=self._p_data)
+                solver.update(q=self._q, l=self._lo, u=self._hi, Px=self._p_data)
             else:
-                self._solver.update(q=self._q, l=self._lo, u=self._hi)
+                solver.update(q=self._q, l=self._lo, u=self._hi)
         self._mat_dirty = False
         self._curv_dirty = False
         if warm is not None:
             x0, y0 = warm
             if y0 is None:
-                self._solver.warm_start(x=x0)
+                solver.warm_start(x=x0)
             else:
-                self._solver.warm_start(x=x0, y=y0)
+                solver.warm_start(x=x0, y=y0)
+        return solver
 
     @property
     def last(self) -> tuple[np.ndarray, np.ndarray] | None:
@@ -466,6 +485,7 @@ class LinearisedQP(abc.ABC):
         stage 0: the rate block only) and each entry's global (row, col) in (x_1.., v_0..)."""
         pr = self.problem
         n, n_h = pr.n, pr.horizon
+        assert self.curvature_mask is not None  # called only when building curvature terms
         ka, kb = np.nonzero(np.triu(self.curvature_mask))
         st, aa, bb = [], [], []
         for stage in range(n_h):
@@ -475,14 +495,18 @@ class LinearisedQP(abc.ABC):
             bb.append(kb[keep])
         return np.concatenate(st), np.concatenate(aa), np.concatenate(bb), ka
 
-    def _curvature_q(self) -> np.ndarray:
-        """−K_l w̄_l per stage, shape (N, n + m) (stage 0's state part zero)."""
-        k = self._K
+    def _curvature_q(self, k: np.ndarray) -> np.ndarray:
+        """−K_l w̄_l per stage for the stage blocks ``k`` (N, n + m, n + m), shape (N, n + m)
+        (stage 0's state part zero)."""
         g = -np.einsum("lab,lb->la", k, self._w_ref)
         g[0, : self.problem.n] = 0.0
         return g
 
     # -- layout hooks -------------------------------------------------------------------------
+    #: q, l and u as sent to OSQP (written in place by ``_fill`` and ``set_rate_box``)
+    _q: np.ndarray
+    _lo: np.ndarray
+    _hi: np.ndarray
     _v_slice: slice
     _lo_row: int
     _hi_row: int
@@ -625,7 +649,7 @@ class SparseQP(LinearisedQP):
                 st, ka, kb = self._k_gather
                 self._p_data[:] = self._p_base
                 self._p_data[self._pos_k] += self._K[st, ka, kb]
-            g = self._curvature_q()
+            g = self._curvature_q(self._K)
             n = self.problem.n
             q[: self._nx - n] += g[1:, :n].ravel()
             q[self._ov : self._ov + self._nv] += g[:, n:].ravel()
@@ -751,14 +775,15 @@ class CondensedQP(LinearisedQP):
         """Σ_l J_l' K_l J_l over the rates, shape (nv, nv)."""
         pr = self.problem
         n, m, n_h = pr.n, pr.m, pr.horizon
-        k = self._K
+        k, gain = self._K, self._g
+        assert k is not None and gain is not None  # with curvature terms, after the gain G
         h = np.zeros((self._nv, self._nv))
         for stage in range(n_h):
             vs = slice(stage * m, (stage + 1) * m)
             h[vs, vs] += k[stage, n:, n:]
             if stage == 0:
                 continue
-            g_l = self._g[(stage - 1) * n : stage * n]  # d x_stage / d v
+            g_l = gain[(stage - 1) * n : stage * n]  # d x_stage / d v
             kxx, kxv = k[stage, :n, :n], k[stage, :n, n:]
             h += g_l.T @ kxx @ g_l
             cross = g_l.T @ kxv  # (nv, m)

@@ -1,19 +1,20 @@
 """The MPC's QPs through qpsolvers' ``Problem`` API, for cross-checks (``MPCConfig.qp_solver``).
 
-The direct OSQP path (:mod:`coordinator.mpc.qp`) sets OSQP up once and then only updates values
-and warm starts; that is what makes the SQP fast. For a cross-check the same QPs can be handed to
-another solver (an interior-point one such as Clarabel or PIQP, or ProxQP) through qpsolvers.
-:class:`QpsolversQP` stands in for the ``osqp.OSQP`` object: it takes the same ``setup``,
+The direct OSQP path (:mod:`rampnet.coordinator.mpc.qp`) sets OSQP up once and then only updates
+values and warm starts; that is what makes the SQP fast. For a cross-check the same QPs can be
+handed to another solver (an interior-point one such as Clarabel or PIQP, or ProxQP) through
+qpsolvers. :class:`QpsolversQP` stands in for the ``osqp.OSQP`` object: it takes the same ``setup``,
 ``update``, ``warm_start`` and ``solve`` calls, keeps the problem data, and on ``solve`` converts
-the OSQP form ``l <= A z <= u`` into qpsolvers' ``A_eq z = b`` (rows with ``l = u``) and
-``G z <= h`` (each finite side of the other rows), solves a :class:`qpsolvers.Problem` from
-scratch, and returns the solution with OSQP's status values and OSQP's dual convention (one
-multiplier per row, P z + q + A'y = 0). It is slower than the direct path (a new solve, no
-factorisation kept) and meant for checks, not for control.
+the OSQP form ``l <= A z <= u`` into qpsolvers' ``A_eq z = b`` (rows with ``l = u``) and ``G z <=
+h`` (each finite side of the other rows), solves a :class:`qpsolvers.Problem` from scratch, and
+returns the solution with OSQP's status values and OSQP's dual convention (one multiplier per row, P
+z + q + A'y = 0). It is slower than the direct path (a new solve, no factorisation kept) and meant
+for checks, not for control.
 """
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
@@ -21,7 +22,7 @@ import numpy as np
 import osqp
 import scipy.sparse as sp
 
-from common.errors import ConfigError
+from rampnet.common.errors import ConfigError
 
 __all__ = ["QpsolversQP", "check_backend"]
 
@@ -77,7 +78,8 @@ class QpsolversQP:
 
     def __init__(self, backend: str) -> None:
         self.backend = check_backend(backend)
-        self._options = _ACCURATE.get(backend, {})
+        # backend-specific solver settings, passed through to qpsolvers as keyword arguments
+        self._options: Mapping[str, Any] = _ACCURATE.get(backend, {})
         self._x0: np.ndarray | None = None
 
     def setup(self, P: sp.csc_matrix, q: np.ndarray, A: sp.csc_matrix, l: np.ndarray,  # noqa: N803, E741

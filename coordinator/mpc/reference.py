@@ -9,7 +9,7 @@ CasADi column symbols x (n, 1) of occupancies (%) and u (m, 1) of rates (veh/h) 
 (n, 1) expression of x(k+1) (%), built from arithmetic CasADi can differentiate (polynomials
 for SINDYc, matrix products for DMDc). Any callable with that signature works too.
 
-The NLP is the softened problem of :mod:`coordinator.mpc.config` in multiple-shooting form:
+The NLP is the softened problem of :mod:`rampnet.coordinator.mpc.config` in multiple-shooting form:
 variables (scaled rates v = u / s_u, states x_1..x_N, slacks s), dynamics as equality
 constraints, the same objective terms; exact Hessian from CasADi's automatic differentiation.
 The reported plan is evaluated with the same numpy cost function as the SQP's, on the model's
@@ -24,10 +24,10 @@ from typing import Any
 
 import numpy as np
 
-from common.errors import ConfigError
-from coordinator.model import DynamicsModel
-from coordinator.mpc.config import MPCConfig, MPCResult, MPCStatus
-from coordinator.mpc.problem import Problem, check_u_prev, rollout
+from rampnet.common.errors import ConfigError
+from rampnet.coordinator.model import DynamicsModel
+from rampnet.coordinator.mpc.config import MPCConfig, MPCResult, MPCStatus
+from rampnet.coordinator.mpc.problem import Predictor, Problem, check_u_prev, rollout
 
 __all__ = ["CASADI_STEP", "CasadiSQPMPC", "IpoptMPC", "casadi_available"]
 
@@ -89,7 +89,8 @@ class IpoptMPC:
         model: DynamicsModel | None = None,
         ipopt_options: Mapping[str, object] | None = None,
     ) -> None:
-        opts: dict[str, object] = {"ipopt.print_level": 0, "ipopt.sb": "yes", "print_time": False}
+        # CasADi option values (bool, number, str, nested dicts): typed Any, as nlpsol takes them
+        opts: dict[str, Any] = {"ipopt.print_level": 0, "ipopt.sb": "yes", "print_time": False}
         opts.update({f"ipopt.{key}": value for key, value in (ipopt_options or {}).items()})
         self._setup(step, n, m, config, model, "ipopt", opts)
 
@@ -101,7 +102,7 @@ class IpoptMPC:
         config: MPCConfig | None,
         model: DynamicsModel | None,
         plugin: str,
-        opts: dict[str, object],
+        opts: Mapping[str, Any],
     ) -> None:
         """Build the NLP and its CasADi solver ``plugin`` with options ``opts``."""
         import casadi as ca
@@ -115,13 +116,15 @@ class IpoptMPC:
         if nxt.shape != (n, 1):
             raise ConfigError(f"step returned shape {nxt.shape}, expected ({n}, 1)")
         self._step_fun = ca.Function("F", [xs, us], [nxt])
-        self._eval_model = model if model is not None else _CasadiModel(self._step_fun, n)
+        self._eval_model: Predictor = (
+            model if model is not None else _CasadiModel(self._step_fun, n)
+        )
         v = ca.SX.sym("v", m, n_h)
         x = ca.SX.sym("x", n, n_h)
         s = ca.SX.sym("s", n, n_h)
         par = ca.SX.sym("p", n + m)
         x0, v_prev = par[:n], par[n:]
-        f = pr.residual_const if (pr.config.economic or pr.config.ramp_queues) else 0
+        f: ca.SX | float = pr.residual_const if (pr.config.economic or pr.config.ramp_queues) else 0
         g = []
         state, v_last = x0, v_prev
         q = ca.DM(pr.stage_q.T)
@@ -279,6 +282,7 @@ class IpoptMPC:
             qp_setups=0,
             solve_time=time.perf_counter() - t0,
             message=str(rs),
+            config=cfg,
         )
 
 
@@ -325,7 +329,7 @@ class CasadiSQPMPC(IpoptMPC):
             quiet: dict[str, object] = {"osqp": {"verbose": False, **accurate}}
         else:
             quiet = {"print_iter": False, "print_header": False}
-        opts: dict[str, object] = {
+        opts: dict[str, Any] = {
             "qpsol": qpsol,
             "qpsol_options": {"error_on_fail": False, **quiet, **dict(qpsol_options or {})},
             "print_header": False,

@@ -14,8 +14,8 @@ Method:
   returned plan's states are its rollout. ``"auto"`` (default) takes multiple shooting only for
   a start whose rollout leaves [0, 100] %.
 * Each iteration linearises F at the stage points (the model's Jacobians at (x_l, u_l)) and
-  solves the QP of the problem with those linear dynamics (:mod:`coordinator.mpc.qp`). OSQP is
-  set up once per Jacobian sparsity; later QPs update values and warm start from the previous
+  solves the QP of the problem with those linear dynamics (:mod:`rampnet.coordinator.mpc.qp`). OSQP
+  is set up once per Jacobian sparsity; later QPs update values and warm start from the previous
   QP's primal-dual pair.
 * Hessian (``MPCConfig.hessian``): the objective's own (``"gauss_newton"``, default: the cost is
   quadratic, the model's curvature is ignored as in Gauss-Newton / RTI schemes), or
@@ -72,11 +72,11 @@ from typing import NamedTuple
 import numpy as np
 import scipy.sparse as sp
 
-from common.errors import ConfigError
-from coordinator.model import DynamicsModel
-from coordinator.mpc.config import MPCConfig, MPCResult, MPCStatus
-from coordinator.mpc.problem import Problem, check_u_prev, rollout
-from coordinator.mpc.qp import QPSolution, make_qp
+from rampnet.common.errors import ConfigError
+from rampnet.coordinator.model import DynamicsModel
+from rampnet.coordinator.mpc.config import MPCConfig, MPCResult, MPCStatus
+from rampnet.coordinator.mpc.problem import Problem, check_u_prev, rollout
+from rampnet.coordinator.mpc.qp import CondensedQP, QPSolution, make_qp, qp_status
 
 __all__ = ["SQPMPC", "JACOBIAN_SPARSITY", "Curvature", "model_curvature", "probe_sparsity"]
 
@@ -370,11 +370,14 @@ class _Run:
         self.u, self.x, self.f, self.ms = u, x, f, ms
         self.u_start = u
         self.base = self.merit = base
-        self.defect = np.abs(x[1:] - f) if ms else None
+        #: |x_{l+1} − F(x_l, u_l)| (N, n, %): zero in single shooting (the states are F's)
+        self.defect = np.abs(x[1:] - f)
         self.nu = 0.0
         self.start = start
         self.mu = mu
         self.last: tuple[np.ndarray, np.ndarray] | None = None
+        #: the run's last QP solution (None before its first QP)
+        self.sol: QPSolution | None = None
         self.lin: _Linearisation | None = None
         self.blocks: np.ndarray | None = None
         self.w_ref: np.ndarray | None = None
@@ -445,11 +448,11 @@ class SQPMPC:
                 self.curvature = curv
                 curvature_mask = (np.ones((d, d), dtype=bool) if self._dense_blocks
                                   else curv.mask)  # fmt: skip
-        self._qp = make_qp(pr, *jacobian_masks, curvature_mask=curvature_mask)
+        self._qp = qp = make_qp(pr, *jacobian_masks, curvature_mask=curvature_mask)
         #: convexify the condensed QP's reduced Hessian instead of each stage block
         self._reduced = curvature_mask is not None and cfg.formulation == "condensed"
-        if self._reduced:
-            self._qp.convexify = True
+        if self._reduced and isinstance(qp, CondensedQP):
+            qp.convexify = True
         rng = np.random.default_rng(cfg.start_seed)
         self._random_plans = [rng.uniform(cfg.r_min, cfg.r_max, (pr.horizon, pr.m))
                               for _ in range(cfg.random_starts)]  # fmt: skip
@@ -538,6 +541,7 @@ class SQPMPC:
         """Convexified curvature blocks K_l (N, d, d) at (x_l, u_l) weighted by the multipliers
         ``p`` (N, n); None if not finite."""
         pr, curv = self.problem, self.curvature
+        assert curv is not None  # called only for the exact Hessian of a curved model
         n, n_h, su = pr.n, pr.horizon, self.config.rate_scale
         d = n + pr.m
         if curv.kind == "constant":
@@ -672,6 +676,7 @@ class SQPMPC:
         qp_setups: int,
         t0: float,
         message: str,
+        qp: QPSolution | None = None,
     ) -> MPCResult:
         costs = self.problem.costs(x, u, u_prev)
         if np.all(np.isfinite(u)):
@@ -689,6 +694,8 @@ class SQPMPC:
             qp_setups=qp_setups,
             solve_time=time.perf_counter() - t0,
             message=message,
+            config=self.config,
+            qp=qp,
         )
 
     # -- solve --------------------------------------------------------------------------------
@@ -776,7 +783,7 @@ class SQPMPC:
             x=plan.x, u=plan.u, u_prev=u_prev, status=best.status,
             iterations=sum(r.iterations for r in runs),
             qp_iterations=sum(r.qp_iterations for r in runs), qp_setups=qp.setups - setups0,
-            t0=t0, message=message,
+            t0=t0, message=message, qp=best.sol,
         )  # fmt: skip
 
     def _finish(self, run: _Run, x0: np.ndarray, u_prev: np.ndarray) -> _Plan:
@@ -861,17 +868,17 @@ class SQPMPC:
         if lin is None:
             run.stop(MPCStatus.SOLVER_ERROR, "the model's Jacobian is not finite")
             return None
-        curvature = self.curvature is not None
-        if curvature or run.ms:
+        curv = self.curvature
+        if curv is not None or run.ms:
             if run.mu is None:
                 run.mu = self._penalty_duals(x[1:])
             run.p = self._multipliers(x, lin.a, run.mu)
-        if curvature:
-            run.blocks = self._stage_curvature(x, u, run.p)
-            if run.blocks is None:
-                run.stop(MPCStatus.SOLVER_ERROR, "the model's curvature is not finite")
-                return None
-            run.w_ref = np.hstack([x[:-1], u / self.config.rate_scale])
+            if curv is not None:
+                run.blocks = self._stage_curvature(x, u, run.p)
+                if run.blocks is None:
+                    run.stop(MPCStatus.SOLVER_ERROR, "the model's curvature is not finite")
+                    return None
+                run.w_ref = np.hstack([x[:-1], u / self.config.rate_scale])
         return lin
 
     def _solve_qp(
@@ -892,6 +899,7 @@ class SQPMPC:
             qp.set_rate_box(v_k - run.radius, v_k + run.radius)
         if self.curvature is not None:
             k = run.blocks
+            assert k is not None  # set with the linearisation whenever there is curvature
             if run.prox > 0:
                 k = k.copy()
                 idx = np.arange(self.problem.n, self.problem.n + self.problem.m)
@@ -899,12 +907,11 @@ class SQPMPC:
             qp.set_curvature(k, run.w_ref)
         if start is None and qp.needs_setup:
             start = (qp.primal(run.x[1:], run.u / su), None)
-        sol = qp.solve(warm=start)
+        sol = run.sol = qp.solve(warm=start)
         run.iterations += 1
         run.qp_iterations += sol.iterations
         if not sol.usable:
-            run.stop(MPCStatus.INFEASIBLE if sol.infeasible else MPCStatus.SOLVER_ERROR,
-                     f"QP {run.iterations}: OSQP status {sol.status!r}")  # fmt: skip
+            run.stop(qp_status(sol), f"QP {run.iterations}: OSQP status {sol.status!r}")
             return None
         return sol
 
@@ -925,6 +932,7 @@ class SQPMPC:
             model_merit += qp.curvature_value(x_qp, v_new)
         merit = run.merit
         if run.ms:
+            assert run.p is not None  # multiple shooting linearises with the multipliers
             total = float(run.defect.sum())
             if total > 0:  # exact penalty above the multipliers, and a descent direction
                 run.nu = max(run.nu, 1.1 * float(np.abs(run.p).max()),

@@ -2,12 +2,12 @@
 
 ``QuadraticModel`` has the SINDYc form x(k+1) = x + f(x, u/10) with f a degree-2 polynomial,
 stored sparsely; ``AffineModel`` is x(k+1) = A x + B u + c (the DMDc form). Both implement
-:class:`coordinator.model.DynamicsModel`, plus the two optional methods the MPC uses:
+:class:`rampnet.coordinator.model.DynamicsModel`, plus the two optional methods the MPC uses:
 
 ``jacobian_sparsity()``
     boolean masks (n, n), (n, m) of the Jacobians' structural nonzeros;
 ``casadi_step(x, u)``
-    the next state as a CasADi expression, for :mod:`coordinator.mpc.reference`.
+    the next state as a CasADi expression, for :mod:`rampnet.coordinator.mpc.reference`.
 
 The generators build traffic-flavoured random models: each station's occupancy relaxes, is fed
 by its upstream neighbour, backs up from its downstream neighbour and rises with its own meter's
@@ -22,7 +22,7 @@ from typing import Any
 
 import numpy as np
 
-from common.errors import ConfigError
+from rampnet.common.errors import ConfigError
 
 #: Models with n · (n + m)² at most this use a dense coefficient tensor.
 _DENSE_LIMIT = 200_000
@@ -235,12 +235,20 @@ def local_model(
     qa: list[int] = []
     qb: list[int] = []
     qk: list[float] = []
+
+    def term(i: int, a: int, b: int, k: float) -> None:
+        """Add the quadratic term k z_a z_b to output i."""
+        qi.append(i)
+        qa.append(a)
+        qb.append(b)
+        qk.append(k)
+
     down = {int(u): i for i, u in enumerate(up) if u >= 0}
     meter_of = {int(s): j for j, s in enumerate(ms)}
     for i in range(n):
         c[i] = jit(2.0)
         lin[i, i] = -jit(0.5)
-        qi.append(i), qa.append(i), qb.append(i), qk.append(-jit(0.002))
+        term(i, i, i, -jit(0.002))
         if up[i] >= 0:
             lin[i, up[i]] += jit(0.2)
         if i in down:
@@ -248,7 +256,7 @@ def local_model(
         if i in meter_of:
             j = n + meter_of[i]
             lin[i, j] += jit(0.05)
-            qi.append(i), qa.append(i), qb.append(j), qk.append(jit(1e-4))
+            term(i, i, j, jit(1e-4))
         else:
             c[i] += jit(5.0)
         if up[i] >= 0 and int(up[i]) in meter_of:
@@ -261,8 +269,7 @@ def local_model(
         for a in range(nz):
             for b in range(a, nz):
                 for i in range(n):
-                    qi.append(i), qa.append(a), qb.append(b)
-                    qk.append(float(rng.normal(0.0, scale / (typical[a] * typical[b]))))
+                    term(i, a, b, float(rng.normal(0.0, scale / (typical[a] * typical[b]))))
     return QuadraticModel(
         c,
         lin,

@@ -5,7 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Literal
 
-from common.errors import ConfigError
+from rampnet.common.errors import ConfigError
 
 __all__ = ["Case", "default_cases"]
 

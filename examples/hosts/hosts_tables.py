@@ -10,9 +10,10 @@ from typing import Any
 
 import pandas as pd
 from fault_cases import Case
+from tabulate import tabulate
 
-from common.wire.protocol import PLAN_SOURCES
-from sim.bridge import STEPS_FILE
+from rampnet.common.wire.protocol import PLAN_SOURCES
+from rampnet.sim.bridge import STEPS_FILE
 
 __all__ = ["CaseRun", "load_case_run", "markdown", "plot", "step_rows", "summary_row"]
 
@@ -99,17 +100,16 @@ def step_rows(run: CaseRun, meters: tuple[str, ...]) -> list[dict[str, Any]]:
     ]  # fmt: skip
 
 
+def _cell(value: Any) -> str:
+    if isinstance(value, float):
+        return "" if pd.isna(value) else f"{value:.2f}"
+    return "" if value is None else str(value)
+
+
 def markdown(table: pd.DataFrame) -> str:
-    lines = ["| " + " | ".join(table.columns) + " |", "|" + "---|" * len(table.columns)]
-    for row in table.itertuples(index=False):
-        cells = []
-        for v in row:
-            if isinstance(v, float):
-                cells.append("" if pd.isna(v) else f"{v:.2f}")
-            else:
-                cells.append("" if v is None else str(v))
-        lines.append("| " + " | ".join(cells) + " |")
-    return "\n".join(lines) + "\n"
+    """``table`` as a markdown table: floats with 2 decimals, missing values empty."""
+    cells = [[_cell(v) for v in row] for row in table.itertuples(index=False)]
+    return tabulate(cells, list(table.columns), tablefmt="github", disable_numparse=True) + "\n"
 
 
 def plot(runs: list[CaseRun], meters: tuple[str, ...], path: Path) -> None:

@@ -26,7 +26,7 @@ import subprocess
 from collections.abc import Sequence
 from dataclasses import dataclass
 
-from common.errors import ConfigError, RampnetError
+from rampnet.common.errors import ConfigError, RampnetError
 
 __all__ = ["Hosts", "NamespaceError", "can_make_namespaces", "cleanup_stale"]
 

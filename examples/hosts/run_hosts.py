@@ -51,17 +51,17 @@ from fault_matrix import default_model  # noqa: E402
 from hosts_tables import CaseRun, load_case_run, markdown, plot, step_rows, summary_row  # noqa: E402
 from netns import Hosts, can_make_namespaces, cleanup_stale  # noqa: E402
 
-from common.errors import BusError, ConfigError, SimulationError  # noqa: E402
-from common.scenario import Scenario  # noqa: E402
-from common.wire.bus import BRIDGE_GRACE_S, BusConfig  # noqa: E402
-from networks import load_scenario  # noqa: E402
-from rampnet.child_configs import ChildFile, child_configs, write_child_configs  # noqa: E402
-from rampnet.children import Children  # noqa: E402
-from rampnet.controllers import MPC_KINDS, ControllerSpec  # noqa: E402
-from rampnet.distributed_results import assemble_run  # noqa: E402
-from rampnet.fault_report import format_fault_report, write_fault_report  # noqa: E402
-from rampnet.launch_config import LaunchConfig  # noqa: E402
-from sim.bridge import STEPS_FILE  # noqa: E402
+from rampnet.common.errors import BusError, ConfigError, SimulationError  # noqa: E402
+from rampnet.common.scenario import Scenario  # noqa: E402
+from rampnet.common.wire.bus import BRIDGE_GRACE_S, BusConfig  # noqa: E402
+from rampnet.control.specs import MPC_KINDS, ControllerSpec  # noqa: E402
+from rampnet.launch.child_configs import ChildFile, child_configs, write_child_configs  # noqa: E402
+from rampnet.launch.children import Children  # noqa: E402
+from rampnet.launch.config import LaunchConfig  # noqa: E402
+from rampnet.launch.distributed_results import assemble_run  # noqa: E402
+from rampnet.launch.fault_report import format_fault_report, write_fault_report  # noqa: E402
+from rampnet.networks import load_scenario  # noqa: E402
+from rampnet.sim.bridge import STEPS_FILE  # noqa: E402
 
 PROXY = Path(__file__).resolve().parent / "tcp_proxy.py"
 PORT, PROXY_PORT = 7447, 7448

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pandas as pd
 
-from common.scenario import Scenario
+from rampnet.common.scenario import Scenario
 from rampnet.plots.context import CriticalOccupancy, PlotContext, critical_from_model, plot_context
 from rampnet.plots.distributed import latency_histogram, solve_log_plot
 from rampnet.plots.scatter import occupancy_flow

@@ -6,8 +6,8 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
-from common.errors import ConfigError
-from common.scenario import Scenario
+from rampnet.common.errors import ConfigError
+from rampnet.common.scenario import Scenario
 
 __all__ = ["CriticalOccupancy", "PlotContext", "critical_from_model", "plot_context"]
 
@@ -72,7 +72,7 @@ def critical_from_model(doc: Mapping[str, Any]) -> dict[str, CriticalOccupancy]:
     Parameters
     ----------
     doc : mapping
-        A model file as parsed JSON (:mod:`coordinator.identification.model_io`'s layout).
+        A model file as parsed JSON (:mod:`rampnet.coordinator.identification.model_io`'s layout).
     """
     out: dict[str, CriticalOccupancy] = {}
     for target in doc.get("targets") or []:
@@ -89,7 +89,7 @@ def plot_context(
     scenario: Scenario,
     critical: Mapping[str, Mapping[str, CriticalOccupancy]] | None = None,
 ) -> PlotContext:
-    """The plot context of ``scenario``, its network measured by :mod:`networks.geometry`.
+    """The plot context of ``scenario``, its network measured by :mod:`rampnet.networks.geometry`.
 
     Parameters
     ----------
@@ -102,7 +102,7 @@ def plot_context(
     ScenarioError, ConfigError
         The scenario's network cannot be read or does not hold its loops or queue edges.
     """
-    from networks.geometry import scenario_geometry
+    from rampnet.networks.geometry import scenario_geometry
     from rampnet.plots.freeways import station_freeways
 
     geometry = scenario_geometry(scenario)

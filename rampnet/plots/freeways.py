@@ -1,11 +1,11 @@
 """The stations of a scenario grouped by freeway, in driving order, for the space-time views.
 
-A freeway is a run of edges of one road class (:mod:`rampnet.road_places`).
+A freeway is a run of edges of one road class (:mod:`rampnet.control.road_places`).
 """
 
 from __future__ import annotations
 
-from common.scenario import Scenario
+from rampnet.common.scenario import Scenario
 
 __all__ = ["station_freeways"]
 
@@ -29,7 +29,7 @@ def station_freeways(scenario: Scenario) -> tuple[tuple[str, ...], ...]:
     ConfigError
         If the network cannot be read or a station's first loop or its lane is unknown.
     """
-    from rampnet.road_places import station_places
+    from rampnet.control.road_places import station_places
 
     located = station_places(scenario, range(len(scenario.stations)))
     n = len(located.places)

@@ -6,12 +6,12 @@ from pathlib import Path
 
 import pytest
 
-from agents.agent_process import AgentConfig, AgentCore
-from agents.laws import Alinea
-from agents.state_law import StateDecision
-from common.errors import ConfigError, ProtocolError
-from common.rates import RateBounds
-from common.wire.protocol import Plan, RampMeasurement
+from rampnet.agents.agent_process import AgentConfig, AgentCore
+from rampnet.agents.laws import Alinea
+from rampnet.agents.state_law import StateDecision
+from rampnet.common.errors import ConfigError, ProtocolError
+from rampnet.common.rates import RateBounds
+from rampnet.common.wire.protocol import Plan, RampMeasurement
 
 BOUNDS = RateBounds(200.0, 1800.0)
 

@@ -7,11 +7,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from agents.baseline import LocalLawBaseline, alinea_baseline
-from agents.law_spec import LawSpec
-from agents.laws import Alinea, PIAlinea
-from common.errors import ConfigError, MeasurementError, RateOutOfRangeError
-from common.rates import RateBounds
+from rampnet.agents.baseline import LocalLawBaseline, alinea_baseline
+from rampnet.agents.law_spec import LawSpec
+from rampnet.agents.laws import Alinea, PIAlinea
+from rampnet.common.errors import ConfigError, MeasurementError, RateOutOfRangeError
+from rampnet.common.rates import RateBounds
 from tests.scenario_files import toy_scenario
 
 

@@ -1,4 +1,4 @@
-"""Tests of HERO (agents.hero), with every rate computed by hand.
+"""Tests of HERO (rampnet.agents.hero), with every rate computed by hand.
 
 The chain is M1 -> M2 -> M3 (M1 upstream), storage 40 veh each, T = 120 s (so 1 veh per
 interval is 30 veh/h), ô = 15 %, K_R = 70 veh/h/%, and the default thresholds: a master from 30 %
@@ -12,7 +12,7 @@ import math
 import numpy as np
 import pytest
 
-from agents.hero import (
+from rampnet.agents.hero import (
     ROLES,
     Hero,
     HeroConfig,
@@ -22,8 +22,8 @@ from agents.hero import (
     hero_readings,
     hero_step,
 )
-from common.errors import ConfigError, MeasurementError, RateOutOfRangeError
-from common.rates import RateBounds
+from rampnet.common.errors import ConfigError, MeasurementError, RateOutOfRangeError
+from rampnet.common.rates import RateBounds
 
 IDS = ("M1", "M2", "M3")
 

@@ -1,8 +1,8 @@
-"""Tests of the local control laws (agents.laws, agents.queue_override).
+"""Tests of the local control laws (rampnet.agents.laws, rampnet.agents.queue_override).
 
 Expected rates are computed by hand from the laws' formulas (in the docstrings of
-:mod:`agents.laws`, the study's and ALINEA's standard forms), so a wrong gain, sign, clipping or
-state update changes an exact number.
+:mod:`rampnet.agents.laws`, the study's and ALINEA's standard forms), so a wrong gain, sign,
+clipping or state update changes an exact number.
 """
 
 from __future__ import annotations
@@ -12,7 +12,7 @@ import math
 import numpy as np
 import pytest
 
-from agents.laws import (
+from rampnet.agents.laws import (
     LAW_NAMES,
     Alinea,
     AlineaParams,
@@ -28,9 +28,9 @@ from agents.laws import (
     check_applied_rate,
     make_law,
 )
-from agents.queue_override import QueueControl, QueueOverride, QueueOverrideParams
-from common.errors import ConfigError, RampnetError, RateOutOfRangeError
-from common.rates import RateBounds
+from rampnet.agents.queue_override import QueueControl, QueueOverride, QueueOverrideParams
+from rampnet.common.errors import ConfigError, RampnetError, RateOutOfRangeError
+from rampnet.common.rates import RateBounds
 
 BOUNDS = RateBounds()
 

@@ -1,4 +1,4 @@
-"""Tests of METALINE (agents.metaline), with every rate computed by hand.
+"""Tests of METALINE (rampnet.agents.metaline), with every rate computed by hand.
 
 Two meters, three stations S1, S2, S3 (M1 reads S1, M2 reads S2), targets 15, 15, 20 %:
 
@@ -14,8 +14,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from agents.laws import LocalMeasurement, PIAlinea
-from agents.metaline import (
+from rampnet.agents.laws import LocalMeasurement, PIAlinea
+from rampnet.agents.metaline import (
     Metaline,
     MetalineConfig,
     MetalineDesign,
@@ -23,8 +23,8 @@ from agents.metaline import (
     default_gains,
     load_gains,
 )
-from common.errors import ConfigError, MeasurementError, RateOutOfRangeError
-from common.rates import RateBounds
+from rampnet.common.errors import ConfigError, MeasurementError, RateOutOfRangeError
+from rampnet.common.rates import RateBounds
 
 K1 = [[35.0, 0.0, 0.0], [0.0, 35.0, 10.0]]
 K2 = [[70.0, 35.0, 0.0], [0.0, 70.0, 20.0]]

@@ -10,6 +10,8 @@ import pandas as pd
 import pytest
 from scipy import stats
 
+from tests.markdown import markdown_rows
+
 _PATH = Path(__file__).resolve().parents[2] / "benchmarks" / "coordination_table.py"
 _spec = importlib.util.spec_from_file_location("coordination_table", _PATH)
 table = importlib.util.module_from_spec(_spec)
@@ -61,7 +63,9 @@ def test_table_pairs_by_seed_and_reads_the_ramp_side() -> None:
     row = frame[(frame.controller == "mpc") & (frame.seed == 2)].iloc[0]
     assert row.d_tts_vs_reference_veh_h == pytest.approx(-3.0)
     assert row.flow_gain_vs_none_veh_h == pytest.approx(150.0)
-    assert "| mpc | 3 |" in text and "| -2.3 [" in text
+    mpc_row = next(cells for cells in markdown_rows(text) if cells[0] == "mpc")
+    assert mpc_row[1] == "3" and mpc_row[3].startswith("-2.3 [")
+    assert markdown_rows(text)[0][10] == "mean \\|occ − ô\\| (%)"  # the pipes escaped
     with pytest.raises(ValueError, match="reference"):
         partial = summary[(summary.controller != "alinea") | (summary.seed < 3)]
         table.coordination_table(partial, ramps, "alinea", "none")

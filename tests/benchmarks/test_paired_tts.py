@@ -8,6 +8,8 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
+from tests.markdown import markdown_rows
+
 _PATH = Path(__file__).resolve().parents[2] / "benchmarks" / "paired_tts.py"
 _spec = importlib.util.spec_from_file_location("paired_tts", _PATH)
 paired_tts = importlib.util.module_from_spec(_spec)
@@ -28,8 +30,8 @@ def test_differences_are_paired_by_seed() -> None:
     # TTS spreads widely over seeds, the difference to the baseline does not.
     summary = _summary([("none", 1, 100.0), ("none", 2, 200.0), ("a", 2, 210.0), ("a", 1, 110.0)])
     table = paired_tts.paired_table(summary, "none")
-    row = next(line for line in table.splitlines() if line.startswith("| a |"))
-    assert "| 160.0 ± 70.7 | +10.0 ± 0.0 | +7.5 ± 3.5 |" in row
+    row = next(cells for cells in markdown_rows(table) if cells[0] == "a")
+    assert row[1:4] == ["160.0 ± 70.7", "+10.0 ± 0.0", "+7.5 ± 3.5"]
 
 
 def test_missing_baseline_or_seed_is_refused() -> None:

@@ -13,7 +13,7 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
-from networks import load_scenario
+from rampnet.networks import load_scenario
 
 _BENCH = Path(__file__).resolve().parents[2] / "benchmarks"
 _MODEL = Path(__file__).resolve().parents[2] / "examples" / "models" / "single_dmdc.json"

@@ -7,8 +7,8 @@ import math
 import numpy as np
 import pytest
 
-from common.checks import config_integer, config_nonnegative, config_positive, config_real
-from common.errors import ConfigError, DatasetError
+from rampnet.common.checks import config_integer, config_nonnegative, config_positive, config_real
+from rampnet.common.errors import ConfigError, DatasetError
 
 
 def test_numbers_pass_as_floats_numpy_scalars_included() -> None:

@@ -9,16 +9,16 @@ from typing import Literal
 
 import pytest
 
-from common.configfile import (
+from rampnet.common.configfile import (
     config_from_dict,
     config_to_dict,
     default_of,
     read_config,
     write_config,
 )
-from common.errors import ConfigError
-from common.wire.bus import BusConfig
-from common.wire.faults import FaultSpec
+from rampnet.common.errors import ConfigError
+from rampnet.common.wire.bus import BusConfig
+from rampnet.common.wire.faults import FaultSpec
 
 
 @dataclass(frozen=True)

@@ -6,8 +6,8 @@ import math
 
 import pytest
 
-from common.errors import ConfigError
-from common.rates import RateBounds
+from rampnet.common.errors import ConfigError
+from rampnet.common.rates import RateBounds
 
 BOUNDS = RateBounds()
 

@@ -6,8 +6,8 @@ from pathlib import Path
 
 import pytest
 
-from common.errors import ScenarioError
-from networks import load_scenario
+from rampnet.common.errors import ScenarioError
+from rampnet.networks import load_scenario
 
 GOOD = """
 name = "t"

@@ -6,9 +6,9 @@ from pathlib import Path
 
 import pytest
 
-from common.errors import ScenarioError
-from common.scenario import load_scenario
-from common.sumocfg import read_sumo_config
+from rampnet.common.errors import ScenarioError
+from rampnet.common.scenario import load_scenario
+from rampnet.common.sumocfg import read_sumo_config
 
 SCENARIO = """
 name = "t"
@@ -102,6 +102,12 @@ def test_scenario_files_and_args_add_to_the_config(tmp_path: Path) -> None:
         (CONFIG.replace('<begin value="0"/>', '<begin value="7:00:00"/>'), "",
          r"begin = 7:00:00; rampnet runs"),
         (CONFIG.replace('"0.5"', '"fast"'), "", "step-length must be a number of seconds"),
+        # SUMO reads no minutes:seconds, nor more than days:hours:minutes:seconds
+        (CONFIG.replace('<begin value="0"/>', '<begin value="0:00"/>'), "",
+         r"begin must be a number of seconds or \[days:\]hours:minutes:seconds, got '0:00'"),
+        (CONFIG.replace('"0.5"', '"0:0:0:0:1"'), "", "step-length must be a number of seconds"),
+        (CONFIG.replace('"0.5"', '"-1:00:00"'), "", "step-length must be a number of seconds"),
+        (CONFIG.replace('"0.5"', '"triggered"'), "", "step-length must be a number of seconds"),
         (CONFIG.replace('<net-file value="../net/n.net.xml"/>', ""), "", "names no net-file"),
         (CONFIG.replace("<processing>", '<processing><time-to-teleport value="1"/>'),
          "", "sets option 'time-to-teleport' twice"),
@@ -125,8 +131,8 @@ def test_options_at_any_depth_and_short_value_attribute(tmp_path: Path) -> None:
     _folder(tmp_path)
     cfg = tmp_path / "cfg" / "flat.sumocfg"
     cfg.write_text(
-        '<configuration><n v="../net/n.net.xml"/><routes value="a.rou.xml"/><begin value="0:00"/>'
-        '<x><y><no-warnings value="true"/></y></x></configuration>'
+        '<configuration><n v="../net/n.net.xml"/><routes value="a.rou.xml"/>'
+        '<begin value="0:0:0:0"/><x><y><no-warnings value="true"/></y></x></configuration>'
     )
     config = read_sumo_config(cfg)
     assert config.net == (tmp_path / "net" / "n.net.xml").resolve()

@@ -28,7 +28,7 @@ def known_data():
 @pytest.fixture(scope="session")
 def corridor_data():
     """Synthetic 6-cell corridor: 12 training seeds and 2 held-out seeds."""
-    from coordinator.identification.synthetic import CorridorConfig, corridor_dataset
+    from rampnet.coordinator.identification.synthetic import CorridorConfig, corridor_dataset
 
     config = CorridorConfig(n=6, steps=30)
     return corridor_dataset(config, range(12)), corridor_dataset(config, range(100, 102))

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from coordinator.identification.dataset import Dataset, Trajectory
-from coordinator.identification.sindyc import SINDYcModel
+from rampnet.coordinator.identification.dataset import Dataset, Trajectory
+from rampnet.coordinator.identification.sindyc import SINDYcModel
 
 STATIONS = ("S1", "S2", "S3")
 METERS = ("M1", "M2")

@@ -6,8 +6,8 @@ from pathlib import Path
 
 import pytest
 
-from common.errors import ConfigError
-from coordinator.config import CoordinatorConfig
+from rampnet.common.errors import ConfigError
+from rampnet.coordinator.config import CoordinatorConfig
 
 
 def test_a_network_law_planner_needs_no_model(tmp_path: Path) -> None:

@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from common.errors import ConfigError
-from coordinator.mpc.planning import PlanOutcome
-from coordinator.planner import LawOutcome, plan_sources
+from rampnet.common.errors import ConfigError
+from rampnet.coordinator.mpc.planning import PlanOutcome
+from rampnet.coordinator.planner import LawOutcome, plan_sources
 
 
 def test_sources_of_an_mpc_plan_a_law_step_and_no_plan() -> None:

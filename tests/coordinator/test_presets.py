@@ -6,10 +6,10 @@ import dataclasses
 
 import pytest
 
-from common.errors import ConfigError
-from coordinator.mpc.config import DEFAULT_PRESET, PRESETS, study
-from coordinator.presets import mpc_config
-from networks import bundled_model, load_scenario
+from rampnet.common.errors import ConfigError
+from rampnet.coordinator.mpc.config import DEFAULT_PRESET, PRESETS, study
+from rampnet.coordinator.presets import mpc_config
+from rampnet.networks import bundled_model, load_scenario
 
 
 @pytest.fixture(scope="module")
@@ -45,7 +45,7 @@ def test_rampnet_adds_ramp_queues_bounded_by_storage(glendale) -> None:
 
 
 def test_storage_from_the_ramp_length_without_a_queue_limit() -> None:
-    from networks.geometry import scenario_geometry
+    from rampnet.networks.geometry import scenario_geometry
 
     scenario = load_scenario("bottleneck")
     bare = dataclasses.replace(

@@ -6,14 +6,14 @@ import time
 
 import pytest
 
-from agents.agent_process import AgentCore
-from agents.laws import Alinea
-from common.errors import ProtocolError
-from common.rates import RateBounds
-from common.wire.protocol import NetworkState, RampMeasurement
-from coordinator.config import CoordinatorConfig
-from coordinator.process import CoordinatorCore
-from networks import load_scenario
+from rampnet.agents.agent_process import AgentCore
+from rampnet.agents.laws import Alinea
+from rampnet.common.errors import ProtocolError
+from rampnet.common.rates import RateBounds
+from rampnet.common.wire.protocol import NetworkState, RampMeasurement
+from rampnet.coordinator.config import CoordinatorConfig
+from rampnet.coordinator.process import CoordinatorCore
+from rampnet.networks import load_scenario
 
 BOUNDS = RateBounds(200.0, 1800.0)
 

@@ -29,8 +29,8 @@ from fault_cases import Case, default_cases  # noqa: E402
 from netns import Hosts, can_make_namespaces, cleanup_stale  # noqa: E402
 from tcp_proxy import ProxyConfig, TcpProxy  # noqa: E402
 
-from common.errors import ConfigError  # noqa: E402
-from networks import load_scenario  # noqa: E402
+from rampnet.common.errors import ConfigError  # noqa: E402
+from rampnet.networks import load_scenario  # noqa: E402
 
 _OK, _WHY = can_make_namespaces()
 needs_namespaces = pytest.mark.skipif(not _OK, reason=f"no network namespaces here: {_WHY}")

@@ -169,7 +169,7 @@ def table(drops: dict[tuple[str, int], CapacityDrop | None]) -> str:
 
 
 def main() -> int:
-    from networks.bottleneck import BottleneckLayout
+    from rampnet.networks.bottleneck import BottleneckLayout
 
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("folder", type=Path, help="rampnet compare results folder")

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 
-import networks
+from rampnet import networks
 
 SPECS = ("single", "single:merge", "corridor:1", "corridor:3", "glendale", "bottleneck")
 PROBE = Path(__file__).with_name("sumo_probe.py")

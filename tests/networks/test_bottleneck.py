@@ -7,12 +7,12 @@ import xml.etree.ElementTree as ET
 import numpy as np
 import pytest
 
-import networks
-from common.errors import ConfigError
-from networks import bottleneck
-from networks.bottleneck import BottleneckLayout
-from networks.check import check_network
-from sim.world import World
+from rampnet import networks
+from rampnet.common.errors import ConfigError
+from rampnet.networks import bottleneck
+from rampnet.networks.bottleneck import BottleneckLayout
+from rampnet.networks.check import check_network
+from rampnet.sim.world import World
 
 from .bottleneck_capacity import capacity_drop
 

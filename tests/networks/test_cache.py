@@ -6,9 +6,9 @@ import tomllib
 
 import pytest
 
-import networks
-from common.errors import NetworkBuildError
-from networks import build, cache
+from rampnet import networks
+from rampnet.common.errors import NetworkBuildError
+from rampnet.networks import build, cache
 
 
 def _files(scenario) -> dict[str, bytes]:

@@ -6,7 +6,7 @@ import time
 
 import pytest
 
-import networks
+from rampnet import networks
 
 from .conftest import load
 

@@ -9,16 +9,16 @@ import math
 
 import pytest
 
-from common.errors import ConfigError
-from networks import glendale, glendale_day
-from networks.demand_profile import (
+from rampnet.common.errors import ConfigError
+from rampnet.networks import glendale, glendale_day
+from rampnet.networks.demand_profile import (
     DemandPeriod,
     DemandProfile,
     apply_profile,
     ramp_origins,
     split_flows,
 )
-from networks.model import Control, Design, Edge, Flow, PlainNet
+from rampnet.networks.model import Control, Design, Edge, Flow, PlainNet
 
 
 @pytest.mark.parametrize(

@@ -15,10 +15,10 @@ from pathlib import Path
 
 import pytest
 
-import networks
-from networks import build, glendale, glendale_day, single
-from networks.check import check_network
-from networks.demand_profile import DemandProfile, apply_profile, ramp_origins
+from rampnet import networks
+from rampnet.networks import build, glendale, glendale_day, single
+from rampnet.networks.check import check_network
+from rampnet.networks.demand_profile import DemandProfile, apply_profile, ramp_origins
 
 #: Two periods of 5 min (the run's 1 min burn-in inside the first): the mainline at 1.0 then
 #: 0.5, the ramp at 0.5 then 1.25 (single: 3900 and 1400 veh/h, so 4600 then 3700 veh/h in

@@ -1,4 +1,4 @@
-"""Draft scenarios from ``networks.inspect``: on every bundled network they check against it."""
+"""Draft scenarios from ``rampnet.networks.inspect``: each bundled network's checks pass."""
 
 from __future__ import annotations
 
@@ -7,11 +7,11 @@ from pathlib import Path
 
 import pytest
 
-from common.scenario import parse_scenario
-from networks import load_scenario
-from networks.check import check_network
-from networks.draft import draft_scenario, format_inspection
-from networks.inspect import inspect_files
+from rampnet.common.scenario import parse_scenario
+from rampnet.networks import load_scenario
+from rampnet.networks.check import check_network
+from rampnet.networks.draft import draft_scenario, format_inspection
+from rampnet.networks.inspect import inspect_files
 from tests.scenario_files import sumocfg_scenario
 
 BUNDLED = ["single", "single:merge", "corridor:3", "glendale"]

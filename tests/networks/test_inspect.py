@@ -1,4 +1,4 @@
-"""``networks.inspect`` finds on every bundled network what its scenario file names."""
+"""``rampnet.networks.inspect`` finds on every bundled network what its scenario file names."""
 
 from __future__ import annotations
 
@@ -6,10 +6,10 @@ from pathlib import Path
 
 import pytest
 
-from common.errors import ScenarioError
-from networks import load_scenario
-from networks.draft import format_inspection
-from networks.inspect import inspect_files, inspect_network
+from rampnet.common.errors import ScenarioError
+from rampnet.networks import load_scenario
+from rampnet.networks.draft import format_inspection
+from rampnet.networks.inspect import inspect_files, inspect_network
 
 BUNDLED = ["single", "single:merge", "corridor:3", "glendale"]
 

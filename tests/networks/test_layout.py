@@ -7,11 +7,11 @@ from dataclasses import replace
 
 import pytest
 
-from common.errors import NetworkBuildError
-from networks import single, tomlout, xmlout
-from networks.freeway import Diverge, Freeway, OffRamp, OnRamp, Section, lay_out
-from networks.model import Station
-from networks.plain import NetBuilder
+from rampnet.common.errors import NetworkBuildError
+from rampnet.networks import single, tomlout, xmlout
+from rampnet.networks.freeway import Diverge, Freeway, OffRamp, OnRamp, Section, lay_out
+from rampnet.networks.model import Station
+from rampnet.networks.plain import NetBuilder
 
 
 def _fw(*features, length=3000.0, lanes=3):

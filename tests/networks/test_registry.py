@@ -6,8 +6,8 @@ from pathlib import Path
 
 import pytest
 
-import networks
-from common.errors import ConfigError
+from rampnet import networks
+from rampnet.common.errors import ConfigError
 
 
 def test_bundled_lists_every_family():

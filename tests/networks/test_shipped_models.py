@@ -13,11 +13,11 @@ from pathlib import Path
 
 import pytest
 
-import networks
-from coordinator.identification.dataset import load_dataset
-from coordinator.identification.model_io import load_model, read_model_file
-from coordinator.identification.validation import ValidationConfig, validate
-from networks import load_scenario
+from rampnet import networks
+from rampnet.coordinator.identification.dataset import load_dataset
+from rampnet.coordinator.identification.model_io import load_model, read_model_file
+from rampnet.coordinator.identification.validation import ValidationConfig, validate
+from rampnet.networks import load_scenario
 
 HELDOUT = Path(__file__).parent / "data" / "glendale_heldout"
 

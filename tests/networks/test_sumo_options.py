@@ -6,10 +6,10 @@ from pathlib import Path
 
 import pytest
 
-from common.errors import ScenarioError
-from common.scenario import SumoFiles
-from common.sumocfg import read_sumo_config
-from networks.sumo_options import (
+from rampnet.common.errors import ScenarioError
+from rampnet.common.scenario import SumoFiles
+from rampnet.common.sumocfg import read_sumo_config
+from rampnet.networks.sumo_options import (
     SET_BY_RAMPNET,
     command_line,
     parse_args,

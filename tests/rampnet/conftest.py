@@ -6,11 +6,11 @@ from dataclasses import dataclass
 
 import pytest
 
-from networks import load_scenario
-from rampnet.compare import run_comparison
-from rampnet.controllers import ControllerSpec
-from rampnet.launch import launch
-from rampnet.launch_config import LaunchConfig
+from rampnet.compare.run import run_comparison
+from rampnet.control.specs import ControllerSpec
+from rampnet.launch.config import LaunchConfig
+from rampnet.launch.run import launch
+from rampnet.networks import load_scenario
 
 
 @pytest.fixture(scope="session")

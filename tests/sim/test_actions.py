@@ -7,11 +7,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from agents.baseline import alinea_baseline
-from agents.law_spec import LawSpec
-from agents.laws import LocalMeasurement
-from common.errors import ConfigError, RateOutOfRangeError
-from sim.actions import ActionSettings, ResidualActions, residual_rates
+from rampnet.agents.baseline import alinea_baseline
+from rampnet.agents.law_spec import LawSpec
+from rampnet.agents.laws import LocalMeasurement
+from rampnet.common.errors import ConfigError, RateOutOfRangeError
+from rampnet.sim.actions import ActionSettings, ResidualActions, residual_rates
 from tests.scenario_files import toy_measurement, toy_scenario
 
 

@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from networks import load_scenario
-from sim.metrics import run_metrics
-from sim.world import World
+from rampnet.networks import load_scenario
+from rampnet.sim.metrics import run_metrics
+from rampnet.sim.world import World
 
 
 def test_glendale_layout() -> None:

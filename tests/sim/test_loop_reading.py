@@ -8,9 +8,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from networks import load_scenario
-from sim.runfiles import STATION_E1_FILE
-from sim.world import World
+from rampnet.networks import load_scenario
+from rampnet.sim.runfiles import STATION_E1_FILE
+from rampnet.sim.world import World
 
 
 def _file_intervals(path: Path) -> dict[tuple[str, float], dict[str, float]]:

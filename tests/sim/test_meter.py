@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from common.errors import RateOutOfRangeError
-from sim.meter import MeterClock, check_rate, program_phases
+from rampnet.common.errors import RateOutOfRangeError
+from rampnet.sim.meter import MeterClock, check_rate, program_phases
 
 
 def _run(clock: MeterClock, rate: float, intervals: int, n: int = 120) -> np.ndarray:

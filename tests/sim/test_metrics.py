@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from common.errors import ConfigError
-from sim.measurement import IntervalMeasurement
-from sim.metrics import flow_gain_veh_h, run_metrics
+from rampnet.common.errors import ConfigError
+from rampnet.sim.measurement import IntervalMeasurement
+from rampnet.sim.metrics import flow_gain_veh_h, run_metrics
 
 
 def _m(k: int, occ, flow, rate, queue, served, ramp_time, tts, arrived) -> IntervalMeasurement:

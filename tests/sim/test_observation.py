@@ -5,8 +5,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from common.errors import ConfigError
-from sim.observation import ObservationScales, agent_observation_space, check_observation_mode
+from rampnet.common.errors import ConfigError
+from rampnet.sim.observation import (
+    ObservationScales,
+    agent_observation_space,
+    check_observation_mode,
+)
 from tests.scenario_files import toy_measurement
 
 

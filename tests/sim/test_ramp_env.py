@@ -13,11 +13,11 @@ import pytest
 from gymnasium import spaces
 from pettingzoo.test import api_test, parallel_api_test
 
-import sim
-from agents.baseline import alinea_baseline
-from common.errors import ConfigError, RateOutOfRangeError
-from networks import load_scenario
-from sim.observation import ObservationScales
+from rampnet import sim
+from rampnet.agents.baseline import alinea_baseline
+from rampnet.common.errors import ConfigError, RateOutOfRangeError
+from rampnet.networks import load_scenario
+from rampnet.sim.observation import ObservationScales
 
 SHORT = {"duration_s": 480, "burn_in_s": 120}
 
@@ -81,7 +81,7 @@ def test_unknown_reward_is_a_config_error() -> None:
 _TRAJECTORY = """
 import json, sys
 import numpy as np
-import sim
+from rampnet import sim
 env = sim.parallel_env("single", duration_s=2520, burn_in_s=120)
 obs, _ = env.reset(seed=int(sys.argv[1]))
 rng = np.random.default_rng(0)
@@ -111,10 +111,10 @@ def test_same_seed_same_trajectory_different_seed_differs() -> None:
 
 _ALINEA_RUN = """
 import json, sys
-from networks import load_scenario
-from sim.observation import ObservationScales
-from rampnet.controllers import ControllerSpec
-from rampnet.runner import run_episode
+from rampnet.networks import load_scenario
+from rampnet.sim.observation import ObservationScales
+from rampnet.control.specs import ControllerSpec
+from rampnet.control.episode import run_episode
 scenario = load_scenario("single").with_control(duration_s=1800, burn_in_s=360)
 result = run_episode(scenario, ControllerSpec.parse("alinea"), int(sys.argv[1]))
 print(json.dumps([m.rate_veh_h.tolist() for m in result.measurements]))

@@ -7,8 +7,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from common.errors import ConfigError
-from sim.rewards import make_reward, tts_shares
+from rampnet.common.errors import ConfigError
+from rampnet.sim.rewards import make_reward, tts_shares
 from tests.scenario_files import toy_measurement, toy_scenario
 
 

@@ -7,10 +7,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from common.errors import RateOutOfRangeError, ScenarioError, SimulationError
-from networks import load_scenario
-from networks.check import check_network
-from sim.world import World
+from rampnet.common.errors import RateOutOfRangeError, ScenarioError, SimulationError
+from rampnet.networks import load_scenario
+from rampnet.networks.check import check_network
+from rampnet.sim.world import World
 from tests.scenario_files import scenario_copy
 
 
@@ -137,7 +137,7 @@ def test_unknown_ids_fail_before_sumo_starts(tmp_path: Path, section, key, value
 
 
 def test_meter_whose_lanes_have_no_link_at_its_light(tmp_path: Path, single) -> None:
-    from networks.check import read_induction_loops
+    from rampnet.networks.check import read_induction_loops
 
     mainline = read_induction_loops(single.sumo.additional)[single.stations[0].loops[0]].lane
 

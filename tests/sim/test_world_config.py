@@ -9,10 +9,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from common.errors import ScenarioError
-from networks import load_scenario
-from sim.runfiles import STATION_E1_FILE
-from sim.world import World
+from rampnet.common.errors import ScenarioError
+from rampnet.networks import load_scenario
+from rampnet.sim.runfiles import STATION_E1_FILE
+from rampnet.sim.world import World
 from tests.scenario_files import JUNCTION_ROUTES, scenario_copy, sumocfg_scenario
 
 #: Outputs the user's configuration asks for, under relative names (its own folder).

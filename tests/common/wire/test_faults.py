@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import pytest
 
-from common.errors import ConfigError
-from common.wire.faults import FaultInjector, FaultSpec
+from rampnet.common.errors import ConfigError
+from rampnet.common.wire.faults import FaultInjector, FaultSpec
 
 
 def test_parse() -> None:
@@ -38,7 +38,7 @@ def test_a_stall_blocks_the_sender_on_its_steps_only(monkeypatch) -> None:
     assert spec == FaultSpec(stall_s=1.6, stall_steps=(1, 2), types=("plan",)) and spec.active
     assert FaultSpec.parse(str(spec)) == spec
     slept: list[float] = []
-    monkeypatch.setattr("common.wire.faults.time.sleep", slept.append)
+    monkeypatch.setattr("rampnet.common.wire.faults.time.sleep", slept.append)
     injector = FaultInjector(spec)
     for k in range(4):
         injector.stall("plan", k)

@@ -7,8 +7,8 @@ import json
 
 import pytest
 
-from common.errors import ConfigError, ProtocolError
-from common.wire.protocol import (
+from rampnet.common.errors import ConfigError, ProtocolError
+from rampnet.common.wire.protocol import (
     SCHEMA_VERSION,
     Applied,
     Codec,
@@ -186,7 +186,7 @@ def test_load_key(tmp_path, monkeypatch) -> None:
 
 
 def test_every_message_class_has_its_wire_type() -> None:
-    from common.wire.protocol import MESSAGE_TYPES
+    from rampnet.common.wire.protocol import MESSAGE_TYPES
 
     classes = (RampMeasurement, NetworkState, Plan, Applied, EndOfRun)
     assert sorted(cls.TYPE for cls in classes) == sorted(MESSAGE_TYPES)

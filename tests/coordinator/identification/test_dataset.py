@@ -9,8 +9,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from common.errors import DatasetError, RampnetError
-from coordinator.identification.dataset import (
+from rampnet.common.errors import DatasetError, RampnetError
+from rampnet.coordinator.identification.dataset import (
     Dataset,
     Trajectory,
     load_dataset,
@@ -18,7 +18,7 @@ from coordinator.identification.dataset import (
     save_trajectory,
     trajectory_from_measurements,
 )
-from sim.measurement import IntervalMeasurement
+from rampnet.sim.measurement import IntervalMeasurement
 
 
 def _traj(seed: int = 0, steps: int = 5, **changes) -> Trajectory:

@@ -5,10 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from common.errors import ConfigError, ModelError
-from coordinator.identification.dataset import Dataset, Trajectory
-from coordinator.identification.dmdc import DMDcConfig, DMDcModel
-from coordinator.model import DynamicsModel
+from rampnet.common.errors import ConfigError, ModelError
+from rampnet.coordinator.identification.dataset import Dataset, Trajectory
+from rampnet.coordinator.identification.dmdc import DMDcConfig, DMDcModel
+from rampnet.coordinator.model import DynamicsModel
 from tests.coordinator.helpers import finite_difference_jacobians
 
 A = np.array([[0.8, 0.05, 0.0], [0.1, 0.75, 0.05], [0.0, 0.1, 0.85]])

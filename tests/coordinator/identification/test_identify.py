@@ -8,11 +8,15 @@ from pathlib import Path
 
 import pytest
 
-from common.errors import ConfigError, DatasetError
-from coordinator.identification.dataset import save_trajectory
-from coordinator.identification.identify import choose_holdout, identify
-from coordinator.identification.model_io import read_model_file
-from coordinator.identification.synthetic import CorridorConfig, corridor_dataset, corridor_topology
+from rampnet.common.errors import ConfigError, DatasetError
+from rampnet.coordinator.identification.dataset import save_trajectory
+from rampnet.coordinator.identification.identify import choose_holdout, identify
+from rampnet.coordinator.identification.model_io import read_model_file
+from rampnet.coordinator.identification.synthetic import (
+    CorridorConfig,
+    corridor_dataset,
+    corridor_topology,
+)
 from tests.coordinator.helpers import known_dataset
 
 

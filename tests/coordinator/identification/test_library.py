@@ -6,8 +6,8 @@ import numpy as np
 import pysindy as ps
 import pytest
 
-from common.errors import ModelError
-from coordinator.identification.library import PolynomialTerms, sort_powers
+from rampnet.common.errors import ModelError
+from rampnet.coordinator.identification.library import PolynomialTerms, sort_powers
 
 
 @pytest.mark.parametrize("degree", [1, 2, 3])

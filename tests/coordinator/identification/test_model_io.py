@@ -8,13 +8,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from common.errors import ModelError
-from coordinator.identification.dmdc import DMDcModel
-from coordinator.identification.model_io import load_model, read_model_file, save_model
-from coordinator.identification.sindyc import SINDYcConfig, SINDYcModel
-from coordinator.identification.synthetic import corridor_topology
-from coordinator.identification.targets import estimate_targets
-from coordinator.identification.validation import validate
+from rampnet.common.errors import ModelError
+from rampnet.coordinator.identification.dmdc import DMDcModel
+from rampnet.coordinator.identification.model_io import load_model, read_model_file, save_model
+from rampnet.coordinator.identification.sindyc import SINDYcConfig, SINDYcModel
+from rampnet.coordinator.identification.synthetic import corridor_topology
+from rampnet.coordinator.identification.targets import estimate_targets
+from rampnet.coordinator.identification.validation import validate
 
 
 @pytest.fixture(scope="module")

@@ -8,17 +8,18 @@ import math
 import numpy as np
 import pytest
 
-from common.errors import ConfigError
-from coordinator.identification.dmdc import DMDcConfig, DMDcModel
-from coordinator.identification.selection import (
+from rampnet.common.errors import ConfigError
+from rampnet.coordinator.identification.dmdc import DMDcConfig, DMDcModel
+from rampnet.coordinator.identification.selection import (
     DEFAULT_THRESHOLDS,
     SelectionConfig,
     select_rank,
     select_threshold,
 )
-from coordinator.identification.sindyc import SINDYcConfig, SINDYcModel
-from coordinator.identification.validation import ValidationConfig, validate
+from rampnet.coordinator.identification.sindyc import SINDYcConfig, SINDYcModel
+from rampnet.coordinator.identification.validation import ValidationConfig, validate
 from tests.coordinator.helpers import known_dataset
+from tests.markdown import has_row, markdown_tables
 
 
 @pytest.fixture(scope="module")
@@ -64,7 +65,13 @@ def test_threshold_cv_scores_are_leave_one_seed_out_validations(data) -> None:
     json.dumps(doc, allow_nan=False)
     assert doc["chosen"] == selection.chosen and len(doc["table"]) == 3
     table = selection.table()
-    assert f"| {selection.chosen:g} **chosen** |" in table and table.count("\n") == 4
+    (rows,) = markdown_tables(table)  # one table: the header and a row per candidate
+    assert len(rows) == 4 and table.count("\n") == 4
+    assert [row[0] for row in rows[1:]] == [
+        f"{r.value:g}{' **chosen**' if r.value == selection.chosen else ''}" for r in selection.rows
+    ]
+    chosen = next(r for r in selection.rows if r.value == selection.chosen)
+    assert [f"{chosen.value:g} **chosen**", f"{chosen.score_pct:.3f}"] in [r[:2] for r in rows]
 
 
 def test_a_value_the_data_cannot_carry_is_not_chosen(data) -> None:
@@ -101,7 +108,7 @@ def test_score_horizons_pick_what_is_averaged(data) -> None:
     for r in selection.rows:
         assert set(r.rmse_pct) == {1, 4, 7}
         assert r.score_pct == pytest.approx((r.rmse_pct[4] + r.rmse_pct[7]) / 2, rel=1e-12)
-    assert "| rank | score 4/7 (%) | RMSE 1/4/7 (%) |" in selection.table()
+    assert has_row(selection.table(), "rank", "score 4/7 (%)", "RMSE 1/4/7 (%)")
     with pytest.raises(ConfigError, match="among the validation's horizons"):
         select_rank(data, selection=SelectionConfig(score_horizons=(2,)))
 

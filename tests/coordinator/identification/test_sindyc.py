@@ -7,13 +7,13 @@ import dataclasses
 import numpy as np
 import pytest
 
-from common.errors import ConfigError, ModelError
-from coordinator.identification.dataset import Dataset
-from coordinator.identification.library import PolynomialTerms
-from coordinator.identification.sindyc import SINDYcConfig, SINDYcModel, differentiate
-from coordinator.identification.synthetic import corridor_topology
-from coordinator.identification.topology import Topology
-from coordinator.model import DynamicsModel
+from rampnet.common.errors import ConfigError, ModelError
+from rampnet.coordinator.identification.dataset import Dataset
+from rampnet.coordinator.identification.library import PolynomialTerms
+from rampnet.coordinator.identification.sindyc import SINDYcConfig, SINDYcModel, differentiate
+from rampnet.coordinator.identification.synthetic import corridor_topology
+from rampnet.coordinator.identification.topology import Topology
+from rampnet.coordinator.model import DynamicsModel
 from tests.coordinator.helpers import (
     METERS,
     STATIONS,
@@ -85,7 +85,7 @@ def test_local_library_recovers_and_respects_neighbourhood(known_data) -> None:
 
 @pytest.mark.parametrize(("hops", "sizes"), [(1, (6, 12)), (2, (12, 24))])
 def test_local_library_grows_linearly(hops, sizes) -> None:
-    from coordinator.identification.synthetic import CorridorConfig, corridor_dataset
+    from rampnet.coordinator.identification.synthetic import CorridorConfig, corridor_dataset
 
     counts = {}
     for n in sizes:

@@ -5,8 +5,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from common.errors import ConfigError
-from coordinator.identification.synthetic import CorridorConfig, corridor_dataset, simulate_corridor
+from rampnet.common.errors import ConfigError
+from rampnet.coordinator.identification.synthetic import (
+    CorridorConfig,
+    corridor_dataset,
+    simulate_corridor,
+)
 
 
 def test_runs_are_valid_and_seeded() -> None:

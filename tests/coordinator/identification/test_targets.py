@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from common.errors import ConfigError, ModelError
-from coordinator.identification.dataset import Dataset, Trajectory
-from coordinator.identification.targets import (
+from rampnet.common.errors import ConfigError, ModelError
+from rampnet.coordinator.identification.dataset import Dataset, Trajectory
+from rampnet.coordinator.identification.targets import (
     TargetConfig,
     estimate_targets,
     fit_triangular_fd,

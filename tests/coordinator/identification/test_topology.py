@@ -7,8 +7,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from common.errors import ConfigError
-from coordinator.identification.topology import Topology, topology_from_scenario
+from rampnet.common.errors import ConfigError
+from rampnet.coordinator.identification.topology import Topology, topology_from_scenario
 
 
 def test_chain_neighbourhoods() -> None:
@@ -117,8 +117,8 @@ station = "S2"
 
 @pytest.fixture(scope="module")
 def tiny_scenario(tmp_path_factory: pytest.TempPathFactory):
-    from networks import load_scenario
-    from networks.build import run_netconvert
+    from rampnet.networks import load_scenario
+    from rampnet.networks.build import run_netconvert
 
     d = tmp_path_factory.mktemp("tiny")
     (d / "tiny.nod.xml").write_text(_NODES)
@@ -158,7 +158,7 @@ def test_topology_from_sumo_network(tiny_scenario) -> None:
 
 
 def test_topology_of_a_bundled_corridor() -> None:
-    from networks import load_scenario
+    from rampnet.networks import load_scenario
 
     topo = topology_from_scenario(load_scenario("corridor:3"))
     assert topo.downstream == {"S1": ("S2",), "S2": ("S3",), "S3": ()}

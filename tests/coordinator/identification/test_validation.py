@@ -8,10 +8,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from common.errors import ConfigError, ModelError
-from coordinator.identification.dmdc import DMDcConfig, DMDcModel
-from coordinator.identification.sindyc import SINDYcConfig, SINDYcModel
-from coordinator.identification.validation import (
+from rampnet.common.errors import ConfigError, ModelError
+from rampnet.coordinator.identification.dmdc import DMDcConfig, DMDcModel
+from rampnet.coordinator.identification.sindyc import SINDYcConfig, SINDYcModel
+from rampnet.coordinator.identification.validation import (
     ValidationConfig,
     capacity_reason,
     closed_loop_error,

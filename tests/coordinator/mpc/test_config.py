@@ -5,10 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from common.errors import ConfigError, MeasurementError, RampnetError, RateOutOfRangeError
-from coordinator.mpc import SQPMPC, MPCConfig, MPCResult, MPCStatus
-from coordinator.mpc.problem import Problem, check_u_prev, check_x0
-from coordinator.mpc.synthetic import corridor_model
+from rampnet.common.errors import ConfigError, MeasurementError, RampnetError, RateOutOfRangeError
+from rampnet.coordinator.mpc import SQPMPC, MPCConfig, MPCResult, MPCStatus
+from rampnet.coordinator.mpc.problem import Problem, check_u_prev, check_x0
+from rampnet.coordinator.mpc.synthetic import corridor_model
 
 
 def test_defaults_are_the_studys() -> None:

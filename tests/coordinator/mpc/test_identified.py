@@ -5,10 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from coordinator.identification.dmdc import DMDcModel
-from coordinator.identification.sindyc import SINDYcConfig, SINDYcModel
-from coordinator.identification.synthetic import CorridorConfig, corridor_dataset
-from coordinator.mpc import SQPMPC, LinearMPC, MPCConfig
+from rampnet.coordinator.identification.dmdc import DMDcModel
+from rampnet.coordinator.identification.sindyc import SINDYcConfig, SINDYcModel
+from rampnet.coordinator.identification.synthetic import CorridorConfig, corridor_dataset
+from rampnet.coordinator.mpc import SQPMPC, LinearMPC, MPCConfig
 
 
 @pytest.fixture(scope="module")
@@ -67,7 +67,7 @@ def test_sqp_on_default_sindyc_within_one_percent_of_ipopt(dataset, sindyc_defau
 
 def _sqp_within_one_percent_of_ipopt(dataset, sindyc) -> None:
     pytest.importorskip("casadi", reason="CasADi (test extra) is not installed")
-    from coordinator.mpc.reference import IpoptMPC
+    from rampnet.coordinator.mpc.reference import IpoptMPC
 
     config = MPCConfig()
     sqp, ipopt = SQPMPC(sindyc, config), IpoptMPC.from_model(sindyc, config)

@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 from scipy.optimize import lsq_linear
 
-from common.errors import ConfigError
-from coordinator.mpc import SQPMPC, LinearMPC, MPCConfig, MPCStatus
-from coordinator.mpc.synthetic import AffineModel, corridor_model
+from rampnet.common.errors import ConfigError
+from rampnet.coordinator.mpc import SQPMPC, LinearMPC, MPCConfig, MPCStatus
+from rampnet.coordinator.mpc.synthetic import AffineModel, corridor_model
 
 
 def _linear_model() -> AffineModel:

@@ -19,12 +19,12 @@ import osqp
 import pytest
 import scipy.sparse as sp
 
-import networks
-from common.errors import ConfigError
-from coordinator.identification.model_io import load_model
-from coordinator.mpc import SQPMPC, LinearMPC, MPCConfig
-from coordinator.mpc.config import study
-from coordinator.mpc.qp_cross import QpsolversQP, check_backend
+from rampnet import networks
+from rampnet.common.errors import ConfigError
+from rampnet.coordinator.identification.model_io import load_model
+from rampnet.coordinator.mpc import SQPMPC, LinearMPC, MPCConfig
+from rampnet.coordinator.mpc.config import study
+from rampnet.coordinator.mpc.qp_cross import QpsolversQP, check_backend
 
 pytest.importorskip("clarabel", reason="Clarabel (test extra) is not installed")
 

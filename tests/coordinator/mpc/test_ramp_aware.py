@@ -7,13 +7,13 @@ import dataclasses
 import numpy as np
 import pytest
 
-from common.errors import ConfigError, MeasurementError
-from coordinator.mpc import SQPMPC, LinearMPC, MPCConfig
-from coordinator.mpc.augment import OffsetFreeModel, RampQueueModel
-from coordinator.mpc.config import study
-from coordinator.mpc.planning import DEMAND_FILTER, Planner, RampReadings
-from coordinator.mpc.problem import Problem
-from coordinator.mpc.synthetic import AffineModel, corridor_model
+from rampnet.common.errors import ConfigError, MeasurementError
+from rampnet.coordinator.mpc import SQPMPC, LinearMPC, MPCConfig
+from rampnet.coordinator.mpc.augment import OffsetFreeModel, RampQueueModel
+from rampnet.coordinator.mpc.config import study
+from rampnet.coordinator.mpc.planning import DEMAND_FILTER, Planner, RampReadings
+from rampnet.coordinator.mpc.problem import Problem
+from rampnet.coordinator.mpc.synthetic import AffineModel, corridor_model
 
 T = 120.0
 H = T / 3600.0
@@ -181,7 +181,7 @@ def test_move_blocking_holds_the_rates_within_each_block(cls) -> None:
 
 def test_ipopt_reference_agrees_on_the_ramp_aware_problem() -> None:
     pytest.importorskip("casadi", reason="CasADi (test extra) is not installed")
-    from coordinator.mpc.reference import IpoptMPC
+    from rampnet.coordinator.mpc.reference import IpoptMPC
 
     base = corridor_model(3, seed=2)
     model = RampQueueModel(base, T, cap=True, smoothing_veh=2.0)

@@ -9,7 +9,8 @@
   (``results/glendale_mpc/models/sindyc.json``, coefficients as float32): validation rejected it,
   it is strongly nonlinear (its held-rate rollouts reach 1e20 % within four steps) and the MPC
   problem on it has many local optima — the hard nonconvex case of issue 5;
-* ``ipopt_merit``: what :class:`coordinator.mpc.reference.IpoptMPC` (cold start: u_prev held and
+* ``ipopt_merit``: what :class:`~rampnet.coordinator.mpc.reference.IpoptMPC` (cold start: u_prev
+  held and
   its rollout) reaches on each state for the default :class:`MPCConfig` (CasADi 3.8.2, IPOPT
   with MUMPS), re-checked here on a few states when CasADi is installed.
 
@@ -23,9 +24,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from coordinator.identification.sindyc import SINDYcModel
-from coordinator.mpc import SQPMPC, MPCConfig
-from coordinator.mpc.problem import rollout
+from rampnet.coordinator.identification.sindyc import SINDYcModel
+from rampnet.coordinator.mpc import SQPMPC, MPCConfig
+from rampnet.coordinator.mpc.problem import rollout
 
 DATA = Path(__file__).parent / "data" / "glendale_sindyc_states.npz"
 
@@ -64,7 +65,7 @@ def sqp_results(sqp_runs):
 
 def test_bundled_ipopt_reference_is_reproduced(recorded) -> None:
     pytest.importorskip("casadi", reason="CasADi (test extra) is not installed")
-    from coordinator.mpc.reference import IpoptMPC
+    from rampnet.coordinator.mpc.reference import IpoptMPC
 
     model, states, ref = recorded
     ipopt = IpoptMPC.from_model(model, MPCConfig())
@@ -127,9 +128,9 @@ def test_sqp_within_one_percent_of_ipopt_on_the_shipped_validated_model(recorded
     runs with dither), the SQP meets the issue's bar on all 50 recorded states (benchmark: 90 of
     90, worst 1.001x, 1.3 ms against IPOPT's 27.6 ms median)."""
     pytest.importorskip("casadi", reason="CasADi (test extra) is not installed")
-    import networks
-    from coordinator.identification.model_io import load_model
-    from coordinator.mpc.reference import IpoptMPC
+    from rampnet import networks
+    from rampnet.coordinator.identification.model_io import load_model
+    from rampnet.coordinator.mpc.reference import IpoptMPC
 
     model = load_model(networks.bundled_model("glendale", "sindyc"), require_accepted=True)
     _, states, _ = recorded

@@ -11,10 +11,10 @@ import pytest
 
 pytest.importorskip("casadi", reason="CasADi (test extra) is not installed: no IPOPT reference")
 
-from common.errors import ConfigError  # noqa: E402
-from coordinator.mpc import SQPMPC, LinearMPC, MPCConfig, MPCStatus  # noqa: E402
-from coordinator.mpc.reference import IpoptMPC, casadi_available  # noqa: E402
-from coordinator.mpc.synthetic import AffineModel, glendale_like_model  # noqa: E402
+from rampnet.common.errors import ConfigError  # noqa: E402
+from rampnet.coordinator.mpc import SQPMPC, LinearMPC, MPCConfig, MPCStatus  # noqa: E402
+from rampnet.coordinator.mpc.reference import IpoptMPC, casadi_available  # noqa: E402
+from rampnet.coordinator.mpc.synthetic import AffineModel, glendale_like_model  # noqa: E402
 from tests.coordinator.mpc.test_sqp import TwoStationModel  # noqa: E402
 
 
@@ -119,7 +119,7 @@ def test_ipopt_from_a_given_plan_and_the_exact_hessian_sqp() -> None:
 def test_casadi_sqpmethod_reaches_ipopt_on_the_same_nlp(qpsol: str) -> None:
     """CasADi's own SQP on IpoptMPC's NLP (the benchmark's second anchor) lands on IPOPT's
     optimum; its rates as returned (before clipping) stay inside the bounds to 1e-6 veh/h."""
-    from coordinator.mpc.reference import CasadiSQPMPC
+    from rampnet.coordinator.mpc.reference import CasadiSQPMPC
 
     model = glendale_like_model(seed=3)
     cfg = MPCConfig()

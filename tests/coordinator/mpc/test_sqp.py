@@ -7,9 +7,9 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from coordinator.mpc import SQPMPC, MPCConfig, MPCStatus, probe_sparsity
-from coordinator.mpc.problem import rollout
-from coordinator.mpc.synthetic import corridor_model, glendale_like_model
+from rampnet.coordinator.mpc import SQPMPC, MPCConfig, MPCStatus, probe_sparsity
+from rampnet.coordinator.mpc.problem import rollout
+from rampnet.coordinator.mpc.synthetic import corridor_model, glendale_like_model
 from tests.coordinator.helpers import true_model
 
 
@@ -349,8 +349,8 @@ def test_osqp_failure_is_an_explicit_status(monkeypatch: pytest.MonkeyPatch) -> 
 
 
 def test_model_curvature_kinds() -> None:
-    from coordinator.mpc.sqp import model_curvature
-    from coordinator.mpc.synthetic import AffineModel
+    from rampnet.coordinator.mpc.sqp import model_curvature
+    from rampnet.coordinator.mpc.synthetic import AffineModel
 
     cfg = MPCConfig()
     two = TwoStationModel()

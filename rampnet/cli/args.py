@@ -1,0 +1,79 @@
+"""Argument types, help texts and the help formatter shared by the ``rampnet`` subcommands."""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+
+from rampnet.common.configfile import default_of
+from rampnet.common.scenario import Scenario
+
+__all__ = [
+    "CONTROLLERS_HELP",
+    "SCENARIO_HELP",
+    "HelpWithDefaults",
+    "positive_seconds",
+    "scenario_from_args",
+]
+
+#: ``--scenario`` of every command; the range is :data:`rampnet.networks.corridor.MAX_RAMPS` (a test
+#: holds them and the README together; building the parser imports no network module).
+SCENARIO_HELP = (
+    "a bundled scenario (single, single:merge, single:jam, corridor:N with 1 <= N <= 200, "
+    "glendale (the study's start: ALINEA through the burn-in), glendale:dark (meters dark "
+    "through it), glendale:day, bottleneck; `rampnet scenarios` lists them) or a scenario .toml "
+    "file"
+)
+#: ``compare --controllers``.
+CONTROLLERS_HELP = (
+    "comma-separated controllers: none, fixed:RATE (veh/h), alinea, pi-alinea, fl-alinea, "
+    "sindyc-mpc[:MODEL], dmd-mpc[:MODEL] (without MODEL identified first from ALINEA runs on "
+    "--train-seeds), hero[:PARAMS.toml], metaline[:GAINS.toml], policy:PATH (a "
+    "Stable-Baselines3 policy); append +q for the queue override (hero has it built in)"
+)
+
+
+class HelpWithDefaults(argparse.HelpFormatter):
+    """Shows every option's default, as argparse's ``ArgumentDefaultsHelpFormatter`` does.
+
+    A process flag's default is read from its config class (``config_default``, see
+    :func:`rampnet.cli.processes.config_flag`) only when help is shown, so building the parser
+    imports no config module. An option whose help already says its default, a flag without
+    a value (``store_true``: off unless given) and an option without a default (None, whose help
+    says what then happens) are left as written.
+    """
+
+    def _get_help_string(self, action: argparse.Action) -> str | None:
+        text = super()._get_help_string(action) or ""
+        if "(default" in text or action.nargs == 0 or not action.option_strings:
+            return text
+        source = getattr(action, "config_default", None)
+        if source is not None:
+            module, cls_name, name = source
+            shown = default_of(getattr(importlib.import_module(module), cls_name), name)
+            shown = getattr(shown, "label", shown)
+        elif action.default is None or action.default is argparse.SUPPRESS:
+            return text
+        else:
+            shown = action.default
+        if isinstance(shown, (list, tuple)):
+            shown = ",".join(map(str, shown))
+        return f"{text} (default: {str(shown).replace('%', '%%')})"
+
+
+def positive_seconds(text: str) -> float:
+    """An argparse type: a positive number of seconds."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected seconds, got {text!r}") from None
+    if not value > 0:
+        raise argparse.ArgumentTypeError(f"expected a positive number of seconds, got {text!r}")
+    return value
+
+
+def scenario_from_args(args: argparse.Namespace) -> Scenario:
+    """``--scenario`` loaded, with ``--duration`` and ``--burn-in`` (s) applied when given."""
+    from rampnet.networks import ScenarioRef
+
+    return ScenarioRef(args.scenario, args.duration, args.burn_in).load()

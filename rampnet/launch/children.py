@@ -1,0 +1,147 @@
+"""The processes ``rampnet launch`` starts: each ``rampnet <role> --config FILE``, its log, and a
+clean stop for all of them."""
+
+from __future__ import annotations
+
+import signal
+import subprocess
+import sys
+import time
+from collections.abc import Callable, Sequence
+from pathlib import Path
+
+import psutil
+
+from rampnet.launch.child_configs import ChildFile
+from rampnet.launch.fault_plan import ProcessEvent
+
+__all__ = ["Children"]
+
+
+def _descendants(pid: int) -> list[psutil.Process]:
+    """The processes below process ``pid`` (children, their children …); none once it is gone.
+
+    Taken while it runs: the descendants of a process that has exited are re-parented and no
+    longer found under it.
+    """
+    try:
+        return psutil.Process(pid).children(recursive=True)
+    except psutil.Error:
+        return []
+
+
+def _signal(procs: Sequence[psutil.Process], sig: signal.Signals) -> None:
+    """Send ``sig`` to each of ``procs`` still running (psutil skips a PID reused since)."""
+    for proc in procs:
+        try:
+            proc.send_signal(sig)
+        except psutil.Error:
+            pass
+
+
+class Children:
+    """The launched processes, by child name, with their logs under ``logs``.
+
+    Parameters
+    ----------
+    logs : Path
+        Folder of the children's logs (``<name>.log``: stdout and stderr).
+    env : dict
+        Their environment (the deployment key in ``$RAMPNET_KEY``).
+    wrap : callable, optional
+        The command each child's command line is run under, per child (e.g. ``ip netns exec
+        rn-coord`` to start it inside a network namespace); default: none, run it directly.
+    """
+
+    def __init__(
+        self,
+        logs: Path,
+        env: dict[str, str],
+        wrap: Callable[[ChildFile], Sequence[str]] | None = None,
+    ) -> None:
+        self.logs = logs
+        self.env = env
+        self.wrap = wrap
+        self.procs: dict[str, subprocess.Popen[bytes]] = {}
+        self.files: dict[str, ChildFile] = {}
+        self.events: list[dict[str, object]] = []
+        logs.mkdir(parents=True, exist_ok=True)
+
+    def log_path(self, name: str) -> Path:
+        return self.logs / f"{name.replace(':', '_').replace(' ', '_')}.log"
+
+    def start(self, child: ChildFile) -> subprocess.Popen[bytes]:
+        """Start ``rampnet <role> --config <file>`` (its output appended to its log), under the
+        child's ``wrap`` command if one is given."""
+        log = self.log_path(child.name).open("ab")
+        prefix = list(self.wrap(child)) if self.wrap is not None else []
+        proc = subprocess.Popen(
+            [*prefix, sys.executable, "-m", "rampnet.cli", child.role, "--config", str(child.path)],
+            stdout=log,
+            stderr=subprocess.STDOUT,
+            env=self.env,
+            start_new_session=True,  # Ctrl-C reaches the launcher only; it stops the children
+        )
+        log.close()
+        self.procs[child.name] = proc
+        self.files[child.name] = child
+        return proc
+
+    def apply(self, event: ProcessEvent) -> None:
+        """Kill (SIGKILL, with its descendants) or restart (same config file) a child."""
+        proc = self.procs.get(event.target)
+        if event.action == "kill" and proc is not None and proc.poll() is None:
+            below = _descendants(proc.pid)
+            proc.kill()
+            _signal(below, signal.SIGKILL)
+            proc.wait()
+            psutil.wait_procs(below, timeout=5.0)
+        elif event.action == "restart" and (proc is None or proc.poll() is not None):
+            self.start(self.files[event.target])
+        self.events.append({"event": str(event), "wall_unix_s": time.time()})
+
+    def exit_codes(self) -> dict[str, int | None]:
+        return {n: p.poll() for n, p in self.procs.items()}
+
+    def dead(self) -> dict[str, int]:
+        return {n: p.returncode for n, p in self.procs.items() if p.poll() is not None}
+
+    def last_error(self, name: str) -> str:
+        """The child's ``rampnet: error: …`` line, else the last line of its log."""
+        try:
+            lines = self.log_path(name).read_text(errors="replace").strip().splitlines()
+        except OSError:
+            return ""
+        errors = [line for line in lines if line.startswith("rampnet: error:")]
+        return (errors or lines or [""])[-1].strip()
+
+    def stop(self, grace_s: float = 10.0) -> None:
+        """Stop every child and its descendants.
+
+        Waits up to ``grace_s`` (s) for all of them to exit, then sends SIGTERM to those left,
+        and SIGKILL to those still left 5 s later.
+
+        The children themselves are signalled and waited for through their ``Popen`` (which
+        keeps their exit codes: psutil reaping them would leave ``Popen`` a code of 0), their
+        descendants (found with psutil) through psutil.
+        """
+        alive = [p for p in self.procs.values() if p.poll() is None]
+        below = [d for p in alive for d in _descendants(p.pid)]
+        wait_s = grace_s
+        for sig in (None, signal.SIGTERM, signal.SIGKILL):
+            alive = [p for p in alive if p.poll() is None]
+            below = [d for d in below if d.is_running()]
+            if not alive and not below:
+                return
+            if sig is not None:
+                for p in alive:
+                    p.send_signal(sig)
+                _signal(below, sig)
+            end = time.monotonic() + wait_s
+            for p in alive:
+                try:
+                    p.wait(timeout=max(0.1, end - time.monotonic()))
+                except subprocess.TimeoutExpired:
+                    pass
+            _, below = psutil.wait_procs(below, timeout=max(0.1, end - time.monotonic()))
+            wait_s = 5.0

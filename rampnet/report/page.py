@@ -1,0 +1,421 @@
+"""``rampnet report``: a results folder as one self-contained HTML page and a markdown file.
+
+For a ``rampnet compare`` folder and a ``rampnet launch`` folder alike: a verdict computed from the
+figures (:mod:`rampnet.report.verdict`), the ramps' side (final backlog, mean ramp delay), the
+study's three tables and the network totals as mean ± std over seeds
+(:mod:`rampnet.results.tables`), with the study's published figures beside ours when the scenario is
+``glendale`` (:mod:`rampnet.results.study_figures`), the figures drawn from the time series
+(:mod:`rampnet.report.figures`), for a launch folder the distributed run's sections
+(:mod:`rampnet.report.launch_sections`), the settings of ``runs.json``, the identified models of
+``models/`` and the software versions the run recorded. Paths are shown relative to the results
+folder.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import pandas as pd
+
+from rampnet.common.errors import ConfigError
+from rampnet.report.blocks import (
+    Block,
+    Code,
+    Heading,
+    Table,
+    Text,
+    cell,
+    html_page,
+    key_values,
+    markdown_page,
+)
+from rampnet.report.figures import TIMESERIES, figure_sections
+from rampnet.report.launch_sections import is_launch_folder, launch_sections
+from rampnet.report.verdict import verdict
+from rampnet.results import study_figures as study
+from rampnet.results.frames import METER_COLUMNS, STATION_COLUMNS, SUMMARY_COLUMNS
+from rampnet.results.tables import (
+    BASELINE,
+    flow_gains,
+    mean_std,
+    mean_std_table,
+    ramp_figures,
+    totals_table,
+)
+
+__all__ = ["write_report"]
+
+_AVERAGE = "Average"
+#: Folder of the report's figures, under the report's folder.
+FIGURES = "figures"
+
+
+@dataclass(frozen=True)
+class _Folder:
+    """What a results folder holds, read and checked."""
+
+    path: Path
+    summary: pd.DataFrame
+    stations: pd.DataFrame
+    meters: pd.DataFrame
+    runs: dict[str, Any] | None
+    scenario: str | None
+    timeseries: pd.DataFrame | None
+
+
+#: Result columns an older rampnet did not write: a folder without them reads with them blank.
+_LATER_COLUMNS = ("teleports", "backlog_end_veh")
+
+
+def _read_csv(path: Path, columns: list[str], ids: tuple[str, ...]) -> pd.DataFrame:
+    """A result file, checked: every column of ``columns`` there and numeric (but ``ids``), or
+    one of :data:`_LATER_COLUMNS` missing and added blank (NaN)."""
+    if not path.is_file():
+        raise ConfigError(
+            f"{path}: missing; a 'rampnet compare' results folder holds summary.csv, "
+            f"stations.csv and meters.csv"
+        )
+    try:
+        frame = pd.read_csv(path, dtype=dict.fromkeys(ids, str))
+    except (OSError, UnicodeDecodeError, pd.errors.ParserError, pd.errors.EmptyDataError) as exc:
+        raise ConfigError(f"{path}: not a readable CSV file ({exc})") from None
+    missing = [c for c in columns if c not in frame.columns and c not in _LATER_COLUMNS]
+    if missing:
+        raise ConfigError(f"{path}: missing columns {missing}")
+    for column in columns:
+        if column not in frame.columns:
+            frame[column] = float("nan")
+    if frame.empty:
+        raise ConfigError(f"{path}: no rows")
+    for column in columns:
+        if column not in ids and not pd.api.types.is_numeric_dtype(frame[column]):
+            raise ConfigError(f"{path}: column {column!r} is not numeric")
+    return frame
+
+
+def _read_json(path: Path) -> dict[str, Any]:
+    try:
+        doc = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise ConfigError(f"{path}: not a readable JSON file ({exc})") from None
+    if not isinstance(doc, dict):
+        raise ConfigError(f"{path}: expected a JSON object, got {type(doc).__name__}")
+    return doc
+
+
+def _scenario_name(path: Path, runs: dict[str, Any] | None) -> str | None:
+    """The scenario of ``runs.json``, else of the heading ``# <scenario>: …`` of tables.md."""
+    if runs is not None and isinstance(runs.get("scenario"), str):
+        return runs["scenario"]
+    tables = path / "tables.md"
+    if tables.is_file():
+        first = tables.read_text(encoding="utf-8", errors="replace").partition("\n")[0]
+        if first.startswith("# ") and ":" in first:
+            return first[2:].partition(":")[0].strip()
+    return None
+
+
+def _load(path: Path) -> _Folder:
+    if not path.is_dir():
+        raise ConfigError(f"results folder {path} does not exist or is not a folder")
+    runs = _read_json(path / "runs.json") if (path / "runs.json").is_file() else None
+    return _Folder(
+        path=path,
+        summary=_read_csv(path / "summary.csv", SUMMARY_COLUMNS, ("controller",)),
+        stations=_read_csv(path / "stations.csv", STATION_COLUMNS, ("controller", "station")),
+        meters=_read_csv(path / "meters.csv", METER_COLUMNS, ("controller", "meter")),
+        runs=runs,
+        scenario=_scenario_name(path, runs),
+        timeseries=_read_timeseries(path / TIMESERIES),
+    )
+
+
+def _read_timeseries(path: Path) -> pd.DataFrame | None:
+    """The folder's time series, or None without one."""
+    if not path.is_file():
+        return None
+    try:
+        return pd.read_parquet(path)
+    except (OSError, ValueError) as exc:
+        raise ConfigError(f"{path}: not a readable parquet file ({exc})") from None
+
+
+def _with_study(table: pd.DataFrame, figures: study.StudyTable, digits: int, show: bool) -> Table:
+    """Put the study's column beside each of our controllers it has figures for (if ``show``).
+
+    Rows are matched by station or meter name; ``"–"`` where the study has no figure.
+    """
+    if not show:
+        return Table(table, average_last=True)
+    out = table.copy()
+    added: list[str] = []
+    for controller in table.columns:
+        name = study.study_controller(controller)
+        if name is None or name not in figures.values:
+            continue
+        column = f"study: {study.STUDY_CONTROLLERS[name]}"
+        values = {**figures.values[name], _AVERAGE: figures.average[name]}
+        cells = [f"{values[row]:.{digits}f}" if row in values else "–" for row in out.index]
+        out.insert(out.columns.get_loc(controller) + 1, column, cells, allow_duplicates=True)
+        added.append(column)
+    return Table(out, tuple(added), average_last=True)
+
+
+def _result_tables(folder: _Folder, show_study: bool) -> list[Block]:
+    controllers = list(dict.fromkeys(folder.summary["controller"]))
+    others = [c for c in controllers if c != BASELINE]
+    occ = mean_std_table(folder.stations, "station", "occ_dev_pct", controllers, 2, _AVERAGE)
+    green = mean_std_table(folder.meters, "meter", "green_share_pct", controllers, 1, _AVERAGE)
+    blocks: list[Block] = [
+        Heading(2, "Average deviation from the desired occupancy |occ − ô| per station (%)"),
+        _with_study(occ, study.OCC_DEV_PCT, 2, show_study),
+        Heading(2, "Average flow gain over no control per station (veh/h)"),
+    ]
+    if BASELINE in controllers and others:
+        gains = mean_std_table(flow_gains(folder.stations), "station", "flow_gain_veh_h", others,
+                               0, _AVERAGE)  # fmt: skip
+        blocks += [
+            Text("Gain of each seed over the no-control run of the same seed."),
+            _with_study(gains, study.FLOW_GAIN_VEH_H, 0, show_study),
+        ]
+    else:
+        blocks.append(Text(f"Not computed: it needs controller {BASELINE!r} and another one."))
+    blocks += [
+        Heading(2, "Average green share per meter (%)"),
+        _with_study(green, study.GREEN_SHARE_PCT, 1, show_study),
+        Heading(2, "Network totals over the analysis window"),
+        Table(totals_table(folder.summary, controllers)),
+    ]
+    return blocks
+
+
+def _relative(folder: Path, value: object) -> object:
+    """A recorded path inside ``folder`` as a path relative to it; anything else unchanged."""
+    if not isinstance(value, str) or not value:
+        return value
+    try:
+        return Path(value).resolve().relative_to(folder.resolve()).as_posix()
+    except (ValueError, OSError):
+        return value
+
+
+def _intro(folder: _Folder, show_study: bool) -> list[Block]:
+    controllers = list(dict.fromkeys(folder.summary["controller"]))
+    seeds = sorted(set(folder.summary["seed"]))
+    kind = "distributed run (rampnet launch)" if is_launch_folder(folder.path) else "comparison"
+    blocks: list[Block] = [
+        Heading(2, "Verdict"),
+        *(Text(sentence) for sentence in verdict(folder.summary)),
+        Text(f"A {kind} on scenario {folder.scenario or 'unknown'}: controllers "
+             f"{', '.join(controllers)}; seeds {', '.join(map(str, seeds))}. Paths below are "
+             "relative to the results folder."),
+    ]  # fmt: skip
+    failures = (folder.runs or {}).get("failures") or []
+    if failures:
+        blocks.append(Text(f"{len(failures)} run(s) failed and are missing from the tables; "
+                           "see the settings below."))  # fmt: skip
+    blocks += _ramps(folder, controllers)
+    blocks.append(Text("Cells are mean ± std over seeds (sample std; the mean alone for one "
+                       "seed). An Average row averages over the stations or meters of each seed "
+                       "first, so its spread is the spread over seeds."))  # fmt: skip
+    if show_study:
+        ran = {study.study_controller(c) for c in controllers}
+        missing = [v for k, v in study.STUDY_CONTROLLERS.items() if k not in ran]
+        text = (
+            "Columns 'study: …' hold the study's published figures beside ours (its tables "
+            f"{study.OCC_DEV_PCT.label}, {study.FLOW_GAIN_VEH_H.label} and "
+            f"{study.GREEN_SHARE_PCT.label}: one run on the authors' SUMO model of the network, "
+            "so no spread), matched by station and meter name; '–' where the study gives none. "
+            "The study publishes no TTS or throughput."
+        )
+        if missing:
+            text += f" It also reports {', '.join(missing)}, not run here."
+        blocks.append(Text(text))
+    if folder.runs is None:
+        blocks.append(Text("No runs.json in the folder: the settings are not shown."))
+    return blocks
+
+
+def _ramps(folder: _Folder, controllers: list[str]) -> list[Block]:
+    """The ramps' side at the top: vehicles still waiting to enter at the end, mean ramp delay,
+    and from the time series the backlog at the metered ramps and their mean queue."""
+    summary = folder.summary
+    ramps = None if folder.timeseries is None else ramp_figures(folder.timeseries, {})
+    columns: dict[str, list[str]] = {"insertion backlog at the end, network (veh)": [],
+               "mean ramp delay (s)": []}  # fmt: skip
+    if ramps is not None:
+        columns |= {"backlog at the metered ramps at the end (veh)": [],
+                    "mean queue per metered ramp incl. backlog (veh)": []}  # fmt: skip
+    for c in controllers:
+        runs = summary[summary["controller"] == c]
+        values = [mean_std(runs["backlog_end_veh"], 0), mean_std(runs["mean_ramp_delay_s"], 1)]
+        if ramps is not None:
+            mine = ramps[ramps["controller"] == c]
+            values += [mean_std(mine["final_backlog_veh"], 0),
+                       mean_std(mine["mean_total_queue_veh"], 1)]  # fmt: skip
+        for column, value in zip(columns.values(), values, strict=True):
+            column.append(value)
+    frame = pd.DataFrame(columns, index=pd.Index(controllers, name="controller"))
+    return [
+        Heading(2, "The ramps' side"),
+        Text(
+            "Vehicles still waiting to enter the network at the end of the analysis window "
+            "(SUMO's insertion backlog: in the whole network, and at the metered ramps), the "
+            "mean time a vehicle spent on a metered ramp or waiting to enter there, and the "
+            "mean vehicles per metered ramp on it or waiting to enter."
+        ),
+        Table(frame),
+    ]
+
+
+def _settings(folder: Path, runs: dict[str, Any]) -> list[Block]:
+    blocks: list[Block] = [
+        Heading(2, "Scenario and controller settings (runs.json)"),
+        key_values({"scenario": runs.get("scenario", "–"),
+                     "scenario file": _relative(folder, runs.get("scenario_file", "–")),
+                     "mode": runs.get("mode", "in-process (rampnet compare)")}, "setting"),
+    ]  # fmt: skip
+    if isinstance(runs.get("control"), dict):
+        blocks += [Heading(3, "Control"), key_values(runs["control"], "setting")]
+    models = runs.get("models") or {}
+    controllers = runs.get("controllers") or []
+    blocks += [
+        Heading(3, "Controllers"),
+        Table(pd.DataFrame({"model file": [_relative(folder, models.get(c, "–"))
+                                           for c in controllers]},
+                            index=pd.Index(controllers, name="controller")),
+               numeric=False),
+        Heading(3, "Runs"),
+        key_values({"seeds": runs.get("seeds", []), "parallel jobs": runs.get("jobs", "–"),
+                     "dither (veh/h)": runs.get("dither_veh_h", "–"),
+                     "wall time of the comparison (s)": cell(runs.get("wall_s", "–"), 1)},
+                    "setting"),
+    ]  # fmt: skip
+    per_run = runs.get("runs") or []
+    if per_run:
+        frame = pd.DataFrame(
+            [[r.get("seed"), cell(r.get("wall_s"), 1), r.get("teleports"),
+              len(r.get("law_notes") or [])] for r in per_run],
+            index=pd.Index([r.get("controller") for r in per_run], name="controller"),
+            columns=["seed", "wall time (s)", "teleports", "law notes"],
+        )  # fmt: skip
+        blocks.append(Table(frame.astype(str)))
+    failures = runs.get("failures") or []
+    if failures:
+        frame = pd.DataFrame(
+            [[f.get("seed"), f.get("error")] for f in failures],
+            index=pd.Index([f.get("controller") for f in failures], name="failed run"),
+            columns=["seed", "error"],
+        )
+        blocks.append(Table(frame.astype(str), numeric=False))
+    identification = runs.get("identification") or {}
+    if identification:
+        blocks.append(Heading(3, "Identification"))
+        scalars = {k: v for k, v in identification.items() if not isinstance(v, dict)}
+        if scalars:
+            blocks.append(key_values(scalars, "training"))
+        for kind, entry in identification.items():
+            if isinstance(entry, dict):
+                fields = {k: _relative(folder, v) for k, v in entry.items() if k != "validation"}
+                blocks += [Text(f"{kind} model:"), key_values(fields, "field")]
+                if "validation" in entry:
+                    blocks.append(Code(str(entry["validation"])))
+    return blocks
+
+
+def _models(path: Path) -> list[Block]:
+    files = sorted((path / "models").glob("*.json"))
+    if not files:
+        return []
+    rows, names = [], []
+    for file in files:
+        doc = _read_json(file)
+        kind = doc.get("kind", "–")
+        if kind == "sindyc":
+            coefficients = (doc.get("sindyc") or {}).get("coefficients") or []
+            terms = f"{sum(1 for row in coefficients for v in row if v != 0)} nonzero"
+        else:
+            terms = "linear (A, B, c)"
+        validation = doc.get("validation") or {}
+        verdict = ("accepted" if validation.get("accepted") else "rejected") if validation else "–"
+        rows.append([kind, len(doc.get("station_ids") or []), len(doc.get("meter_ids") or []),
+                     terms, verdict])  # fmt: skip
+        names.append(file.relative_to(path).as_posix())
+    frame = pd.DataFrame(
+        rows,
+        index=pd.Index(names, name="model file"),
+        columns=["kind", "stations", "meters", "coefficients", "validation"],
+    )
+    return [Heading(2, "Identified models (models/)"), Table(frame.astype(str), numeric=False)]
+
+
+def _versions(runs: dict[str, Any] | None) -> list[Block]:
+    recorded = (runs or {}).get("versions")
+    if not isinstance(recorded, dict) or not recorded:
+        return [Heading(2, "Software versions"),
+                Text("runs.json records no software versions (the rampnet that wrote this "
+                     "folder did not record them).")]  # fmt: skip
+    frame = pd.DataFrame({"version": [str(v) for v in recorded.values()]},
+                         index=pd.Index(list(recorded), name="package"))  # fmt: skip
+    return [Heading(2, "Software versions"), Text("Of the run, as runs.json records them."),
+            Table(frame, numeric=False)]  # fmt: skip
+
+
+def _document(folder: _Folder, out: Path) -> tuple[str, list[Block]]:
+    show_study = folder.scenario == study.STUDY_SCENARIO
+    title = f"rampnet report: {folder.scenario or folder.path.name}"
+    figures = out / FIGURES
+    launch = launch_sections(folder.path, figures) if is_launch_folder(folder.path) else []
+    blocks = [
+        *_intro(folder, show_study),
+        *_result_tables(folder, show_study),
+        *figure_sections(folder.path, folder.runs, folder.timeseries, figures),
+        *launch,
+        *(_settings(folder.path, folder.runs) if folder.runs is not None else []),
+        *_models(folder.path),
+        *_versions(folder.runs),
+    ]
+    return title, blocks
+
+
+def write_report(results_dir: Path, out: Path | None = None) -> tuple[Path, Path]:
+    """Write ``report.html`` (self-contained: plots inlined) and ``report.md`` for a folder.
+
+    Parameters
+    ----------
+    results_dir : Path
+        A ``rampnet compare`` or ``rampnet launch`` results folder. ``summary.csv``,
+        ``stations.csv`` and ``meters.csv`` are required; ``runs.json``, ``timeseries.parquet``,
+        ``models/`` and a launch folder's ``distributed.json``, ``coordinator/`` and
+        ``fault_report.json`` are optional (their sections are left out when absent).
+    out : Path, optional
+        Folder for the two files (created); default ``results_dir``. The figures are drawn into
+        its ``figures/``; the markdown links them by paths relative to it.
+
+    Returns
+    -------
+    tuple of Path
+        The HTML and the markdown file.
+
+    Raises
+    ------
+    ConfigError
+        The folder is missing, or a required file is missing or unreadable, or a present
+        ``runs.json``, model file, ``distributed.json``, solve log or fault report is not
+        readable; the message names the file.
+    """
+    results_dir = Path(results_dir)
+    folder = _load(results_dir)
+    out = results_dir if out is None else Path(out)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise ConfigError(f"cannot create the report folder {out}: {exc}") from None
+    title, blocks = _document(folder, out)
+    html_path, md_path = out / "report.html", out / "report.md"
+    html_path.write_text(html_page(title, blocks), encoding="utf-8")
+    md_path.write_text(markdown_page(title, blocks, out), encoding="utf-8")
+    return html_path, md_path

@@ -1,0 +1,135 @@
+"""One file per finished run: everything its tables are made from, so a batch can resume.
+
+``rampnet compare`` writes ``OUT/runs/<label>_seed<k>.json`` as soon as a run ends: the run's
+settings (scenario, control settings, dither), every interval measurement it kept, the laws'
+notes, each step's rate sources and solver records, and its wall time. Every result table can be
+rebuilt from these files (:func:`read_run`) without simulating again, and ``--resume`` skips the
+runs whose file is there. A file is written to a temporary name first and then renamed, so a
+run file that exists is complete.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+import re
+import tempfile
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from rampnet.common.errors import ConfigError
+from rampnet.common.scenario import Scenario
+from rampnet.control.episode import EpisodeResult
+from rampnet.sim.measurement import IntervalMeasurement
+
+__all__ = ["RUN_FORMAT", "read_run", "run_path", "run_stem", "sumo_dir", "write_run"]
+
+#: Version of the run file layout.
+RUN_FORMAT = 1
+
+
+def run_stem(label: str, seed: int) -> str:
+    """A flat file name for a (controller, seed) run (``policy:runs/a.zip`` has a path in it).
+
+    Characters of the label other than letters, digits and ``. + : -`` become ``_``.
+    """
+    flat = re.sub(r"[^\w.+:-]", "_", label)
+    return f"{flat}_seed{seed}"
+
+
+def sumo_dir(out: Path, label: str, seed: int) -> Path:
+    """The folder for SUMO's outputs of (controller ``label``, ``seed``) under results folder
+    ``out``: ``sumo/<label>_seed<k>/`` with ``:`` written as ``_`` too (SUMO takes a file name
+    with a colon for a ``host:port`` socket)."""
+    return out / "sumo" / run_stem(label, seed).replace(":", "_")
+
+
+def run_path(out: Path, label: str, seed: int) -> Path:
+    """Where the run file of (controller ``label``, ``seed``) lives under results folder ``out``."""
+    return out / "runs" / f"{run_stem(label, seed)}.json"
+
+
+def _settings(scenario: Scenario, dither_veh_h: float) -> dict[str, Any]:
+    return {
+        "scenario": scenario.name,
+        "scenario_file": str(scenario.path),
+        "control": dataclasses.asdict(scenario.control),
+        "dither_veh_h": float(dither_veh_h),
+    }
+
+
+def _plain(value: Any) -> Any:
+    if isinstance(value, np.generic):
+        return value.item()
+    raise TypeError(f"{type(value).__name__} is not JSON serializable")
+
+
+def write_run(result: EpisodeResult, out: Path, dither_veh_h: float) -> Path:
+    """Write ``result``'s run file under results folder ``out`` (atomically) and return its path."""
+    path = run_path(out, result.controller, result.seed)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    record = {
+        "format": RUN_FORMAT,
+        "controller": result.controller,
+        "seed": result.seed,
+        **_settings(result.scenario, dither_veh_h),
+        "wall_s": result.wall_s,
+        "measurements": [m.to_record() for m in result.measurements],
+        "notes": [list(n) for n in result.notes],
+        "sources": [list(s) for s in result.sources],
+        "solver": result.solver,
+    }
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8") as fh:
+            json.dump(record, fh, default=_plain)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return path
+
+
+def read_run(
+    out: Path, scenario: Scenario, label: str, seed: int, dither_veh_h: float
+) -> EpisodeResult | None:
+    """The finished run (``label``, ``seed``) of results folder ``out``, or None if it has none.
+
+    Raises
+    ------
+    ConfigError
+        If the file is unreadable or was written for other settings (scenario, control
+        settings or dither): resuming would mix two experiments.
+    """
+    path = run_path(out, label, seed)
+    if not path.is_file():
+        return None
+    try:
+        record = json.loads(path.read_text(encoding="utf-8"))
+        measurements = [IntervalMeasurement.from_record(m) for m in record["measurements"]]
+        result = EpisodeResult(
+            controller=record["controller"],
+            seed=int(record["seed"]),
+            scenario=scenario,
+            measurements=measurements,
+            notes=[(int(k), str(m), str(n)) for k, m, n in record["notes"]],
+            sources=[tuple(s) for s in record["sources"]],
+            solver=list(record["solver"]),
+            wall_s=float(record["wall_s"]),
+        )
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        raise ConfigError(f"run file {str(path)!r} is unreadable ({exc}); delete it") from exc
+    if record.get("format") != RUN_FORMAT:
+        raise ConfigError(f"run file {str(path)!r} has format {record.get('format')!r}, "
+                          f"not {RUN_FORMAT}; delete it")  # fmt: skip
+    expected = {"controller": label, "seed": seed, **_settings(scenario, dither_veh_h)}
+    changed = sorted(k for k, v in expected.items() if record.get(k) != v)
+    if changed:
+        raise ConfigError(
+            f"run file {str(path)!r} was written with other settings ({', '.join(changed)}); "
+            f"resume it with the same scenario and options, or use another results folder"
+        )
+    return result
