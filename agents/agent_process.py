@@ -214,8 +214,8 @@ class AgentCore:
     bounds : RateBounds
         The meter's admissible rates; a plan rate outside them is refused.
     burn_in_law : ControlLaw, optional
-        The law of the burn-in's steps (k < 0) under ``[control] burn_in = "alinea"`` (ALINEA):
-        it sets those steps' rates whatever plans or a state law say (source ``local``).
+        The law of the burn-in's intervals (k < 0) under ``[control] burn_in = "alinea"``
+        (ALINEA): it sets their rates whatever plans or a state law say (source ``local``).
     """
 
     def __init__(
@@ -262,7 +262,7 @@ class AgentCore:
             raise ProtocolError(
                 f"measurement for step {m.k} after step {self.current.k}", reason="stale"
             )
-        law = self.burn_in_law if self.burn_in_law is not None and m.k < 0 else self.law
+        law = self.burn_in_law if self.burn_in_law is not None and m.k + 1 < 0 else self.law
         local = law.decide(
             LocalMeasurement(m.occupancy_pct, m.flow_veh_h, m.queue_veh), m.rate_veh_h
         )
@@ -381,8 +381,9 @@ class AgentCore:
 
     @property
     def in_burn_in(self) -> bool:
-        """Whether the open step belongs to a burn-in the burn-in law meters (k < 0)."""
-        return self.burn_in_law is not None and self.current is not None and self.current.k < 0
+        """Whether the open step decides a burn-in interval the burn-in law meters: measurement
+        k sets the rate of interval k + 1, the burn-in's while k + 1 < 0."""
+        return self.burn_in_law is not None and self.current is not None and self.current.k + 1 < 0
 
     @property
     def open(self) -> bool:
@@ -565,7 +566,7 @@ def run_agent(
                     elif item.channel == "state" and state_law is not None:
                         state = codec.decode(item.payload, NetworkState)
                         current = core.current
-                        if core.burn_in_law is not None and state.k < 0:
+                        if core.burn_in_law is not None and state.k + 1 < 0:
                             pass  # the burn-in's steps are the burn-in law's
                         elif current is not None and state.k == current.k and core.open:
                             reply_state(state_law, state)

@@ -359,8 +359,9 @@ class CoordinatorCore:
     def answer(self, state: NetworkState) -> StepAnswer:
         """Record ``state`` and answer it: a plan (or no plan) and the solver's record."""
         self.store.record(state)
-        if state.k < 0 and self.scenario.control.burn_in == "alinea":
-            outcome = PlanOutcome(None, {"status": "burn-in"})  # the study's start: ALINEA's steps
+        if state.k + 1 < 0 and self.scenario.control.burn_in == "alinea":
+            # the study's start: ALINEA meters the burn-in's intervals (state k sets k + 1's)
+            outcome = PlanOutcome(None, {"status": "burn-in"})
         elif self.planner is not None:
             ramps = RampReadings(
                 np.array(state.queue_veh) + np.array(state.backlog_veh),

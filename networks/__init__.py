@@ -12,7 +12,7 @@ from pathlib import Path
 
 from rampnet.common.checks import config_nonnegative, config_positive
 from rampnet.common.errors import ConfigError
-from rampnet.common.scenario import Scenario
+from rampnet.common.scenario import BURN_IN_MODES, Scenario
 from rampnet.common.scenario import load_scenario as _load_scenario_file
 
 from .cache import cache_root
@@ -60,11 +60,14 @@ class ScenarioRef:
         What :func:`load_scenario` takes: a bundled spec or a scenario file's path.
     duration_s, burn_in_s : float, optional
         The analysis window and the burn-in (s) in place of the scenario's own.
+    burn_in : {"dark", "law", "alinea"}, optional
+        How the meters run through the burn-in, in place of the scenario's own (its start).
     """
 
     spec: str
     duration_s: float | None = None
     burn_in_s: float | None = None
+    burn_in: str | None = None
 
     def __post_init__(self) -> None:
         if not isinstance(self.spec, str) or not self.spec.strip():
@@ -73,16 +76,23 @@ class ScenarioRef:
             config_positive("scenario", "duration_s", self.duration_s)
         if self.burn_in_s is not None:
             config_nonnegative("scenario", "burn_in_s", self.burn_in_s)
+        if self.burn_in is not None and self.burn_in not in BURN_IN_MODES:
+            raise ConfigError(
+                f"scenario burn_in must be one of {list(BURN_IN_MODES)}, got {self.burn_in!r}"
+            )
 
     @classmethod
     def of(cls, scenario: Scenario) -> ScenarioRef:
         """The reference that loads ``scenario`` again, its window included."""
         control = scenario.control
-        return cls(str(scenario.path), control.duration_s, control.burn_in_s)
+        own = load_scenario(str(scenario.path)).control.burn_in
+        start = control.burn_in if control.burn_in != own else None
+        return cls(str(scenario.path), control.duration_s, control.burn_in_s, start)
 
     def load(self) -> Scenario:
         """The scenario, with the window applied."""
         scenario = load_scenario(self.spec)
-        changes = {"duration_s": self.duration_s, "burn_in_s": self.burn_in_s}
+        changes = {"duration_s": self.duration_s, "burn_in_s": self.burn_in_s,
+                   "burn_in": self.burn_in}  # fmt: skip
         changes = {k: v for k, v in changes.items() if v is not None}
         return scenario.with_control(**changes) if changes else scenario

@@ -28,7 +28,7 @@ the QP's internal units (rows of % and of scaled rates v = u / ``rate_scale``, s
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from functools import cached_property
 
 import numpy as np
@@ -172,9 +172,9 @@ class QPSolution:
     infeasible: bool
     status: str
     iterations: int
-    z: np.ndarray | None
-    y: np.ndarray | None
-    data: QPData | None
+    z: np.ndarray | None = field(repr=False)
+    y: np.ndarray | None = field(repr=False)
+    data: QPData | None = field(repr=False)
     eps_abs: float
     eps_rel: float
 

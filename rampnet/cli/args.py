@@ -9,6 +9,8 @@ from rampnet.common.configfile import default_of
 from rampnet.common.scenario import Scenario
 
 __all__ = [
+    "START_CHOICES",
+    "START_HELP",
     "CONTROLLERS_HELP",
     "SCENARIO_HELP",
     "HelpWithDefaults",
@@ -72,8 +74,19 @@ def positive_seconds(text: str) -> float:
     return value
 
 
+#: ``--start``: how the meters run through the burn-in (``[control] burn_in``).
+START_HELP = (
+    "how the meters run through the burn-in: dark, law (the controller from its second "
+    "interval) or alinea (ALINEA from its second interval whatever the controller, the study's "
+    "start) (default: the scenario's)"
+)
+START_CHOICES = ("dark", "law", "alinea")
+
+
 def scenario_from_args(args: argparse.Namespace) -> Scenario:
-    """``--scenario`` loaded, with ``--duration`` and ``--burn-in`` (s) applied when given."""
+    """``--scenario`` loaded, with ``--duration``, ``--burn-in`` (s) and ``--start`` applied when
+    given."""
     from rampnet.networks import ScenarioRef
 
-    return ScenarioRef(args.scenario, args.duration, args.burn_in).load()
+    start = getattr(args, "start", None)
+    return ScenarioRef(args.scenario, args.duration, args.burn_in, start).load()

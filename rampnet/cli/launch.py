@@ -10,7 +10,14 @@ import signal
 from pathlib import Path
 from typing import Any
 
-from rampnet.cli.args import SCENARIO_HELP, HelpWithDefaults, positive_seconds, scenario_from_args
+from rampnet.cli.args import (
+    SCENARIO_HELP,
+    START_CHOICES,
+    START_HELP,
+    HelpWithDefaults,
+    positive_seconds,
+    scenario_from_args,
+)
 from rampnet.cli.processes import (
     add_mpc_option,
     add_process_commands,
@@ -73,6 +80,7 @@ def _add_launch(sub: Any) -> None:
         type=float,
         help="burn-in before the analysis window (s; default: the scenario's)",
     )
+    p.add_argument("--start", choices=START_CHOICES, help=START_HELP)
     p.add_argument(
         "--mpc-preset",
         choices=["rampnet", "study"],

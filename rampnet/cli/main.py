@@ -10,6 +10,8 @@ from pathlib import Path
 from rampnet.cli.args import (
     CONTROLLERS_HELP,
     SCENARIO_HELP,
+    START_CHOICES,
+    START_HELP,
     HelpWithDefaults,
     positive_seconds,
     scenario_from_args,
@@ -246,6 +248,7 @@ def build_parser() -> argparse.ArgumentParser:
         type=positive_seconds,
         help="burn-in before the analysis window (s; default: the scenario's)",
     )
+    p.add_argument("--start", choices=START_CHOICES, help=START_HELP)
     p.add_argument(
         "--jobs",
         type=int,

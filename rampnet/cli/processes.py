@@ -18,7 +18,13 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, TypeVar
 
-from rampnet.cli.args import SCENARIO_HELP, HelpWithDefaults, positive_seconds
+from rampnet.cli.args import (
+    SCENARIO_HELP,
+    START_CHOICES,
+    START_HELP,
+    HelpWithDefaults,
+    positive_seconds,
+)
 from rampnet.common.configfile import config_from_dict, config_to_dict, read_config
 from rampnet.common.errors import ConfigError
 
@@ -91,6 +97,7 @@ def _add_scenario(p: argparse.ArgumentParser) -> None:
         type=float,
         help="burn-in before the analysis window (s; default: the scenario's)",
     )
+    config_flag(p, "--start", to="scenario.burn_in", choices=START_CHOICES, help=START_HELP)
 
 
 def _law(text: str) -> Any:

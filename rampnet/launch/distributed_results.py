@@ -96,7 +96,8 @@ def assemble_run(
         seed=config.seed,
         scenario=scenario,
         measurements=[r["measurement"] for r in records],
-        notes=[(j, meter, note) for j, r in enumerate(steps) for meter, note in r["notes"]],
+        # as in-process: each note with k of the interval its rate ran
+        notes=[(r["measurement"].k, meter, note) for r in steps for meter, note in r["notes"]],
         sources=[tuple(r["sources"]) for r in steps],
         solver=[solver.get(r["k"], {}) for r in steps],
         station_targets_pct=targets,

@@ -19,6 +19,7 @@ def test_bundled_lists_every_family():
         "single:jam",
         "corridor",
         "glendale",
+        "glendale:dark",
         "glendale:day",
         "bottleneck",
     ]

@@ -65,9 +65,9 @@ def test_alinea_burn_in_distributed_matches_in_process_mpc(tmp_path, single_mode
                                [m.rate_veh_h for m in in_process.measurements],
                                rtol=1e-6, atol=1e-3)  # fmt: skip
     log = pd.read_csv(tmp_path / "run" / "coordinator" / "solve_log.csv")
-    assert list(log[log.k < 0].status) == ["burn-in"] * 2
+    assert list(log[log.k < -1].status) == ["burn-in"] * 2  # state k plans interval k + 1
     assert set(log[log.k >= 0].phase) == {"controlling"}
-    notes = [note for k, _, note in out.result.notes if k < 0]
+    notes = [note for k, _, note in out.result.notes if k < 0]  # k: the interval the rate ran
     assert notes and all(BURN_IN_NOTE in note for note in notes)
 
 
@@ -91,7 +91,8 @@ def test_alinea_burn_in_distributed_policy_ignores_states_in_the_burn_in(tmp_pat
     np.testing.assert_array_equal([m.rate_veh_h for m in out.result.measurements],
                                   [m.rate_veh_h for m in in_process.measurements])  # fmt: skip
     assert _meter_sources(out.result) == _meter_sources(in_process)
-    assert out.distributed["sources"] == {"local": 3 * 2, "policy": 4 * 2}
+    counted = {source: n for source, n in out.distributed["sources"].items() if n}
+    assert counted == {"local": 3 * 2, "policy": 4 * 2}, counted
     for meter in scenario.meter_ids:
         stats = json.loads((tmp_path / "run" / "agents" / f"{meter}.json").read_text())
         assert stats["rejected"] == {}, stats

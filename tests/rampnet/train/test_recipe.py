@@ -20,10 +20,11 @@ _SCRIPT = Path(__file__).resolve().parents[3] / "examples" / "make_glendale_mode
 
 
 def _model_body(path: Path) -> dict:
-    """A model file without what names where it was written."""
+    """What a model file says of the model: its coefficients, stations, meters and targets
+    (not where it was written nor how long the fit took)."""
     doc = json.loads(path.read_text())
-    doc.pop("provenance", None)
-    return doc
+    keys = ("kind", "station_ids", "meter_ids", "interval_s", doc["kind"], "targets")
+    return {key: doc[key] for key in keys}
 
 
 @pytest.fixture(scope="module")
@@ -70,6 +71,36 @@ def test_models_are_made_and_data_reproduces_them(recipe_run, tmp_path, monkeypa
             "single_dmdc.json", "single_sindyc.json"]  # fmt: skip
         for kind, path in again.shipped.items():
             assert path.read_bytes() == again.fitted[kind].model_path.read_bytes()
+
+
+def test_models_are_shipped_only_when_every_one_was_accepted(tmp_path, monkeypatch) -> None:
+    from types import SimpleNamespace
+
+    from rampnet.coordinator.identification import identify as identification
+
+    verdicts = {"sindyc": True, "dmdc": True}
+
+    def fake_identify(data, out, *, kind, scenario, holdout_seeds):
+        out = Path(out)
+        out.parent.mkdir(parents=True, exist_ok=True)
+        out.write_text(f"{kind} from {data} holdout {holdout_seeds}")
+        return SimpleNamespace(accepted=verdicts[kind], model_path=out)
+
+    monkeypatch.setattr(identification, "identify", fake_identify)
+    monkeypatch.setattr(registry, "MODELS_DIR", tmp_path / "models")
+    scenario = SimpleNamespace(name="glendale")
+    made = make_models(scenario, tmp_path / "w", data=[tmp_path / "t"], holdout=[109, 110])
+    assert made.rejected == [] and set(made.shipped) == {"sindyc", "dmdc"}
+    for kind in ("sindyc", "dmdc"):
+        shipped = tmp_path / "models" / f"glendale_{kind}.json"
+        assert made.shipped[kind] == shipped
+        assert shipped.read_text() == f"{kind} from {[tmp_path / 't']} holdout [109, 110]"
+    verdicts["dmdc"] = False
+    (tmp_path / "models").rename(tmp_path / "before")
+    made = make_models(scenario, tmp_path / "w", data=[tmp_path / "t"])
+    assert made.rejected == ["dmdc"] and made.shipped == {} and not (tmp_path / "models").exists()
+    made = make_models(scenario, tmp_path / "w", data=[tmp_path / "t"], ship=False)
+    assert made.shipped == {}
 
 
 def test_recipe_command_exit_code_says_whether_all_were_accepted(
