@@ -15,20 +15,25 @@ of the mean paired difference (Student t, scipy.stats) for TTS and throughput::
     python benchmarks/coordination_table.py results/eval_glendale --reference alinea \
         --none none --out results/eval_glendale/coordination.md
 
-A controller in several folders is taken from the first.
+A controller may be split over several folders (say seeds 1-5 in one, 6-10 in another), but a
+(controller, seed) run in two folders is refused (exit code 2, naming the controller, the seed and
+both folders): which of the two runs counts would otherwise be an accident of the argument order.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
+from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
+from rampnet.common.errors import ConfigError, RampnetError
 from rampnet.results.tables import markdown_table, paired_ci, ramp_figures
 
-__all__ = ["coordination_table", "paired_ci", "ramp_figures"]
+__all__ = ["check_unique_runs", "coordination_table", "paired_ci", "ramp_figures", "read_folders"]
 
 
 def _pm(values: pd.Series, digits: int = 1) -> str:
@@ -114,6 +119,61 @@ def coordination_table(
     return markdown_table(lines, header) + "\n", pd.DataFrame(out_rows)
 
 
+def check_unique_runs(summaries: Sequence[tuple[Path, pd.DataFrame]]) -> None:
+    """Check that no (controller, seed) run is in two of the folders (or twice in one).
+
+    Parameters
+    ----------
+    summaries : sequence of (Path, DataFrame)
+        Each folder with its ``summary.csv`` (columns ``controller`` and ``seed``).
+
+    Raises
+    ------
+    ConfigError
+        If a (controller, seed) appears twice; the message names the controller, the seed and
+        both folders.
+    """
+    seen: dict[tuple[str, int], Path] = {}
+    for folder, frame in summaries:
+        for controller, seed in zip(frame["controller"], frame["seed"], strict=True):
+            key = (str(controller), int(seed))
+            if key in seen:
+                where = (
+                    f"twice in folder {str(folder)!r}"
+                    if seen[key] == folder
+                    else f"in folder {str(seen[key])!r} and in folder {str(folder)!r}"
+                )
+                raise ConfigError(
+                    f"controller {key[0]!r} seed {key[1]} is {where}: give each (controller, "
+                    f"seed) run once"
+                )
+            seen[key] = folder
+
+
+def read_folders(folders: Sequence[Path]) -> tuple[pd.DataFrame, pd.DataFrame, str | None]:
+    """The summaries and time series of ``folders`` concatenated, and the first folder's scenario
+    file (``runs.json``, None without one).
+
+    Raises
+    ------
+    ConfigError
+        If a (controller, seed) run is in two folders (:func:`check_unique_runs`).
+    """
+    summaries = [(folder, pd.read_csv(folder / "summary.csv")) for folder in folders]
+    check_unique_runs(summaries)
+    series = [pd.read_parquet(folder / "timeseries.parquet") for folder in folders]
+    spec = None
+    for folder in folders:
+        if (folder / "runs.json").is_file():
+            spec = json.loads((folder / "runs.json").read_text())["scenario_file"]
+            break
+    return (
+        pd.concat([frame for _, frame in summaries], ignore_index=True),
+        pd.concat(series, ignore_index=True),
+        spec,
+    )
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("folders", type=Path, nargs="+", help="rampnet compare results folders")
@@ -126,29 +186,20 @@ def main() -> int:
     )
     parser.add_argument("--out", type=Path, help="markdown file to write (and .csv beside it)")
     args = parser.parse_args()
-    import json
-
     from rampnet.networks import load_scenario
 
-    summaries, series, seen = [], [], set()
-    spec = args.scenario
-    for folder in args.folders:
-        frame = pd.read_csv(folder / "summary.csv")
-        keep = ~frame["controller"].isin(seen)
-        labels = set(frame.loc[keep, "controller"])
-        seen |= labels
-        summaries.append(frame[keep])
-        ts = pd.read_parquet(folder / "timeseries.parquet")
-        series.append(ts[ts["controller"].isin(labels)])
-        if spec is None:
-            spec = json.loads((folder / "runs.json").read_text())["scenario_file"]
-    scenario = load_scenario(spec)
-    storage = {m.id: float(m.queue_limit_veh or np.nan) for m in scenario.meters}
-    ramps = ramp_figures(pd.concat(series, ignore_index=True), storage)
     try:
-        text, frame = coordination_table(
-            pd.concat(summaries, ignore_index=True), ramps, args.reference, args.none or None
-        )
+        summary, series, recorded = read_folders(args.folders)
+        spec = args.scenario or recorded
+        if spec is None:
+            raise ConfigError("no folder has a runs.json naming its scenario: give --scenario")
+        scenario = load_scenario(spec)
+    except RampnetError as exc:
+        parser.error(str(exc))  # exit code 2
+    storage = {m.id: float(m.queue_limit_veh or np.nan) for m in scenario.meters}
+    ramps = ramp_figures(series, storage)
+    try:
+        text, frame = coordination_table(summary, ramps, args.reference, args.none or None)
     except ValueError as exc:
         parser.error(str(exc))
     print(text, end="")

@@ -6,10 +6,12 @@ For every seed the folder holds both controllers on, it writes into ``--out``:
   station occupancy its meter's local law reads and the ramp queue (on the ramp plus waiting to be
   inserted) beside the meter's storage;
 * ``prediction_<mpc>_seed<k>.png``: per station, the occupancy that followed against the model's
-  1-step and N-step predictions made along the MPC's own run;
-* ``diagnosis.md`` / ``diagnosis.csv``: per station, the closed-loop 1-step and N-step RMSE of
-  the model (and of persistence, x(k) predicted by x(k-1)), the mean rate of each controller per
-  meter, the share of steps at r_min, and the mean queue and final backlog::
+  1-step and N-step predictions along the MPC's own run (and the plan's own);
+* ``diagnosis.md``, ``diagnosis_prediction.csv`` and ``diagnosis_meters.csv``: per station and
+  model version, the closed-loop 1-step and N-step RMSE of the model and of persistence
+  (:func:`rampnet.results.diagnosis.diagnose_folder`, the figures ``rampnet report`` shows), and
+  per meter the mean rate of each controller, the share of steps at r_min, and the mean queue
+  and final backlog::
 
     python benchmarks/diagnose_mpc.py results/diag --mpc sindyc-mpc --reference alinea \
         --out results/diag/diagnosis
@@ -24,33 +26,10 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-__all__ = ["closed_loop_errors", "meter_figures"]
+from rampnet.common.errors import RampnetError
+from rampnet.results.diagnosis import diagnose_folder
 
-
-def closed_loop_errors(stations: pd.DataFrame) -> pd.DataFrame:
-    """Per station: 1-step and N-step RMSE of the MPC's predictions and of persistence (%).
-
-    ``stations`` holds one controller's station rows (``timeseries.parquet``), all seeds.
-    """
-    rows = []
-    for sid, group in stations.groupby("id", sort=False):
-        group = group.sort_values(["seed", "k"])
-        prev = group.groupby("seed")["occupancy_pct"].shift(1)
-        window = group["k"] >= 0
-        actual = group["occupancy_pct"]
-        one = (group["mpc_pred1_pct"] - actual)[window]
-        far = (group["mpc_predN_pct"] - actual)[window]
-        pers = (prev - actual)[window]
-        rows.append(
-            {
-                "station": sid,
-                "rmse_1step_pct": float(np.sqrt(np.nanmean(one**2))),
-                "rmse_Nstep_pct": float(np.sqrt(np.nanmean(far**2))),
-                "rmse_persistence_pct": float(np.sqrt(np.nanmean(pers**2))),
-                "bias_1step_pct": float(np.nanmean(one)),
-            }
-        )
-    return pd.DataFrame(rows)
+__all__ = ["meter_figures"]
 
 
 def meter_figures(meters: pd.DataFrame, r_min: float) -> pd.DataFrame:
@@ -103,22 +82,23 @@ def _plot_rates(series: pd.DataFrame, seed: int, names: list[str], meter_station
     plt.close(fig)
 
 
-def _plot_predictions(stations: pd.DataFrame, seed: int, path: Path) -> None:
+def _plot_predictions(predictions: pd.DataFrame, seed: int, horizon: int, path: Path) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    ids = list(dict.fromkeys(stations["id"]))
+    ids = list(dict.fromkeys(predictions["station"]))
     cols = 4
     rows = int(np.ceil(len(ids) / cols))
     fig, axes = plt.subplots(rows, cols, figsize=(4 * cols, 2.8 * rows), squeeze=False)
-    run = stations[stations["seed"] == seed]
+    run = predictions[predictions["seed"] == seed]
     for ax, sid in zip(axes.ravel(), ids, strict=False):
-        s = run[run["id"] == sid].sort_values("k")
-        ax.plot(s["k"], s["occupancy_pct"], "k-", label="measured")
-        ax.plot(s["k"], s["mpc_pred1_pct"], "C0.--", label="1-step prediction")
-        ax.plot(s["k"], s["mpc_predN_pct"], "C3x:", label="N-step prediction")
+        s = run[run["station"] == sid].sort_values("k")
+        ax.plot(s["k"], s["actual_pct"], "k-", label="measured")
+        ax.plot(s["k"], s["model_1step_pct"], "C0.--", label="model, 1 step")
+        ax.plot(s["k"], s["model_Nstep_pct"], "C3x:", label=f"model, {horizon} steps")
+        ax.plot(s["k"], s["plan_1step_pct"], "C2+", ls="none", label="plan, 1 step")
         ax.set_title(sid, fontsize="small")
     for ax in axes.ravel()[len(ids) :]:
         ax.axis("off")
@@ -152,14 +132,21 @@ def main() -> int:
     )
     meter_station = {m.id: m.station for m in scenario.meters}
     storage = {m.id: float(m.queue_limit_veh or np.nan) for m in scenario.meters}
-    mpc_stations = series[(series["controller"] == args.mpc) & (series["element"] == "station")]
+    try:
+        diagnosis = diagnose_folder(
+            args.folder, controllers=[args.mpc], ts=series[series["seed"].isin(seeds)], runs=runs
+        )
+    except RampnetError as exc:
+        parser.error(str(exc))
+    horizon = diagnosis.horizons[args.mpc]
     stem = args.mpc.replace(":", "_").replace("/", "_")
     for seed in seeds:
         _plot_rates(
             series, seed, names, meter_station, storage, args.out / f"rates_{stem}_seed{seed}.png"
         )
-        _plot_predictions(mpc_stations, seed, args.out / f"prediction_{stem}_seed{seed}.png")
-    errors = closed_loop_errors(mpc_stations[mpc_stations["seed"].isin(seeds)])
+        _plot_predictions(diagnosis.predictions, seed, horizon,
+                          args.out / f"prediction_{stem}_seed{seed}.png")  # fmt: skip
+    errors = diagnosis.errors
     meters = meter_figures(
         series[(series["element"] == "meter") & series["controller"].isin(names)
                & series["seed"].isin(seeds)],
@@ -170,9 +157,11 @@ def main() -> int:
     text = [
         f"# {args.mpc} against {args.reference}, seeds {seeds}",
         "",
-        "Closed-loop prediction error of the model along the MPC's runs (%):",
+        f"Closed-loop prediction error of the model along the MPC's runs, RMSE (%), N = {horizon}:",
         "",
         errors.to_markdown(index=False, floatfmt=".2f"),
+        "",
+        *(f"Note: {note}." for note in diagnosis.notes),
         "",
         "Per meter (mean over seeds):",
         "",

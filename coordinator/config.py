@@ -18,6 +18,7 @@ from typing import Literal
 from rampnet.common.errors import ConfigError
 from rampnet.common.wire.bus import BRIDGE_GRACE_S, BusConfig
 from rampnet.common.wire.faults import FaultSpec
+from rampnet.coordinator.identification.online import OnlineConfig
 from rampnet.coordinator.mpc import MPCConfig
 from rampnet.coordinator.mpc.config import DEFAULT_PRESET
 from rampnet.networks import ScenarioRef
@@ -67,6 +68,10 @@ class CoordinatorConfig:
         (TOML, as after the colon of ``hero:FILE`` / ``metaline:FILE``); None: its defaults.
     queue_override : bool
         METALINE only: raise its rates to the queue override's (``metaline+q``).
+    online : OnlineConfig, optional
+        Keep correcting the model in the loop (``+learn``; the mechanism of
+        :mod:`rampnet.coordinator.identification.online`, as in-process), from the model file or
+        from the first model the life cycle accepted.
     """
 
     kind: ModelKind = "sindyc"
@@ -82,6 +87,7 @@ class CoordinatorConfig:
     planner: PlannerKind = "mpc"
     law_settings: Path | None = None
     queue_override: bool = False
+    online: OnlineConfig | None = None
 
     def __post_init__(self) -> None:
         if self.mpc_preset not in ("study", "rampnet"):

@@ -67,6 +67,7 @@ from rampnet.common.wire.protocol import Codec, EndOfRun, NetworkState, Plan
 from rampnet.coordinator.config import CoordinatorConfig
 from rampnet.coordinator.identification.dataset import Trajectory, load_trajectory, save_trajectory
 from rampnet.coordinator.identification.model_io import load_model
+from rampnet.coordinator.identification.online import OnlineLearner
 from rampnet.coordinator.mpc.planning import Planner, PlanOutcome, RampReadings
 from rampnet.coordinator.planner import StepPlanner, plan_sources
 from rampnet.coordinator.presets import mpc_config as preset_config
@@ -99,7 +100,13 @@ _LOG_FIELDS = (
     "wall_s",
     "detail",
     "incarnation",
+    "model_version",
 )
+#: Longest wait of a step for the online learner's candidate fit started at the step before (s);
+#: a fit takes milliseconds, so it is in by then, and a slow one is taken at a later step.
+ONLINE_FIT_WAIT_S = 0.2
+#: One JSON line per candidate the online learner's gate judged (swapped in or rejected).
+MODEL_EVENTS_FILE = "model_events.jsonl"
 
 
 class Phase(enum.Enum):
@@ -323,6 +330,7 @@ class CoordinatorCore:
         self.model_file = state_dir / "model.json"
         self.stamps = PlanStamps()
         self.planner: StepPlanner | None = planner
+        self.learner: OnlineLearner | None = None
         self.fitter: _Fitter | None = None
         self.planned = 0
         if planner is None:
@@ -352,6 +360,8 @@ class CoordinatorCore:
         )
         mpc_config = config.mpc or preset_config(config.mpc_preset, scenario, path)
         self.planner = Planner(model, mpc_config, linear=config.kind == "dmdc")
+        if config.online is not None:
+            self.learner = OnlineLearner(model, config.online, wait_s=ONLINE_FIT_WAIT_S)
         write_config(self.state_dir / MPC_CONFIG_FILE, mpc_config)
         log.info("coordinator: %s MPC, horizon %d, settings in %s", config.kind,
                  mpc_config.horizon, self.state_dir / MPC_CONFIG_FILE)  # fmt: skip
@@ -360,16 +370,24 @@ class CoordinatorCore:
         """Record ``state`` and answer it: a plan (or no plan) and the solver's record."""
         self.store.record(state)
         if state.k + 1 < 0 and self.scenario.control.burn_in == "alinea":
-            # the study's start: ALINEA meters the burn-in's intervals (state k sets k + 1's)
-            outcome = PlanOutcome(None, {"status": "burn-in"})
+            # the study's start: ALINEA meters the burn-in's intervals (state k sets k + 1's);
+            # a learner records them, as in-process
+            learning = self._learn(state)
+            if self.learner is not None:
+                self.learner.start_if_due(state.k)
+            outcome = PlanOutcome(None, {"status": "burn-in", **learning})
         elif self.planner is not None:
             ramps = RampReadings(
                 np.array(state.queue_veh) + np.array(state.backlog_veh),
                 np.array(state.served_veh_h),
             )
+            learning = self._learn(state)
             outcome = self.planner.plan(
                 np.array(state.occupancy_pct), np.array(state.rate_veh_h), ramps
             )
+            outcome = PlanOutcome(outcome.rates_veh_h, {**outcome.solver, **learning})
+            if self.learner is not None:
+                self.learner.start_if_due(state.k)
         else:
             outcome = PlanOutcome(None, {"status": self.phase.value})
         status = f"{outcome.solver.get('status')}"
@@ -388,6 +406,27 @@ class CoordinatorCore:
         )
         self.planned += plan.status == "ok"
         return StepAnswer(plan, outcome.solver)
+
+    def _learn(self, state: NetworkState) -> dict[str, object]:
+        """Record the state for the online learner and take its candidate (as in-process)."""
+        if self.learner is None or not isinstance(self.planner, Planner):
+            return {}
+        served = self.planner.feeds_served_flow
+        u_into = state.served_veh_h if served else state.rate_veh_h
+        self.learner.observe(state.k, np.array(state.occupancy_pct), np.array(u_into))
+        event = self.learner.take(state.k)
+        if event is not None:
+            if event.accepted:
+                self.planner.replace_model(self.learner.model)
+            with (self.state_dir / MODEL_EVENTS_FILE).open("a", encoding="utf-8") as fh:
+                fh.write(json.dumps(event.to_dict(), default=float) + "\n")
+            verdict = "accepted" if event.accepted else "rejected"
+            log.info("coordinator: model candidate %s at step %d: %s", verdict, state.k,
+                     event.reason)  # fmt: skip
+        record: dict[str, object] = {"model_version": self.learner.version}
+        if event is not None:
+            record["model_event"] = event.to_dict()
+        return record
 
     def log_step(self, answer: StepAnswer, wall_s: float) -> None:
         """One flushed solve-log line for the step just answered."""

@@ -56,6 +56,7 @@ __all__ = [
     "Dataset",
     "Trajectory",
     "check_input_kind",
+    "check_sample_weight",
     "load_dataset",
     "load_trajectory",
     "save_trajectory",
@@ -95,6 +96,49 @@ def check_input_kind(where: str, value: Any) -> str:
             f"{where}: input_kind must be one of {', '.join(map(repr, INPUT_KINDS))}, got {value!r}"
         )
     return value
+
+
+def check_sample_weight(where: str, value: Any, n_samples: int) -> np.ndarray:
+    """Per-sample regression weights, checked: one finite weight >= 0 per sample, not all zero.
+
+    Parameters
+    ----------
+    where : str
+        What the weights belong to, for the message (e.g. ``"DMDcModel.fit"``).
+    value : array_like, shape (n_samples,)
+        The weights (dimensionless), one per (x(k), u(k)) -> x(k+1) transition in the order the
+        fit stacks them: trajectory by trajectory, k increasing (:meth:`Dataset.sample_weights`).
+    n_samples : int
+        Transitions of the fit (:attr:`Dataset.n_pairs`).
+
+    Returns
+    -------
+    ndarray of float, shape (n_samples,)
+        A read-only copy.
+
+    Raises
+    ------
+    DatasetError
+        If the shape differs, a weight is negative or not finite, or every weight is zero (the
+        message names the first bad entry).
+    """
+    try:
+        weights = np.array(value, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise DatasetError(f"{where}: sample_weight is not a numeric array: {exc}") from None
+    if weights.shape != (n_samples,):
+        raise DatasetError(
+            f"{where}: sample_weight has shape {weights.shape}, expected ({n_samples},) (one "
+            f"weight per transition)"
+        )
+    bad = np.flatnonzero(~np.isfinite(weights) | (weights < 0))
+    if bad.size:
+        i = int(bad[0])
+        raise DatasetError(f"{where}: sample_weight[{i}] = {weights[i]} must be finite and >= 0")
+    if not np.any(weights > 0):
+        raise DatasetError(f"{where}: every sample_weight is zero: nothing to fit on")
+    weights.setflags(write=False)
+    return weights
 
 
 def _ids(where: str, name: str, value: Any) -> tuple[str, ...]:
@@ -350,6 +394,37 @@ class Dataset:
     def n_pairs(self) -> int:
         """Total number of transitions over all trajectories."""
         return sum(t.n_pairs for t in self.trajectories)
+
+    def sample_weights(self, weights: Sequence[float]) -> np.ndarray:
+        """Per-trajectory weights spread over the trajectories' transitions.
+
+        Parameters
+        ----------
+        weights : sequence of float, shape (len(self),)
+            One weight per trajectory (dimensionless, finite, >= 0), in the dataset's order.
+
+        Returns
+        -------
+        ndarray of float, shape (n_pairs,)
+            Trajectory i's weight repeated over its ``n_pairs`` transitions, in the order the
+            fits stack them (:func:`check_sample_weight`).
+
+        Raises
+        ------
+        DatasetError
+            If there is not one weight per trajectory, or the weights are not usable.
+        """
+        values = list(weights)
+        if len(values) != len(self.trajectories):
+            raise DatasetError(
+                f"{len(values)} trajectory weights for {len(self.trajectories)} trajectories"
+            )
+        try:
+            per_trajectory = np.array(values, dtype=np.float64)
+        except (TypeError, ValueError) as exc:
+            raise DatasetError(f"trajectory weights are not numbers: {exc}") from None
+        spread = np.repeat(per_trajectory, [t.n_pairs for t in self.trajectories])
+        return check_sample_weight("Dataset.sample_weights", spread, self.n_pairs)
 
     def with_seeds(self, seeds: Iterable[int]) -> Dataset:
         """The trajectories whose seed is in ``seeds`` (DatasetError if none)."""

@@ -10,7 +10,7 @@ conditioning; the stored and returned B is in % per veh/h.
 from __future__ import annotations
 
 import time
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
@@ -19,7 +19,7 @@ import numpy as np
 from rampnet.common.checks import config_integer, config_positive
 from rampnet.common.errors import ConfigError, ModelError
 from rampnet.coordinator.identification._threads import blas_limit
-from rampnet.coordinator.identification.dataset import Dataset
+from rampnet.coordinator.identification.dataset import Dataset, check_sample_weight
 
 __all__ = ["DMDcConfig", "DMDcModel"]
 
@@ -117,7 +117,12 @@ class DMDcModel:
 
     @classmethod
     def fit(
-        cls, dataset: Dataset, config: DMDcConfig | None = None, *, blas_threads: int | None = 1
+        cls,
+        dataset: Dataset,
+        config: DMDcConfig | None = None,
+        *,
+        blas_threads: int | None = 1,
+        sample_weight: np.ndarray | Sequence[float] | None = None,
     ) -> DMDcModel:
         """Least-squares fit on the snapshot pairs of every trajectory.
 
@@ -127,14 +132,34 @@ class DMDcModel:
         config : DMDcConfig, optional
         blas_threads : int or None
             BLAS threads during the SVD (see :meth:`SINDYcModel.fit`).
+        sample_weight : array_like of shape (dataset.n_pairs,), optional
+            A weight w (dimensionless, >= 0) per snapshot pair, in the order the pairs are
+            stacked (trajectory by trajectory; :meth:`Dataset.sample_weights`): weighted least
+            squares, min sum_k w_k |x_k+1 - G omega_k|^2, by scaling row k of Omega and X' by
+            sqrt(w_k) before the (truncated) SVD. None (default): unweighted, the fit as before
+            the option existed (all weights 1 give the same coefficients bit for bit).
 
         Returns
         -------
         DMDcModel
+            With ``fit_info["sample_weight"]`` (min, max, mean of the weights) when weighted.
+
+        Raises
+        ------
+        DatasetError
+            If ``sample_weight`` has another shape, a negative or non-finite entry, or is all
+            zero.
+        ModelError
+            If the (weighted) snapshot matrix is zero.
         """
         config = config or DMDcConfig()
         if not isinstance(dataset, Dataset):
             dataset = Dataset(tuple(dataset))
+        weights = (
+            None
+            if sample_weight is None
+            else check_sample_weight("DMDcModel.fit", sample_weight, dataset.n_pairs)
+        )
         started = time.perf_counter()
         n, m = len(dataset.station_ids), len(dataset.meter_ids)
         blocks, targets = [], []
@@ -146,6 +171,9 @@ class DMDcModel:
             targets.append(traj.x[1:])
         omega = np.vstack(blocks)  # (K, p): samples in rows
         target = np.vstack(targets)  # (K, n)
+        if weights is not None:
+            root = np.sqrt(weights)[:, None]
+            omega, target = omega * root, target * root
         with blas_limit(blas_threads):
             u_mat, sing, vt = np.linalg.svd(omega, full_matrices=False)
         tol = sing.max() * max(omega.shape) * np.finfo(float).eps if sing.size else 0.0
@@ -168,6 +196,9 @@ class DMDcModel:
             "singular_values": [float(s) for s in sing],
             "fit_time_s": time.perf_counter() - started,
         }
+        if weights is not None:
+            info["sample_weight"] = {"min": float(weights.min()), "max": float(weights.max()),
+                                     "mean": float(weights.mean())}  # fmt: skip
         return cls(
             station_ids=dataset.station_ids,
             meter_ids=dataset.meter_ids,

@@ -26,10 +26,12 @@ import json
 import math
 import numbers
 import time
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
+
+import numpy as np
 
 from rampnet.common.errors import ConfigError, DatasetError
 from rampnet.coordinator.identification.dataset import Dataset, load_dataset
@@ -194,6 +196,7 @@ def identify(
     target_config: TargetConfig | None = None,
     validation_config: ValidationConfig | None = None,
     selection_config: SelectionConfig | None = None,
+    weights: Mapping[str | Path | int, float] | None = None,
 ) -> IdentifyResult:
     """Fit, validate and save a model from recorded trajectories.
 
@@ -228,6 +231,17 @@ def identify(
     sindyc_config, dmdc_config, target_config, validation_config, selection_config : optional
         Full settings; ``library``, ``threshold`` and ``neighbourhood`` override the SINDYc
         one, ``rank`` the DMDc one. The validation's horizons also score the cross-validation.
+    weights : mapping of path or int to float, optional
+        A weight (dimensionless, finite, >= 0) per fitting trajectory, keyed by the trajectory's
+        file (as given or resolved) or, for a trajectory whose file is not a key, its seed;
+        every fitting trajectory needs one, and every key must name a trajectory of the data
+        (held-out ones are ignored). The weights are spread over each trajectory's
+        transitions, scaled to mean 1 over the fitting transitions (so the ridge and threshold
+        act as on an unweighted fit; equal weights give the unweighted fit) and passed to
+        the fit as per-sample weights (:meth:`SINDYcModel.fit`, :meth:`DMDcModel.fit`). A
+        cross-validated threshold or rank is chosen on the unweighted fitting data, and the
+        model is then refitted with the weights and the chosen value. Recorded in the model's
+        provenance (``weights``: file -> weight). None (default): unweighted.
 
     Returns
     -------
@@ -236,7 +250,8 @@ def identify(
     Raises
     ------
     DatasetError
-        On unusable data or too few seeds.
+        On unusable data or too few seeds, or weights that miss a fitting trajectory, name
+        none, or are negative, not finite or all zero.
     ConfigError
         On bad options, or a local library without a topology.
     """
@@ -247,6 +262,8 @@ def identify(
     held = choose_holdout(dataset.seeds, holdout_seeds)
     fit_data, test_data = dataset.split_by_seed(held)
     scen = _scenario(scenario, dataset)
+    per_trajectory = None if weights is None else _trajectory_weights(dataset, fit_data, weights)
+    sample_weight = None if per_trajectory is None else _mean_one(fit_data, per_trajectory)
 
     started = time.perf_counter()
     selection: Selection | None = None
@@ -271,8 +288,11 @@ def identify(
             model, selection = select_threshold(
                 fit_data, config, topo, selection=selection_config, validation=validation_config
             )
+            if sample_weight is not None:
+                chosen = dataclasses.replace(config, threshold=float(model.config.threshold))
+                model = SINDYcModel.fit(fit_data, chosen, topo, sample_weight=sample_weight)
         else:
-            model = SINDYcModel.fit(fit_data, config, topo)
+            model = SINDYcModel.fit(fit_data, config, topo, sample_weight=sample_weight)
     else:
         config_d = dmdc_config or DMDcConfig()
         if rank is not None and rank != "cv":
@@ -283,8 +303,11 @@ def identify(
             model, selection = select_rank(
                 fit_data, config_d, selection=selection_config, validation=validation_config
             )
+            if sample_weight is not None:
+                chosen_d = dataclasses.replace(config_d, rank=model.config.rank)
+                model = DMDcModel.fit(fit_data, chosen_d, sample_weight=sample_weight)
         else:
-            model = DMDcModel.fit(fit_data, config_d)
+            model = DMDcModel.fit(fit_data, config_d, sample_weight=sample_weight)
     if selection is not None:
         model = dataclasses.replace(
             model, fit_info={**model.fit_info, "selection": selection.to_dict()}
@@ -311,6 +334,10 @@ def identify(
         "scenario_file": str(scen.path) if scen is not None else None,
         "created_unix_s": time.time(),
     }
+    if per_trajectory is not None:
+        provenance["weights"] = {
+            str(t.source or t.label()): w for t, w in zip(fit_data, per_trajectory, strict=True)
+        }
     save_model(model, out, targets=targets, validation=report, provenance=provenance)
     plot_derivative_fit(model, test_data[0], figure_path)
     report_doc = {
@@ -339,6 +366,55 @@ def identify(
         fit_time_s=fit_time,
         selection=selection,
     )
+
+
+def _trajectory_weights(
+    dataset: Dataset, fit_data: Dataset, weights: Mapping[str | Path | int, float]
+) -> list[float]:
+    """The weight of each fitting trajectory (in ``fit_data``'s order) from ``weights``."""
+    by_path: dict[str, float] = {}
+    by_seed: dict[int, float] = {}
+    for key, value in weights.items():
+        if isinstance(value, bool) or not isinstance(value, numbers.Real):
+            raise DatasetError(f"weight of {key!r} must be a number, got {value!r}")
+        if not math.isfinite(float(value)) or value < 0:
+            raise DatasetError(f"weight of {key!r} must be finite and >= 0, got {value!r}")
+        if isinstance(key, bool):
+            raise DatasetError(f"weights are keyed by trajectory file or seed, got {key!r}")
+        if isinstance(key, numbers.Integral):
+            by_seed[int(key)] = float(value)
+        elif isinstance(key, (str, Path)):
+            by_path[str(Path(key).resolve())] = float(value)
+        else:
+            raise DatasetError(f"weights are keyed by trajectory file or seed, got {key!r}")
+    sources = {str(Path(t.source).resolve()) for t in dataset if t.source}
+    unknown: list[object] = [*sorted(set(by_path) - sources)]
+    unknown += [s for s in sorted(by_seed) if s not in dataset.seeds]
+    if unknown:
+        raise DatasetError(
+            f"weights name {unknown}, which are not trajectories (files or seeds) of the data"
+        )
+    out: list[float] = []
+    for traj in fit_data:
+        source = str(Path(traj.source).resolve()) if traj.source else None
+        if source is not None and source in by_path:
+            out.append(by_path[source])
+        elif traj.seed in by_seed:
+            out.append(by_seed[traj.seed])
+        else:
+            raise DatasetError(
+                f"no weight for the fitting trajectory {traj.label()}"
+                + (f" ({traj.source})" if traj.source else "")
+                + ": weights must give every fitting trajectory one, by file or seed"
+            )
+    return out
+
+
+def _mean_one(fit_data: Dataset, per_trajectory: Sequence[float]) -> np.ndarray:
+    """Per-sample weights of ``fit_data``, scaled to mean 1 over its transitions."""
+    spread = fit_data.sample_weights(per_trajectory)
+    mean = float(spread.mean())
+    return spread if mean == 1.0 else spread / mean
 
 
 def _number_option(name: str, value: Any, *, integer: bool = False) -> float:

@@ -46,6 +46,7 @@ __all__ = [
     "read_model_file",
     "save_model",
     "station_targets",
+    "update_provenance",
 ]
 
 MODEL_SCHEMA = "rampnet.model"
@@ -130,6 +131,46 @@ def save_model(
     doc["validation"] = None if validation is None else json_ready(dict(validation))
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(doc, indent=1, allow_nan=False) + "\n", encoding="utf-8")
+    return path
+
+
+def update_provenance(path: str | Path, entries: Mapping[str, Any]) -> Path:
+    """Add ``entries`` to the ``provenance`` of the model file ``path`` (existing keys replaced).
+
+    The rest of the file is left as it is: the JSON is read and written back (floats round-trip
+    exactly), so the model loads with the same coefficients bit for bit.
+
+    Parameters
+    ----------
+    path : str or Path
+        A model file written by :func:`save_model`.
+    entries : mapping of str to JSON-ready values
+        E.g. ``{"lineage": [...]}`` (NaN and inf are written as null, :func:`json_ready`).
+
+    Returns
+    -------
+    Path
+        The file rewritten.
+
+    Raises
+    ------
+    ModelError
+        If the file is missing, not JSON or not a model file of this schema.
+    """
+    path = Path(path)
+    where = f"model file {str(path)!r}"
+    if not path.is_file():
+        raise ModelError(f"{where} does not exist")
+    try:
+        doc = json.loads(path.read_text(encoding="utf-8"))
+    except (UnicodeDecodeError, ValueError) as exc:
+        raise ModelError(f"{where} is not valid JSON: {exc}") from None
+    if not isinstance(doc, dict) or doc.get("schema") != MODEL_SCHEMA:
+        raise ModelError(f"{where} is not a {MODEL_SCHEMA!r} file")
+    provenance = doc.get("provenance")
+    doc["provenance"] = {**(provenance if isinstance(provenance, dict) else {}),
+                         **json_ready(dict(entries))}  # fmt: skip
     path.write_text(json.dumps(doc, indent=1, allow_nan=False) + "\n", encoding="utf-8")
     return path
 

@@ -11,18 +11,20 @@ affine correction of its one-step residuals,
 by ridge regression (scikit-learn) on the window with forgetting weights λ^age, the latest
 ``gate_steps`` transitions held out. The candidate replaces the current model only through a
 gate: on those held-out steps (which neither fit saw) it must predict better than the current
-model one step and ``gate_horizon`` steps ahead (RMSE over every station, %), and better than
-persistence one step ahead. Every swap and every rejected candidate is logged with the figures
-that decided it (:class:`ModelEvent`); a fit that raises or gives a rejected candidate leaves the
-current model in place, so control never stops.
+model by ``gate_margin`` one step and ``gate_horizon`` steps ahead (RMSE over every station, %),
+and, where the current model beats persistence one step ahead, beat persistence too (so a good
+model is never traded for one worse than holding the last measurement). Every swap and every
+rejected candidate is logged with the figures that decided it (:class:`ModelEvent`); a fit that
+raises or gives a rejected candidate leaves the current model in place, so control never stops.
 
 The correction form keeps the candidate well posed on the few dozen transitions one hour of
 control gives (n (n + m + 1) coefficients under a ridge penalty, against the polynomial
 library's hundreds), and needs none of the starting model's training data.
 
-The in-process runner waits for a candidate at the step after it was started (``wait=True``,
-deterministic); the coordinator process takes it whenever it is done (``wait=False``), so no
-plan waits for a fit.
+The in-process runner waits for a candidate at the step after it was started (``wait_s=None``,
+deterministic); the coordinator process waits at most ``wait_s`` for it there (a fit takes
+milliseconds: the same step as in-process) and otherwise takes it at a later step, so no plan is
+held past its deadline by a fit.
 """
 
 from __future__ import annotations
@@ -61,6 +63,9 @@ class OnlineConfig:
         Fewer transitions to fit on than this: no candidate yet.
     ridge : float
         Ridge penalty (scikit-learn ``alpha``, > 0) on standardised regressors.
+    gate_margin : float
+        Relative improvement on the current model a candidate must show, one step and N steps
+        ahead, in [0, 1): a few held-out steps let a candidate that fits noise win by chance.
     """
 
     refit_every: int = 5
@@ -70,6 +75,7 @@ class OnlineConfig:
     gate_horizon: int = 3
     min_fit_steps: int = 12
     ridge: float = 10.0
+    gate_margin: float = 0.1
 
     def __post_init__(self) -> None:
         where = "online learning"
@@ -89,6 +95,8 @@ class OnlineConfig:
             )
         if not 0.0 < float(self.forgetting) <= 1.0:
             raise ConfigError(f"{where}: forgetting must be in (0, 1], got {self.forgetting!r}")
+        if not 0.0 <= float(self.gate_margin) < 1.0:
+            raise ConfigError(f"{where}: gate_margin must be in [0, 1), got {self.gate_margin!r}")
         if not float(self.ridge) > 0.0 or not np.isfinite(self.ridge):
             raise ConfigError(f"{where}: ridge must be a finite number > 0, got {self.ridge!r}")
 
@@ -208,19 +216,25 @@ def gate_figures(
     return figures
 
 
-def _verdict(figures: dict[str, float]) -> tuple[bool, str]:
+def _verdict(figures: dict[str, float], margin: float) -> tuple[bool, str]:
     c1, cn = figures["candidate_rmse_1_pct"], figures["candidate_rmse_n_pct"]
     k1, kn = figures["current_rmse_1_pct"], figures["current_rmse_n_pct"]
     p1 = figures["persistence_rmse_1_pct"]
+    keep = 1.0 - margin
     if not (np.isfinite(c1) and np.isfinite(cn)):
         return False, "the candidate's predictions are not finite"
-    if not c1 < k1:
-        return False, f"1-step {c1:.3f} % not below the current model's {k1:.3f} %"
-    if not cn < kn:
-        return False, f"N-step {cn:.3f} % not below the current model's {kn:.3f} %"
-    if not c1 < p1:
+    if not c1 < keep * k1:
+        return False, f"1-step {c1:.3f} % not below {keep:g} x the current model's {k1:.3f} %"
+    if not cn < keep * kn:
+        return False, f"N-step {cn:.3f} % not below {keep:g} x the current model's {kn:.3f} %"
+    if not c1 < p1 and k1 < p1:
+        # a current model worse than persistence may be replaced by a better one that is still
+        # worse; a current model better than persistence only by one that stays better
         return False, f"1-step {c1:.3f} % not below persistence's {p1:.3f} %"
-    return True, f"1-step {c1:.3f} < {k1:.3f} %, N-step {cn:.3f} < {kn:.3f} %, persistence {p1:.3f} %"
+    return (
+        True,
+        f"1-step {c1:.3f} < {k1:.3f} %, N-step {cn:.3f} < {kn:.3f} %, persistence {p1:.3f} %",
+    )
 
 
 def fit_correction(
@@ -262,9 +276,9 @@ def fit_correction(
     scaler = StandardScaler().fit(z, sample_weight=weights)
     scale = np.where(scaler.scale_ > 0, scaler.scale_, 1.0)
     ridge_fit = Ridge(alpha=ridge).fit((z - scaler.mean_) / scale, residual, sample_weight=weights)
-    coef = ridge_fit.coef_ / scale  # (n, n + m) on the raw regressors
-    intercept = ridge_fit.intercept_ - coef @ scaler.mean_
     n = x.shape[1]
+    coef = np.reshape(ridge_fit.coef_, (n, -1)) / scale  # (n, n + m) on the raw regressors
+    intercept = np.reshape(ridge_fit.intercept_, (n,)) - coef @ scaler.mean_
     if not (np.all(np.isfinite(coef)) and np.all(np.isfinite(intercept))):
         raise ModelError("online fit: the correction is not finite")
     return CorrectedModel(base, coef[:, :n].copy(), coef[:, n:].copy(), np.asarray(intercept))
@@ -273,8 +287,16 @@ def fit_correction(
 class _CandidateFit(threading.Thread):
     """One candidate fit on a snapshot of the window, in the background."""
 
-    def __init__(self, k: int, base: DynamicsModel, x: np.ndarray, u: np.ndarray,
-                 weights: np.ndarray, ridge: float, fail: BaseException | None) -> None:  # fmt: skip
+    def __init__(
+        self,
+        k: int,
+        base: DynamicsModel,
+        x: np.ndarray,
+        u: np.ndarray,
+        weights: np.ndarray,
+        ridge: float,
+        fail: BaseException | None,
+    ) -> None:
         super().__init__(name=f"online-fit-{k}", daemon=True)
         self.k, self.base, self.x, self.u = k, base, x, u
         self.weights, self.ridge, self.fail = weights, ridge, fail
@@ -303,16 +325,18 @@ class OnlineLearner:
     model : DynamicsModel
         The starting model (version 0).
     config : OnlineConfig
-    wait : bool
-        Take a started candidate at the next step even if that means waiting for its fit
-        (in-process, deterministic); False takes it only once it is done (the process).
+    wait_s : float or None
+        How long the step after a candidate's start waits for its fit (s): None waits until it
+        is done (in-process, deterministic); a number bounds the wait (the process).
     """
 
-    def __init__(self, model: DynamicsModel, config: OnlineConfig, *, wait: bool) -> None:
+    def __init__(self, model: DynamicsModel, config: OnlineConfig, *, wait_s: float | None) -> None:
+        import sklearn.linear_model  # noqa: F401 - now, not in the first fit's time
+
         self.base = model
         self.model: DynamicsModel = model
         self.config = config
-        self.wait = wait
+        self.wait_s = wait_s
         self.version = 0
         self.events: list[ModelEvent] = []
         self._x: deque[np.ndarray] = deque(maxlen=config.window_steps + 1)
@@ -374,10 +398,9 @@ class OnlineLearner:
         fit = self._fit
         if fit is None:
             return None
+        fit.join(self.wait_s)
         if fit.is_alive():
-            if not self.wait:
-                return None
-            fit.join()
+            return None
         self._fit = None
         steps = {"fit_steps": len(fit.u), "gate_steps": self.config.gate_steps,
                  "fit_time_s": fit.fit_time_s, "started_k": fit.k}  # fmt: skip
@@ -386,7 +409,7 @@ class OnlineLearner:
         else:
             gate_x, gate_u = self._gate
             figures = gate_figures(fit.model, self.model, gate_x, gate_u, self.config.gate_horizon)
-            accepted, reason = _verdict(figures)
+            accepted, reason = _verdict(figures, float(self.config.gate_margin))
             if accepted:
                 self.model = fit.model
                 self.version += 1

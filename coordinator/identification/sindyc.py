@@ -64,7 +64,7 @@ import scipy.sparse as sp
 from rampnet.common.checks import config_integer, config_nonnegative, config_positive
 from rampnet.common.errors import ConfigError, ModelError
 from rampnet.coordinator.identification._threads import blas_limit
-from rampnet.coordinator.identification.dataset import Dataset, Trajectory
+from rampnet.coordinator.identification.dataset import Dataset, Trajectory, check_sample_weight
 from rampnet.coordinator.identification.library import PolynomialTerms, feature_name, sort_powers
 from rampnet.coordinator.identification.topology import Topology
 
@@ -384,16 +384,27 @@ def _to_raw(
 
 
 def _regress(
-    z: np.ndarray, y: np.ndarray, config: SINDYcConfig, is_input: np.ndarray
+    z: np.ndarray,
+    y: np.ndarray,
+    config: SINDYcConfig,
+    is_input: np.ndarray,
+    sample_weight: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """One STLSQ regression of y (K, r) on the library over z (K, d): (coef (r, F), powers)."""
+    """One STLSQ regression of y (K, r) on the library over z (K, d): (coef (r, F), powers).
+
+    ``sample_weight`` (K,) goes to STLSQ's ``fit`` (rows scaled by its square root); None fits
+    unweighted, exactly as before the option existed.
+    """
     mean = z.mean(axis=0) if config.center else np.zeros(z.shape[1])
     weight = np.where(is_input, 1.0, config.x_scale)
     transformed = config.center or config.x_scale != 1.0
     theta, powers = _library((z - mean) * weight, config, is_input)
     optimizer = _optimizer(config)
     with _seeded(config.ensemble_seed):
-        optimizer.fit(theta, y)
+        if sample_weight is None:
+            optimizer.fit(theta, y)
+        else:
+            optimizer.fit(theta, y, sample_weight=sample_weight)
     coefficients = np.asarray(optimizer.coef_, dtype=np.float64).reshape(y.shape[1], -1)
     if transformed:
         coefficients = _to_raw(coefficients, powers, mean, weight)
@@ -403,12 +414,13 @@ def _regress(
 def _fit_full(
     samples: list[tuple[np.ndarray, np.ndarray, np.ndarray]],
     config: SINDYcConfig,
+    sample_weight: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray, int]:
     z = np.concatenate([np.hstack([s[0], s[1]]) for s in samples])  # rows already paired
     y = np.concatenate([s[2] for s in samples])
     n = y.shape[1]
     is_input = np.arange(z.shape[1]) >= n
-    coefficients, powers = _regress(z, y, config, is_input)
+    coefficients, powers = _regress(z, y, config, is_input, sample_weight)
     return coefficients, powers, powers.shape[0] * coefficients.shape[0]
 
 
@@ -416,6 +428,7 @@ def _fit_local(
     samples: list[tuple[np.ndarray, np.ndarray, np.ndarray]],
     config: SINDYcConfig,
     neighbourhood: Any,
+    sample_weight: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray, int]:
     z = np.concatenate([np.hstack([s[0], s[1]]) for s in samples])  # rows already paired
     y = np.concatenate([s[2] for s in samples])
@@ -425,7 +438,9 @@ def _fit_local(
     candidates = 0
     for i in range(n):
         variables = neighbourhood.variables(i)
-        coef, local = _regress(z[:, variables], y[:, i : i + 1], config, variables >= n)
+        coef, local = _regress(
+            z[:, variables], y[:, i : i + 1], config, variables >= n, sample_weight
+        )
         full = np.zeros((local.shape[0], d), dtype=np.int64)
         full[:, variables] = local
         rows.append((full, coef.ravel()))
@@ -447,6 +462,15 @@ def _fit_local(
         cols = rank[[union[row.tobytes()] for row in full]]
         coefficients[i, cols] = coef
     return coefficients, powers[order], candidates
+
+
+def _weight_summary(weights: np.ndarray) -> dict[str, float]:
+    """JSON-ready min, max and mean of per-sample weights (for ``fit_info``)."""
+    return {
+        "min": float(weights.min()),
+        "max": float(weights.max()),
+        "mean": float(weights.mean()),
+    }
 
 
 @dataclass(frozen=True, eq=False)
@@ -548,6 +572,7 @@ class SINDYcModel:
         topology: Topology | None = None,
         *,
         blas_threads: int | None = 1,
+        sample_weight: np.ndarray | Sequence[float] | None = None,
     ) -> SINDYcModel:
         """Fit on every trajectory of ``dataset`` (each one kept separate).
 
@@ -561,32 +586,49 @@ class SINDYcModel:
             BLAS threads during the fit (threadpoolctl); None leaves the library default. The
             regressions are small, and multi-threaded OpenBLAS on a busy machine can be
             hundreds of times slower than one thread.
+        sample_weight : array_like of shape (dataset.n_pairs,), optional
+            A weight (dimensionless, >= 0) per transition, in the order the fit stacks them
+            (trajectory by trajectory; :meth:`Dataset.sample_weights` spreads per-trajectory
+            weights): passed to STLSQ's ``fit`` (every regression, the local library's
+            included), which scales each row of the library and the target by the weight's
+            square root, i.e. weighted least squares inside every STLSQ iteration. The ridge and
+            the threshold are not rescaled: weights of mean 1 keep them acting as on an
+            unweighted fit. None (default): unweighted, the fit as before the option existed.
 
         Returns
         -------
         SINDYcModel
+            With ``fit_info["sample_weight"]`` (min, max, mean of the weights) when weighted.
 
         Raises
         ------
         ConfigError
             If the local library is asked for without a topology.
+        DatasetError
+            If ``sample_weight`` has another shape, a negative or non-finite entry, or is all
+            zero.
         """
         config = config or SINDYcConfig()
         if not isinstance(dataset, Dataset):
             dataset = Dataset(tuple(dataset))
+        weights = (
+            None
+            if sample_weight is None
+            else check_sample_weight("SINDYcModel.fit", sample_weight, dataset.n_pairs)
+        )
         started = time.perf_counter()
         samples = [_samples(t, config) for t in dataset]
         with warnings.catch_warnings(record=True) as caught, blas_limit(blas_threads):
             warnings.simplefilter("always")
             if config.library == "full":
-                coefficients, powers, candidates = _fit_full(samples, config)
+                coefficients, powers, candidates = _fit_full(samples, config, weights)
             else:
                 if topology is None:
                     raise ConfigError("library='local' needs a Topology (the network graph)")
                 hood = topology.neighbourhood(
                     config.neighbourhood, dataset.station_ids, dataset.meter_ids
                 )
-                coefficients, powers, candidates = _fit_local(samples, config, hood)
+                coefficients, powers, candidates = _fit_local(samples, config, hood, weights)
         elapsed = time.perf_counter() - started
         messages = sorted({str(w.message) for w in caught})
         info = {
@@ -599,6 +641,8 @@ class SINDYcModel:
             "fit_time_s": elapsed,
             "warnings": messages,
         }
+        if weights is not None:
+            info["sample_weight"] = _weight_summary(weights)
         return cls(
             station_ids=dataset.station_ids,
             meter_ids=dataset.meter_ids,

@@ -19,7 +19,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from rampnet.common.errors import MeasurementError, RateOutOfRangeError
+from rampnet.common.errors import MeasurementError, ModelError, RateOutOfRangeError
 from rampnet.coordinator.model import DynamicsModel
 from rampnet.coordinator.mpc import SQPMPC, LinearMPC, MPCConfig
 from rampnet.coordinator.mpc.augment import OffsetFreeModel, RampQueueModel
@@ -102,8 +102,39 @@ class Planner:
 
     def __init__(self, model: DynamicsModel, config: MPCConfig, *, linear: bool) -> None:
         self.config = config
+        self.linear = linear
         self.n = len(model.station_ids)
         self.m = len(model.meter_ids)
+        self._build(model)
+        self._demand: np.ndarray | None = None
+        self._last_state: np.ndarray | None = None
+        self._bias = np.zeros(self.n)
+
+    @property
+    def model(self) -> DynamicsModel:
+        """The occupancy model the plans are made on."""
+        return self._model
+
+    @property
+    def feeds_served_flow(self) -> bool:
+        """Whether the occupancy model is fed the served flows (the ramp-queue formulation with
+        its cap) rather than the rates: what a model learnt in the loop must be fitted on."""
+        return self._queues is not None and self._queues.cap
+
+    def replace_model(self, model: DynamicsModel) -> None:
+        """Plan with ``model`` from the next step on (same stations and meters), keeping the
+        demand and disturbance estimates; the next solve starts cold."""
+        if tuple(model.station_ids) != tuple(self._model.station_ids) or tuple(
+            model.meter_ids
+        ) != tuple(self._model.meter_ids):
+            raise ModelError("a replacement model must have the same stations and meters")
+        self._build(model)
+        if self._queues is not None and self._demand is not None:
+            self._queues.set_demand(self._demand)
+
+    def _build(self, model: DynamicsModel) -> None:
+        config, linear = self.config, self.linear
+        self._model = model
         inner: DynamicsModel = model
         self._queues: RampQueueModel | None = None
         if config.ramp_queues:
@@ -116,9 +147,6 @@ class Planner:
         if config.offset_free:
             self._offset = OffsetFreeModel(inner, self.n)
         self.mpc = make_mpc(self._offset or inner, config, linear=linear)
-        self._demand: np.ndarray | None = None
-        self._last_state: np.ndarray | None = None
-        self._bias = np.zeros(self.n)
 
     @property
     def demand_veh_h(self) -> np.ndarray | None:

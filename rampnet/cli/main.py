@@ -20,6 +20,7 @@ from rampnet.cli.launch import add_distributed_commands
 from rampnet.common.errors import ConfigError, RampnetError
 from rampnet.coordinator.identification.dataset import INPUT_KINDS
 from rampnet.coordinator.presets import DEFAULT_PRESET
+from rampnet.train.learn import LEARN_HELP, add_learn_arguments
 from rampnet.train.marl import TRAIN_HELP, add_train_arguments
 from rampnet.train.recipe import RECIPE_HELP, add_recipe_arguments
 
@@ -117,7 +118,7 @@ def _cmd_compare(args: argparse.Namespace) -> int:
         executor=ExecutorSpec.parse(args.executor), dither_veh_h=args.dither,
         train_seeds=args.train_seeds, train_dither_veh_h=args.train_dither,
         train_input=args.train_input, progress=not args.no_progress, resume=args.resume,
-        allow_rejected=args.allow_rejected,
+        allow_rejected=args.allow_rejected, allow_seed_overlap=args.allow_seed_overlap,
     )  # fmt: skip
     print("\n".join(summary_lines(output.summary)))
     print(f"\nresults written to {output.out} (wall time {output.wall_s:.1f} s)")
@@ -137,7 +138,16 @@ def _cv_or_number(text: str) -> str | float:
 
 def _cmd_identify(args: argparse.Namespace) -> int:
     from rampnet.coordinator.identification.identify import identify
+    from rampnet.report.lineage import lineage_text, read_lineage
 
+    if args.lineage is not None:
+        lineage = read_lineage(args.lineage)
+        print(lineage_text(lineage) if lineage else f"{args.lineage}: no lineage recorded (a "
+              "model identified once, not learned in rounds by rampnet learn)")  # fmt: skip
+        if not (args.data or args.out):
+            return 0
+    if not args.data or not args.out:
+        raise ConfigError("identify needs --data and --out (or --lineage MODEL alone)")
     result = identify(
         [Path(p) for p in args.data],
         Path(args.out),
@@ -148,6 +158,9 @@ def _cmd_identify(args: argparse.Namespace) -> int:
         scenario=args.scenario,
     )
     print(result.summary())
+    produced = read_lineage(result.model_path)
+    if produced:
+        print(lineage_text(produced))
     if result.accepted:
         print(f"model written to {result.model_path} (validation: {result.report_path})")
         return 0
@@ -162,6 +175,12 @@ def _cmd_train(args: argparse.Namespace) -> int:
     from rampnet.train.marl import train
 
     return train(args)
+
+
+def _cmd_learn(args: argparse.Namespace) -> int:
+    from rampnet.train.learn import learn_command
+
+    return learn_command(args, scenario_from_args(args))
 
 
 def _cmd_recipe(args: argparse.Namespace) -> int:
@@ -307,6 +326,13 @@ def build_parser() -> argparse.ArgumentParser:
         help="run an MPC on a model its validation rejected (recorded in runs.json); without "
         "it such a model is refused before any run",
     )
+    p.add_argument(
+        "--allow-seed-overlap",
+        action="store_true",
+        help="run an MPC on evaluation seeds its model file was fitted or validated on (the "
+        "fit, held-out and lineage seeds of its provenance; recorded in runs.json); without it "
+        "such seeds are refused before any run",
+    )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument(
         "--resume",
@@ -320,14 +346,20 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--data",
         nargs="+",
-        required=True,
-        help="rampnet compare results folders or trajectory .npz files",
+        help="rampnet compare results folders or trajectory .npz files (required unless "
+        "--lineage is given alone)",
     )
     p.add_argument(
         "--out",
-        required=True,
         help="model JSON to write if validation accepts the model; a rejected one goes beside "
-        "it as NAME.rejected.json",
+        "it as NAME.rejected.json (required with --data)",
+    )
+    p.add_argument(
+        "--lineage",
+        metavar="MODEL",
+        help="print the lineage a model file records (the rampnet learn rounds its data came "
+        "from) and, without --data, stop there (default: print only the lineage of the model "
+        "identified, if it has one)",
     )
     p.add_argument(
         "--kind",
@@ -366,6 +398,21 @@ def build_parser() -> argparse.ArgumentParser:
     p = command("train", TRAIN_HELP)
     add_train_arguments(p)
     p.set_defaults(func=_cmd_train)
+
+    p = command("learn", LEARN_HELP)
+    p.add_argument("--scenario", required=True, help=SCENARIO_HELP)
+    p.add_argument(
+        "--duration",
+        type=positive_seconds,
+        help="analysis window of every run (s; default: the scenario's)",
+    )
+    p.add_argument(
+        "--burn-in",
+        type=positive_seconds,
+        help="burn-in before the analysis window (s; default: the scenario's)",
+    )
+    add_learn_arguments(p)
+    p.set_defaults(func=_cmd_learn)
 
     p = command("recipe", RECIPE_HELP)
     add_recipe_arguments(p)

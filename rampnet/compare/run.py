@@ -16,7 +16,7 @@ from rampnet.common.errors import ConfigError, ModelError, SimulationError
 from rampnet.common.scenario import Scenario
 from rampnet.compare.executors import Executor, ExecutorSpec, Task, open_executor
 from rampnet.control.episode import EpisodeResult, run_episode
-from rampnet.control.preflight import ModelVerdict, preflight
+from rampnet.control.preflight import ModelVerdict, preflight, seed_overlap
 from rampnet.control.specs import MPC_KINDS, ControllerSpec
 from rampnet.coordinator.identification.dataset import INPUT_KINDS
 from rampnet.results.folder import save_run_trajectory, write_results
@@ -209,6 +209,7 @@ def run_comparison(
     progress: bool = True,
     resume: bool = False,
     allow_rejected: bool = False,
+    allow_seed_overlap: bool = False,
 ) -> CompareOutput:
     """Run each controller on each seed and write the result files into ``out``.
 
@@ -260,6 +261,11 @@ def run_comparison(
     allow_rejected : bool
         Run an MPC on a model its validation rejected (recorded in ``runs.json`` under
         ``allow_rejected`` and, per controller, ``model_validation``).
+    allow_seed_overlap : bool
+        Run an MPC whose model file was fitted or validated on one of ``seeds`` (its provenance's
+        fit, held-out or lineage seeds; :func:`rampnet.control.preflight.seed_overlap`), recorded
+        in ``runs.json`` under ``allow_seed_overlap`` and, per controller, ``seed_overlap``
+        (model file and the shared seeds).
 
     Raises
     ------
@@ -267,8 +273,10 @@ def run_comparison(
         If the scenario does not fit its network or a controller does not fit the scenario
         (:func:`rampnet.control.preflight.preflight`, before ``out`` is created), ``train_input`` is
         not ``"rate"`` or ``"served"`` (before ``out`` is created), the executor is
-        unknown or Ray is asked for and not installed (before ``out`` is created), or a model was
-        rejected by its validation without ``allow_rejected`` (ModelError).
+        unknown or Ray is asked for and not installed (before ``out`` is created), a model file
+        was fitted or validated on an evaluation seed without ``allow_seed_overlap`` (before
+        ``out`` is created), or a model was rejected by its validation without
+        ``allow_rejected`` (ModelError).
     RunsFailedError
         If every run failed, or a training run did (one line per failed run); a folder this
         call created is removed again unless a run finished in it.
@@ -278,6 +286,7 @@ def run_comparison(
             f"train_input must be one of {', '.join(map(repr, INPUT_KINDS))}, got {train_input!r}"
         )
     verdicts = preflight(scenario, controllers, allow_rejected=allow_rejected)
+    overlaps = seed_overlap(controllers, seeds, allow_seed_overlap=allow_seed_overlap)
     spec = executor if isinstance(executor, ExecutorSpec) else ExecutorSpec.parse(executor)
     started = time.perf_counter()
     with open_executor(spec, jobs) as pool:
@@ -313,6 +322,8 @@ def run_comparison(
         "models": {c.label: str(c.model_path) for c in controllers if c.is_mpc},
         "allow_rejected": allow_rejected,
         "model_validation": {label: v.to_dict() for label, v in verdicts.items()},
+        "allow_seed_overlap": allow_seed_overlap,
+        "seed_overlap": {label: o.to_dict() for label, o in overlaps.items()},
         "identification": identification,
         "seeds": list(seeds),
         "executor": executor_label,

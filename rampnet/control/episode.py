@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import time
 from dataclasses import InitVar, dataclass, field
@@ -149,8 +150,13 @@ def run_episode(
 
             steps = tqdm(steps, desc=f"{controller.label} seed {seed}", unit="step", leave=False)
         for k in steps:
-            acting = step_controller if burn_in_controller is None or k >= 0 else burn_in_controller
-            decision = acting.decide(measurement)
+            if burn_in_controller is None or k >= 0:
+                decision = step_controller.decide(measurement)
+            else:
+                seen = step_controller.observe(measurement)
+                decision = burn_in_controller.decide(measurement)
+                if seen:
+                    decision = dataclasses.replace(decision, solver={**decision.solver, **seen})
             rates = decision.rates_veh_h.copy()
             notes += [(k, meter, note) for meter, note in decision.notes]
             sources.append(decision.sources)

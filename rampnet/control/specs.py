@@ -56,6 +56,7 @@ from rampnet.control.step_controllers import (
     StepController,
 )
 from rampnet.coordinator.config import CoordinatorConfig, ModelKind
+from rampnet.coordinator.identification.online import OnlineConfig
 from rampnet.coordinator.mpc import MPCConfig
 
 if TYPE_CHECKING:
@@ -102,6 +103,10 @@ class ControllerSpec:
         (:data:`rampnet.coordinator.presets.DEFAULT_PRESET`).
     settings_path : Path or None
         TOML file of a network law: HERO's parameters or METALINE's gains (None: defaults).
+    online : OnlineConfig or None
+        An MPC that keeps learning in the loop (``+learn``, or ``+learn:SETTINGS.toml`` with the
+        fields of :class:`rampnet.coordinator.identification.online.OnlineConfig`); None: its
+        model stays as loaded.
     """
 
     label: str
@@ -112,6 +117,7 @@ class ControllerSpec:
     mpc_config: MPCConfig | None = None
     mpc_preset: str | None = None
     settings_path: Path | None = None
+    online: OnlineConfig | None = None
 
     @property
     def preset(self) -> str:
@@ -154,8 +160,11 @@ class ControllerSpec:
     @classmethod
     def parse(cls, text: str) -> ControllerSpec:
         label = text.strip()
-        body, override = (label[:-2], True) if label.endswith("+q") else (label, False)
+        body, online = _learn_suffix(label)
+        body, override = (body[:-2], True) if body.endswith("+q") else (body, False)
         name, _, arg = body.partition(":")
+        if online is not None and name.partition("@")[0] not in MPC_KINDS:
+            raise ConfigError(f"controller {label!r}: only an MPC takes '+learn'")
         if name.partition("@")[0] in MPC_KINDS:
             from rampnet.coordinator.presets import PRESETS
 
@@ -169,8 +178,13 @@ class ControllerSpec:
             model = Path(arg) if arg else None
             if model is not None and not model.is_file():
                 raise ConfigError(f"controller {label!r}: model file {arg!r} does not exist")
+            if online is not None and model is None:
+                raise ConfigError(
+                    f"controller {label!r}: '+learn' starts from a model file "
+                    f"('{name}:model.json+learn'); without one, `rampnet learn` makes one"
+                )
             return cls(label=label, law=name, queue_override=override, model_path=model,
-                       mpc_preset=preset if at else None)  # fmt: skip
+                       mpc_preset=preset if at else None, online=online)  # fmt: skip
         if name == _POLICY:
             if override or not (arg and (Path(arg).is_file() or Path(arg).is_dir())):
                 raise ConfigError(f"controller {label!r}: needs an existing policy, "
@@ -354,7 +368,8 @@ class ControllerSpec:
         config = self.mpc_config or self.default_mpc_config(
             scenario, station_targets_pct=targets, saved=saved
         )
-        return MPCController(scenario, saved.model, fallback, config, linear=self.law == "dmd-mpc")
+        return MPCController(scenario, saved.model, fallback, config, linear=self.law == "dmd-mpc",
+                             online=self.online)  # fmt: skip
 
     def network_planner(self, scenario: Scenario) -> HeroPlanner | MetalinePlanner:
         """A fresh planner of this network law for ``scenario``, as the coordinator runs it.
@@ -484,6 +499,25 @@ def coordinator_planner(
         settings_path=config.law_settings,
     )
     return spec.network_planner(scenario)
+
+
+def _learn_suffix(label: str) -> tuple[str, OnlineConfig | None]:
+    """Split ``+learn`` or ``+learn:SETTINGS.toml`` off the end of a spec."""
+    head, sep, tail = label.rpartition("+learn")
+    if not sep or (tail and not tail.startswith(":")):
+        return label, None
+    if not tail:
+        return head, OnlineConfig()
+    path = Path(tail[1:])
+    if not path.is_file():
+        raise ConfigError(
+            f"controller {label!r}: online learning settings {str(path)!r} do not exist"
+        )
+    try:
+        fields = tomllib.loads(path.read_text())
+        return head, OnlineConfig(**fields)
+    except (tomllib.TOMLDecodeError, TypeError) as exc:
+        raise ConfigError(f"controller {label!r}: {path}: {exc}") from None
 
 
 def parse_controllers(text: str) -> list[ControllerSpec]:

@@ -24,6 +24,7 @@ from rampnet.agents.queue_override import QueueControl
 from rampnet.common.errors import ConfigError
 from rampnet.common.scenario import Scenario
 from rampnet.control.network_laws import HeroPlanner, MetalinePlanner
+from rampnet.coordinator.identification.online import OnlineConfig, OnlineLearner
 from rampnet.coordinator.model import DynamicsModel
 from rampnet.coordinator.mpc import MPCConfig
 from rampnet.coordinator.mpc.planning import Planner, RampReadings
@@ -77,6 +78,12 @@ class StepController(abc.ABC):
     @abc.abstractmethod
     def decide(self, measurement: IntervalMeasurement) -> StepDecision: ...
 
+    def observe(self, measurement: IntervalMeasurement) -> dict[str, object]:
+        """See a measurement whose next rates another controller sets (the burn-in under
+        ``[control] burn_in = "alinea"``); a controller that learns records it, others ignore
+        it. Returns what goes into that step's solver record (nothing here)."""
+        return {}
+
 
 class LocalLawsController(StepController):
     """One local law per meter, each reading its own station and ramp (the laws stepped by
@@ -114,6 +121,10 @@ class MPCController(StepController):
     config : MPCConfig
     linear : bool
         Use the one-QP :class:`~rampnet.coordinator.mpc.LinearMPC` (DMD-MPC) instead of the SQP.
+    online : OnlineConfig, optional
+        Keep learning in the loop (:mod:`rampnet.coordinator.identification.online`): each
+        step's solver record says which model version planned (``model_version``) and carries
+        the gate's verdict on a candidate (``model_event``) at the step it was judged.
     """
 
     def __init__(
@@ -124,6 +135,7 @@ class MPCController(StepController):
         config: MPCConfig,
         *,
         linear: bool = False,
+        online: OnlineConfig | None = None,
     ) -> None:
         if tuple(model.station_ids) != scenario.station_ids:
             raise ConfigError(
@@ -138,16 +150,42 @@ class MPCController(StepController):
         self.scenario = scenario
         self.fallback = fallback
         self.planner = Planner(model, config, linear=linear)
+        self.learner = None if online is None else OnlineLearner(model, online, wait_s=None)
 
     def decide(self, measurement: IntervalMeasurement) -> StepDecision:
         local = self.fallback.decide(measurement)
         ramps = RampReadings(measurement.ramp_queue_veh, measurement.served_veh_h)
+        learning = self._learn(measurement)
         outcome = self.planner.plan(measurement.occupancy_pct, measurement.rate_veh_h, ramps)
+        solver = {**outcome.solver, **learning}
+        if self.learner is not None:
+            self.learner.start_if_due(measurement.k)
         if outcome.rates_veh_h is None:
-            return StepDecision(local.rates_veh_h, local.sources, local.notes, outcome.solver)
-        return StepDecision(
-            outcome.rates_veh_h, ("mpc",) * len(local.sources), local.notes, outcome.solver
-        )
+            return StepDecision(local.rates_veh_h, local.sources, local.notes, solver)
+        return StepDecision(outcome.rates_veh_h, ("mpc",) * len(local.sources), local.notes, solver)
+
+    def observe(self, measurement: IntervalMeasurement) -> dict[str, object]:
+        """Record a burn-in measurement for the learner (the MPC does not plan on it)."""
+        if self.learner is None:
+            return {}
+        record = self._learn(measurement)
+        self.learner.start_if_due(measurement.k)
+        return record
+
+    def _learn(self, measurement: IntervalMeasurement) -> dict[str, object]:
+        """Record the step for the learner and take its candidate; the solver record's part."""
+        if self.learner is None:
+            return {}
+        served = self.planner.feeds_served_flow
+        u_into = measurement.served_veh_h if served else measurement.rate_veh_h
+        self.learner.observe(measurement.k, measurement.occupancy_pct, u_into)
+        event = self.learner.take(measurement.k)
+        if event is not None and event.accepted:
+            self.planner.replace_model(self.learner.model)
+        record: dict[str, object] = {"model_version": self.learner.version}
+        if event is not None:
+            record["model_event"] = event.to_dict()
+        return record
 
 
 def _meter_notes(scenario: Scenario, notes: tuple[str | None, ...]) -> tuple[tuple[str, str], ...]:

@@ -224,6 +224,7 @@ def _coordinator_config(config: LaunchConfig) -> CoordinatorConfig:
         bridge_grace_s=config.bridge_grace_s,
         mpc=spec.mpc_config,
         mpc_preset=spec.preset,  # type: ignore[arg-type]
+        online=spec.online,
     )
 
 

@@ -20,6 +20,7 @@ from rampnet.common.errors import SimulationError
 from rampnet.common.scenario import Scenario
 from rampnet.common.wire.protocol import PLAN_SOURCES, SOURCES
 from rampnet.control.episode import EpisodeResult
+from rampnet.coordinator.process import MODEL_EVENTS_FILE
 from rampnet.launch.child_configs import CONFIG_DIR, read_run_targets
 from rampnet.launch.children import Children
 from rampnet.launch.config import LaunchConfig
@@ -54,9 +55,15 @@ def _solver_rows(path: Path) -> dict[int, dict[str, object]]:
             for name in ("solve_time_s", "objective"):
                 if row.get(name):
                     info[name] = float(row[name])
-            if row.get("iterations"):
-                info["iterations"] = int(float(row["iterations"]))
+            for name in ("iterations", "model_version"):
+                if row.get(name):
+                    info[name] = int(float(row[name]))
             rows[int(row["k"])] = info  # a restarted coordinator's later row wins
+    events = path.with_name(MODEL_EVENTS_FILE)
+    if events.is_file():  # the online learner's verdicts, at the step each was judged
+        for line in events.read_text(encoding="utf-8").splitlines():
+            event = json.loads(line)
+            rows.setdefault(int(event["k"]), {})["model_event"] = event
     return rows
 
 

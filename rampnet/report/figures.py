@@ -1,5 +1,7 @@
 """The report's figures, drawn from the folder's time series with the scenario and the model
-files of its runs (so an older folder gets the current views too)."""
+files of its runs (so an older folder gets the current views too), and for a folder with an MPC
+the closed-loop diagnosis of its model (:mod:`rampnet.results.diagnosis`): a table per MPC and
+one figure."""
 
 from __future__ import annotations
 
@@ -11,11 +13,24 @@ import pandas as pd
 
 from rampnet.common.errors import RampnetError
 from rampnet.plots import CAPTIONS, PlotContext, critical_from_model, plot_context, write_plots
-from rampnet.report.blocks import Block, Heading, Image, Text
+from rampnet.plots.prediction import prediction_errors_plot
+from rampnet.plots.style import save
+from rampnet.report.blocks import Block, Heading, Image, Table, Text, cell
+from rampnet.results.diagnosis import ALL_STATIONS, Diagnosis, diagnose_folder, mpc_controllers
 
-__all__ = ["TIMESERIES", "figure_sections", "model_path"]
+__all__ = [
+    "DIAGNOSIS_FIGURE",
+    "DIAGNOSIS_HEADING",
+    "TIMESERIES",
+    "diagnosis_sections",
+    "figure_sections",
+    "model_path",
+]
 
 TIMESERIES = "timeseries.parquet"
+#: Heading of the diagnosis section, and the file of its figure (in the report's figures/).
+DIAGNOSIS_HEADING = "Model predictions along the MPC's own runs"
+DIAGNOSIS_FIGURE = "prediction_errors.png"
 #: The copy of the model file a distributed run's coordinator used.
 _LAUNCH_MODEL = Path("coordinator") / "model.json"
 
@@ -90,4 +105,84 @@ def figure_sections(folder: Path, runs: dict[str, Any] | None, ts: pd.DataFrame 
         blocks.append(Text("This time series records no ramp time per step (an older rampnet "
                            "wrote it): the TTS figure shows the network only."))  # fmt: skip
     blocks += [Image(written[name], caption) for name, caption in CAPTIONS.items()]
+    return blocks
+
+
+def _diagnosis_table(diagnosis: Diagnosis, controller: str) -> Table:
+    """One MPC's errors: a row per model version and station (the pooled row last)."""
+    errors = diagnosis.errors[diagnosis.errors["controller"] == controller]
+    n = diagnosis.horizons[controller]
+    rows = [
+        [
+            e.model_version,
+            e.predicted_by,
+            e.n_1step,
+            cell(e.rmse_model_1step_pct, 2),
+            cell(e.rmse_persistence_1step_pct, 2),
+            e.better_1step,
+            e.n_Nstep,
+            cell(e.rmse_model_Nstep_pct, 2),
+            cell(e.rmse_persistence_Nstep_pct, 2),
+            e.better_Nstep,
+        ]
+        for e in errors.itertuples()
+    ]
+    columns = ["model version", "predicted by", "1-step: steps", "model 1-step RMSE (%)",
+               "persistence 1-step RMSE (%)", "better 1-step", f"{n}-step: steps",
+               f"model {n}-step RMSE (%)", f"persistence {n}-step RMSE (%)",
+               f"better {n}-step"]  # fmt: skip
+    frame = pd.DataFrame(rows, columns=columns, index=pd.Index(errors["station"], name="station"))
+    return Table(frame.astype(str))
+
+
+def diagnosis_sections(
+    folder: Path, runs: dict[str, Any] | None, ts: pd.DataFrame | None, figures: Path
+) -> list[Block]:
+    """The closed-loop diagnosis of the folder's MPC controllers (none without one).
+
+    Per MPC, per model version and station, the 1-step and N-step RMSE (%) of the model's
+    predictions along the MPC's own run and of persistence's, and which is better
+    (:func:`rampnet.results.diagnosis.diagnose_folder`), as a table; one figure of them all,
+    drawn into ``figures``.
+
+    Parameters
+    ----------
+    folder : Path
+        The results folder (for the model files its ``runs.json`` names).
+    runs : dict or None
+        Its ``runs.json``; None: no section.
+    ts : DataFrame or None
+        Its ``timeseries.parquet``; None: no section.
+    figures : Path
+        Folder for the PNG file.
+    """
+    if ts is None or runs is None or not mpc_controllers(runs, ts):
+        return []
+    blocks: list[Block] = [
+        Heading(2, DIAGNOSIS_HEADING),
+        Text(
+            "How well each MPC's model predicted the occupancy along the MPC's own run "
+            "(analysis window, every seed pooled): the model of the run's model file applied "
+            "to the recorded occupancies x(k) and inputs u(k) (the input it was identified on: "
+            "applied rates or served flows), one step ahead and rolled out N steps (N the "
+            "MPC's horizon), against persistence, which predicts x(k) by x(k−1) and x(k−N). "
+            "RMSE over the same steps for both (occupancy %); 'better' is the smaller. Rows by "
+            "the model version that planned the predicted step; a version without a model "
+            "file is judged on the plan's own recorded predictions ('predicted by: plan')."
+        ),
+    ]
+    try:
+        diagnosis = diagnose_folder(folder, ts=ts, runs=runs)
+    except RampnetError as exc:
+        return [*blocks, Text(f"Not computed: {exc}")]
+    for controller, n in diagnosis.horizons.items():
+        blocks += [Heading(3, f"{controller} (N = {n})"), _diagnosis_table(diagnosis, controller)]
+    if ALL_STATIONS in set(diagnosis.errors["station"]):
+        blocks.append(Text(f"The row '{ALL_STATIONS}' pools every station's errors."))
+    blocks += [Text(f"Note: {note}.") for note in diagnosis.notes]
+    if not diagnosis.errors.empty:
+        path = save(prediction_errors_plot(diagnosis.errors), figures / DIAGNOSIS_FIGURE)
+        blocks.append(Image(path, "Prediction error (RMSE, occupancy %) of each MPC's model "
+                                  "along its own run, 1 and N steps ahead, against persistence "
+                                  "(hatched), per station"))  # fmt: skip
     return blocks

@@ -5,7 +5,8 @@ figures (:mod:`rampnet.report.verdict`), the ramps' side (final backlog, mean ra
 study's three tables and the network totals as mean ± std over seeds
 (:mod:`rampnet.results.tables`), with the study's published figures beside ours when the scenario is
 ``glendale`` (:mod:`rampnet.results.study_figures`), the figures drawn from the time series
-(:mod:`rampnet.report.figures`), for a launch folder the distributed run's sections
+(:mod:`rampnet.report.figures`), for a folder with an MPC the closed-loop diagnosis of its
+model (:mod:`rampnet.results.diagnosis`), for a launch folder the distributed run's sections
 (:mod:`rampnet.report.launch_sections`), the settings of ``runs.json``, the identified models of
 ``models/`` and the software versions the run recorded. Paths are shown relative to the results
 folder.
@@ -32,8 +33,9 @@ from rampnet.report.blocks import (
     key_values,
     markdown_page,
 )
-from rampnet.report.figures import TIMESERIES, figure_sections
+from rampnet.report.figures import TIMESERIES, diagnosis_sections, figure_sections
 from rampnet.report.launch_sections import is_launch_folder, launch_sections
+from rampnet.report.lineage import runs_lineage_blocks
 from rampnet.report.verdict import verdict
 from rampnet.results import study_figures as study
 from rampnet.results.frames import METER_COLUMNS, STATION_COLUMNS, SUMMARY_COLUMNS
@@ -373,9 +375,11 @@ def _document(folder: _Folder, out: Path) -> tuple[str, list[Block]]:
         *_intro(folder, show_study),
         *_result_tables(folder, show_study),
         *figure_sections(folder.path, folder.runs, folder.timeseries, figures),
+        *diagnosis_sections(folder.path, folder.runs, folder.timeseries, figures),
         *launch,
         *(_settings(folder.path, folder.runs) if folder.runs is not None else []),
         *_models(folder.path),
+        *runs_lineage_blocks(folder.path, folder.runs),
         *_versions(folder.runs),
     ]
     return title, blocks

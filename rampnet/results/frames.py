@@ -101,6 +101,7 @@ def _solver_columns(result: EpisodeResult, j: int) -> dict[str, object]:
         "mpc_status": str(info.get("status", "")),
         "mpc_solve_ms": 1e3 * _number(info.get("solve_time_s")),
         "mpc_iterations": _number(info.get("iterations")),
+        "model_version": _number(info.get("model_version")),
     }
 
 

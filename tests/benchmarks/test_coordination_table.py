@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import importlib.util
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -10,6 +12,7 @@ import pandas as pd
 import pytest
 from scipy import stats
 
+from rampnet.common.errors import ConfigError
 from tests.markdown import markdown_rows
 
 _PATH = Path(__file__).resolve().parents[2] / "benchmarks" / "coordination_table.py"
@@ -69,3 +72,48 @@ def test_table_pairs_by_seed_and_reads_the_ramp_side() -> None:
     with pytest.raises(ValueError, match="reference"):
         partial = summary[(summary.controller != "alinea") | (summary.seed < 3)]
         table.coordination_table(partial, ramps, "alinea", "none")
+
+
+def _folder(path: Path, rows: list[dict]) -> Path:
+    """A results folder with just what :func:`read_folders` reads: summary and time series."""
+    path.mkdir(parents=True)
+    summary = pd.DataFrame(rows)
+    summary.to_csv(path / "summary.csv", index=False)
+    series = pd.DataFrame(
+        [{"controller": r["controller"], "seed": r["seed"], "k": 0, "element": "meter",
+          "id": "M1", "queue_veh": 1.0, "backlog_veh": 0.0} for r in rows]
+    )  # fmt: skip
+    series.to_parquet(path / "timeseries.parquet", index=False)
+    return path
+
+
+def test_a_controller_split_over_folders_is_read_whole(tmp_path: Path) -> None:
+    first = _folder(tmp_path / "a", _summary("alinea", [100.0, 110.0, 120.0], 5100.0)[:2])
+    second = _folder(tmp_path / "b", _summary("alinea", [100.0, 110.0, 120.0], 5100.0)[2:]
+                     + _summary("mpc", [98.0, 107.0, 118.0], 5150.0))  # fmt: skip
+    summary, series, spec = table.read_folders([first, second])
+    assert sorted(summary.loc[summary.controller == "alinea", "seed"]) == [1, 2, 3]
+    assert len(series) == 6 and spec is None
+
+
+def test_a_run_in_two_folders_is_refused_naming_it(tmp_path: Path) -> None:
+    first = _folder(tmp_path / "first", _summary("alinea", [100.0, 110.0, 120.0], 5100.0))
+    second = _folder(tmp_path / "second", _summary("mpc", [98.0, 107.0, 118.0], 5150.0)
+                     + _summary("alinea", [1.0, 2.0, 3.0], 5100.0)[1:2])  # fmt: skip
+    with pytest.raises(ConfigError) as caught:
+        table.read_folders([first, second])
+    message = str(caught.value)
+    assert "controller 'alinea' seed 2" in message
+    assert str(first) in message and str(second) in message
+
+
+def test_the_script_exits_with_code_2_on_a_duplicate_run(tmp_path: Path) -> None:
+    first = _folder(tmp_path / "first", _summary("alinea", [100.0, 110.0, 120.0], 5100.0))
+    second = _folder(tmp_path / "second", _summary("alinea", [100.0, 110.0, 120.0], 5100.0))
+    run = subprocess.run(
+        [sys.executable, str(_PATH), str(first), str(second), "--scenario", "single"],
+        capture_output=True, text=True, check=False,
+    )  # fmt: skip
+    assert run.returncode == 2, run.stderr
+    assert "controller 'alinea' seed 1" in run.stderr
+    assert str(first) in run.stderr and str(second) in run.stderr

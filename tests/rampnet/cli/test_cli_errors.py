@@ -1,6 +1,7 @@
 """Fail early and clearly: every input of ``compare`` and ``launch`` checked before any run, with
 exit code 2, a message naming the bad entry and no results folder; rejected models refused
-unless ``--allow-rejected``; a batch whose every run fails reported one line per run.
+unless ``--allow-rejected``, evaluation seeds a model was fitted or validated on unless
+``--allow-seed-overlap``; a batch whose every run fails reported one line per run.
 
 The last three tests start SUMO (a broken demand file, short runs on ``single``); the others
 fail before SUMO starts.
@@ -200,8 +201,9 @@ def test_launch_names_the_bridges_error(tmp_path: Path, capsys) -> None:
 def test_allow_rejected_runs_and_is_recorded(tmp_path: Path, capsys, models) -> None:
     out = tmp_path / "cmp"
     label = f"dmd-mpc:{models['rejected']}"
+    # seed 7: the models' synthetic data has seeds 0-4, which compare refuses to evaluate on
     assert main(["compare", "--scenario", "single", "--controllers", f"alinea,{label}",
-                 "--out", str(out), "--allow-rejected", *SHORT]) == 0  # fmt: skip
+                 "--seeds", "7", "--out", str(out), "--allow-rejected", *SHORT]) == 0  # fmt: skip
     runs = json.loads((out / "runs.json").read_text())
     assert runs["allow_rejected"] is True
     assert runs["model_validation"] == {
@@ -210,3 +212,24 @@ def test_allow_rejected_runs_and_is_recorded(tmp_path: Path, capsys, models) -> 
     }  # fmt: skip
     text = capsys.readouterr().out
     assert "  alinea: insertion backlog at the end " in text and " veh, mean ramp delay " in text
+
+
+def test_evaluating_a_model_on_its_own_fit_seed_exits_2_unless_allowed(
+    tmp_path: Path, capsys, single_models
+) -> None:
+    _, fitted, _ = single_models
+    model = Path(json.loads((fitted / "runs.json").read_text())["models"]["dmd-mpc"])
+    label = f"dmd-mpc:{model}"
+    out = tmp_path / "cmp"
+    command = ["compare", "--scenario", "single", "--controllers", f"alinea,{label}",
+               "--seeds", "101", "--out", str(out), *SHORT]  # fmt: skip
+    assert main(command) == 2  # the model was fitted on seed 101
+    err = _error(capsys)
+    assert f"controller {label!r}: model file {str(model)!r}" in err
+    assert "seed(s) [101]" in err and "--allow-seed-overlap" in err
+    assert not out.exists()
+    assert main([*command, "--allow-seed-overlap"]) == 0
+    runs = json.loads((out / "runs.json").read_text())
+    assert runs["allow_seed_overlap"] is True
+    assert runs["seed_overlap"] == {label: {"model": str(model), "seeds": [101]}}
+    assert {(r["controller"], r["seed"]) for r in runs["runs"]} == {("alinea", 101), (label, 101)}

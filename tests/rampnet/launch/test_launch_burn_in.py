@@ -96,3 +96,33 @@ def test_alinea_burn_in_distributed_policy_ignores_states_in_the_burn_in(tmp_pat
     for meter in scenario.meter_ids:
         stats = json.loads((tmp_path / "run" / "agents" / f"{meter}.json").read_text())
         assert stats["rejected"] == {}, stats
+
+
+def test_online_learning_distributed_matches_in_process(tmp_path, single_models) -> None:
+    """``+learn`` is one mechanism: the coordinator process swaps the same model versions at the
+    same steps as the in-process run, and logs each verdict in ``model_events.jsonl``."""
+    from tests.rampnet.control.test_online_learning import QUICK
+
+    scenario, models, _ = single_models
+    scenario = scenario.with_control(burn_in="alinea")
+    settings = tmp_path / "quick.toml"
+    settings.write_text(QUICK)
+    model = json.loads((models / "runs.json").read_text())["models"]["dmd-mpc"]
+    spec = ControllerSpec.parse(f"dmd-mpc:{model}+learn:{settings}")
+    in_process = run_episode(scenario, spec, seed=2)
+    config = LaunchConfig(spec, seed=2, plan_timeout_s=20.0, deadline_s=30.0)
+    out = launch(scenario, config, tmp_path / "run", progress=False)
+    assert _meter_sources(out.result) == _meter_sources(in_process)
+    np.testing.assert_allclose([m.rate_veh_h for m in out.result.measurements],
+                               [m.rate_veh_h for m in in_process.measurements],
+                               rtol=1e-6, atol=1e-3)  # fmt: skip
+    here = [(s["model_event"]["k"], s["model_event"]["accepted"])
+            for s in in_process.solver if "model_event" in s]  # fmt: skip
+    lines = (tmp_path / "run" / "coordinator" / "model_events.jsonl").read_text().splitlines()
+    there = [(e["k"], e["accepted"]) for e in map(json.loads, lines)]
+    assert here and here == there
+    log = pd.read_csv(tmp_path / "run" / "coordinator" / "solve_log.csv")
+    assert list(log.model_version) == [
+        s["model_version"] for s in in_process.solver if "model_version" in s
+    ]
+    assert list(log[log.k < -1].status) == ["burn-in"] * 2  # state k plans interval k + 1

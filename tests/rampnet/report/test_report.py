@@ -18,6 +18,7 @@ import pytest
 from rampnet.cli.main import main
 from rampnet.common.errors import ConfigError
 from rampnet.plots import CAPTIONS
+from rampnet.report.figures import DIAGNOSIS_FIGURE, DIAGNOSIS_HEADING
 from rampnet.report.page import write_report
 from rampnet.results import study_figures as study
 from rampnet.results.frames import METER_COLUMNS, STATION_COLUMNS, SUMMARY_COLUMNS
@@ -473,7 +474,8 @@ def launched(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return out
 
 
-LAUNCH_PLOTS = [*PLOTS, "figures/latency_histogram.png", "figures/solve_log.png"]
+LAUNCH_PLOTS = [*PLOTS, f"figures/{DIAGNOSIS_FIGURE}", "figures/latency_histogram.png",
+                "figures/solve_log.png"]  # fmt: skip
 
 
 def test_launch_folder_report_holds_the_distributed_run(launched: Path) -> None:
@@ -486,9 +488,11 @@ def test_launch_folder_report_holds_the_distributed_run(launched: Path) -> None:
     for heading in ("Verdict", "The ramps' side", "Distributed run (distributed.json)",
                     "Coordinator solves (coordinator/solve_log.csv)",
                     "Model the coordinator used (coordinator/model.json)",
-                    "Fault report (fault_report.json)"):  # fmt: skip
+                    "Fault report (fault_report.json)", DIAGNOSIS_HEADING):  # fmt: skip
         assert f"## {heading}\n" in markdown, heading
     assert f"Only {distributed['controller']} ran: nothing to compare it with." in markdown
+    horizon = json.loads((launched / "coordinator" / "mpc_config.json").read_text())["horizon"]
+    assert f"### {distributed['controller']} (N = {horizon})\n" in markdown  # the diagnosis
     facts = dict(html.tables["Distributed run (distributed.json)"][1:])
     latency = distributed["latency_s"]
     assert facts["latency p50 / p99 / max (ms)"] == " / ".join(
@@ -561,3 +565,42 @@ def test_recorded_paths_inside_the_folder_are_relative(tmp_path: Path) -> None:
     assert has_row(text, "sindyc-mpc:model.json", "models/sindyc.json")
     assert has_row(text, "scenario file", "scenario/scenario.toml")
     assert str(folder) not in text
+
+
+def test_an_mpc_folder_has_the_diagnosis_section(single_models, tmp_path: Path) -> None:
+    """Per MPC a table of the closed-loop errors of the model and of persistence, the figures of
+    rampnet.results.diagnosis, and one figure."""
+    from rampnet.results.diagnosis import diagnose_folder
+
+    _, out, _ = single_models
+    html_path, md_path = write_report(out, tmp_path / "rep")
+    markdown = md_path.read_text(encoding="utf-8")
+    assert f"## {DIAGNOSIS_HEADING}\n" in markdown
+    diagnosis = diagnose_folder(out)
+    for e in diagnosis.errors.itertuples():
+        n = diagnosis.horizons[e.controller]
+        assert f"### {e.controller} (N = {n})\n" in markdown
+        assert has_row(markdown, e.station, e.model_version, "model file", str(e.n_1step),
+                       f"{e.rmse_model_1step_pct:.2f}", f"{e.rmse_persistence_1step_pct:.2f}",
+                       e.better_1step, str(e.n_Nstep), f"{e.rmse_model_Nstep_pct:.2f}",
+                       f"{e.rmse_persistence_Nstep_pct:.2f}", e.better_Nstep)  # fmt: skip
+    header = ["station", "model version", "predicted by", "1-step: steps", "model 1-step RMSE (%)",
+              "persistence 1-step RMSE (%)", "better 1-step", "4-step: steps",
+              "model 4-step RMSE (%)", "persistence 4-step RMSE (%)", "better 4-step"]  # fmt: skip
+    assert header in markdown_rows(markdown)
+    assert f"](figures/{DIAGNOSIS_FIGURE})" in markdown
+    assert (tmp_path / "rep" / "figures" / DIAGNOSIS_FIGURE).stat().st_size > 0
+    sources = re.findall(r'<img src="([^"]*)"', html_path.read_text(encoding="utf-8"))
+    assert len(sources) == len(PLOTS) + 1
+
+
+def test_an_alinea_only_folder_has_no_diagnosis_section(tmp_path: Path) -> None:
+    out = tmp_path / "alinea"
+    assert main(["compare", "--scenario", "single", "--controllers", "alinea", "--seeds", "1",
+                 "--duration", "240", "--burn-in", "120", "--out", str(out),
+                 "--no-progress"]) == 0  # fmt: skip
+    _, md_path = write_report(out)
+    markdown = md_path.read_text(encoding="utf-8")
+    assert DIAGNOSIS_HEADING not in markdown and DIAGNOSIS_FIGURE not in markdown
+    assert not (out / "figures" / DIAGNOSIS_FIGURE).exists()
+    assert re.findall(r"!\[[^]]*\]\(([^)]+)\)", markdown) == PLOTS
