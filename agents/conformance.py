@@ -64,7 +64,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from rampnet.agents.laws import MEASUREMENT_FIELDS, ControlLaw, Decision, LocalMeasurement
-from rampnet.common.errors import RampnetError, RateOutOfRangeError
+from rampnet.common.errors import ConformanceError, RateOutOfRangeError
 from rampnet.common.rates import RateBounds
 
 __all__ = [
@@ -96,14 +96,6 @@ BAD_VALUES: dict[str, tuple[float, ...]] = {
 
 #: Good measurements the bad values replace a field of: free flow, and congestion.
 _BASES = (LocalMeasurement(10.0, 1200.0, 5.0), LocalMeasurement(80.0, 600.0, 60.0))
-
-
-class ConformanceError(RampnetError, AssertionError):
-    """A law or controller breaks its family's contract.
-
-    An ``AssertionError`` too, as PettingZoo's API tests raise; the message names the check, the
-    inputs and the offending value.
-    """
 
 
 @dataclass(frozen=True)

@@ -43,6 +43,22 @@ class ModelError(RampnetError, ValueError):
     """A model cannot be fitted, evaluated, saved or loaded (bad coefficients, bad model file)."""
 
 
+class SolverError(ModelError):
+    """An MPC or QP solve did not end optimal: its status, or a residual above its tolerance.
+
+    A :class:`ModelError` (the model could not be turned into an optimal plan), so ``except
+    ModelError`` catches it too.
+    """
+
+
+class ConformanceError(RampnetError, AssertionError):
+    """A law or controller breaks its family's contract (the conformance checks).
+
+    An ``AssertionError`` too, as PettingZoo's API tests raise; the message names the check, the
+    inputs and the offending value.
+    """
+
+
 class ProtocolError(RampnetError, ValueError):
     """A bus message is unusable: not decodable, wrong schema, bad value, bad or no signature.
 

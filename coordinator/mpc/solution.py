@@ -34,17 +34,9 @@ from functools import cached_property
 import numpy as np
 import scipy.sparse as sp
 
-from rampnet.common.errors import ModelError
+from rampnet.common.errors import SolverError
 
 __all__ = ["QPData", "QPSolution", "SolverError"]
-
-
-class SolverError(ModelError):
-    """An MPC or QP solve did not end optimal: its status, or a residual above its tolerance.
-
-    A :class:`~rampnet.common.errors.ModelError` (the model could not be turned into an optimal
-    plan), so ``except ModelError`` and ``except RampnetError`` catch it too.
-    """
 
 
 def _inf_norm(a: np.ndarray) -> float:
