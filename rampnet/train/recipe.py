@@ -17,7 +17,8 @@ The shipped glendale models were made from recorded runs of seeds 101–110::
 
 ``python examples/make_glendale_model.py`` with the same options is the same program, with the
 same defaults (glendale, seeds 101–110, dither 150 veh/h, 2 jobs, ``results/glendale_model``,
-shipped), so it reproduces the shipped models.
+shipped). The shipped models' runs had the meters dark through the burn-in: ``--scenario
+glendale:dark`` runs them so again (``glendale`` itself now has the study's start).
 
 Each glendale training run is 1.5 h of traffic (about 3–7 min of wall time on 2 cores). The
 training runs leave in ``OUT/training`` what ``rampnet compare`` writes for its runs: each run's
@@ -28,21 +29,17 @@ SUMO outputs (``sumo/``), and the result tables and plots of all of them.
 from __future__ import annotations
 
 import argparse
-import multiprocessing
 import shutil
 import sys
 from collections.abc import Sequence
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from rampnet.common.errors import ConfigError, RampnetError, SimulationError
+from rampnet.common.errors import ConfigError, RampnetError
 
 if TYPE_CHECKING:
     from rampnet.common.scenario import Scenario
-    from rampnet.control.episode import EpisodeResult
-    from rampnet.control.specs import ControllerSpec
     from rampnet.coordinator.identification.identify import IdentifyResult
 
 __all__ = [
@@ -116,15 +113,6 @@ class RecipeOutput:
         return [kind for kind, result in self.fitted.items() if not result.accepted]
 
 
-def _run_one(
-    scenario: Scenario, controller: ControllerSpec, seed: int, dither_veh_h: float, sumo_out: Path
-) -> EpisodeResult:
-    """One training run in a worker process (libsumo: one simulation per process)."""
-    from rampnet.control.episode import run_episode
-
-    return run_episode(scenario, controller, seed, dither_veh_h=dither_veh_h, output_dir=sumo_out)
-
-
 def training_runs(
     scenario: Scenario,
     seeds: Sequence[int],
@@ -136,10 +124,9 @@ def training_runs(
 ) -> Path:
     """Run ALINEA with dither on every seed, ``jobs`` at once, and write the runs into ``out``.
 
-    Each run executes in a fresh ``spawn`` worker process, as ``rampnet compare --executor
-    local`` runs it, and is written as it ends: its run file (``out/runs/``), its (x, u)
-    trajectory with the commanded rates as u (``out/trajectories/``) and SUMO's outputs
-    (``out/sumo/``); then the result tables and plots of all runs.
+    The runs are a comparison of ALINEA alone (:func:`rampnet.compare.run_comparison`): each
+    run's file (``out/runs/``), its (x, u) trajectory with the commanded rates as u
+    (``out/trajectories/``) and SUMO's outputs (``out/sumo/``), then the result tables and plots.
 
     Parameters
     ----------
@@ -164,48 +151,17 @@ def training_runs(
     ------
     ConfigError
         If ``jobs`` < 1 or the scenario does not fit its network (before ``out`` is created).
-    SimulationError
-        If a run failed (one line per failed run; the runs that finished are written).
+    RunsFailedError
+        If a run failed (a SimulationError, one line per failed run; the finished runs are
+        written).
     """
-    from tqdm import tqdm
-
-    from rampnet.control.preflight import preflight
+    from rampnet.compare import run_comparison
     from rampnet.control.specs import ControllerSpec
-    from rampnet.results.folder import save_run_trajectory, write_results
-    from rampnet.results.run_records import sumo_dir, write_run
 
     if jobs < 1:
         raise ConfigError(f"--jobs must be >= 1, got {jobs}")
-    alinea = ControllerSpec.parse("alinea")
-    preflight(scenario, [alinea])
-    out.mkdir(parents=True, exist_ok=True)
-    results: dict[int, EpisodeResult] = {}
-    failures: dict[int, str] = {}
-    bar = tqdm(total=len(seeds), desc="training runs (alinea)", unit="run", disable=not progress)
-    context = multiprocessing.get_context("spawn")
-    with ProcessPoolExecutor(max_workers=jobs, mp_context=context) as pool:
-        futures = {
-            pool.submit(_run_one, scenario, alinea, seed, dither_veh_h,
-                        sumo_dir(out, alinea.label, seed)): seed
-            for seed in seeds
-        }  # fmt: skip
-        for future in as_completed(futures):
-            seed = futures[future]
-            try:
-                results[seed] = future.result()
-                write_run(results[seed], out, dither_veh_h)
-                save_run_trajectory(results[seed], out, dither_veh_h)
-            except Exception as exc:  # noqa: BLE001 - one failed run must not lose the others
-                failures[seed] = f"{type(exc).__name__}: {exc}"
-            bar.set_postfix_str(f"seed {seed}")
-            bar.update()
-    bar.close()
-    if failures:
-        lines = "".join(f"\n  alinea seed {s}: {' '.join(e.split())}" for s, e in failures.items())
-        raise SimulationError(
-            f"training runs (alinea): {len(failures)} of {len(seeds)} runs failed:{lines}"
-        )
-    write_results(out, scenario, [alinea.label], [results[s] for s in seeds])
+    run_comparison(scenario, [ControllerSpec.parse("alinea")], seeds, out, jobs=jobs,
+                   dither_veh_h=dither_veh_h, progress=progress)  # fmt: skip
     return out / "trajectories"
 
 
