@@ -35,6 +35,7 @@ from rampnet.report.blocks import (
 )
 from rampnet.report.figures import TIMESERIES, diagnosis_sections, figure_sections
 from rampnet.report.launch_sections import is_launch_folder, launch_sections
+from rampnet.report.learning import model_event_blocks
 from rampnet.report.lineage import runs_lineage_blocks
 from rampnet.report.verdict import verdict
 from rampnet.results import study_figures as study
@@ -376,6 +377,7 @@ def _document(folder: _Folder, out: Path) -> tuple[str, list[Block]]:
         *_result_tables(folder, show_study),
         *figure_sections(folder.path, folder.runs, folder.timeseries, figures),
         *diagnosis_sections(folder.path, folder.runs, folder.timeseries, figures),
+        *model_event_blocks(folder.path),
         *launch,
         *(_settings(folder.path, folder.runs) if folder.runs is not None else []),
         *_models(folder.path),
