@@ -35,6 +35,7 @@ from 0 (:class:`PlanStamps`), which is how agents tell a fresh plan from a repla
 from __future__ import annotations
 
 import csv
+import dataclasses
 import enum
 import json
 import logging
@@ -385,7 +386,8 @@ class CoordinatorCore:
             outcome = self.planner.plan(
                 np.array(state.occupancy_pct), np.array(state.rate_veh_h), ramps
             )
-            outcome = PlanOutcome(outcome.rates_veh_h, {**outcome.solver, **learning})
+            if learning:
+                outcome = dataclasses.replace(outcome, solver={**outcome.solver, **learning})
             if self.learner is not None:
                 self.learner.start_if_due(state.k)
         else:

@@ -85,9 +85,7 @@ class ScenarioRef:
     def of(cls, scenario: Scenario) -> ScenarioRef:
         """The reference that loads ``scenario`` again, its window included."""
         control = scenario.control
-        own = load_scenario(str(scenario.path)).control.burn_in
-        start = control.burn_in if control.burn_in != own else None
-        return cls(str(scenario.path), control.duration_s, control.burn_in_s, start)
+        return cls(str(scenario.path), control.duration_s, control.burn_in_s, control.burn_in)
 
     def load(self) -> Scenario:
         """The scenario, with the window applied."""

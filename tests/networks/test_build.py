@@ -11,6 +11,7 @@ from .conftest import SPECS, Built
 CONTROL_KEYS = {
     "interval_s",
     "burn_in_s",
+    "burn_in",
     "duration_s",
     "r_min_veh_h",
     "r_max_veh_h",
@@ -33,6 +34,7 @@ def test_scenario_schema(built, spec):
     assert isinstance(sumo["extra_args"], list)
     assert set(toml["control"]) == CONTROL_KEYS
     assert toml["control"]["interval_s"] == 120
+    assert toml["control"]["burn_in"] == ("alinea" if spec == "glendale" else "dark")
     for station in toml["stations"]:
         assert set(station) == {"id", "loops"}
     for meter in toml["meters"]:

@@ -73,6 +73,7 @@ def test_by_hand_flags_give_the_objects_the_files_hold(tmp_path, scenario) -> No
     configs = child_configs(scenario, launch_config, tmp_path, BUS)
     files = {f.role: f.path for f in write_child_configs(tmp_path / "config", configs)}
     common = ["--scenario", str(scenario.path), "--duration", "960", "--burn-in", "360",
+              "--start", "dark",
               "--mode", "client", "--connect", "tcp/127.0.0.1:7447", "--no-multicast"]  # fmt: skip
     by_hand = {
         "agent": ["agent", *common, "--meter", "M1", "--law", "alinea+q", "--plan-timeout", "2",
@@ -114,7 +115,8 @@ def test_a_network_law_is_planned_by_the_coordinator(tmp_path, monkeypatch) -> N
     assert hero.coordinator is not None and hero.coordinator.coordinator.planner == "hero"
     assert {a.agent.law.label for a in hero.agents.values()} == {"alinea+q"}
     by_hand = ["coordinator", "--scenario", str(scenario.path), "--duration", "960", "--burn-in",
-               "360", "--mode", "client", "--connect", "tcp/127.0.0.1:7447", "--no-multicast",
+               "360", "--start", "dark", "--mode", "client", "--connect", "tcp/127.0.0.1:7447",
+               "--no-multicast",
                "--planner", "metaline", "--law-settings", str(tmp_path / "gains.toml"),
                "--queue-override", "--state", str(tmp_path / "coordinator")]  # fmt: skip
     assert parse(by_hand) == coordinator
