@@ -11,6 +11,7 @@ run file that exists is complete.
 from __future__ import annotations
 
 import dataclasses
+import filecmp
 import json
 import os
 import re
@@ -59,6 +60,28 @@ def _settings(scenario: Scenario, dither_veh_h: float) -> dict[str, Any]:
         "control": dataclasses.asdict(scenario.control),
         "dither_veh_h": float(dither_veh_h),
     }
+
+
+def _same_files(recorded: str, scenario: Scenario) -> bool:
+    """Whether the scenario file a run recorded, and every SUMO file it names, are byte for byte
+    those of ``scenario``, at the same places relative to the scenario file.
+
+    A bundled network's cache folder is keyed by the builders' source, so it moves when the source
+    does even where every file it builds is the same.
+    """
+    if scenario.path is None:
+        return False
+    old, new = Path(recorded), Path(scenario.path)
+    sumo = scenario.sumo
+    named = [sumo.net, *sumo.routes, *sumo.additional, *([sumo.config] if sumo.config else [])]
+    pairs = [(old, new)]
+    for path in named:
+        try:
+            relative = Path(path).resolve().relative_to(new.parent.resolve())
+        except ValueError:  # outside the scenario's folder: the same file for both
+            continue
+        pairs.append((old.parent / relative, new.parent / relative))
+    return all(a.is_file() and filecmp.cmp(a, b, shallow=False) for a, b in pairs)
 
 
 def _plain(value: Any) -> Any:
@@ -127,6 +150,8 @@ def read_run(
                           f"not {RUN_FORMAT}; delete it")  # fmt: skip
     expected = {"controller": label, "seed": seed, **_settings(scenario, dither_veh_h)}
     changed = sorted(k for k, v in expected.items() if record.get(k) != v)
+    if changed == ["scenario_file"] and _same_files(record["scenario_file"], scenario):
+        changed = []  # a bundled network rebuilt into another cache folder, file for file the same
     if changed:
         raise ConfigError(
             f"run file {str(path)!r} was written with other settings ({', '.join(changed)}); "

@@ -5,6 +5,7 @@ is missing, and the teleports in ``summary.csv`` are SUMO's."""
 from __future__ import annotations
 
 import os
+import shutil
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
@@ -12,7 +13,9 @@ import pandas as pd
 import pytest
 
 from rampnet.cli.main import main
-from rampnet.results.run_records import run_path, sumo_dir
+from rampnet.common.errors import ConfigError
+from rampnet.common.scenario import load_scenario
+from rampnet.results.run_records import read_run, run_path, sumo_dir
 from rampnet.sim.runfiles import STATION_E1_FILE
 from tests.markdown import markdown_rows
 from tests.scenario_files import sumocfg_scenario
@@ -118,3 +121,20 @@ def test_resume_refuses_runs_of_other_settings(batch, capsys) -> None:
                  "--resume"])  # fmt: skip
     assert code == 2
     assert "was written with other settings (control)" in capsys.readouterr().err
+
+
+def test_resume_takes_runs_of_the_same_files_in_another_folder(batch, tmp_path: Path) -> None:
+    """A bundled network rebuilt into another cache folder (its builders' source changed) holds
+    the very same files: its runs resume; a folder with one file changed does not."""
+    scenario, user, *_, out = batch
+    label, seed = LABELS[0], SEEDS[0]
+    moved = tmp_path / "moved"
+    shutil.copytree(user, moved)
+    loaded = load_scenario(moved / Path(scenario).name).with_control(
+        duration_s=600.0, burn_in_s=240.0
+    )
+    assert read_run(out, loaded, label, seed, 0.0) is not None
+    routes = loaded.sumo.routes[0]
+    routes.write_text(routes.read_text() + "\n")
+    with pytest.raises(ConfigError, match="other settings \\(scenario_file\\)"):
+        read_run(out, loaded, label, seed, 0.0)
