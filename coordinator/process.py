@@ -372,16 +372,16 @@ class CoordinatorCore:
         self.store.record(state)
         if state.k + 1 < 0 and self.scenario.control.burn_in == "alinea":
             # the study's start: ALINEA meters the burn-in's intervals (state k sets k + 1's);
-            # a learner records them, as in-process
+            # the MPC's estimators and a learner take them in, as in-process
+            if isinstance(self.planner, Planner):
+                self.planner.observe(np.array(state.occupancy_pct), np.array(state.rate_veh_h),
+                                     self._ramps(state))  # fmt: skip
             learning = self._learn(state)
             if self.learner is not None:
                 self.learner.start_if_due(state.k)
             outcome = PlanOutcome(None, {"status": "burn-in", **learning})
         elif self.planner is not None:
-            ramps = RampReadings(
-                np.array(state.queue_veh) + np.array(state.backlog_veh),
-                np.array(state.served_veh_h),
-            )
+            ramps = self._ramps(state)
             learning = self._learn(state)
             outcome = self.planner.plan(
                 np.array(state.occupancy_pct), np.array(state.rate_veh_h), ramps
@@ -408,6 +408,13 @@ class CoordinatorCore:
         )
         self.planned += plan.status == "ok"
         return StepAnswer(plan, outcome.solver)
+
+    @staticmethod
+    def _ramps(state: NetworkState) -> RampReadings:
+        """What the ramp-aware MPC reads of each ramp: queue (on it and waiting) and served flow."""
+        return RampReadings(
+            np.array(state.queue_veh) + np.array(state.backlog_veh), np.array(state.served_veh_h)
+        )
 
     def _learn(self, state: NetworkState) -> dict[str, object]:
         """Record the state for the online learner and take its candidate (as in-process)."""

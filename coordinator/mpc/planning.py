@@ -184,6 +184,49 @@ class Planner:
             problem.x_hi[self.n :] = np.where(bounded, storage, np.inf)
             self.mpc.update_state_bounds()
 
+    def observe(
+        self,
+        occupancy_pct: np.ndarray,
+        applied_veh_h: np.ndarray,
+        ramps: RampReadings | None = None,
+    ) -> None:
+        """Update the estimators (ramp demand, disturbance) from a measurement another law's
+        rates followed, without planning: the burn-in before the MPC takes over. A measurement
+        the MPC could not use is skipped."""
+        try:
+            self._estimate(occupancy_pct, applied_veh_h, ramps)
+        except (MeasurementError, RateOutOfRangeError):
+            pass
+
+    def _estimate(
+        self,
+        occupancy_pct: np.ndarray,
+        applied_veh_h: np.ndarray,
+        ramps: RampReadings | None,
+    ) -> np.ndarray:
+        """The checked state, after the demand and disturbance estimates took it in."""
+        occupancy = np.asarray(occupancy_pct, dtype=float)
+        applied = np.asarray(applied_veh_h, dtype=float)
+        state = occupancy
+        if self._queues is not None:
+            if ramps is None:
+                raise MeasurementError("the ramp-aware MPC needs the ramps' queues and flows")
+            ramps.check(self.m)
+            state = np.concatenate([occupancy, np.asarray(ramps.queue_veh, dtype=float)])
+        state = self.mpc.problem.check_x0(state)
+        if self._queues is not None and ramps is not None:
+            self._update_demand(self._queues, ramps)
+        if self._offset is not None and self._last_state is not None:
+            with np.errstate(all="ignore"):
+                predicted = np.asarray(self._inner.predict(self._last_state, applied))
+            error = state[: self.n] - predicted[: self.n]
+            if np.all(np.isfinite(error)):
+                alpha = self.config.offset_filter
+                self._bias = (1.0 - alpha) * self._bias + alpha * error
+            self._offset.set_bias(self._bias)
+        self._last_state = state
+        return state
+
     def plan(
         self,
         occupancy_pct: np.ndarray,
@@ -202,26 +245,8 @@ class Planner:
             Queues and served flows; required with ``ramp_queues``.
         """
         try:
-            occupancy = np.asarray(occupancy_pct, dtype=float)
             applied = np.asarray(applied_veh_h, dtype=float)
-            state = occupancy
-            if self._queues is not None:
-                if ramps is None:
-                    raise MeasurementError("the ramp-aware MPC needs the ramps' queues and flows")
-                ramps.check(self.m)
-                state = np.concatenate([occupancy, np.asarray(ramps.queue_veh, dtype=float)])
-            state = self.mpc.problem.check_x0(state)
-            if self._queues is not None and ramps is not None:
-                self._update_demand(self._queues, ramps)
-            if self._offset is not None and self._last_state is not None:
-                with np.errstate(all="ignore"):
-                    predicted = np.asarray(self._inner.predict(self._last_state, applied))
-                error = state[: self.n] - predicted[: self.n]
-                if np.all(np.isfinite(error)):
-                    alpha = self.config.offset_filter
-                    self._bias = (1.0 - alpha) * self._bias + alpha * error
-                self._offset.set_bias(self._bias)
-            self._last_state = state
+            state = self._estimate(occupancy_pct, applied, ramps)
             result = self.mpc.solve(state, applied)
         except (MeasurementError, RateOutOfRangeError) as exc:
             return PlanOutcome(None, {"status": "rejected_input", "message": str(exc)})

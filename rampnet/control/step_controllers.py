@@ -165,7 +165,10 @@ class MPCController(StepController):
         return StepDecision(outcome.rates_veh_h, ("mpc",) * len(local.sources), local.notes, solver)
 
     def observe(self, measurement: IntervalMeasurement) -> dict[str, object]:
-        """Record a burn-in measurement for the learner (the MPC does not plan on it)."""
+        """A burn-in measurement: the planner's estimators and the learner take it in; the MPC
+        does not plan on it."""
+        ramps = RampReadings(measurement.ramp_queue_veh, measurement.served_veh_h)
+        self.planner.observe(measurement.occupancy_pct, measurement.rate_veh_h, ramps)
         if self.learner is None:
             return {}
         record = self._learn(measurement)

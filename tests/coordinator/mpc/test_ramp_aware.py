@@ -222,6 +222,29 @@ class TestPlanner:
         planner.plan(x2, u2)
         assert planner.bias_pct == pytest.approx(x2 - model.predict(x1, u2))
 
+    def test_observing_the_burn_in_warms_the_estimators_as_planning_would(self) -> None:
+        """The study's start: the planner takes in the burn-in's measurements without planning,
+        so at the hour its demand and disturbance estimates are those of a planner that planned
+        them; a measurement it cannot use is skipped, not raised."""
+        cfg = MPCConfig(ramp_queues=True, offset_free=True, interval_s=T, target=(15.0, 15.0))
+        steps = [
+            (np.array([14.0, 16.0]), np.array([900.0, 900.0]), [10.0, 0.0], [900.0, 700.0]),
+            (np.array([18.0, 15.0]), np.array([800.0, 900.0]), [30.0, 5.0], [800.0, 750.0]),
+            (np.array([21.0, 13.0]), np.array([700.0, 1000.0]), [45.0, 2.0], [700.0, 800.0]),
+        ]
+        watching = Planner(two_station_affine(), cfg, linear=True)
+        planning = Planner(two_station_affine(), cfg, linear=True)
+        assert watching.demand_veh_h is None
+        for occ, applied, queue, served in steps:
+            ramps = RampReadings(np.array(queue), np.array(served))
+            watching.observe(occ, applied, ramps)
+            planning.plan(occ, applied, ramps)
+        assert watching.demand_veh_h == pytest.approx(planning.demand_veh_h)
+        assert watching.bias_pct == pytest.approx(planning.bias_pct)
+        watching.observe(np.array([np.nan, 10.0]), np.array([900.0, 900.0]),
+                         RampReadings(np.array([1.0, 1.0]), np.array([900.0, 900.0])))  # fmt: skip
+        assert watching.demand_veh_h == pytest.approx(planning.demand_veh_h)
+
     def test_storage_bounds_apply_only_where_the_meter_can_serve_the_demand(self) -> None:
         cfg = MPCConfig(ramp_queues=True, interval_s=T, target=(15.0, 15.0),
                         queue_limits=(30.0, 40.0), r_max=1800.0)  # fmt: skip
