@@ -228,8 +228,10 @@ def _follow(
     """Until the bridge exits: progress from its state messages; fault events at their step."""
     from tqdm import tqdm
 
+    control = scenario.control
+    metered_burn_in = control.burn_in_steps - 1 if control.burn_in != "dark" else 0
     bar = tqdm(
-        total=scenario.control.steps,
+        total=control.steps + metered_burn_in,  # a metered burn-in's steps come first
         desc=f"launch {scenario.name}",
         unit="step",
         disable=not progress,
