@@ -566,9 +566,10 @@ def run_agent(
                     elif item.channel == "state" and state_law is not None:
                         state = codec.decode(item.payload, NetworkState)
                         current = core.current
-                        if core.burn_in_law is not None and state.k + 1 < 0:
-                            pass  # the burn-in's steps are the burn-in law's
-                        elif current is not None and state.k == current.k and core.open:
+                        burn_in = core.burn_in_law is not None and state.k + 1 < 0
+                        if burn_in:  # the burn-in's steps are the burn-in law's: nothing to do
+                            continue
+                        if current is not None and state.k == current.k and core.open:
                             reply_state(state_law, state)
                         elif current is not None and state.k <= current.k:
                             raise ProtocolError(f"network state for step {state.k}, current "

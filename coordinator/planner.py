@@ -17,9 +17,10 @@ import numpy as np
 
 from rampnet.common.errors import ConfigError
 from rampnet.common.wire.protocol import SOURCES, Source
-from rampnet.coordinator.mpc.planning import PlanOutcome, RampReadings
+from rampnet.coordinator.identification.online import ModelEvent, OnlineLearner
+from rampnet.coordinator.mpc.planning import Planner, PlanOutcome, RampReadings
 
-__all__ = ["LawOutcome", "StepPlanner", "plan_sources"]
+__all__ = ["LawOutcome", "StepPlanner", "learn_step", "plan_sources"]
 
 
 class StepPlanner(Protocol):
@@ -96,3 +97,35 @@ def plan_sources(outcome: PlanOutcome) -> tuple[Source, ...]:
         return outcome.sources
     mpc: tuple[Source, ...] = ("mpc",)
     return mpc * len(outcome.rates_veh_h)
+
+
+def learn_step(
+    learner: OnlineLearner,
+    planner: Planner,
+    k: int,
+    occupancy_pct: np.ndarray,
+    rate_veh_h: np.ndarray,
+    served_veh_h: np.ndarray,
+) -> tuple[ModelEvent | None, dict[str, object]]:
+    """One step of learning in the loop, as the in-process MPC and the coordinator take it.
+
+    The learner records step ``k``'s occupancies (%) with the input the planner feeds its model
+    over the interval before (served flows or rates, veh/h), takes a finished candidate's verdict
+    and, on a swap, the planner plans with the new model from this step on.
+
+    Returns
+    -------
+    event : ModelEvent or None
+        The gate's verdict at this step, if one.
+    record : dict
+        The step's solver-record part: ``model_version`` and, with a verdict, ``model_event``.
+    """
+    u_into = served_veh_h if planner.feeds_served_flow else rate_veh_h
+    learner.observe(k, np.asarray(occupancy_pct, dtype=float), np.asarray(u_into, dtype=float))
+    event = learner.take(k)
+    if event is not None and event.accepted:
+        planner.replace_model(learner.model)
+    record: dict[str, object] = {"model_version": learner.version}
+    if event is not None:
+        record["model_event"] = event.to_dict()
+    return event, record

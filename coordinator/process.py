@@ -70,7 +70,7 @@ from rampnet.coordinator.identification.dataset import Trajectory, load_trajecto
 from rampnet.coordinator.identification.model_io import load_model
 from rampnet.coordinator.identification.online import OnlineLearner
 from rampnet.coordinator.mpc.planning import Planner, PlanOutcome, RampReadings
-from rampnet.coordinator.planner import StepPlanner, plan_sources
+from rampnet.coordinator.planner import StepPlanner, learn_step, plan_sources
 from rampnet.coordinator.presets import mpc_config as preset_config
 
 if TYPE_CHECKING:
@@ -420,21 +420,15 @@ class CoordinatorCore:
         """Record the state for the online learner and take its candidate (as in-process)."""
         if self.learner is None or not isinstance(self.planner, Planner):
             return {}
-        served = self.planner.feeds_served_flow
-        u_into = state.served_veh_h if served else state.rate_veh_h
-        self.learner.observe(state.k, np.array(state.occupancy_pct), np.array(u_into))
-        event = self.learner.take(state.k)
+        event, record = learn_step(self.learner, self.planner, state.k,
+                                   np.array(state.occupancy_pct), np.array(state.rate_veh_h),
+                                   np.array(state.served_veh_h))  # fmt: skip
         if event is not None:
-            if event.accepted:
-                self.planner.replace_model(self.learner.model)
             with (self.state_dir / MODEL_EVENTS_FILE).open("a", encoding="utf-8") as fh:
                 fh.write(json.dumps(event.to_dict(), default=float) + "\n")
             verdict = "accepted" if event.accepted else "rejected"
             log.info("coordinator: model candidate %s at step %d: %s", verdict, state.k,
                      event.reason)  # fmt: skip
-        record: dict[str, object] = {"model_version": self.learner.version}
-        if event is not None:
-            record["model_event"] = event.to_dict()
         return record
 
     def log_step(self, answer: StepAnswer, wall_s: float) -> None:

@@ -28,6 +28,7 @@ from rampnet.coordinator.identification.online import OnlineConfig, OnlineLearne
 from rampnet.coordinator.model import DynamicsModel
 from rampnet.coordinator.mpc import MPCConfig
 from rampnet.coordinator.mpc.planning import Planner, RampReadings
+from rampnet.coordinator.planner import learn_step
 from rampnet.sim.measurement import IntervalMeasurement
 
 __all__ = [
@@ -179,16 +180,9 @@ class MPCController(StepController):
         """Record the step for the learner and take its candidate; the solver record's part."""
         if self.learner is None:
             return {}
-        served = self.planner.feeds_served_flow
-        u_into = measurement.served_veh_h if served else measurement.rate_veh_h
-        self.learner.observe(measurement.k, measurement.occupancy_pct, u_into)
-        event = self.learner.take(measurement.k)
-        if event is not None and event.accepted:
-            self.planner.replace_model(self.learner.model)
-        record: dict[str, object] = {"model_version": self.learner.version}
-        if event is not None:
-            record["model_event"] = event.to_dict()
-        return record
+        m = measurement
+        return learn_step(self.learner, self.planner, m.k, m.occupancy_pct, m.rate_veh_h,
+                          m.served_veh_h)[1]  # fmt: skip
 
 
 def _meter_notes(scenario: Scenario, notes: tuple[str | None, ...]) -> tuple[tuple[str, str], ...]:
