@@ -7,7 +7,8 @@ controller, mean ± sample std over seeds of:
 * TTS (veh·h; vehicles in the network plus those waiting to be inserted), throughput (veh);
 * mean and max ramp queue (on the ramp plus waiting to be inserted, veh), the max against the
   meter's storage (``queue_limit_veh``), and the backlog at the end of the window (veh);
-* mean ramp delay (s), mean |occ − ô| (%), flow gain over no control (veh/h per station);
+* the mean and p95 wait per vehicle at the meters (s), mean |occ − ô| (%), flow gain over no
+  control (veh/h per station);
 
 and the difference to the reference controller paired by seed, with the 95 % confidence interval
 of the mean paired difference (Student t, scipy.stats) for TTS and throughput::
@@ -31,6 +32,7 @@ import numpy as np
 import pandas as pd
 
 from rampnet.common.errors import ConfigError, RampnetError
+from rampnet.results.frames import SUMMARY_COLUMNS, upgrade_columns
 from rampnet.results.tables import markdown_table, paired_ci, ramp_figures
 
 __all__ = ["check_unique_runs", "coordination_table", "paired_ci", "ramp_figures", "read_folders"]
@@ -70,7 +72,7 @@ def coordination_table(
         "controller", "seeds", "TTS (veh·h)", f"ΔTTS vs {reference} [95 % CI]",
         "throughput (veh)", f"Δthroughput vs {reference} [95 % CI]",
         "mean / max ramp queue (veh)", "max queue / storage", "final backlog (veh)",
-        "mean ramp delay (s)", "mean |occ − ô| (%)", "flow gain vs none (veh/h)",
+        "wait mean / p95 (s)", "mean |occ − ô| (%)", "flow gain vs none (veh/h)",
     ]  # fmt: skip
     lines = []
     out_rows = []
@@ -100,7 +102,7 @@ def coordination_table(
                 f"{_pm(runs['mean_total_queue_veh'], 0)} / {_pm(runs['max_total_queue_veh'], 0)}",
                 _pm(runs["max_queue_over_storage"], 2),
                 _pm(runs["final_backlog_veh"], 0),
-                _pm(runs["mean_ramp_delay_s"]),
+                f"{_pm(runs['ramp_wait_mean_s'])} / {_pm(runs['ramp_wait_p95_s'])}",
                 _pm(runs["mean_occ_dev_pct"], 2),
                 "—" if gain is None else _pm(gain, 0),
             ]
@@ -159,7 +161,10 @@ def read_folders(folders: Sequence[Path]) -> tuple[pd.DataFrame, pd.DataFrame, s
     ConfigError
         If a (controller, seed) run is in two folders (:func:`check_unique_runs`).
     """
-    summaries = [(folder, pd.read_csv(folder / "summary.csv")) for folder in folders]
+    summaries = [
+        (folder, upgrade_columns(pd.read_csv(folder / "summary.csv"), SUMMARY_COLUMNS))
+        for folder in folders
+    ]
     check_unique_runs(summaries)
     series = [pd.read_parquet(folder / "timeseries.parquet") for folder in folders]
     spec = None

@@ -7,8 +7,9 @@ per-seed difference to the baseline is much smaller than the spread of TTS itsel
         --baseline none --out results/paired.md
 
 Prints, and writes to ``--out`` if given, a markdown table: TTS (veh·h), ΔTTS against the
-baseline on the same seed (veh·h and %), throughput (veh), mean ramp delay (s) and green share
-(%), as mean ± sample std over seeds. A controller in several folders is taken from the first.
+baseline on the same seed (veh·h and %), throughput (veh), mean wait per vehicle at the meters
+(s) and green share (%), as mean ± sample std over seeds. A controller in several folders is
+taken from the first.
 """
 
 from __future__ import annotations
@@ -18,6 +19,8 @@ from pathlib import Path
 
 import pandas as pd
 from tabulate import tabulate
+
+from rampnet.results.frames import SUMMARY_COLUMNS, upgrade_columns
 
 
 def _pm(values: pd.Series, digits: int = 1, signed: bool = False) -> str:
@@ -38,7 +41,7 @@ def paired_table(summary: pd.DataFrame, baseline: str) -> str:
         raise ValueError(f"baseline {baseline!r} is not among {sorted(set(summary['controller']))}")
     base = summary[summary["controller"] == baseline].set_index("seed")
     header = ["controller", "TTS (veh·h)", f"ΔTTS vs {baseline}, paired (veh·h)", "ΔTTS (%)",
-              "throughput (veh)", "mean ramp delay (s)", "green share (%)"]  # fmt: skip
+              "throughput (veh)", "mean wait (s)", "green share (%)"]  # fmt: skip
     rows = []
     for name, runs in summary.groupby("controller", sort=False):
         runs = runs.set_index("seed")
@@ -48,7 +51,7 @@ def paired_table(summary: pd.DataFrame, baseline: str) -> str:
         delta = runs["tts_veh_h"] - base.loc[runs.index, "tts_veh_h"]
         pct = 100.0 * delta / base.loc[runs.index, "tts_veh_h"]
         rows.append([name, _pm(runs["tts_veh_h"]), _pm(delta, signed=True), _pm(pct, signed=True),
-                     _pm(runs["throughput_veh"], 0), _pm(runs["mean_ramp_delay_s"]),
+                     _pm(runs["throughput_veh"], 0), _pm(runs["ramp_wait_mean_s"]),
                      _pm(runs["mean_green_share_pct"])])  # fmt: skip
     return tabulate(rows, header, tablefmt="github", disable_numparse=True) + "\n"
 
@@ -61,7 +64,7 @@ def main() -> int:
     args = parser.parse_args()
     frames, seen = [], set()
     for folder in args.folders:
-        frame = pd.read_csv(folder / "summary.csv")
+        frame = upgrade_columns(pd.read_csv(folder / "summary.csv"), SUMMARY_COLUMNS)
         frame = frame[~frame["controller"].isin(seen)]
         seen |= set(frame["controller"])
         frames.append(frame)

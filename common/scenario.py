@@ -30,6 +30,8 @@ A scenario file looks like this (paths are relative to the file)::
     queue_edges = ["ramp_in"]   # edges whose vehicles count as its queue
     station = "S1"              # station its local law reads
     queue_limit_veh = 40        # optional, for queue override
+    ramp_class = "local"        # optional: "local" or "freeway" (freeway-to-freeway)
+    max_wait_s = 240            # optional: this meter's wait limit, else its class's
 
 Instead of ``net`` and ``routes``, ``[sumo]`` may name the user's own SUMO configuration, ``config =
 "my.sumocfg"`` (see :mod:`rampnet.common.sumocfg`): network, routes, additional files, step length
@@ -58,9 +60,11 @@ __all__ = [
     "BURN_IN_MODES",
     "ControlSettings",
     "MeterSpec",
+    "RAMP_CLASSES",
     "Scenario",
     "StationSpec",
     "SumoFiles",
+    "check_wait_limit",
     "load_scenario",
 ]
 
@@ -165,6 +169,11 @@ class ControlSettings:
         falling back to ``target_occupancy_pct``.
     targets_file : str or None
         Model file holding the per-station targets (resolved against the scenario's folder).
+    max_wait_s : float
+        Wait limit of a local ramp's vehicles (s): from wanting to join the ramp's queue to
+        passing the meter; default 240 s (Minnesota's four minutes).
+    max_wait_freeway_s : float
+        Wait limit at a freeway-to-freeway ramp (``ramp_class = "freeway"``; s), default 120 s.
     """
 
     interval_s: float = 120.0
@@ -177,6 +186,8 @@ class ControlSettings:
     target: str = "fixed"
     targets_file: str | None = None
     burn_in: str = "dark"
+    max_wait_s: float = 240.0
+    max_wait_freeway_s: float = 120.0
 
     def __post_init__(self) -> None:
         where = "[control]"
@@ -205,6 +216,8 @@ class ControlSettings:
                 f"{where}: r_max_veh_h = {self.r_max_veh_h} with green_s = {self.green_s} needs "
                 f"more than an hour of green per hour (r_max * green_s must be <= 3600)"
             )
+        for name in ("max_wait_s", "max_wait_freeway_s"):
+            check_wait_limit(where, name, getattr(self, name), self.r_max_veh_h)
         if self.target_occupancy_pct >= 100:
             raise ScenarioError(
                 f"{where}: target_occupancy_pct must be below 100, got {self.target_occupancy_pct}"
@@ -238,7 +251,11 @@ class StationSpec:
 
 @dataclass(frozen=True)
 class MeterSpec:
-    """A ramp meter: the traffic light that actuates it and the ramp it holds."""
+    """A ramp meter: the traffic light that actuates it and the ramp it holds.
+
+    ``ramp_class`` is ``"local"`` or ``"freeway"`` (a freeway-to-freeway ramp); ``max_wait_s``
+    (s) overrides its class's wait limit from ``[control]``.
+    """
 
     id: str
     tls: str
@@ -246,6 +263,15 @@ class MeterSpec:
     queue_edges: tuple[str, ...]
     station: str
     queue_limit_veh: float | None = None
+    ramp_class: str = "local"
+    max_wait_s: float | None = None
+
+    def __post_init__(self) -> None:
+        if self.ramp_class not in RAMP_CLASSES:
+            raise ScenarioError(
+                f"meter {self.id!r}: ramp_class must be one of {list(RAMP_CLASSES)}, "
+                f"got {self.ramp_class!r}"
+            )
 
 
 @dataclass(frozen=True)
@@ -288,6 +314,24 @@ class Scenario:
         _disjoint("loop", [(s.id, s.loops) for s in self.stations], "station")
         _disjoint("lane", [(m.id, m.lanes) for m in self.meters], "meter")
         _disjoint("queue edge", [(m.id, m.queue_edges) for m in self.meters], "meter")
+        for meter in self.meters:
+            if meter.max_wait_s is not None:
+                check_wait_limit(
+                    f"meter {meter.id!r}", "max_wait_s", meter.max_wait_s, self.control.r_max_veh_h
+                )
+
+    @property
+    def wait_limits_s(self) -> tuple[float, ...]:
+        """Each meter's wait limit (s), shape (m,): its own ``max_wait_s``, else its class's."""
+        control = self.control
+        return tuple(
+            m.max_wait_s
+            if m.max_wait_s is not None
+            else control.max_wait_freeway_s
+            if m.ramp_class == "freeway"
+            else control.max_wait_s
+            for m in self.meters
+        )
 
     @property
     def station_ids(self) -> tuple[str, ...]:
@@ -305,6 +349,28 @@ class Scenario:
         """A copy with some control settings replaced (e.g. ``duration_s=600``), re-validated."""
         control = dataclasses.replace(self.control, **changes)
         return dataclasses.replace(self, control=control)
+
+
+#: Ramp classes with a wait limit of their own in ``[control]``.
+RAMP_CLASSES = ("local", "freeway")
+
+
+def check_wait_limit(where: str, name: str, value: Any, r_max_veh_h: float) -> float:
+    """A wait limit (s) that one metering cycle at r_max (3600 / r_max s) fits into.
+
+    Raises
+    ------
+    ScenarioError
+        Not a number, or shorter than that cycle: no rate could keep it.
+    """
+    limit = _positive(where, name, value)
+    cycle = 3600.0 / r_max_veh_h
+    if limit < cycle:
+        raise ScenarioError(
+            f"{where}: {name} = {value} s is shorter than one metering cycle at r_max "
+            f"({r_max_veh_h:g} veh/h: {cycle:g} s); no rate can keep it"
+        )
+    return limit
 
 
 def _unique(kind: str, ids: list[str]) -> None:
@@ -330,7 +396,9 @@ def _disjoint(kind: str, owners: list[tuple[str, tuple[str, ...]]], owner_kind: 
 _TOP_KEYS = {"name", "description", "sumo", "control", "stations", "meters"}
 _SUMO_KEYS = {"net", "routes", "additional", "step_length_s", "extra_args", "config"}
 _STATION_KEYS = {"id", "loops"}
-_METER_KEYS = {"id", "tls", "lanes", "queue_edges", "station", "queue_limit_veh"}
+_METER_KEYS = {"id", "tls", "lanes", "queue_edges", "station", "queue_limit_veh", "ramp_class",
+               "max_wait_s"}  # fmt: skip
+_METER_OPTIONAL = {"queue_limit_veh", "ramp_class", "max_wait_s"}
 
 
 def _check_keys(where: str, table: Any, allowed: set[str], required: set[str]) -> dict[str, Any]:
@@ -356,7 +424,7 @@ def _parse_station(i: int, raw: Any) -> StationSpec:
 
 
 def _parse_meter(i: int, raw: Any) -> MeterSpec:
-    required = _METER_KEYS - {"queue_limit_veh"}
+    required = _METER_KEYS - _METER_OPTIONAL
     table = _check_keys(f"[[meters]] #{i + 1}", raw, _METER_KEYS, required)
     mid = table["id"]
     if not isinstance(mid, str) or not mid:
@@ -368,6 +436,9 @@ def _parse_meter(i: int, raw: Any) -> MeterSpec:
     limit = table.get("queue_limit_veh")
     if limit is not None:
         limit = _positive(where, "queue_limit_veh", limit)
+    max_wait = table.get("max_wait_s")
+    if max_wait is not None:
+        max_wait = _positive(where, "max_wait_s", max_wait)
     return MeterSpec(
         id=mid,
         tls=table["tls"],
@@ -375,6 +446,8 @@ def _parse_meter(i: int, raw: Any) -> MeterSpec:
         queue_edges=_ids(where, "queue_edges", table["queue_edges"]),
         station=table["station"],
         queue_limit_veh=limit,
+        ramp_class=table.get("ramp_class", "local"),
+        max_wait_s=max_wait,
     )
 
 

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, field, fields
 from typing import Any, Protocol
 
 import numpy as np
@@ -77,6 +77,16 @@ class IntervalMeasurement:
         Vehicles in the network and waiting for insertion at the end of the interval.
     teleports : int
         Vehicles SUMO teleported (jam resolution) during the interval.
+    max_queue_incl_backlog_veh : ndarray, shape (m,)
+        Largest number of vehicles on the queue edges plus those waiting to be inserted there,
+        at any step of the interval (NaN in records written before it was measured).
+    ramp_waits_s : tuple of ndarray, shape (m,) of (v_i,)
+        Per meter, the wait (s) of every vehicle that passed the meter during the interval, from
+        when it wanted to join the ramp's queue (:mod:`rampnet.sim.ramp_waits`); empty arrays in
+        records written before waits were measured.
+    oldest_wait_s : ndarray, shape (m,)
+        How long the longest-standing vehicle still on each meter's queue edges at the end of
+        the interval has stood there (s); NaN in older records.
     """
 
     k: int
@@ -98,6 +108,19 @@ class IntervalMeasurement:
     running_veh: int
     waiting_veh: int
     teleports: int
+    max_queue_incl_backlog_veh: np.ndarray = field(default_factory=lambda: np.array([]))
+    ramp_waits_s: tuple[np.ndarray, ...] = ()
+    oldest_wait_s: np.ndarray = field(default_factory=lambda: np.array([]))
+
+    def __post_init__(self) -> None:
+        m = len(self.rate_veh_h)
+        # records from before these were measured: NaN and no waits, one per meter
+        if len(self.max_queue_incl_backlog_veh) != m:
+            object.__setattr__(self, "max_queue_incl_backlog_veh", np.full(m, np.nan))
+        if len(self.oldest_wait_s) != m:
+            object.__setattr__(self, "oldest_wait_s", np.full(m, np.nan))
+        if len(self.ramp_waits_s) != m:
+            object.__setattr__(self, "ramp_waits_s", tuple(np.array([]) for _ in range(m)))
 
     @property
     def interval_s(self) -> float:
@@ -120,7 +143,9 @@ class IntervalMeasurement:
         record: dict[str, Any] = {}
         for f in fields(self):
             value = getattr(self, f.name)
-            if isinstance(value, np.ndarray):
+            if f.name == "ramp_waits_s":
+                value = [w.tolist() for w in value]
+            elif isinstance(value, np.ndarray):
                 value = [None if isinstance(v, float) and np.isnan(v) else v
                          for v in value.tolist()]  # fmt: skip
             record[f.name] = value
@@ -131,9 +156,17 @@ class IntervalMeasurement:
         """Rebuild a measurement written by :meth:`to_record`."""
         values: dict[str, Any] = {}
         for f in fields(cls):
+            if f.name not in record and f.name in _LATER_FIELDS:
+                continue  # a record from before the field was measured: its default
             value = record[f.name]
-            if isinstance(value, list):
+            if f.name == "ramp_waits_s":
+                value = tuple(np.asarray(w, dtype=float) for w in value)
+            elif isinstance(value, list):
                 dtype = bool if f.name == "dark" else float
                 value = np.array([np.nan if v is None else v for v in value], dtype=dtype)
             values[f.name] = value
         return cls(**values)
+
+
+#: Fields added after run records were first written; older records rebuild without them.
+_LATER_FIELDS = frozenset({"max_queue_incl_backlog_veh", "ramp_waits_s", "oldest_wait_s"})

@@ -26,6 +26,7 @@ from rampnet.sim.backend import Backend, BackendName
 from rampnet.sim.loop_reading import LoopIntervalReader, LoopReadings
 from rampnet.sim.measurement import IntervalMeasurement
 from rampnet.sim.meter import MeterClock, check_rate, program_phases
+from rampnet.sim.ramp_waits import VEHICLE_ID_LIST, RampWaitTracker
 from rampnet.sim.runfiles import meter_loop_ids, write_run_files
 
 __all__ = ["World"]
@@ -34,6 +35,7 @@ __all__ = ["World"]
 _LAST_STEP_VEHICLE_NUMBER = 0x10
 _VAR_PENDING_VEHICLES = 0x94
 _VAR_ARRIVED_VEHICLES_NUMBER = 0x79
+_VAR_ARRIVED_VEHICLES_IDS = 0x7A
 _VAR_TELEPORT_STARTING_VEHICLES_NUMBER = 0x75
 _PROGRAM_ID = "rampnet"
 #: SUMO options every run gets unless the scenario sets them.
@@ -116,6 +118,7 @@ class World:
         #: the meters' stop-line loops (None before the first interval).
         self.last_loop_readings: LoopReadings | None = None
         self._clocks: list[MeterClock] = []
+        self._waits = RampWaitTracker([m.queue_edges for m in self.scenario.meters], self._dt)
         self._step = 0  # absolute SUMO step
         self.k: int | None = None  # next control step to run; None before reset
 
@@ -193,10 +196,17 @@ class World:
         api = self._backend.start(args)
         self._step = 0
         self._clocks = [MeterClock(self._green_steps, self._dt) for _ in self.scenario.meters]
+        self._waits = RampWaitTracker([m.queue_edges for m in self.scenario.meters], self._dt)
         for edge in self._queue_edges:
-            api.edge.subscribe(edge, [_LAST_STEP_VEHICLE_NUMBER, _VAR_PENDING_VEHICLES])
+            api.edge.subscribe(
+                edge, [_LAST_STEP_VEHICLE_NUMBER, _VAR_PENDING_VEHICLES, VEHICLE_ID_LIST]
+            )
         api.simulation.subscribe(
-            [_VAR_ARRIVED_VEHICLES_NUMBER, _VAR_TELEPORT_STARTING_VEHICLES_NUMBER]
+            [
+                _VAR_ARRIVED_VEHICLES_NUMBER,
+                _VAR_ARRIVED_VEHICLES_IDS,
+                _VAR_TELEPORT_STARTING_VEHICLES_NUMBER,
+            ]
         )
         self._loops.subscribe(api)
         dark_steps = control.burn_in_steps if burn_in == "dark" else 1
@@ -327,6 +337,9 @@ class World:
                     edge_veh[s, j] = values[_LAST_STEP_VEHICLE_NUMBER]
                     edge_pending[s, j] = len(values[_VAR_PENDING_VEHICLES])
                 counts = sim.getSubscriptionResults()
+                self._waits.after_step(
+                    results, vehicle, counts[_VAR_ARRIVED_VEHICLES_IDS], self.time_s
+                )
                 arrived += counts[_VAR_ARRIVED_VEHICLES_NUMBER]
                 teleports += counts[_VAR_TELEPORT_STARTING_VEHICLES_NUMBER]
                 in_system[s] = vehicle.getIDCount() + int(
@@ -336,6 +349,8 @@ class World:
             self.k = None
             raise SimulationError(f"SUMO failed at t = {self.time_s} s: {exc}") from exc
         running = vehicle.getIDCount()
+        waits = self._waits.take()
+        self.last_ramp_waits = waits
         waiting = int(sim.getParameter("", "stats.vehicles.waiting"))
         readings = self.last_loop_readings = self._loops.finish(api, self.time_s, n * self._dt)
         occupancy = np.array([readings.occupancy_pct[p].mean() for p in self._station_parts])
@@ -363,6 +378,7 @@ class World:
             green_share_pct=green_share,
             queue_veh=queue_per_step[-1].copy(),
             max_queue_veh=queue_per_step.max(axis=0),
+            max_queue_incl_backlog_veh=(queue_per_step + backlog_per_step).max(axis=0),
             backlog_veh=backlog_per_step[-1].copy(),
             discharged_veh=discharged,
             ramp_time_veh_s=(queue_per_step + backlog_per_step).sum(axis=0) * self._dt,
@@ -371,4 +387,6 @@ class World:
             running_veh=int(running),
             waiting_veh=waiting,
             teleports=int(teleports),
+            ramp_waits_s=tuple(np.array([end - start for _, start, end in done]) for done in waits),
+            oldest_wait_s=self._waits.oldest_s(self.time_s),
         )

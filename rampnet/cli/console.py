@@ -1,5 +1,5 @@
 """What ``rampnet compare`` and ``rampnet launch`` print when a run ends: the summary table
-rounded, each controller's ramp side (insertion backlog, ramp delay), and a distributed run's
+rounded, each controller's ramp side (insertion backlog, waits), and a distributed run's
 figures in their units."""
 
 from __future__ import annotations
@@ -16,7 +16,8 @@ __all__ = ["distributed_line", "summary_lines"]
 def summary_lines(summary: pd.DataFrame) -> list[str]:
     """The summary table (``summary.csv``'s columns, 2 decimals), then one line per controller
     with its insertion backlog at the end of the analysis window (veh: vehicles still waiting to
-    enter the network) and its mean ramp delay (s), as means over its seeds.
+    enter the network), the mean and p95 wait per vehicle at the meters (s) and the share of
+    vehicles over their meter's wait limit (%), as means over its seeds.
 
     Parameters
     ----------
@@ -30,8 +31,10 @@ def summary_lines(summary: pd.DataFrame) -> list[str]:
         seeds = f" over {len(rows)} seeds" if len(rows) > 1 else ""
         lines.append(
             f"  {controller}: insertion backlog at the end "
-            f"{_number(rows['backlog_end_veh'].mean(), 0)} veh, mean ramp delay "
-            f"{_number(rows['mean_ramp_delay_s'].mean(), 1)} s{seeds}"
+            f"{_number(rows['backlog_end_veh'].mean(), 0)} veh, wait "
+            f"{_number(rows['ramp_wait_mean_s'].mean(), 1)} s mean, "
+            f"{_number(rows['ramp_wait_p95_s'].mean(), 1)} s p95, "
+            f"{_number(rows['ramp_wait_over_limit_pct'].mean(), 2)} % over the limit{seeds}"
         )
     return lines
 

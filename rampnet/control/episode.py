@@ -90,6 +90,7 @@ class EpisodeResult:
             self.scenario.station_ids,
             self.scenario.meter_ids,
             self.targets_pct,
+            self.scenario.wait_limits_s,
         )
 
 

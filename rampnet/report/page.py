@@ -39,7 +39,7 @@ from rampnet.report.learning import model_event_blocks
 from rampnet.report.lineage import runs_lineage_blocks
 from rampnet.report.verdict import verdict
 from rampnet.results import study_figures as study
-from rampnet.results.frames import METER_COLUMNS, STATION_COLUMNS, SUMMARY_COLUMNS
+from rampnet.results.frames import METER_COLUMNS, STATION_COLUMNS, SUMMARY_COLUMNS, upgrade_columns
 from rampnet.results.tables import (
     BASELINE,
     flow_gains,
@@ -70,12 +70,10 @@ class _Folder:
 
 
 #: Result columns an older rampnet did not write: a folder without them reads with them blank.
-_LATER_COLUMNS = ("teleports", "backlog_end_veh")
-
-
 def _read_csv(path: Path, columns: list[str], ids: tuple[str, ...]) -> pd.DataFrame:
     """A result file, checked: every column of ``columns`` there and numeric (but ``ids``), or
-    one of :data:`_LATER_COLUMNS` missing and added blank (NaN)."""
+    one of :data:`rampnet.results.frames.LATER_COLUMNS` missing and added blank (NaN), under
+    today's names (:func:`rampnet.results.frames.upgrade_columns`)."""
     if not path.is_file():
         raise ConfigError(
             f"{path}: missing; a 'rampnet compare' results folder holds summary.csv, "
@@ -85,12 +83,10 @@ def _read_csv(path: Path, columns: list[str], ids: tuple[str, ...]) -> pd.DataFr
         frame = pd.read_csv(path, dtype=dict.fromkeys(ids, str))
     except (OSError, UnicodeDecodeError, pd.errors.ParserError, pd.errors.EmptyDataError) as exc:
         raise ConfigError(f"{path}: not a readable CSV file ({exc})") from None
-    missing = [c for c in columns if c not in frame.columns and c not in _LATER_COLUMNS]
+    frame = upgrade_columns(frame, columns)
+    missing = [c for c in columns if c not in frame.columns]
     if missing:
         raise ConfigError(f"{path}: missing columns {missing}")
-    for column in columns:
-        if column not in frame.columns:
-            frame[column] = float("nan")
     if frame.empty:
         raise ConfigError(f"{path}: no rows")
     for column in columns:
@@ -243,18 +239,32 @@ def _intro(folder: _Folder, show_study: bool) -> list[Block]:
 
 
 def _ramps(folder: _Folder, controllers: list[str]) -> list[Block]:
-    """The ramps' side at the top: vehicles still waiting to enter at the end, mean ramp delay,
-    and from the time series the backlog at the metered ramps and their mean queue."""
+    """The ramps' side at the top: vehicles still waiting to enter at the end, the waits per
+    vehicle, the largest queue with its waiting vehicles, and from the time series the backlog
+    at the metered ramps and their mean queue."""
     summary = folder.summary
     ramps = None if folder.timeseries is None else ramp_figures(folder.timeseries, {})
-    columns: dict[str, list[str]] = {"insertion backlog at the end, network (veh)": [],
-               "mean ramp delay (s)": []}  # fmt: skip
+    columns: dict[str, list[str]] = {
+        "insertion backlog at the end, network (veh)": [],
+        "wait per vehicle, mean (s)": [],
+        "wait p95 (s)": [],
+        "over the wait limit (%)": [],
+        "largest ramp queue incl. backlog (veh)": [],
+        "ramp time per served vehicle (s)": [],
+    }
     if ramps is not None:
         columns |= {"backlog at the metered ramps at the end (veh)": [],
                     "mean queue per metered ramp incl. backlog (veh)": []}  # fmt: skip
     for c in controllers:
         runs = summary[summary["controller"] == c]
-        values = [mean_std(runs["backlog_end_veh"], 0), mean_std(runs["mean_ramp_delay_s"], 1)]
+        values = [
+            mean_std(runs["backlog_end_veh"], 0),
+            mean_std(runs["ramp_wait_mean_s"], 1),
+            mean_std(runs["ramp_wait_p95_s"], 1),
+            mean_std(runs["ramp_wait_over_limit_pct"], 2),
+            mean_std(runs["max_ramp_queue_incl_backlog_veh"], 0),
+            mean_std(runs["ramp_time_per_served_s"], 1),
+        ]
         if ramps is not None:
             mine = ramps[ramps["controller"] == c]
             values += [mean_std(mine["final_backlog_veh"], 0),
@@ -266,9 +276,15 @@ def _ramps(folder: _Folder, controllers: list[str]) -> list[Block]:
         Heading(2, "The ramps' side"),
         Text(
             "Vehicles still waiting to enter the network at the end of the analysis window "
-            "(SUMO's insertion backlog: in the whole network, and at the metered ramps), the "
-            "mean time a vehicle spent on a metered ramp or waiting to enter there, and the "
-            "mean vehicles per metered ramp on it or waiting to enter."
+            "(SUMO's insertion backlog: in the whole network, and at the metered ramps); each "
+            "vehicle's wait at its meter, from wanting to join the ramp's queue (its planned "
+            "departure when it departs there) to passing the meter, over the vehicles that "
+            "passed a meter in the window, and the share of them over their meter's limit "
+            "(vehicles still queued at the end are not counted: see the backlog); the largest "
+            "queue of any metered ramp, on it plus waiting to enter; all time spent on metered "
+            "ramps divided by the vehicles served (not a wait per vehicle: it counts the time "
+            "of vehicles not yet served); and the mean vehicles per metered ramp on it or "
+            "waiting to enter."
         ),
         Table(frame),
     ]

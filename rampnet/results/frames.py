@@ -14,13 +14,16 @@ import pandas as pd
 from rampnet.control.episode import EpisodeResult
 
 __all__ = [
+    "LATER_COLUMNS",
     "METER_COLUMNS",
+    "RENAMED_COLUMNS",
     "STATION_COLUMNS",
     "SUMMARY_COLUMNS",
     "meters_frame",
     "stations_frame",
     "summary_frame",
     "timeseries_frame",
+    "upgrade_columns",
 ]
 
 SUMMARY_COLUMNS = [
@@ -32,7 +35,12 @@ SUMMARY_COLUMNS = [
     "mean_flow_veh_h",
     "mean_green_share_pct",
     "max_ramp_queue_veh",
-    "mean_ramp_delay_s",
+    "max_ramp_queue_incl_backlog_veh",
+    "ramp_time_per_served_s",
+    "ramp_wait_mean_s",
+    "ramp_wait_p95_s",
+    "ramp_wait_max_s",
+    "ramp_wait_over_limit_pct",
     "teleports",
     "backlog_end_veh",
 ]
@@ -44,8 +52,48 @@ METER_COLUMNS = [
     "green_share_pct",
     "mean_rate_veh_h",
     "max_queue_veh",
+    "max_queue_incl_backlog_veh",
     "backlog_end_veh",
+    "ramp_time_per_served_s",
+    "wait_mean_s",
+    "wait_p95_s",
+    "wait_max_s",
+    "wait_limit_s",
+    "wait_over_limit_pct",
+    "oldest_wait_end_s",
 ]
+
+
+#: Columns result files written before a metric existed lack (read as blank, NaN).
+LATER_COLUMNS = (
+    "teleports",
+    "backlog_end_veh",
+    "max_ramp_queue_incl_backlog_veh",
+    "max_queue_incl_backlog_veh",
+    "ramp_wait_mean_s",
+    "ramp_wait_p95_s",
+    "ramp_wait_max_s",
+    "ramp_wait_over_limit_pct",
+    "wait_mean_s",
+    "wait_p95_s",
+    "wait_max_s",
+    "wait_limit_s",
+    "wait_over_limit_pct",
+    "oldest_wait_end_s",
+    "ramp_time_per_served_s",
+)
+#: Old column names of result files and what they are called now.
+RENAMED_COLUMNS = {"mean_ramp_delay_s": "ramp_time_per_served_s"}
+
+
+def upgrade_columns(frame: pd.DataFrame, columns: Sequence[str]) -> pd.DataFrame:
+    """A result file's frame in today's columns: renamed columns under their new names, and
+    :data:`LATER_COLUMNS` it lacks added blank (NaN); other missing columns stay missing."""
+    frame = frame.rename(columns={o: n for o, n in RENAMED_COLUMNS.items() if o in frame})
+    for column in columns:
+        if column not in frame.columns and column in LATER_COLUMNS:
+            frame[column] = float("nan")
+    return frame
 
 
 def summary_frame(results: Sequence[EpisodeResult]) -> pd.DataFrame:
@@ -86,7 +134,15 @@ def meters_frame(results: Sequence[EpisodeResult]) -> pd.DataFrame:
                     "green_share_pct": float(m.green_share_pct[i]),
                     "mean_rate_veh_h": float(m.mean_rate_veh_h[i]),
                     "max_queue_veh": float(m.max_queue_veh[i]),
+                    "max_queue_incl_backlog_veh": float(m.max_queue_incl_backlog_veh[i]),
                     "backlog_end_veh": float(m.backlog_end_veh[i]),
+                    "ramp_time_per_served_s": float(m.ramp_time_per_served_s[i]),
+                    "wait_mean_s": float(m.wait_mean_s[i]),
+                    "wait_p95_s": float(m.wait_p95_s[i]),
+                    "wait_max_s": float(m.wait_max_s[i]),
+                    "wait_limit_s": float(m.wait_limit_s[i]),
+                    "wait_over_limit_pct": float(m.wait_over_limit_pct[i]),
+                    "oldest_wait_end_s": float(m.oldest_wait_end_s[i]),
                 }
             )
     return pd.DataFrame(rows, columns=METER_COLUMNS)

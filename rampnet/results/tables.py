@@ -181,15 +181,19 @@ def totals_table(summary: pd.DataFrame, controllers: Sequence[str]) -> pd.DataFr
     Returns
     -------
     DataFrame
-        Index ``controller``; columns TTS (veh·h), throughput (veh), mean ramp delay (s), max
-        ramp queue (veh), SUMO's teleports in the window and the insertion backlog at its end
-        (veh waiting to enter the network).
+        Index ``controller``; columns TTS (veh·h), throughput (veh), the mean and p95 wait per
+        vehicle at the meters (s), the share over the wait limit (%), the max ramp queue with
+        and without the vehicles waiting to enter (veh), SUMO's teleports in the window and
+        the insertion backlog at its end (veh waiting to enter the network).
     """
     columns = {
         "TTS (veh·h)": ("tts_veh_h", 1),
         "throughput (veh)": ("throughput_veh", 0),
-        "mean ramp delay (s)": ("mean_ramp_delay_s", 1),
+        "mean wait (s)": ("ramp_wait_mean_s", 1),
+        "p95 wait (s)": ("ramp_wait_p95_s", 1),
+        "over wait limit (%)": ("ramp_wait_over_limit_pct", 2),
         "max ramp queue (veh)": ("max_ramp_queue_veh", 0),
+        "incl. waiting to enter (veh)": ("max_ramp_queue_incl_backlog_veh", 0),
         "teleports": ("teleports", 0),
         "insertion backlog at end (veh)": ("backlog_end_veh", 0),
     }

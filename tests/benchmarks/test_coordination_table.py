@@ -34,7 +34,8 @@ def test_paired_ci_is_the_t_interval_of_the_differences() -> None:
 def _summary(name: str, tts: list[float], flow: float) -> list[dict]:
     return [
         {"controller": name, "seed": s, "tts_veh_h": t, "throughput_veh": 1000.0 - t,
-         "mean_occ_dev_pct": 5.0, "mean_flow_veh_h": flow, "mean_ramp_delay_s": 60.0}
+         "mean_occ_dev_pct": 5.0, "mean_flow_veh_h": flow, "ramp_wait_mean_s": 60.0,
+         "ramp_wait_p95_s": 90.0}
         for s, t in zip((1, 2, 3), tts, strict=True)
     ]  # fmt: skip
 

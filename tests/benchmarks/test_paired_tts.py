@@ -20,7 +20,7 @@ def _summary(rows: list[tuple[str, int, float]]) -> pd.DataFrame:
     return pd.DataFrame(
         [
             {"controller": c, "seed": s, "tts_veh_h": t, "throughput_veh": 100.0,
-             "mean_ramp_delay_s": 10.0, "mean_green_share_pct": 50.0}
+             "ramp_wait_mean_s": 10.0, "mean_green_share_pct": 50.0}
             for c, s, t in rows
         ]
     )  # fmt: skip

@@ -50,6 +50,18 @@ def test_good_file_parses(tmp_path: Path) -> None:
     assert scn.sumo.net == (tmp_path / "n.net.xml").resolve()
     assert scn.meters[0].queue_limit_veh == 30.0
     assert scn.with_control(duration_s=600).control.steps == 5
+    assert scn.wait_limits_s == (240.0,)  # a local ramp, the default limit
+
+
+def test_wait_limits_by_class_and_meter(tmp_path: Path) -> None:
+    text = GOOD.replace("[control]", "[control]\nmax_wait_s = 300\nmax_wait_freeway_s = 90")
+    text += (
+        '\n[[meters]]\nid = "M2"\ntls = "T2"\nlanes = ["r2_0"]\nqueue_edges = ["r2"]\n'
+        'station = "S2"\nramp_class = "freeway"\n'
+        '\n[[meters]]\nid = "M3"\ntls = "T3"\nlanes = ["r3_0"]\nqueue_edges = ["r3"]\n'
+        'station = "S2"\nramp_class = "freeway"\nmax_wait_s = 150\n'
+    )
+    assert load_scenario(_write(tmp_path, text)).wait_limits_s == (300.0, 90.0, 150.0)
 
 
 @pytest.mark.parametrize(
@@ -72,6 +84,23 @@ def test_good_file_parses(tmp_path: Path) -> None:
         ("queue_limit_veh = 30", "queue_limit_veh = -3", "queue_limit_veh must be > 0"),
         ('lanes = ["ramp_0"]', "lanes = []", "lanes must be a non-empty list"),
         ('tls = "T1"', "", r"missing key\(s\) \['tls'\]"),
+        (
+            "[control]",
+            "[control]\nmax_wait_s = 1.5",
+            r"\[control\]: max_wait_s = 1.5 s is shorter than one metering cycle at r_max "
+            r"\(1800 veh/h: 2 s\)",
+        ),
+        ("[control]", "[control]\nmax_wait_freeway_s = -60", "max_wait_freeway_s must be > 0"),
+        (
+            "queue_limit_veh = 30",
+            "queue_limit_veh = 30\nmax_wait_s = 1",
+            "meter 'M1': max_wait_s = 1.0 s is shorter than one metering cycle",
+        ),
+        (
+            "queue_limit_veh = 30",
+            'queue_limit_veh = 30\nramp_class = "arterial"',
+            r"meter 'M1': ramp_class must be one of \['local', 'freeway'\], got 'arterial'",
+        ),
     ],
 )
 def test_bad_entries_are_named(tmp_path: Path, old: str, new: str, message: str) -> None:

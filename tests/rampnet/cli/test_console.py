@@ -10,13 +10,20 @@ from rampnet.results.frames import SUMMARY_COLUMNS
 
 
 def _summary() -> pd.DataFrame:
-    rows = [
-        ("none", 1, 1234.5678, 9000.0, 20.123, 5000.0, 100.0, 36.0, 10.04, 0.0, 11012.4),
-        ("none", 2, 1300.0, 9100.0, 21.0, 5100.0, 100.0, 36.0, 12.06, 1.0, 10987.6),
-        ("alinea", 1, 1100.0, 9200.0, 8.3, 5200.0, 33.7, 36.0, 312.449, 0.0, 4000.2),
-        ("fixed:200", 1, 1100.0, 9200.0, 8.3, 5200.0, 11.1, 0.0, float("nan"), 0.0, 0.0),
+    nan = float("nan")
+    rows = [  # controller, seed, TTS, throughput, wait mean, wait p95, over limit, backlog end
+        ("none", 1, 1234.5678, 9000.0, 10.04, 30.0, 0.0, 11012.4),
+        ("none", 2, 1300.0, 9100.0, 12.06, 40.0, 1.0, 10987.6),
+        ("alinea", 1, 1100.0, 9200.0, 312.449, 600.0, 55.556, 4000.2),
+        ("fixed:200", 1, 1100.0, 9200.0, nan, nan, nan, 0.0),
     ]
-    return pd.DataFrame(rows, columns=SUMMARY_COLUMNS)
+    names = ["controller", "seed", "tts_veh_h", "throughput_veh", "ramp_wait_mean_s",
+             "ramp_wait_p95_s", "ramp_wait_over_limit_pct", "backlog_end_veh"]  # fmt: skip
+    frame = pd.DataFrame(rows, columns=names)
+    for column in SUMMARY_COLUMNS:
+        if column not in frame:
+            frame[column] = 20.123
+    return frame[SUMMARY_COLUMNS]
 
 
 def test_summary_is_rounded_and_shows_the_ramps_side() -> None:
@@ -25,10 +32,17 @@ def test_summary_is_rounded_and_shows_the_ramps_side() -> None:
     assert "1234.57" in table and "1234.5678" not in table and "20.12" in table
     assert lines[5] == "ramps (mean over seeds where there are several):"
     assert lines[6] == (
-        "  none: insertion backlog at the end 11000 veh, mean ramp delay 11.1 s over 2 seeds"
+        "  none: insertion backlog at the end 11000 veh, wait 11.1 s mean, 35.0 s p95, "
+        "0.50 % over the limit over 2 seeds"
     )
-    assert lines[7] == "  alinea: insertion backlog at the end 4000 veh, mean ramp delay 312.4 s"
-    assert lines[8] == "  fixed:200: insertion backlog at the end 0 veh, mean ramp delay – s"
+    assert lines[7] == (
+        "  alinea: insertion backlog at the end 4000 veh, wait 312.4 s mean, 600.0 s p95, "
+        "55.56 % over the limit"
+    )
+    assert lines[8] == (
+        "  fixed:200: insertion backlog at the end 0 veh, wait – s mean, – s p95, "
+        "– % over the limit"
+    )
 
 
 def test_distributed_line_in_units() -> None:

@@ -21,7 +21,7 @@ from rampnet.plots import CAPTIONS
 from rampnet.report.figures import DIAGNOSIS_FIGURE, DIAGNOSIS_HEADING
 from rampnet.report.page import write_report
 from rampnet.results import study_figures as study
-from rampnet.results.frames import METER_COLUMNS, STATION_COLUMNS, SUMMARY_COLUMNS
+from rampnet.results.frames import STATION_COLUMNS
 from rampnet.results.tables import paired_ci
 from tests.markdown import has_row, markdown_rows, markdown_tables
 
@@ -120,13 +120,16 @@ def test_tables_hold_mean_and_std_over_seeds(results: Path) -> None:
     fixed = stations[stations["controller"] == "fixed:600"].copy()
     fixed["gain"] = fixed["flow_veh_h"].to_numpy() - base.loc[
         list(zip(fixed["seed"], fixed["station"], strict=True))].to_numpy()  # fmt: skip
-    totals = [["controller", "TTS (veh·h)", "throughput (veh)", "mean ramp delay (s)",
-               "max ramp queue (veh)", "teleports", "insertion backlog at end (veh)"]]  # fmt: skip
+    totals = [["controller", "TTS (veh·h)", "throughput (veh)", "mean wait (s)", "p95 wait (s)",
+               "over wait limit (%)", "max ramp queue (veh)", "incl. waiting to enter (veh)",
+               "teleports", "insertion backlog at end (veh)"]]  # fmt: skip
     for c in controllers:
         runs = summary[summary["controller"] == c]
         totals.append([c, _ms(runs["tts_veh_h"], 1), _ms(runs["throughput_veh"], 0),
-                       _ms(runs["mean_ramp_delay_s"], 1),
-                       _ms(runs["max_ramp_queue_veh"], 0), _ms(runs["teleports"], 0),
+                       _ms(runs["ramp_wait_mean_s"], 1), _ms(runs["ramp_wait_p95_s"], 1),
+                       _ms(runs["ramp_wait_over_limit_pct"], 2),
+                       _ms(runs["max_ramp_queue_veh"], 0),
+                       _ms(runs["max_ramp_queue_incl_backlog_veh"], 0), _ms(runs["teleports"], 0),
                        _ms(runs["backlog_end_veh"], 0)])  # fmt: skip
     expected = {
         OCC: _expected(stations, "station", "occ_dev_pct", controllers, 2),
@@ -157,7 +160,9 @@ def test_verdict_and_the_ramps_side_come_first(results: Path) -> None:
     # The last analysis step's backlog at the meters, summed over meters, per seed.
     meters = ts[(ts["element"] == "meter") & (ts["k"] == ts["k"].max())]
     final = meters.groupby(["controller", "seed"])["backlog_veh"].sum()
-    rows = [["controller", "insertion backlog at the end, network (veh)", "mean ramp delay (s)",
+    rows = [["controller", "insertion backlog at the end, network (veh)",
+             "wait per vehicle, mean (s)", "wait p95 (s)", "over the wait limit (%)",
+             "largest ramp queue incl. backlog (veh)", "ramp time per served vehicle (s)",
              "backlog at the metered ramps at the end (veh)",
              "mean queue per metered ramp incl. backlog (veh)"]]  # fmt: skip
     window = ts[(ts["element"] == "meter") & (ts["k"] >= 0)]
@@ -165,7 +170,10 @@ def test_verdict_and_the_ramps_side_come_first(results: Path) -> None:
         runs = summary[summary["controller"] == c]
         mine = window[window["controller"] == c]
         queue = (mine["queue_veh"] + mine["backlog_veh"]).groupby(mine["seed"]).mean()
-        rows.append([c, _ms(runs["backlog_end_veh"], 0), _ms(runs["mean_ramp_delay_s"], 1),
+        rows.append([c, _ms(runs["backlog_end_veh"], 0), _ms(runs["ramp_wait_mean_s"], 1),
+                     _ms(runs["ramp_wait_p95_s"], 1), _ms(runs["ramp_wait_over_limit_pct"], 2),
+                     _ms(runs["max_ramp_queue_incl_backlog_veh"], 0),
+                     _ms(runs["ramp_time_per_served_s"], 1),
                      _ms(final[c], 0), _ms(queue, 1)])  # fmt: skip
     assert html.tables["The ramps' side"] == rows
     # The verdict: the best TTS's paired difference to the other, with its t interval.
@@ -310,8 +318,17 @@ def test_report_renders_in_chromium(results: Path, tmp_path: Path) -> None:
     assert (saturation > 0.3).sum() > 2000
 
 
+#: summary.csv's columns before the waits were measured (``mean_ramp_delay_s``, since renamed).
+_OLD_SUMMARY = ["controller", "seed", "tts_veh_h", "throughput_veh", "mean_occ_dev_pct",
+                "mean_flow_veh_h", "mean_green_share_pct", "max_ramp_queue_veh",
+                "mean_ramp_delay_s", "teleports", "backlog_end_veh"]  # fmt: skip
+_OLD_METERS = ["controller", "seed", "meter", "green_share_pct", "mean_rate_veh_h",
+               "max_queue_veh", "backlog_end_veh"]  # fmt: skip
+
+
 def _fake_folder(path: Path, scenario: str | None, tables_title: str | None = None) -> Path:
-    """A hand-made results folder with glendale names, one name the study lacks, no plots."""
+    """A hand-made results folder with glendale names, one name the study lacks, no plots, in
+    the files' columns before waits were measured."""
     controllers = ["none", "alinea", "alinea+q", "sindyc-mpc:model.json"]
     station_ids = ["CA-134E #1", "CA-2S #3", "Extra #1"]
     meter_ids = ["CA-134E OR #1", "Extra OR #1"]
@@ -325,9 +342,9 @@ def _fake_folder(path: Path, scenario: str | None, tables_title: str | None = No
             for s in meter_ids:
                 meters.append([c, seed, s, 100.0 - 10 * i, 1800.0 - 100 * i, 5.0, 1.0])
     path.mkdir(parents=True)
-    pd.DataFrame(summary, columns=SUMMARY_COLUMNS).to_csv(path / "summary.csv", index=False)
+    pd.DataFrame(summary, columns=_OLD_SUMMARY).to_csv(path / "summary.csv", index=False)
     pd.DataFrame(stations, columns=STATION_COLUMNS).to_csv(path / "stations.csv", index=False)
-    pd.DataFrame(meters, columns=METER_COLUMNS).to_csv(path / "meters.csv", index=False)
+    pd.DataFrame(meters, columns=_OLD_METERS).to_csv(path / "meters.csv", index=False)
     if scenario is not None:
         (path / "runs.json").write_text(json.dumps({"scenario": scenario,
                                                     "controllers": controllers}))  # fmt: skip
@@ -548,7 +565,8 @@ def test_older_folder_without_later_columns(tmp_path: Path) -> None:
     meters.drop(columns=["backlog_end_veh"]).to_csv(folder / "meters.csv", index=False)
     html_path, _ = write_report(folder)
     totals = _html_tables(html_path).tables[TOTALS]
-    assert [row[5] for row in totals[1:]] == ["–"] * 4  # teleports: not recorded
+    assert [row[8] for row in totals[1:]] == ["–"] * 4  # teleports: not recorded
+    assert [row[3] for row in totals[1:]] == ["–"] * 4  # waits: not measured then
     assert [row[2] for row in totals[1:]] == [_ms(summary[summary["controller"] == c]
                                                   ["throughput_veh"], 0)
                                               for c in summary["controller"].unique()]  # fmt: skip
