@@ -18,7 +18,9 @@ r_i(k-1) last applied (veh/h) and the flow q_i its meter served over the interva
      (d̂_i = q_i on the first step, or after a step whose queue was unusable);
    - queue control (keeps the queue within its storage):
      r_Q,i = (w_i - w_max,i) * 3600 / T + d̂_i, see
-     :func:`rampnet.agents.queue_override.queue_control_rate`;
+     :func:`rampnet.agents.queue_override.queue_control_rate`; with a wait limit W_i (s) it is
+     raised to r_w,i = w_i * 3600 / W_i where that is higher (every vehicle queued now passes
+     within W_i), the floor of every role below;
    - local rate r_L,i = max(r_A,i, r_Q,i), clipped.
 
 2. Masters (relative queue ρ_i = w_i / w_max,i): a ramp that was not a slave in the last step
@@ -63,7 +65,7 @@ from numbers import Integral
 from typing import TYPE_CHECKING
 
 from rampnet.agents.laws import check_applied_rate, field_problem
-from rampnet.agents.queue_override import queue_control_rate
+from rampnet.agents.queue_override import queue_control_rate, wait_limit_rate
 from rampnet.common.checks import config_positive, config_real
 from rampnet.common.errors import ConfigError, MeasurementError
 from rampnet.common.rates import RateBounds
@@ -169,6 +171,10 @@ class HeroConfig:
         Admissible rates of every meter (default ``RateBounds()``).
     params : HeroParams, optional
         Gains and thresholds (default ``HeroParams()``).
+    max_wait_s : tuple of float, shape (m,), optional
+        Wait limit W_i of each ramp (s), > 0: queue control also keeps the rate at or above
+        r_w = w_i * 3600 / W_i (:func:`rampnet.agents.queue_override.wait_limit_rate`), for
+        every role; None (default) for none.
 
     Raises
     ------
@@ -183,6 +189,7 @@ class HeroConfig:
     interval_s: float
     bounds: RateBounds = field(default_factory=RateBounds)
     params: HeroParams = field(default_factory=HeroParams)
+    max_wait_s: tuple[float, ...] | None = None
 
     def __post_init__(self) -> None:
         owner = "HeroConfig"
@@ -190,7 +197,8 @@ class HeroConfig:
         m = len(ids)
         if m == 0 or len(set(ids)) != m:
             raise ConfigError(f"{owner}.meter_ids must be distinct and non-empty, got {ids!r}")
-        for name in ("target_occupancy_pct", "queue_limit_veh"):
+        names = ("target_occupancy_pct", "queue_limit_veh")
+        for name in names if self.max_wait_s is None else (*names, "max_wait_s"):
             values = tuple(getattr(self, name))
             if len(values) != m:
                 raise ConfigError(f"{owner}.{name} has {len(values)} entries for {m} meters")
@@ -391,14 +399,24 @@ def _local_layer(
     per_hour = 3600.0 / config.interval_s
     demand = served + (0.0 if previous is None else (queue - previous) * per_hour)
     queue_rate = queue_control_rate(queue, config.queue_limit_veh[i], demand, config.interval_s)
-    ramp = _Ramp(problems, occupancy, queue, demand, alinea, queue_rate, alinea)
-    if queue_rate > alinea:  # False when NaN: no queue control without queue and served flow
-        ramp.local_veh_h = bounds.clip(queue_rate)
-        ramp.notes.append(
-            f"queue control active: queue {queue:g} veh of storage "
-            f"{config.queue_limit_veh[i]:g} veh, demand {demand:.1f} veh/h, queue-control "
-            f"rate {queue_rate:.1f} veh/h over ALINEA {alinea:g} veh/h"
-        )
+    wait_rate = (
+        -math.inf if config.max_wait_s is None else wait_limit_rate(queue, config.max_wait_s[i])
+    )
+    floor = max(queue_rate, wait_rate)  # NaN without a queue reading
+    ramp = _Ramp(problems, occupancy, queue, demand, alinea, floor, alinea)
+    if floor > alinea:  # False when NaN: no queue control without queue and served flow
+        ramp.local_veh_h = bounds.clip(floor)
+        if queue_rate >= wait_rate:
+            ramp.notes.append(
+                f"queue control active: queue {queue:g} veh of storage "
+                f"{config.queue_limit_veh[i]:g} veh, demand {demand:.1f} veh/h, queue-control "
+                f"rate {queue_rate:.1f} veh/h over ALINEA {alinea:g} veh/h"
+            )
+        else:
+            ramp.notes.append(
+                f"wait limit active: queue {queue:g} veh within {config.max_wait_s[i]:g} s "  # type: ignore[index]
+                f"needs {wait_rate:.1f} veh/h over ALINEA {alinea:g} veh/h"
+            )
     if problems:
         held = f", holding {last:g} veh/h" if math.isnan(occupancy) else ""
         ramp.notes.insert(0, f"ALINEA fallback{held}: {'; '.join(problems)}")

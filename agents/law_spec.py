@@ -98,7 +98,8 @@ class LawSpec:
                     f"law {self.label!r}: meter {meter.id!r} has no queue_limit_veh in scenario "
                     f"{scenario.name!r}"
                 )
-            law = QueueOverride(law, meter.queue_limit_veh, control.interval_s)
+            wait = scenario.wait_limits_s[scenario.meter_ids.index(meter.id)]
+            law = QueueOverride(law, meter.queue_limit_veh, control.interval_s, wait)
         return law
 
     def build_all(

@@ -8,9 +8,14 @@ Field practice, not part of the study. The override is the standard queue-contro
 
 where d̂ is the ramp demand (veh/h) estimated by vehicle conservation over the last interval and
 r(k-1) the rate last applied. r_q is the rate that brings the queue to exactly w_max by the end
-of the next interval if demand stays at d̂. The applied rate is max(inner rate, r_q), clipped to
-the bounds; the override is *active* when r_q exceeds the inner law's rate, i.e. when the queue
-would pass its limit at the inner rate.
+of the next interval if demand stays at d̂. With a wait limit W (s) as well, the rate that
+serves every vehicle queued now within W (first in, first out),
+
+    r_w(k) = w(k) * 3600 / W,
+
+is a second floor. The applied rate is max(inner rate, r_q, r_w), clipped to the bounds; the
+override is *active* when a floor exceeds the inner law's rate, i.e. when the queue would pass
+its limit, or its last vehicle wait longer than W, at the inner rate.
 """
 
 from __future__ import annotations
@@ -30,7 +35,13 @@ from rampnet.common.checks import config_nonnegative, config_positive
 from rampnet.common.errors import ConfigError
 from rampnet.common.rates import RateBounds
 
-__all__ = ["QueueControl", "QueueOverride", "QueueOverrideParams", "queue_control_rate"]
+__all__ = [
+    "QueueControl",
+    "QueueOverride",
+    "QueueOverrideParams",
+    "queue_control_rate",
+    "wait_limit_rate",
+]
 
 
 def queue_control_rate(
@@ -60,6 +71,26 @@ def queue_control_rate(
     return (queue_veh - target_veh) * 3600.0 / interval_s + demand_veh_h
 
 
+def wait_limit_rate(queue_veh: float, max_wait_s: float) -> float:
+    """The rate that serves the ``queue_veh`` vehicles queued now within ``max_wait_s``.
+
+    r_w = w * 3600 / W: the last of them passes the meter after w / r_w h = W s. Not clipped.
+
+    Parameters
+    ----------
+    queue_veh : float
+        Queue w now (veh).
+    max_wait_s : float
+        Wait limit W (s), > 0.
+
+    Returns
+    -------
+    float
+        The rate (veh/h).
+    """
+    return queue_veh * 3600.0 / max_wait_s
+
+
 @dataclass(frozen=True)
 class QueueOverrideParams:
     """Settings of :class:`QueueOverride`.
@@ -70,6 +101,8 @@ class QueueOverrideParams:
         Largest admissible ramp queue w_max (veh), >= 0.
     interval_s : float
         Control interval T (s), > 0; must match the interval the world aggregates over.
+    max_wait_s : float or None
+        Wait limit W (s), > 0, or None for none.
 
     Raises
     ------
@@ -79,6 +112,7 @@ class QueueOverrideParams:
 
     queue_limit_veh: float
     interval_s: float
+    max_wait_s: float | None = None
 
     def __post_init__(self) -> None:
         object.__setattr__(
@@ -91,6 +125,12 @@ class QueueOverrideParams:
             "interval_s",
             config_positive("QueueOverrideParams", "interval_s", self.interval_s),
         )
+        if self.max_wait_s is not None:
+            object.__setattr__(
+                self,
+                "max_wait_s",
+                config_positive("QueueOverrideParams", "max_wait_s", self.max_wait_s),
+            )
 
 
 class QueueControl:
@@ -115,6 +155,8 @@ class QueueControl:
         Control interval T (s), > 0.
     bounds : RateBounds
         The meter's admissible rates.
+    max_wait_s : float or None
+        Wait limit W (s): the rate is also raised to r_w; None for none.
 
     Raises
     ------
@@ -122,11 +164,19 @@ class QueueControl:
         If a setting is invalid.
     """
 
-    def __init__(self, queue_limit_veh: float, interval_s: float, bounds: RateBounds) -> None:
+    def __init__(
+        self,
+        queue_limit_veh: float,
+        interval_s: float,
+        bounds: RateBounds,
+        max_wait_s: float | None = None,
+    ) -> None:
         if not isinstance(bounds, RateBounds):
             raise ConfigError(f"QueueControl.bounds must be a RateBounds, got {bounds!r}")
         self.bounds = bounds
-        self.params: QueueOverrideParams = QueueOverrideParams(queue_limit_veh, interval_s)
+        self.params: QueueOverrideParams = QueueOverrideParams(
+            queue_limit_veh, interval_s, max_wait_s
+        )
         self._previous_queue_veh: float | None = None
         self._intervals_since_previous: int = 0
 
@@ -172,17 +222,28 @@ class QueueControl:
         self._intervals_since_previous = 1
 
         queue_rate = queue_control_rate(queue, limit, demand, self.params.interval_s)
-        if math.isnan(queue_rate) or not queue_rate > proposed.rate_veh_h:
+        wait = self.params.max_wait_s
+        wait_rate = -math.inf if wait is None else wait_limit_rate(queue, wait)
+        floor = max(queue_rate, wait_rate)
+        if math.isnan(floor) or not floor > proposed.rate_veh_h:
             return proposed
-        rate = self.bounds.clip(queue_rate)
-        predicted = queue + (demand - proposed.rate_veh_h) / per_hour
-        capped = " (capped at r_max)" if queue_rate > self.bounds.r_max_veh_h else ""
-        note = (
-            f"queue override active: queue_veh={queue:g} veh would reach {predicted:.1f} veh "
-            f"(limit {limit:g} veh) at the {by} rate {proposed.rate_veh_h:g} veh/h; "
-            f"estimated ramp demand {demand:.1f} veh/h, queue-control rate {queue_rate:.1f} "
-            f"veh/h, applied {rate:g} veh/h{capped}{suffix}"
-        )
+        rate = self.bounds.clip(floor)
+        capped = " (capped at r_max)" if floor > self.bounds.r_max_veh_h else ""
+        if queue_rate >= wait_rate:
+            predicted = queue + (demand - proposed.rate_veh_h) / per_hour
+            why = (
+                f"queue_veh={queue:g} veh would reach {predicted:.1f} veh (limit {limit:g} veh) "
+                f"at the {by} rate {proposed.rate_veh_h:g} veh/h; estimated ramp demand "
+                f"{demand:.1f} veh/h, queue-control rate {queue_rate:.1f} veh/h"
+            )
+        else:
+            waited = queue * 3600.0 / proposed.rate_veh_h
+            why = (
+                f"the last of queue_veh={queue:g} veh would wait {waited:.0f} s (limit {wait:g} s) "
+                f"at the {by} rate {proposed.rate_veh_h:g} veh/h; wait-limit rate "
+                f"{wait_rate:.1f} veh/h"
+            )
+        note = f"queue override active: {why}, applied {rate:g} veh/h{capped}{suffix}"
         return Decision(rate, note=note)
 
     def reset(self) -> None:
@@ -192,7 +253,8 @@ class QueueControl:
 
 
 class QueueOverride(ControlLaw):
-    """Wrap ``inner`` so the ramp queue is kept below ``queue_limit_veh``.
+    """Wrap ``inner`` so the ramp queue is kept below ``queue_limit_veh`` (and each vehicle's
+    wait within ``max_wait_s``, if given).
 
     Each step the inner law is run first (always, so its state tracks every good measurement),
     then :class:`QueueControl` raises its rate to the queue-control rate r_q when needed; see
@@ -206,6 +268,8 @@ class QueueOverride(ControlLaw):
         Largest admissible ramp queue w_max (veh), >= 0.
     interval_s : float
         Control interval T (s), > 0.
+    max_wait_s : float or None
+        Wait limit W (s), or None for none.
 
     Raises
     ------
@@ -215,12 +279,18 @@ class QueueOverride(ControlLaw):
 
     name: ClassVar[str] = "queue-override"
 
-    def __init__(self, inner: ControlLaw, queue_limit_veh: float, interval_s: float) -> None:
+    def __init__(
+        self,
+        inner: ControlLaw,
+        queue_limit_veh: float,
+        interval_s: float,
+        max_wait_s: float | None = None,
+    ) -> None:
         if not isinstance(inner, ControlLaw):
             raise ConfigError(f"QueueOverride.inner must be a ControlLaw, got {inner!r}")
         super().__init__(inner.bounds)
         self.inner: ControlLaw = inner
-        self._control = QueueControl(queue_limit_veh, interval_s, inner.bounds)
+        self._control = QueueControl(queue_limit_veh, interval_s, inner.bounds, max_wait_s)
         self.params: QueueOverrideParams = self._control.params
 
     @property

@@ -420,8 +420,10 @@ class ControllerSpec:
         control = scenario.control
         bounds = RateBounds(control.r_min_veh_h, control.r_max_veh_h)
         return [
-            QueueControl(limit, control.interval_s, bounds)
-            for limit in self._queue_limits(scenario)
+            QueueControl(limit, control.interval_s, bounds, wait)
+            for limit, wait in zip(
+                self._queue_limits(scenario), scenario.wait_limits_s, strict=True
+            )
         ]
 
     def _hero_config(self, scenario: Scenario, targets: np.ndarray | None) -> HeroConfig:
@@ -439,6 +441,7 @@ class ControllerSpec:
             interval_s=control.interval_s,
             bounds=RateBounds(control.r_min_veh_h, control.r_max_veh_h),
             params=_from_table(HeroParams, self._settings(), self.label),
+            max_wait_s=scenario.wait_limits_s,
         )
 
     def _metaline_config(self, scenario: Scenario, targets: np.ndarray | None) -> MetalineConfig:

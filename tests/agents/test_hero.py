@@ -340,3 +340,17 @@ def test_hero_readings() -> None:
     assert readings[1].occupancy_pct == 11.0 and math.isnan(readings[1].queue_veh)
     assert readings[1].served_veh_h == 300.0
     assert readings[1].problems() == ["queue_veh=nan is not a number"]
+
+
+def test_wait_limits_floor_every_role() -> None:
+    # Step 1 of TestThreeRampChain with a 60 s wait limit at every ramp: r_w = w x 60 veh/h.
+    # M3 (master): ALINEA 490, r_w = 20 x 60 = 1200 -> 1200.
+    # M2 (slave): max(r_w = 13 x 60 = 780, min(ALINEA 1040, minimum-queue 690)) = 780.
+    # M1 (slave): max(r_w = 2 x 60 = 120, 460) = 460: the wait limit is far.
+    limited = HeroConfig(IDS, (15.0,) * 3, (40.0,) * 3, ((0, 1, 2),), 120.0, max_wait_s=(60.0,) * 3)
+    d = Hero(limited).decide([r(10, 2, 1000), r(13, 13, 900), r(18, 20, 600)], [1200, 900, 700])
+    assert d.rates_veh_h == (460.0, 780.0, 1200.0)
+    assert d.roles == ("slave", "slave", "master")
+    assert d.notes[2] is not None and "wait limit active: queue 20 veh within 60 s" in d.notes[2]
+    with pytest.raises(ConfigError, match="max_wait_s"):
+        HeroConfig(IDS, (15.0,) * 3, (40.0,) * 3, ((0, 1, 2),), 120.0, max_wait_s=(60.0, 0.0, 60.0))

@@ -28,7 +28,12 @@ from rampnet.agents.laws import (
     check_applied_rate,
     make_law,
 )
-from rampnet.agents.queue_override import QueueControl, QueueOverride, QueueOverrideParams
+from rampnet.agents.queue_override import (
+    QueueControl,
+    QueueOverride,
+    QueueOverrideParams,
+    wait_limit_rate,
+)
 from rampnet.common.errors import ConfigError, RampnetError, RateOutOfRangeError
 from rampnet.common.rates import RateBounds
 
@@ -516,3 +521,23 @@ class TestRegistry:
     def test_bounds_type_checked(self) -> None:
         with pytest.raises(ConfigError, match="RateBounds"):
             make_law("alinea", (200.0, 1800.0))  # type: ignore[arg-type]
+
+
+def test_wait_limit_raises_the_rate_to_serve_the_queue_in_time() -> None:
+    # limit 40 veh is far, but 30 vehicles at ALINEA's 600 veh/h: the last waits 180 s > 120 s
+    law = QueueOverride(Alinea(BOUNDS), 40.0, 120.0, max_wait_s=120.0)
+    d = law.decide(meas(occ=15.0, queue=30.0), 600.0)
+    # first step: d = 600, r_q = (30 - 40) * 30 + 600 = 300; r_w = 30 * 3600 / 120 = 900
+    assert d.rate_veh_h == 900.0
+    assert d.note is not None and "would wait 180 s (limit 120 s)" in d.note
+    assert "wait-limit rate 900.0 veh/h" in d.note
+    # the storage floor above the wait floor: the note says the storage bound decided
+    d = law.decide(meas(occ=15.0, queue=50.0), 900.0)
+    # d = 20 * 30 + 900 = 1500, r_q = 10 * 30 + 1500 = 1800; r_w = 1500
+    assert d.rate_veh_h == 1800.0 and d.note is not None and "limit 40 veh" in d.note
+    # no wait limit: the storage rule only, as before
+    plain = QueueOverride(Alinea(BOUNDS), 40.0, 120.0)
+    assert plain.decide(meas(occ=15.0, queue=30.0), 600.0) == Decision(600.0)
+    assert wait_limit_rate(30.0, 120.0) == 900.0
+    with pytest.raises(ConfigError, match="max_wait_s"):
+        QueueOverride(Alinea(BOUNDS), 40.0, 120.0, max_wait_s=0.0)
