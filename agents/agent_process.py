@@ -29,6 +29,7 @@ from pathlib import Path
 from rampnet.agents.law_spec import LawSpec
 from rampnet.agents.laws import ControlLaw, Decision, LocalMeasurement
 from rampnet.agents.state_law import StateDecision, StateLaw
+from rampnet.common.activation import MeterActivation
 from rampnet.common.errors import ConfigError, ProtocolError, RampnetError
 from rampnet.common.rates import RateBounds
 from rampnet.common.scenario import Scenario
@@ -216,6 +217,9 @@ class AgentCore:
     burn_in_law : ControlLaw, optional
         The law of the burn-in's intervals (k < 0) under ``[control] burn_in = "alinea"``
         (ALINEA): it sets their rates whatever plans or a state law say (source ``local``).
+    activation : MeterActivation, optional
+        When the meter runs (``[control] activation``): while its station does not call for it
+        the agent answers ``dark`` (rate r_max), whatever its law or a plan says; default: always.
     """
 
     def __init__(
@@ -224,8 +228,11 @@ class AgentCore:
         law: ControlLaw,
         bounds: RateBounds,
         burn_in_law: ControlLaw | None = None,
+        activation: MeterActivation | None = None,
     ) -> None:
         self.meter_id = meter_id
+        self.activation = activation
+        self.active = True
         self.law = law
         self.burn_in_law = burn_in_law
         self.bounds = bounds
@@ -267,6 +274,8 @@ class AgentCore:
             LocalMeasurement(m.occupancy_pct, m.flow_veh_h, m.queue_veh), m.rate_veh_h
         )
         self.current, self.local = m, local
+        if self.activation is not None:
+            self.active = self.activation.update(m.occupancy_pct, m.flow_veh_h)
         self._early = {k: p for k, p in self._early.items() if k >= m.k}
         return local
 
@@ -355,7 +364,10 @@ class AgentCore:
         planned = plan.rate_for(self.meter_id) if plan is not None else None
         planned_by = plan.source_for(self.meter_id) if plan is not None else None
         source: Source
-        if planned is not None and planned_by is not None:
+        if not self.active:
+            rate, source = self.bounds.r_max_veh_h, "dark"
+            note = "dark: its station does not call for metering"
+        elif planned is not None and planned_by is not None:
             rate, source = planned, planned_by
             self.stats.plan_wait_s.append(plan_wait_s)
         elif decided is not None:
@@ -437,7 +449,10 @@ def run_agent(
         else None
     )
     law = config.law.build(scenario, index, config.target_pct)
-    core = AgentCore(config.meter_id, law, bounds, burn_in_law)
+    activation = (
+        None if control.activation_settings.always else MeterActivation(control.activation_settings)
+    )
+    core = AgentCore(config.meter_id, law, bounds, burn_in_law, activation)
     rejects = RejectLog(log, f"agent {config.meter_id}")
     rejects.counts = core.stats.rejected
     codec = Codec(key)

@@ -53,6 +53,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from rampnet.common.activation import ActivationSettings
 from rampnet.common.errors import ScenarioError
 from rampnet.common.sumocfg import read_sumo_config
 
@@ -174,6 +175,12 @@ class ControlSettings:
         passing the meter; default 240 s (Minnesota's four minutes).
     max_wait_freeway_s : float
         Wait limit at a freeway-to-freeway ramp (``ramp_class = "freeway"``; s), default 120 s.
+    activation : {"always", "occupancy", "flow"}
+        When meters run (:mod:`rampnet.common.activation`): ``always`` (default), or dark until
+        their station's occupancy (%) or flow (veh/h) reaches ``activation_on`` and again once
+        it falls below ``activation_off``.
+    activation_on, activation_off : float or None
+        The thresholds (% or veh/h), off below on.
     """
 
     interval_s: float = 120.0
@@ -188,9 +195,13 @@ class ControlSettings:
     burn_in: str = "dark"
     max_wait_s: float = 240.0
     max_wait_freeway_s: float = 120.0
+    activation: str = "always"
+    activation_on: float | None = None
+    activation_off: float | None = None
 
     def __post_init__(self) -> None:
         where = "[control]"
+        ActivationSettings(self.activation, self.activation_on, self.activation_off)
         if self.burn_in not in BURN_IN_MODES:
             raise ScenarioError(
                 f"{where}: burn_in must be one of {list(BURN_IN_MODES)}, got {self.burn_in!r}"
@@ -229,6 +240,11 @@ class ControlSettings:
                     f"{where}: {name} = {getattr(self, name)} is not a whole number of control "
                     f"intervals of {self.interval_s} s"
                 )
+
+    @property
+    def activation_settings(self) -> ActivationSettings:
+        """When the meters run, checked."""
+        return ActivationSettings(self.activation, self.activation_on, self.activation_off)
 
     @property
     def steps(self) -> int:

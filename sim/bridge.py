@@ -271,6 +271,7 @@ def run_bridge(
                         rejected,
                     )
                     rates = measurement.rate_veh_h.astype(float).copy()
+                    dark = measurement.dark.astype(bool).copy()  # a held meter stays as it was
                     sources: list[str] = []
                     notes: list[list[str]] = []
                     latency: list[float | None] = []
@@ -278,6 +279,7 @@ def run_bridge(
                         if meter in applied:
                             msg, at = applied[meter]
                             rates[i] = msg.rate_veh_h
+                            dark[i] = msg.source == "dark"
                             sources.append(msg.source)
                             latency.append(at - sent_at)
                             if msg.note:
@@ -286,7 +288,7 @@ def run_bridge(
                             misses[meter] += 1
                             sources.append("hold")
                             latency.append(None)
-                    measurement = world.step(rates)
+                    measurement = world.step(rates, dark)
                     time.sleep(max(0.0, sent_at + config.pace_s - time.monotonic()))
                     step_log.append(
                         {

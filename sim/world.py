@@ -262,7 +262,9 @@ class World:
         )
 
     def step(
-        self, rates: Mapping[str, float] | Sequence[float] | np.ndarray
+        self,
+        rates: Mapping[str, float] | Sequence[float] | np.ndarray,
+        dark: Sequence[bool] | np.ndarray | None = None,
     ) -> IntervalMeasurement:
         """Apply one rate per meter for one control interval and measure it.
 
@@ -270,6 +272,9 @@ class World:
         ----------
         rates : mapping of meter id to veh/h, or array-like of shape (m,)
             Rates in [r_min, r_max] veh/h; anything else is rejected before SUMO advances.
+        dark : array-like of bool, shape (m,), optional
+            Meters switched off for the interval (all green; their rate is not applied and the
+            measurement reports r_max, as for the burn-in's dark meters). Default: none.
 
         Returns
         -------
@@ -282,16 +287,22 @@ class World:
                 f"the analysis window of {self.scenario.control.steps} steps is over; reset()"
             )
         vector = self.rates_vector(rates)
-        measurement = self._run_interval(self.k, vector)
+        off = np.zeros(self.n_meters, dtype=bool) if dark is None else np.asarray(dark, bool)
+        if off.shape != (self.n_meters,):
+            raise RateOutOfRangeError(
+                f"dark must hold one flag per meter {list(self.scenario.meter_ids)}, got "
+                f"{np.asarray(dark).tolist()!r}"
+            )
+        measurement = self._run_interval(self.k, vector, off)
         self.k += 1
         return measurement
 
     # ----------------------------------------------------------------- internals
-    def _apply(self, rates: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
+    def _apply(self, rates: np.ndarray | None, dark: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         n = self._steps_per_interval
         masks = []
         for i, clock in enumerate(self._clocks):
-            if rates is None:
+            if rates is None or dark[i]:
                 masks.append(clock.dark(self._step, n))
             else:
                 masks.append(clock.plan(self._step, n, float(rates[i])))
@@ -309,18 +320,18 @@ class World:
             tl.setProgram(tls, _PROGRAM_ID)
             tl.setPhase(tls, 0)
         green_share = np.array([100.0 * m.mean() for m in masks])
-        applied = (
-            np.full(self.n_meters, self.scenario.control.r_max_veh_h)
-            if rates is None
-            else rates.copy()
-        )
+        r_max = self.scenario.control.r_max_veh_h
+        applied = np.full(self.n_meters, r_max) if rates is None else np.where(dark, r_max, rates)
         return applied, green_share
 
-    def _run_interval(self, k: int, rates: np.ndarray | None) -> IntervalMeasurement:
+    def _run_interval(
+        self, k: int, rates: np.ndarray | None, dark: np.ndarray | None = None
+    ) -> IntervalMeasurement:
         api = self._backend.api
         n = self._steps_per_interval
         t_start = self.time_s
-        applied, green_share = self._apply(rates)
+        dark = np.full(self.n_meters, rates is None) if dark is None else dark
+        applied, green_share = self._apply(rates, dark)
         edge_veh = np.zeros((n, len(self._queue_edges)))
         edge_pending = np.zeros((n, len(self._queue_edges)))
         in_system = np.zeros(n)
@@ -374,7 +385,7 @@ class World:
             flow_veh_h=flow,
             speed_m_s=speed,
             rate_veh_h=applied,
-            dark=np.full(self.n_meters, rates is None),
+            dark=dark.copy(),
             green_share_pct=green_share,
             queue_veh=queue_per_step[-1].copy(),
             max_queue_veh=queue_per_step.max(axis=0),

@@ -81,7 +81,7 @@ MessageType = Literal["measurement", "state", "plan", "applied", "end"]
 # the agent runs on the network state, :mod:`rampnet.agents.state_law`) or the law that made the
 # coordinator's plan: ``mpc``, ``metaline``, or HERO with the ramp's role (``hero-master``,
 # ``hero-slave``, ``hero`` for a ramp with no role). A plan says it per meter.
-Source = Literal["mpc", "local", "policy", "hero", "hero-master", "hero-slave", "metaline"]
+Source = Literal["mpc", "local", "policy", "hero", "hero-master", "hero-slave", "metaline", "dark"]
 #: A plan's status; only ``ok`` carries rates.
 PlanStatus = Literal["ok", "no_plan"]
 #: The ``type`` of each message class.
@@ -89,7 +89,7 @@ MESSAGE_TYPES: tuple[MessageType, ...] = get_args(MessageType)
 #: Where an agent's applied rate came from.
 SOURCES: tuple[Source, ...] = get_args(Source)
 #: The sources that mean a coordinator's plan was applied.
-PLAN_SOURCES: tuple[Source, ...] = tuple(s for s in SOURCES if s not in ("local", "policy"))
+PLAN_SOURCES: tuple[Source, ...] = tuple(s for s in SOURCES if s not in ("local", "policy", "dark"))
 #: Plan statuses; only ``ok`` carries rates.
 PLAN_STATUSES: tuple[PlanStatus, ...] = get_args(PlanStatus)
 
@@ -486,8 +486,10 @@ class Applied(Message):
     rate_veh_h : float
         Within the meter's bounds (the bridge checks it against the scenario's).
     source : str
-        ``local`` (the agent's own law), or the plan's source for this meter (``mpc``,
-        ``metaline``, ``hero-master`` …; see :data:`Source`) when it applied a plan.
+        ``local`` (the agent's own law), the plan's source for this meter (``mpc``,
+        ``metaline``, ``hero-master`` …; see :data:`Source`) when it applied a plan, or ``dark``
+        when the meter is switched off for the interval (``[control] activation``; the bridge
+        shows green throughout and ``rate_veh_h`` is r_max).
     note : str
         What the local law reported (held rate, queue override), or why a plan was refused.
     plan_wait_s : float

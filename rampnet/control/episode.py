@@ -10,6 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
+from rampnet.common.activation import MeterActivation
 from rampnet.common.checks import config_nonnegative
 from rampnet.common.errors import ConfigError
 from rampnet.common.scenario import Scenario
@@ -109,6 +110,9 @@ def run_episode(
     The meters are dark during the burn-in, or from the burn-in's second interval on metered by
     the controller (``[control] burn_in = "law"``) or by ALINEA whatever the controller
     (``"alinea"``, the study's start; the controller takes over at k = 0, source ``local`` before).
+    With ``[control] activation`` a meter is dark (source ``dark``) until its station calls for
+    it (:class:`rampnet.common.activation.MeterActivation`, from its first metered interval on);
+    its controller decides every step regardless, so its state follows the run.
 
     Parameters
     ----------
@@ -139,6 +143,9 @@ def run_episode(
         ControllerSpec.parse("alinea").build(scenario) if control.burn_in == "alinea" else None
     )
     rng = np.random.default_rng(seed if dither_seed is None else dither_seed)
+    settings = control.activation_settings
+    switches = [MeterActivation(settings) for _ in scenario.meters]
+    stations = [scenario.station_index(m.station) for m in scenario.meters]
     notes: list[tuple[int, str, str]] = []
     sources: list[tuple[str, ...]] = []
     solver: list[dict[str, object]] = []
@@ -165,7 +172,17 @@ def run_episode(
             if dither_veh_h > 0:
                 rates += rng.uniform(-dither_veh_h, dither_veh_h, size=rates.shape)
                 np.clip(rates, control.r_min_veh_h, control.r_max_veh_h, out=rates)
-            measurement = world.step(rates)
+            dark = np.array(
+                [
+                    not switch.update(measurement.occupancy_pct[i], measurement.flow_veh_h[i])
+                    for switch, i in zip(switches, stations, strict=True)
+                ]
+            )
+            if dark.any():
+                sources[-1] = tuple(
+                    "dark" if off else s for off, s in zip(dark, sources[-1], strict=True)
+                )
+            measurement = world.step(rates, dark)
             history.append(measurement)
     return EpisodeResult(
         controller=controller.label,

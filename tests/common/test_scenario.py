@@ -97,6 +97,11 @@ def test_wait_limits_by_class_and_meter(tmp_path: Path) -> None:
             "meter 'M1': max_wait_s = 1.0 s is shorter than one metering cycle",
         ),
         (
+            "[control]",
+            '[control]\nactivation = "occupancy"\nactivation_on = 12\nactivation_off = 18',
+            "activation_off = 18 must be below activation_on = 12",
+        ),
+        (
             "queue_limit_veh = 30",
             'queue_limit_veh = 30\nramp_class = "arterial"',
             r"meter 'M1': ramp_class must be one of \['local', 'freeway'\], got 'arterial'",

@@ -76,3 +76,25 @@ def test_alinea_burn_in_meters_with_alinea_then_hands_over(alinea_start) -> None
     # for ALINEA itself the study's start is the law burn-in
     alinea = alinea_start[("alinea", "alinea")]
     assert alinea.metrics.tts_veh_h == law_alinea.metrics.tts_veh_h
+
+
+def test_activation_darkens_meters_until_their_station_calls_for_them() -> None:
+    """single's station passes 14 % in the hour: with on = 14 %, off = 10 % the meter starts
+    dark and switches by the hysteresis of its own readings; the law decides throughout."""
+    scenario = load_scenario("single").with_control(
+        burn_in_s=240, duration_s=1800, activation="occupancy", activation_on=14.0,
+        activation_off=10.0,
+    )  # fmt: skip
+    result = run_episode(scenario, ControllerSpec.parse("alinea"), seed=4)
+    ms = result.measurements
+    state, expected = False, []
+    for m in ms[:-1]:  # reading k sets interval k + 1
+        occ = m.occupancy_pct[0]
+        state = occ >= 14.0 if not state else not occ < 10.0
+        expected.append(not state)
+    dark = [bool(m.dark[0]) for m in ms[1:]]
+    assert dark == expected and any(dark) and not all(dark)
+    assert [s[0] == "dark" for s in result.sources] == expected
+    for m in ms[1:]:
+        if m.dark[0]:  # all green, reported as r_max
+            assert m.green_share_pct[0] == 100.0 and m.rate_veh_h[0] == 1800.0
