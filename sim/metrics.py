@@ -107,7 +107,7 @@ class RunMetrics:
     @property
     def wait_over_limit_pct(self) -> np.ndarray:
         return np.array(
-            [_stat(w, lambda v, lim=lim: 100.0 * np.mean(v > lim))
+            [_stat(np.asarray(w) > lim, _percent)
              for w, lim in zip(self.waits_s, self.wait_limit_s, strict=True)]
         )  # fmt: skip
 
@@ -131,7 +131,7 @@ class RunMetrics:
             "ramp_wait_mean_s": _stat(every, np.mean),
             "ramp_wait_p95_s": _stat(every, lambda v: np.percentile(v, 95)),
             "ramp_wait_max_s": _stat(every, np.max),
-            "ramp_wait_over_limit_pct": _stat(over, lambda v: 100.0 * np.mean(v)),
+            "ramp_wait_over_limit_pct": _stat(over, _percent),
             "teleports": float(self.teleports),
             "backlog_end_veh": float(self.network_backlog_end_veh),
         }
@@ -207,6 +207,11 @@ def run_metrics(
 def _stat(values: np.ndarray, fn: Callable[[np.ndarray], Any]) -> float:
     """``fn`` of the values, NaN for none (a wait nobody had is not 0 s)."""
     return float(fn(values)) if len(values) else float("nan")
+
+
+def _percent(flags: np.ndarray) -> float:
+    """The share of True among ``flags`` (%)."""
+    return 100.0 * float(np.mean(flags))
 
 
 def _nanmax(values: np.ndarray) -> float:

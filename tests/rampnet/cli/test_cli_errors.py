@@ -211,7 +211,7 @@ def test_allow_rejected_runs_and_is_recorded(tmp_path: Path, capsys, models) -> 
                 "reasons": ["made up for the test"], "allowed_rejected": True}
     }  # fmt: skip
     text = capsys.readouterr().out
-    assert "  alinea: insertion backlog at the end " in text and " veh, mean ramp delay " in text
+    assert "  alinea: insertion backlog at the end " in text and " s p95, " in text
 
 
 def test_evaluating_a_model_on_its_own_fit_seed_exits_2_unless_allowed(
