@@ -35,7 +35,11 @@ def test_distributed_alinea_reproduces_the_in_process_run(tmp_path) -> None:
     np.testing.assert_array_equal(rates(out.result), rates(in_process))
     a, b = out.result.metrics, in_process.metrics
     for name in a.__dataclass_fields__:
-        np.testing.assert_array_equal(getattr(a, name), getattr(b, name), err_msg=name)
+        if name == "waits_s":  # one array per meter, of that meter's vehicles
+            for x, y in zip(a.waits_s, b.waits_s, strict=True):
+                np.testing.assert_array_equal(x, y, err_msg=name)
+        else:
+            np.testing.assert_array_equal(getattr(a, name), getattr(b, name), err_msg=name)
     d = out.distributed
     assert d["sources"]["local"] == 8 * 3 and sum(d["sources"].values()) == 8 * 3
     assert d["misses"] == {} and d["plan_share"] is None
