@@ -17,6 +17,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from rampnet.common.errors import ScenarioError
+from rampnet.common.sumofiles import KINDS, SumoFileKind
 
 __all__ = ["SumoConfig", "read_sumo_config"]
 
@@ -115,8 +116,10 @@ def read_sumo_config(path: str | Path) -> SumoConfig:
     Raises
     ------
     ScenarioError
-        If the file is missing or not XML, names a file that does not exist, has a ``begin``
-        other than 0 or a step length that is not a positive number, or sets an option twice.
+        If the file is missing or not XML, is no configuration (its root element is not
+        ``<configuration>`` or ``<sumoConfiguration>``, whatever its name), names a file that
+        does not exist, has a ``begin`` other than 0 or a step length that is not a positive
+        number, or sets an option twice.
     """
     cfg = Path(path).resolve()
     if not cfg.is_file():
@@ -125,6 +128,10 @@ def read_sumo_config(path: str | Path) -> SumoConfig:
         root = ET.parse(cfg).getroot()
     except ET.ParseError as exc:
         raise ScenarioError(f"SUMO configuration {str(cfg)!r} is not valid XML: {exc}") from exc
+    tag = root.tag.rpartition("}")[2]
+    if KINDS.get(tag) != "configuration":
+        found = SumoFileKind(cfg, tag, KINDS.get(tag))
+        raise ScenarioError(f"{found.describe()}, not a configuration (<configuration>)")
     net: Path | None = None
     routes: tuple[Path, ...] = ()
     additional: tuple[Path, ...] = ()

@@ -11,7 +11,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from rampnet.common.checks import config_nonnegative, config_positive
-from rampnet.common.errors import ConfigError
+from rampnet.common.errors import ConfigError, ScenarioError
 from rampnet.common.scenario import BURN_IN_MODES, Scenario
 from rampnet.common.scenario import load_scenario as _load_scenario_file
 
@@ -42,12 +42,30 @@ def load_scenario(spec: str | Path) -> Scenario:
     ------
     ConfigError
         If ``spec`` names no bundled scenario and no existing file (ScenarioError for a bad
-        file).
+        file, and for a SUMO file given instead of a scenario file, naming what it is).
     """
     text = str(spec)
     if isinstance(spec, Path) or text.endswith(".toml") or Path(text).is_file():
+        _refuse_sumo_file(Path(text))
         return _load_scenario_file(spec)
     return _load_scenario_file(resolve(text))
+
+
+def _refuse_sumo_file(path: Path) -> None:
+    """A ScenarioError if ``path`` is a SUMO XML file given where a scenario file belongs."""
+    try:
+        with path.open("rb") as fh:
+            head = fh.read(64).lstrip(b"\xef\xbb\xbf \t\r\n")
+    except OSError:
+        return  # missing or unreadable: the scenario loader names it
+    if not (head.startswith(b"<") or head.startswith(b"\x1f\x8b")):
+        return
+    from rampnet.common.sumofiles import sumo_file_kind
+
+    found = sumo_file_kind(path)
+    hint = (f"; `rampnet inspect {path} --toml` drafts one from it"
+            if found.kind in ("network", "configuration") else "")  # fmt: skip
+    raise ScenarioError(f"{found.describe()}, not a scenario file (TOML){hint}")
 
 
 @dataclass(frozen=True)

@@ -12,6 +12,7 @@ from pathlib import Path
 
 from rampnet.common.errors import ScenarioError
 from rampnet.common.scenario import Scenario
+from rampnet.common.sumofiles import require_sumo_file
 from rampnet.networks.sumo_options import OptionSetting, scenario_settings
 
 __all__ = ["InductionLoop", "MeterLinks", "NetworkIndex", "check_network"]
@@ -123,13 +124,19 @@ def check_network(scenario: Scenario) -> NetworkIndex:
     Raises
     ------
     ScenarioError
-        On an unreadable network, an unknown traffic light, lane, edge or loop id, a meter whose
-        lanes have no link at its light, two meters sharing a link, or a SUMO option that SUMO
-        does not have or rampnet sets itself (the message names the entry and the id).
+        On an unreadable network, a network file that is no network (its root element is not
+        ``<net>``), a route or additional file that is a network or a configuration, an unknown
+        traffic light, lane, edge or loop id, a meter whose lanes have no link at its light, two
+        meters sharing a link, or a SUMO option that SUMO does not have or rampnet sets itself
+        (the message names the entry and the id).
     """
     import sumolib
 
     sumo_options = scenario_settings(scenario.sumo)
+    where = f"scenario {scenario.name!r}: "
+    require_sumo_file(scenario.sumo.net, ("network",), where=where)
+    for path in (*scenario.sumo.routes, *scenario.sumo.additional):
+        require_sumo_file(path, ("routes", "additional", None), where=where)
 
     try:
         net = sumolib.net.readNet(str(scenario.sumo.net), withPrograms=True)

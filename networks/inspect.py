@@ -25,6 +25,7 @@ from typing import Any
 from rampnet.common.errors import ScenarioError
 from rampnet.common.scenario import Scenario
 from rampnet.common.sumocfg import read_sumo_config
+from rampnet.common.sumofiles import require_sumo_file
 
 from .check import read_induction_loops
 
@@ -141,6 +142,7 @@ def _read_net(path: Path) -> Any:
 
     if not path.is_file():
         raise ScenarioError(f"SUMO network {str(path)!r} does not exist")
+    require_sumo_file(path, ("network",))
     try:
         return sumolib.net.readNet(str(path), withPrograms=True)
     except Exception as exc:  # sumolib raises bare SAX / Key / Value errors on broken files
@@ -320,16 +322,25 @@ class DraftSumo:
 def inspect_files(
     target: Path, additional: tuple[Path, ...] = (), scenario: Scenario | None = None
 ) -> tuple[NetworkInspection, DraftSumo]:
-    """Inspect a ``.sumocfg`` (its network and additional files), a scenario or a network file.
+    """Inspect a SUMO configuration (its network and additional files), a scenario or a network.
 
     Parameters
     ----------
     target : Path
-        A SUMO configuration, a network file, or (with ``scenario``) the scenario file.
+        A SUMO configuration, a network file, or (with ``scenario``) the scenario file. Which of
+        the first two it is comes from its root element (``<configuration>`` or
+        ``<sumoConfiguration>``, ``<net>``), whatever its name (``X.sumo.cfg``).
     additional : tuple of Path
         More additional files to read loops from.
     scenario : Scenario, optional
         A loaded scenario whose SUMO files to inspect.
+
+    Raises
+    ------
+    ScenarioError
+        If ``target`` (without ``scenario``) is neither a network nor a configuration (naming
+        what it is: ``'X.rou.xml' is a SUMO routes file (<routes>), not a network or a
+        configuration``), or a file cannot be read.
     """
     target = Path(target).resolve()
     base = target.parent
@@ -338,6 +349,8 @@ def inspect_files(
         return [os.path.relpath(p, base) for p in paths]
 
     extra = tuple(Path(p).resolve() for p in additional)
+    for path in extra:
+        require_sumo_file(path, ("additional", None), where="--additional: ")
     if scenario is not None:
         files = scenario.sumo
         sumo: dict[str, object] = (
@@ -349,7 +362,8 @@ def inspect_files(
         own = tuple(p for p in files.additional if p not in config_add)
         sumo["additional"] = rel(own + extra)
         return inspect_network(files.net, files.additional + extra), DraftSumo(base, sumo)
-    if target.suffix == ".sumocfg" or target.name.endswith(".sumocfg.xml"):
+    kind = require_sumo_file(target, ("network", "configuration")).kind
+    if kind == "configuration":
         config = read_sumo_config(target)
         if config.net is None:
             raise ScenarioError(f"SUMO configuration {str(target)!r} names no net-file")

@@ -68,7 +68,7 @@ def _cmd_inspect(args: argparse.Namespace) -> int:
         scenario = load_scenario(args.target)
         found, source = inspect_files(scenario.path, extra, scenario=scenario)
         name = scenario.name
-    else:  # a .sumocfg or a network file
+    else:  # a SUMO configuration or network, told from its root element
         found, source = inspect_files(target, extra)
         name = target.name.split(".")[0]
     print(draft_scenario(found, source, name) if args.toml else format_inspection(found), end="")
@@ -230,7 +230,8 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument(
         "target",
-        help="a .sumocfg, a .net.xml, a scenario .toml or a bundled scenario name",
+        help="a SUMO configuration or network (told from its root element, <configuration> or "
+        "<net>, whatever the file's name), a scenario .toml or a bundled scenario name",
     )
     p.add_argument(
         "--additional",

@@ -135,3 +135,72 @@ def test_identify_takes_numbers(data: Path, tmp_path: Path) -> None:
     with pytest.raises(SystemExit):
         main(["identify", "--data", str(data), "--out", str(tmp_path / "x.json"),
               "--threshold", "lots"])  # fmt: skip
+
+
+def test_inspect_tells_a_configuration_from_its_root_element_not_its_name(
+    tmp_path: Path, capsys
+) -> None:
+    sumocfg_scenario(tmp_path)
+    cfg = tmp_path / "cfg" / "my.sumo.cfg"  # as many published SUMO models name theirs
+    (tmp_path / "cfg" / "my.sumocfg").rename(cfg)
+    assert main(["inspect", str(cfg)]) == 0
+    assert "traffic lights (1)" in capsys.readouterr().out
+    assert main(["inspect", str(cfg), "--toml"]) == 0
+    text = capsys.readouterr().out
+    assert 'config = "my.sumo.cfg"' in text and "EDIT-ME" not in text
+    draft = tmp_path / "cfg" / "draft.toml"
+    draft.write_text(text)
+    assert main(["check", str(draft)]) == 0
+
+
+def test_inspect_refuses_a_routes_file_saying_what_it_is(tmp_path: Path, capsys) -> None:
+    sumocfg_scenario(tmp_path)
+    routes = tmp_path / "cfg" / "junction.rou.xml"
+    assert main(["inspect", str(routes)]) == 2
+    err = capsys.readouterr().err
+    assert (f"{str(routes)!r} is a SUMO routes file (<routes>), not a network or a "
+            "configuration") in err, err  # fmt: skip
+    assert main(["inspect", str(tmp_path / "cfg" / "my.sumocfg"), "--additional",
+                 str(tmp_path / "cfg" / "my.sumocfg")]) == 2  # fmt: skip
+    assert "is a SUMO configuration (<configuration>), not an additional file" in (
+        capsys.readouterr().err
+    )
+
+
+def _config_as_net(data):
+    data["sumo"] = {"net": data["sumo"]["config"], "routes": ["cfg/junction.rou.xml"]}
+
+
+def _routes_as_config(data):
+    data["sumo"] = {"config": "cfg/junction.rou.xml"}
+
+
+@pytest.mark.parametrize(
+    ("edit", "message"),
+    [
+        (_config_as_net, r"my.sumocfg' is a SUMO configuration \(<configuration>\), not a network"),
+        (_routes_as_config,
+         r"junction.rou.xml' is a SUMO routes file \(<routes>\), not a configuration"),
+    ],
+)  # fmt: skip
+def test_check_names_a_sumo_file_of_the_wrong_kind(
+    tmp_path: Path, capsys, edit, message: str
+) -> None:
+    path = sumocfg_scenario(tmp_path)
+    data = tomllib.loads(path.read_text())
+    edit(data)
+    from tests.scenario_files import _dump_toml
+
+    path.write_text(_dump_toml(data))
+    assert main(["check", str(path)]) == 2
+    err = capsys.readouterr().err
+    assert re.search(message, err), err
+
+
+def test_check_given_a_sumo_configuration_points_to_inspect(tmp_path: Path, capsys) -> None:
+    sumocfg_scenario(tmp_path)
+    cfg = tmp_path / "cfg" / "my.sumocfg"
+    assert main(["check", str(cfg)]) == 2
+    err = capsys.readouterr().err
+    assert "is a SUMO configuration (<configuration>), not a scenario file (TOML)" in err, err
+    assert f"rampnet inspect {cfg} --toml" in err
