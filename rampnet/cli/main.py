@@ -78,9 +78,11 @@ def _cmd_inspect(args: argparse.Namespace) -> int:
 def _cmd_check(args: argparse.Namespace) -> int:
     from rampnet.networks import load_scenario
     from rampnet.networks.check import check_network
+    from rampnet.networks.demand_window import demand_span, window_warnings
 
     scenario = load_scenario(args.scenario)
     index = check_network(scenario)
+    span = demand_span(scenario.sumo.routes)
     c = scenario.control
     print(f"scenario {scenario.name!r} ({scenario.path}): OK")
     print(
@@ -100,6 +102,11 @@ def _cmd_check(args: argparse.Namespace) -> int:
         print(f"  SUMO option --{setting.option.name}={setting.value} ({setting.source})")
     print(f"  window: burn-in {c.burn_in_s:g} s ({c.burn_in}), analysis {c.duration_s:g} s "
           f"in {c.steps} steps of {c.interval_s:g} s")  # fmt: skip
+    if span.first_s is not None and span.last_s is not None:
+        print(f"  demand: {span.entries} vehicles, trips and flows departing "
+              f"{span.first_s:g}-{span.last_s:g} s")  # fmt: skip
+    for warning in window_warnings(span, c.burn_in_s, c.duration_s):
+        print(f"rampnet: warning: {warning}", file=sys.stderr)
     return 0
 
 
@@ -250,7 +257,8 @@ def build_parser() -> argparse.ArgumentParser:
     p = command(
         "check",
         "check a scenario against its network (ids, lanes, links, loops, SUMO options) "
-        "without simulating",
+        "without simulating; warn when its demand ends before the analysis window does or "
+        "starts after the burn-in",
     )
     p.add_argument("scenario", help=SCENARIO_HELP)
     p.set_defaults(func=_cmd_check)

@@ -204,3 +204,22 @@ def test_check_given_a_sumo_configuration_points_to_inspect(tmp_path: Path, caps
     err = capsys.readouterr().err
     assert "is a SUMO configuration (<configuration>), not a scenario file (TOML)" in err, err
     assert f"rampnet inspect {cfg} --toml" in err
+
+
+def _window(burn_in_s: float, duration_s: float):
+    def edit(data):
+        data.setdefault("control", {}).update(burn_in_s=burn_in_s, duration_s=duration_s)
+
+    return edit
+
+
+def test_check_warns_of_a_window_that_outlasts_the_demand(tmp_path: Path, capsys) -> None:
+    # a draft's default window, 1800 + 3600 s, over single's demand that ends at 2160 s
+    path = scenario_copy(tmp_path, "single", _window(1800, 3600))
+    assert main(["check", str(path)]) == 0
+    captured = capsys.readouterr()
+    assert ": OK" in captured.out
+    assert captured.err.startswith("rampnet: warning: the demand ends before the analysis window")
+    assert "at 2160 s, the window runs from 1800 s (end of the burn-in) to 5400 s" in captured.err
+    assert main(["check", "single"]) == 0
+    assert capsys.readouterr().err == ""
