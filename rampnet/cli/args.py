@@ -3,12 +3,16 @@
 from __future__ import annotations
 
 import argparse
+import difflib
 import importlib
+import re
 
 from rampnet.common.configfile import default_of
 from rampnet.common.scenario import Scenario
 
 __all__ = [
+    "controller",
+    "controller_list",
     "START_CHOICES",
     "START_HELP",
     "CONTROLLERS_HELP",
@@ -90,3 +94,50 @@ def scenario_from_args(args: argparse.Namespace) -> Scenario:
 
     start = getattr(args, "start", None)
     return ScenarioRef(args.scenario, args.duration, args.burn_in, start).load()
+
+
+def _controller_families() -> tuple[str, ...]:
+    """Every controller name a spec starts with (``alinea``, ``sindyc-mpc``, ``policy`` …)."""
+    from rampnet.agents.laws import LAW_NAMES
+    from rampnet.control.specs import MPC_KINDS, NETWORK_LAWS
+
+    return (*LAW_NAMES, *MPC_KINDS, *NETWORK_LAWS, "policy")
+
+
+def _normalized(text: str, families: tuple[str, ...]) -> str:
+    """One controller spec with its name part in lower case (``ALINEA+Q`` -> ``alinea+q``),
+    what follows its first ``:`` (a rate, a file path) as written; an unknown name gets a
+    "did you mean"."""
+    spec = text.strip()
+    head, colon, rest = spec.partition(":")
+    head = head.lower()
+    family = re.split(r"[+@]", head, maxsplit=1)[0]
+    if family not in families:
+        close = difflib.get_close_matches(family, families, n=1)
+        hint = f"; did you mean {close[0]!r}?" if close else ""
+        raise argparse.ArgumentTypeError(
+            f"unknown controller {spec!r}{hint} (controllers: {', '.join(families)}; see --help)"
+        )
+    return head + colon + rest
+
+
+def controller_list(text: str) -> str:
+    """An argparse type: comma-separated controller specs, each name known (a close one
+    suggested, by :mod:`difflib`) and put in lower case (``ALINEA`` is ``alinea``; file
+    paths inside a spec stay as written); returned as one string for
+    :func:`rampnet.control.specs.parse_controllers`."""
+    parts = text.split(",")
+    if not any(p.strip() for p in parts) or any(not p.strip() for p in parts):
+        raise argparse.ArgumentTypeError(
+            f"expected controllers separated by single commas like none,alinea, got {text!r}"
+        )
+    families = _controller_families()
+    return ",".join(_normalized(p, families) for p in parts)
+
+
+def controller(text: str) -> str:
+    """An argparse type: one controller spec, checked and normalized as by
+    :func:`controller_list`."""
+    if not text.strip() or "," in text:
+        raise argparse.ArgumentTypeError(f"expected one controller like alinea, got {text!r}")
+    return _normalized(text, _controller_families())

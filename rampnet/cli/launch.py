@@ -15,6 +15,7 @@ from rampnet.cli.args import (
     START_CHOICES,
     START_HELP,
     HelpWithDefaults,
+    controller,
     positive_seconds,
     scenario_from_args,
 )
@@ -25,6 +26,7 @@ from rampnet.cli.processes import (
     given_flags,
     with_mpc_changes,
 )
+from rampnet.common.argtypes import seed
 from rampnet.common.errors import ConfigError
 from rampnet.coordinator.presets import DEFAULT_PRESET
 
@@ -91,6 +93,7 @@ def _add_launch(sub: Any) -> None:
     )
     p.add_argument(
         "--controller",
+        type=controller,
         default="alinea",
         help="one controller: none, fixed:RATE (veh/h), alinea, pi-alinea, fl-alinea (every "
         "agent runs it); sindyc-mpc[:MODEL] / dmd-mpc[:MODEL] (the coordinator's MPC; without "
@@ -102,7 +105,7 @@ def _add_launch(sub: Any) -> None:
         "--seed",
         to="seed",
         defaults=launch,
-        type=int,
+        type=seed,
         help="SUMO's random seed (demand arrivals and driving)",
     )
     p.add_argument("--out", required=True, help="results folder")

@@ -13,10 +13,12 @@ from rampnet.cli.args import (
     START_CHOICES,
     START_HELP,
     HelpWithDefaults,
+    controller_list,
     positive_seconds,
     scenario_from_args,
 )
 from rampnet.cli.launch import add_distributed_commands
+from rampnet.common.argtypes import nonnegative_veh_h, seed_list
 from rampnet.common.errors import ConfigError, RampnetError
 from rampnet.coordinator.identification.dataset import INPUT_KINDS
 from rampnet.coordinator.presets import DEFAULT_PRESET
@@ -25,18 +27,6 @@ from rampnet.train.marl import TRAIN_HELP, add_train_arguments
 from rampnet.train.recipe import RECIPE_HELP, add_recipe_arguments
 
 __all__ = ["main"]
-
-
-def _seeds(text: str) -> list[int]:
-    try:
-        seeds = [int(part) for part in text.split(",") if part.strip()]
-    except ValueError:
-        raise argparse.ArgumentTypeError(
-            f"seeds must be integers like 1,2,3, got {text!r}"
-        ) from None
-    if not seeds or len(set(seeds)) != len(seeds):
-        raise argparse.ArgumentTypeError(f"seeds must be distinct integers, got {text!r}")
-    return seeds
 
 
 def _cmd_scenarios(args: argparse.Namespace) -> int:
@@ -265,8 +255,10 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = command("compare", "run controllers over seeds in-process and write result files")
     p.add_argument("--scenario", required=True, help=SCENARIO_HELP)
-    p.add_argument("--controllers", default="none,alinea", help=CONTROLLERS_HELP)
-    p.add_argument("--seeds", type=_seeds, default=[1], help="SUMO seeds, e.g. 1,2,3")
+    p.add_argument(
+        "--controllers", type=controller_list, default="none,alinea", help=CONTROLLERS_HELP
+    )
+    p.add_argument("--seeds", type=seed_list, default=[1], help="SUMO seeds, e.g. 1,2,3")
     p.add_argument("--out", required=True, help="results folder")
     p.add_argument(
         "--duration", type=positive_seconds, help="analysis window (s; default: the scenario's)"
@@ -296,20 +288,20 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument(
         "--dither",
-        type=float,
+        type=nonnegative_veh_h,
         default=0.0,
         help="excitation: uniform random offset in [-D, D] veh/h added to every rate",
     )
     p.add_argument(
         "--train-seeds",
-        type=_seeds,
+        type=seed_list,
         default=[101, 102, 103, 104, 105],
         help="seeds of the ALINEA runs an MPC's model is identified from when no "
         "model file is given",
     )
     p.add_argument(
         "--train-dither",
-        type=float,
+        type=nonnegative_veh_h,
         default=100.0,
         help="dither of those training runs (veh/h)",
     )

@@ -25,6 +25,7 @@ from rampnet.cli.args import (
     HelpWithDefaults,
     positive_seconds,
 )
+from rampnet.common.argtypes import seed
 from rampnet.common.configfile import config_from_dict, config_to_dict, read_config
 from rampnet.common.errors import ConfigError
 
@@ -543,7 +544,7 @@ def _add_bridge(sub: Any) -> None:
         "--seed",
         to="bridge.seed",
         defaults=bridge,
-        type=int,
+        type=seed,
         help="SUMO's random seed (demand arrivals and driving)",
     )
     config_flag(

@@ -47,9 +47,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from rampnet.common.argtypes import nonnegative_veh_h, seed, seed_list
 from rampnet.common.checks import config_integer, config_nonnegative, config_positive
 from rampnet.common.errors import ConfigError, DatasetError
-from rampnet.train.recipe import DEFAULT_DITHER_VEH_H, seed_list
+from rampnet.train.recipe import DEFAULT_DITHER_VEH_H
 
 if TYPE_CHECKING:
     from rampnet.common.scenario import Scenario
@@ -1051,13 +1052,13 @@ def add_learn_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentPar
     )
     parser.add_argument(
         "--dither",
-        type=float,
+        type=nonnegative_veh_h,
         default=defaults.dither_veh_h,
         help="dither of the MPC runs around their plans (veh/h)",
     )
     parser.add_argument(
         "--round0-dither",
-        type=float,
+        type=nonnegative_veh_h,
         default=defaults.round0_dither_veh_h,
         help="dither of round 0's ALINEA runs (veh/h)",
     )
@@ -1086,7 +1087,7 @@ def add_learn_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentPar
     )
     parser.add_argument(
         "--seed-base",
-        type=_integer,
+        type=seed,
         default=defaults.seed_base,
         help="round k >= 1 runs seeds SEED_BASE + 10 (k-1) + 1 ..",
     )

@@ -36,6 +36,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+from rampnet.common.argtypes import nonnegative_veh_h, seed_list
 from rampnet.common.errors import ConfigError, RampnetError
 
 if TYPE_CHECKING:
@@ -52,7 +53,6 @@ __all__ = [
     "main",
     "make_models",
     "recipe",
-    "seed_list",
     "training_runs",
 ]
 
@@ -68,24 +68,6 @@ DEFAULT_SEEDS: tuple[int, ...] = tuple(range(101, 111))
 DEFAULT_DITHER_VEH_H = 150.0
 #: The model kinds a recipe makes, in the order it makes them.
 KINDS: tuple[str, ...] = ("sindyc", "dmdc")
-
-
-def seed_list(text: str) -> list[int]:
-    """An argparse type: distinct integer seeds separated by commas (``101,102``).
-
-    Raises
-    ------
-    argparse.ArgumentTypeError
-        For anything else, naming the text.
-    """
-    try:
-        seeds = [int(part) for part in text.split(",") if part.strip()]
-    except ValueError:
-        message = f"seeds must be integers like 1,2,3, got {text!r}"
-        raise argparse.ArgumentTypeError(message) from None
-    if not seeds or len(set(seeds)) != len(seeds):
-        raise argparse.ArgumentTypeError(f"seeds must be distinct integers, got {text!r}")
-    return seeds
 
 
 @dataclass(frozen=True)
@@ -249,7 +231,7 @@ def add_recipe_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentPa
                         help="training seeds")  # fmt: skip
     parser.add_argument("--holdout", type=seed_list,
                         help="held-out seeds, e.g. 109,110 (default: two largest)")  # fmt: skip
-    parser.add_argument("--dither", type=float, default=DEFAULT_DITHER_VEH_H,
+    parser.add_argument("--dither", type=nonnegative_veh_h, default=DEFAULT_DITHER_VEH_H,
                         help="dither amplitude (veh/h)")  # fmt: skip
     parser.add_argument("--jobs", type=int, default=2, help="training runs at once")
     parser.add_argument("--out", "--work", dest="out", type=Path,
