@@ -110,12 +110,17 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     controllers = [c.with_preset(args.mpc_preset) for c in parse_controllers(args.controllers)]
     if args.jobs is not None and args.jobs < 1:
         raise ConfigError(f"--jobs must be >= 1, got {args.jobs}")
+    if args.resume and args.force:
+        raise ConfigError(
+            "give --resume (continue the batch in --out) or --force (clear it), not both"
+        )
     output = run_comparison(
         scenario, controllers, args.seeds, Path(args.out), jobs=args.jobs,
         executor=ExecutorSpec.parse(args.executor), dither_veh_h=args.dither,
         train_seeds=args.train_seeds, train_dither_veh_h=args.train_dither,
         train_input=args.train_input, progress=not args.no_progress, resume=args.resume,
         allow_rejected=args.allow_rejected, allow_seed_overlap=args.allow_seed_overlap,
+        earlier="clear" if args.force else "refuse",
     )  # fmt: skip
     print("\n".join(summary_lines(output.summary)))
     print(f"\nresults written to {output.out} (wall time {output.wall_s:.1f} s)")
@@ -340,6 +345,12 @@ def build_parser() -> argparse.ArgumentParser:
         action="store_true",
         help="keep the runs already in OUT/runs/ (same scenario and options) and run only the "
         "missing ones; with none missing, rewrite the tables from them",
+    )
+    p.add_argument(
+        "--force",
+        action="store_true",
+        help="clear what an earlier batch left in OUT (runs/, sumo/, trajectories/, training/, "
+        "runs.json) before running; without it (or --resume) such a folder is refused",
     )
     p.set_defaults(func=_cmd_compare)  # fmt: skip
 

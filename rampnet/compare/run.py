@@ -19,7 +19,7 @@ from rampnet.control.episode import EpisodeResult, run_episode
 from rampnet.control.preflight import ModelVerdict, preflight, seed_overlap
 from rampnet.control.specs import MPC_KINDS, ControllerSpec
 from rampnet.coordinator.identification.dataset import INPUT_KINDS
-from rampnet.results.folder import save_run_trajectory, write_results
+from rampnet.results.folder import clear_batch, earlier_batch, save_run_trajectory, write_results
 from rampnet.results.run_records import read_run, sumo_dir, write_run
 from rampnet.results.versions import software_versions
 
@@ -194,6 +194,24 @@ def _remove_if_no_run(out: Path) -> None:
         shutil.rmtree(out, ignore_errors=True)
 
 
+def _handle_earlier_batch(out: Path, earlier: str, resume: bool) -> None:
+    """Keep, refuse or clear an earlier batch in ``out`` (see :func:`run_comparison`)."""
+    if earlier not in ("keep", "refuse", "clear"):
+        raise ConfigError(f"earlier must be 'keep', 'refuse' or 'clear', got {earlier!r}")
+    if resume or earlier == "keep":
+        return
+    found = earlier_batch(out)
+    if found is None:
+        return
+    if earlier == "refuse":
+        raise ConfigError(
+            f"results folder {str(out)!r} holds an earlier batch ({found}); pass --resume to "
+            f"continue it (same scenario and options), --force to clear its runs/, sumo/, "
+            f"trajectories/ and training/ first, or choose another --out"
+        )
+    clear_batch(out)
+
+
 def run_comparison(
     scenario: Scenario,
     controllers: Sequence[ControllerSpec],
@@ -210,6 +228,7 @@ def run_comparison(
     resume: bool = False,
     allow_rejected: bool = False,
     allow_seed_overlap: bool = False,
+    earlier: str = "keep",
 ) -> CompareOutput:
     """Run each controller on each seed and write the result files into ``out``.
 
@@ -266,6 +285,12 @@ def run_comparison(
         fit, held-out or lineage seeds; :func:`rampnet.control.preflight.seed_overlap`), recorded
         in ``runs.json`` under ``allow_seed_overlap`` and, per controller, ``seed_overlap``
         (model file and the shared seeds).
+    earlier : {"keep", "refuse", "clear"}
+        What to do, without ``resume``, with an earlier batch in ``out`` (its ``runs.json``,
+        ``runs/``, ``sumo/``, ``trajectories/`` or ``training/``;
+        :func:`rampnet.results.folder.earlier_batch`): keep it (default; its files of other
+        runs stay beside the new ones), refuse it (ConfigError saying what it holds, before any
+        run) or clear it first (:func:`rampnet.results.folder.clear_batch`).
 
     Raises
     ------
@@ -275,7 +300,8 @@ def run_comparison(
         not ``"rate"`` or ``"served"`` (before ``out`` is created), the executor is
         unknown or Ray is asked for and not installed (before ``out`` is created), a model file
         was fitted or validated on an evaluation seed without ``allow_seed_overlap`` (before
-        ``out`` is created), or a model was rejected by its validation without
+        ``out`` is created), ``out`` holds an earlier batch and ``earlier`` is ``"refuse"``
+        (before any run), or a model was rejected by its validation without
         ``allow_rejected`` (ModelError).
     RunsFailedError
         If every run failed, or a training run did (one line per failed run); a folder this
@@ -287,6 +313,7 @@ def run_comparison(
         )
     verdicts = preflight(scenario, controllers, allow_rejected=allow_rejected)
     overlaps = seed_overlap(controllers, seeds, allow_seed_overlap=allow_seed_overlap)
+    _handle_earlier_batch(out, earlier, resume)
     spec = executor if isinstance(executor, ExecutorSpec) else ExecutorSpec.parse(executor)
     started = time.perf_counter()
     with open_executor(spec, jobs) as pool:

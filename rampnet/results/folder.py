@@ -7,6 +7,8 @@ and each run's (x, u) trajectory for identification.
 
 from __future__ import annotations
 
+import json
+import shutil
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -19,7 +21,75 @@ from rampnet.results.frames import meters_frame, stations_frame, summary_frame, 
 from rampnet.results.run_records import run_stem
 from rampnet.results.tables import comparison_tables
 
-__all__ = ["save_run_trajectory", "write_results"]
+__all__ = ["BATCH_PARTS", "clear_batch", "earlier_batch", "save_run_trajectory", "write_results"]
+
+#: The folders a batch writes run by run into its results folder (beside ``runs.json``).
+BATCH_PARTS = ("runs", "sumo", "trajectories", "training")
+#: At most this many run files are read to say what a folder without ``runs.json`` holds.
+_MAX_DESCRIBED = 200
+
+
+def _listing(values: Sequence[object]) -> str:
+    return ", ".join(str(v) for v in values) or "none"
+
+
+def _from_run_files(files: Sequence[Path]) -> str:
+    """What the run files hold: scenario, controllers and seeds (their first few hundred)."""
+    scenarios: dict[str, None] = {}
+    controllers: dict[str, None] = {}
+    seeds: set[int] = set()
+    for path in files[:_MAX_DESCRIBED]:
+        try:
+            record = json.loads(path.read_text(encoding="utf-8"))
+            scenarios[str(record["scenario"])] = None
+            controllers[str(record["controller"])] = None
+            seeds.add(int(record["seed"]))
+        except (OSError, ValueError, KeyError, TypeError):
+            continue
+    return (f"scenario {_listing(list(scenarios))}: controllers {_listing(list(controllers))} "
+            f"on seeds {_listing(sorted(seeds))}")  # fmt: skip
+
+
+def earlier_batch(out: Path) -> str | None:
+    """What an earlier batch left in results folder ``out``, or None if it left nothing.
+
+    Parameters
+    ----------
+    out : Path
+        A results folder (it need not exist).
+
+    Returns
+    -------
+    str or None
+        For messages: the scenario, controllers and seeds of its ``runs.json`` (or, of a batch
+        that never finished, of its run files) and how many run files ``runs/`` holds; None
+        for a missing or empty folder or one without ``runs.json`` and :data:`BATCH_PARTS`.
+    """
+    runs_json = out / "runs.json"
+    parts = [name for name in BATCH_PARTS if (out / name).is_dir() and any((out / name).iterdir())]
+    if not runs_json.is_file() and not parts:
+        return None
+    files = sorted((out / "runs").glob("*.json"))
+    try:
+        record = json.loads(runs_json.read_text(encoding="utf-8"))
+        what = (
+            f"runs.json of scenario {record['scenario']!r}: controllers "
+            f"{_listing(record['controllers'])} on seeds {_listing(record['seeds'])}"
+        )
+    except (OSError, ValueError, KeyError, TypeError):
+        if files:
+            what = f"an unfinished batch (no runs.json) of {_from_run_files(files)}"
+        else:
+            what = f"no finished run, but files in {', '.join(f'{p}/' for p in parts)}"
+    return f"{what}; {len(files)} run file{'s' if len(files) != 1 else ''} in runs/"
+
+
+def clear_batch(out: Path) -> None:
+    """Remove what a batch wrote run by run into ``out`` (:data:`BATCH_PARTS` and
+    ``runs.json``); the tables and plots it wrote at the end are written over by the next."""
+    for name in BATCH_PARTS:
+        shutil.rmtree(out / name, ignore_errors=True)
+    (out / "runs.json").unlink(missing_ok=True)
 
 
 def save_run_trajectory(
