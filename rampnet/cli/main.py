@@ -103,7 +103,7 @@ def _cmd_check(args: argparse.Namespace) -> int:
 def _cmd_compare(args: argparse.Namespace) -> int:
     from rampnet.cli.console import summary_lines
     from rampnet.compare.executors import ExecutorSpec
-    from rampnet.compare.run import failure_lines, run_comparison
+    from rampnet.compare.run import failure_lines, interrupted_line, run_comparison
     from rampnet.control.specs import parse_controllers
 
     scenario = scenario_from_args(args)
@@ -114,14 +114,20 @@ def _cmd_compare(args: argparse.Namespace) -> int:
         raise ConfigError(
             "give --resume (continue the batch in --out) or --force (clear it), not both"
         )
-    output = run_comparison(
-        scenario, controllers, args.seeds, Path(args.out), jobs=args.jobs,
-        executor=ExecutorSpec.parse(args.executor), dither_veh_h=args.dither,
-        train_seeds=args.train_seeds, train_dither_veh_h=args.train_dither,
-        train_input=args.train_input, progress=not args.no_progress, resume=args.resume,
-        allow_rejected=args.allow_rejected, allow_seed_overlap=args.allow_seed_overlap,
-        earlier="clear" if args.force else "refuse",
-    )  # fmt: skip
+    out = Path(args.out)
+    try:
+        output = run_comparison(
+            scenario, controllers, args.seeds, out, jobs=args.jobs,
+            executor=ExecutorSpec.parse(args.executor), dither_veh_h=args.dither,
+            train_seeds=args.train_seeds, train_dither_veh_h=args.train_dither,
+            train_input=args.train_input, progress=not args.no_progress, resume=args.resume,
+            allow_rejected=args.allow_rejected, allow_seed_overlap=args.allow_seed_overlap,
+            earlier="clear" if args.force else "refuse",
+        )  # fmt: skip
+    except KeyboardInterrupt:
+        line = interrupted_line(out, controllers, args.seeds, args.train_seeds)
+        print(f"\nrampnet: {line}", file=sys.stderr)
+        return 130
     print("\n".join(summary_lines(output.summary)))
     print(f"\nresults written to {output.out} (wall time {output.wall_s:.1f} s)")
     for line in failure_lines(output.failures):
@@ -451,6 +457,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except RampnetError as exc:
         print(f"rampnet: error: {exc}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:  # a command that says more on Ctrl-C catches it itself
+        print(f"\nrampnet: {args.command} interrupted", file=sys.stderr)
+        return 130
 
 
 if __name__ == "__main__":

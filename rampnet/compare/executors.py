@@ -7,7 +7,9 @@ runs nothing else at the same time (libsumo holds one simulation per process), a
 ``fn(*task.args, folder)`` and may write files into ``folder``; they end up in ``task.folder``.
 
 * :class:`LocalExecutor` (``--executor local``): a ``spawn`` process pool of ``jobs`` workers;
-  ``folder`` is ``task.folder`` itself.
+  ``folder`` is ``task.folder`` itself. The workers ignore SIGINT: Ctrl-C reaches the batch's
+  process alone, which then stops the workers at once (their runs unfinished, no traceback
+  from them) and raises ``KeyboardInterrupt``.
 * :class:`RayExecutor` (``--executor ray`` or ``ray://HOST:PORT``): every call is a Ray task
   with ``num_cpus=1`` and ``max_calls=1``, so each runs in a fresh worker process that exits
   after it. The task writes into a temporary folder on its node and returns the files with its
@@ -24,6 +26,7 @@ from __future__ import annotations
 import multiprocessing
 import os
 import re
+import signal
 import tempfile
 from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
@@ -162,14 +165,40 @@ class LocalExecutor:
         if not tasks:
             return
         context = multiprocessing.get_context("spawn")
-        with ProcessPoolExecutor(max_workers=self.jobs, mp_context=context) as pool:
+        pool = ProcessPoolExecutor(max_workers=self.jobs, mp_context=context,
+                                   initializer=_ignore_interrupts)  # fmt: skip
+        try:
             futures = {pool.submit(fn, *t.args, t.folder): i for i, t in enumerate(tasks)}
             for future in as_completed(futures):
                 index = futures[future]
                 try:
-                    yield Finished(index, value=future.result())
+                    value = future.result()
                 except Exception as exc:  # noqa: BLE001 - one failed call must not lose the others
                     yield Finished(index, error=exc)
+                else:
+                    yield Finished(index, value=value)
+        except BaseException:  # Ctrl-C, or the caller stopped iterating: stop the runs now
+            _stop_workers(pool)
+            raise
+        pool.shutdown(wait=True)
+
+
+def _ignore_interrupts() -> None:
+    """A pool worker's initializer: SIGINT (Ctrl-C in a terminal reaches the whole process
+    group) is for the batch's process, which stops the workers itself."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def _stop_workers(pool: ProcessPoolExecutor) -> None:
+    """Cancel the pool's waiting calls and end its workers, without waiting for their runs."""
+    # ProcessPoolExecutor has no public way to end busy workers before Python 3.14's
+    # terminate_workers; its process table is the one way to reach them.
+    processes = list((getattr(pool, "_processes", None) or {}).values())
+    pool.shutdown(wait=False, cancel_futures=True)
+    for process in processes:
+        process.terminate()
+    for process in processes:
+        process.join(timeout=10)
 
 
 def _call_in_temp_folder(

@@ -20,13 +20,14 @@ from rampnet.control.preflight import ModelVerdict, preflight, seed_overlap
 from rampnet.control.specs import MPC_KINDS, ControllerSpec
 from rampnet.coordinator.identification.dataset import INPUT_KINDS
 from rampnet.results.folder import clear_batch, earlier_batch, save_run_trajectory, write_results
-from rampnet.results.run_records import read_run, sumo_dir, write_run
+from rampnet.results.run_records import read_run, run_path, sumo_dir, write_run
 from rampnet.results.versions import software_versions
 
 __all__ = [
     "CompareOutput",
     "RunsFailedError",
     "failure_lines",
+    "interrupted_line",
     "run_comparison",
 ]
 
@@ -34,6 +35,34 @@ __all__ = [
 def failure_lines(failures: Mapping[tuple[str, int], str]) -> list[str]:
     """One line per failed run: ``<controller> seed <k>: <error>`` (the error on one line)."""
     return [f"{c} seed {s}: {' '.join(e.split())}" for (c, s), e in failures.items()]
+
+
+def interrupted_line(
+    out: Path,
+    controllers: Sequence[ControllerSpec],
+    seeds: Sequence[int],
+    train_seeds: Sequence[int] = (),
+) -> str:
+    """One line on a comparison stopped half-way (Ctrl-C): the runs whose files ``out`` holds,
+    of how many, and that ``--resume`` continues.
+
+    Parameters
+    ----------
+    out : Path
+        The comparison's results folder.
+    controllers : sequence of ControllerSpec
+    seeds : sequence of int
+        The evaluation seeds.
+    train_seeds : sequence of int
+        The training seeds, counted when an MPC controller has no model file yet.
+    """
+    done = sum(run_path(out, c.label, s).is_file() for c in controllers for s in seeds)
+    parts = [f"{done} of {len(controllers) * len(seeds)} runs finished"]
+    if any(c.is_mpc and c.model_path is None for c in controllers) and train_seeds:
+        trained = sum(run_path(out / "training", "alinea", s).is_file() for s in train_seeds)
+        parts.insert(0, f"{trained} of {len(train_seeds)} training runs and")
+    return (f"interrupted: {' '.join(parts)}, their files kept in {out}; run the same command "
+            f"with --resume to continue")  # fmt: skip
 
 
 class RunsFailedError(SimulationError):
@@ -98,19 +127,21 @@ def _run_batch(
     calls = [Task((scenario, c, s, dither_veh_h), sumo_dir(out, c.label, s)) for c, s in todo]
     bar = tqdm(total=len(tasks), initial=len(tasks) - len(todo), desc=desc, unit="run",
                disable=not progress)  # fmt: skip
-    for finished in executor.run(_run_one, calls):
-        key = (todo[finished.index][0].label, todo[finished.index][1])
-        try:
-            if finished.error is not None:
-                raise finished.error
-            results[key] = finished.value
-            write_run(results[key], out, dither_veh_h)
-            save_run_trajectory(results[key], out, dither_veh_h, input_kind=trajectory_input)
-        except Exception as exc:  # noqa: BLE001 - one failed run must not lose the others
-            failures[key] = f"{type(exc).__name__}: {exc}"
-        bar.set_postfix_str(f"{key[0]} seed {key[1]}")
-        bar.update()
-    bar.close()
+    try:
+        for finished in executor.run(_run_one, calls):
+            key = (todo[finished.index][0].label, todo[finished.index][1])
+            try:
+                if finished.error is not None:
+                    raise finished.error
+                results[key] = finished.value
+                write_run(results[key], out, dither_veh_h)
+                save_run_trajectory(results[key], out, dither_veh_h, input_kind=trajectory_input)
+            except Exception as exc:  # noqa: BLE001 - one failed run must not lose the others
+                failures[key] = f"{type(exc).__name__}: {exc}"
+            bar.set_postfix_str(f"{key[0]} seed {key[1]}")
+            bar.update()
+    finally:
+        bar.close()
     keys = [(c.label, s) for c, s in tasks]
     finished_runs = [results[k] for k in keys if k in results]
     return finished_runs, {k: failures[k] for k in keys if k in failures}

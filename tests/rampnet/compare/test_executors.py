@@ -107,6 +107,12 @@ def _exit_hard(folder: Path) -> None:
     os._exit(3)  # the worker process dies mid-call
 
 
+def _pid_after(delay_s: float, folder: Path) -> int:
+    """Its worker's pid after ``delay_s`` (s), and whether SIGINT is ignored there."""
+    time.sleep(delay_s)
+    return os.getpid() if signal.getsignal(signal.SIGINT) is signal.SIG_IGN else -1
+
+
 # --- specs -------------------------------------------------------------------------------------
 
 
@@ -176,6 +182,28 @@ def test_each_call_in_a_process_of_its_own_with_its_files(
     assert os.getpid() not in pids
     if spec != "local":  # max_calls=1: a fresh worker process for every call
         assert len(set(pids)) == len(pids)
+
+
+def test_a_stopped_local_batch_ends_its_workers_at_once(tmp_path: Path) -> None:
+    """Ctrl-C in the batch's process (or its caller stopping early) ends the busy workers
+    without waiting for their calls; the workers ignore SIGINT themselves."""
+    tasks = [Task((delay,), tmp_path / f"call{i}") for i, delay in enumerate([0.0, 60, 60, 60])]
+    started = time.monotonic()
+    with open_executor(ExecutorSpec("local"), jobs=2) as executor:
+        calls = executor.run(_pid_after, tasks)
+        first = next(calls)
+        calls.close()  # what a KeyboardInterrupt in the consumer does to the generator too
+    assert time.monotonic() - started < 30
+    assert first.error is None and first.value > 0  # SIGINT was ignored in the worker
+    assert _gone(first.value)
+
+
+def _gone(pid: int) -> bool:
+    """Whether process ``pid`` has ended (or is a zombie waiting for its parent)."""
+    try:
+        return "State:\tZ" in Path(f"/proc/{pid}/status").read_text()
+    except OSError:
+        return True
 
 
 def test_a_ray_worker_that_dies_is_one_failed_call(tmp_path: Path) -> None:
