@@ -40,9 +40,10 @@ Action (``action``):
 
 As usual for continuous-control environments (and as PettingZoo's API test requires), an action
 outside the Box is clipped into it; the agent's info then says so (``action_clipped``) and gives
-the rate applied. A NaN action is rejected with :class:`~rampnet.common.errors.RateOutOfRangeError`.
-(The world's own rate setter below the environment never clips.) Infos carry each agent's raw
-measurements.
+the rate applied. A NaN action is rejected with :class:`~rampnet.common.errors.RateOutOfRangeError`,
+and so is an action dict that misses an agent or names one the env does not have (the message
+names it and lists the agents). (The world's own rate setter below the environment never clips.)
+Infos carry each agent's raw measurements.
 """
 
 from __future__ import annotations
@@ -200,7 +201,13 @@ class RampMeteringEnv(ParallelEnv):
     ]:
         if not self.agents:
             raise SimulationError("step() on a finished episode: call reset()")
+        unknown = [a for a in actions if a not in self.agents]
         missing = [a for a in self.agents if a not in actions]
+        if unknown:
+            also = f"; and no action for {missing}" if missing else ""
+            raise RateOutOfRangeError(
+                f"action for unknown agent(s) {unknown}; the agents are {self.agents}{also}"
+            )
         if missing:
             raise RateOutOfRangeError(f"no action for agent(s) {missing}")
         values = np.array([float(np.asarray(actions[a], dtype=float).reshape(-1)[0])

@@ -69,6 +69,12 @@ def test_out_of_box_actions_are_clipped_and_reported_nan_rejected() -> None:
             env.step({"M1": np.array([np.nan])})
         with pytest.raises(RateOutOfRangeError, match="no action"):
             env.step({})
+        # a misspelled agent is named as unknown, not reported as M1's missing action
+        with pytest.raises(RateOutOfRangeError, match=r"action for unknown agent\(s\) \['m1'\]; "
+                           r"the agents are \['M1'\]; and no action for \['M1'\]"):  # fmt: skip
+            env.step({"m1": np.array([600.0])})
+        with pytest.raises(RateOutOfRangeError, match=r"unknown agent\(s\) \['M2'\]"):
+            env.step({"M1": np.array([600.0]), "M2": np.array([600.0])})
     finally:
         env.close()
 
