@@ -13,10 +13,12 @@ from rampnet.cli.args import (
     START_CHOICES,
     START_HELP,
     HelpWithDefaults,
+    controller_list,
     positive_seconds,
     scenario_from_args,
 )
 from rampnet.cli.launch import add_distributed_commands
+from rampnet.common.argtypes import nonnegative_veh_h, seed_list
 from rampnet.common.errors import ConfigError, RampnetError
 from rampnet.coordinator.identification.dataset import INPUT_KINDS
 from rampnet.coordinator.presets import DEFAULT_PRESET
@@ -25,18 +27,6 @@ from rampnet.train.marl import TRAIN_HELP, add_train_arguments
 from rampnet.train.recipe import RECIPE_HELP, add_recipe_arguments
 
 __all__ = ["main"]
-
-
-def _seeds(text: str) -> list[int]:
-    try:
-        seeds = [int(part) for part in text.split(",") if part.strip()]
-    except ValueError:
-        raise argparse.ArgumentTypeError(
-            f"seeds must be integers like 1,2,3, got {text!r}"
-        ) from None
-    if not seeds or len(set(seeds)) != len(seeds):
-        raise argparse.ArgumentTypeError(f"seeds must be distinct integers, got {text!r}")
-    return seeds
 
 
 def _cmd_scenarios(args: argparse.Namespace) -> int:
@@ -68,7 +58,7 @@ def _cmd_inspect(args: argparse.Namespace) -> int:
         scenario = load_scenario(args.target)
         found, source = inspect_files(scenario.path, extra, scenario=scenario)
         name = scenario.name
-    else:  # a .sumocfg or a network file
+    else:  # a SUMO configuration or network, told from its root element
         found, source = inspect_files(target, extra)
         name = target.name.split(".")[0]
     print(draft_scenario(found, source, name) if args.toml else format_inspection(found), end="")
@@ -78,9 +68,11 @@ def _cmd_inspect(args: argparse.Namespace) -> int:
 def _cmd_check(args: argparse.Namespace) -> int:
     from rampnet.networks import load_scenario
     from rampnet.networks.check import check_network
+    from rampnet.networks.demand_window import demand_span, window_warnings
 
     scenario = load_scenario(args.scenario)
     index = check_network(scenario)
+    span = demand_span(scenario.sumo.routes)
     c = scenario.control
     print(f"scenario {scenario.name!r} ({scenario.path}): OK")
     print(
@@ -100,26 +92,42 @@ def _cmd_check(args: argparse.Namespace) -> int:
         print(f"  SUMO option --{setting.option.name}={setting.value} ({setting.source})")
     print(f"  window: burn-in {c.burn_in_s:g} s ({c.burn_in}), analysis {c.duration_s:g} s "
           f"in {c.steps} steps of {c.interval_s:g} s")  # fmt: skip
+    if span.first_s is not None and span.last_s is not None:
+        print(f"  demand: {span.entries} vehicles, trips and flows departing "
+              f"{span.first_s:g}-{span.last_s:g} s")  # fmt: skip
+    for warning in window_warnings(span, c.burn_in_s, c.duration_s):
+        print(f"rampnet: warning: {warning}", file=sys.stderr)
     return 0
 
 
 def _cmd_compare(args: argparse.Namespace) -> int:
     from rampnet.cli.console import summary_lines
     from rampnet.compare.executors import ExecutorSpec
-    from rampnet.compare.run import failure_lines, run_comparison
+    from rampnet.compare.run import failure_lines, interrupted_line, run_comparison
     from rampnet.control.specs import parse_controllers
 
     scenario = scenario_from_args(args)
     controllers = [c.with_preset(args.mpc_preset) for c in parse_controllers(args.controllers)]
     if args.jobs is not None and args.jobs < 1:
         raise ConfigError(f"--jobs must be >= 1, got {args.jobs}")
-    output = run_comparison(
-        scenario, controllers, args.seeds, Path(args.out), jobs=args.jobs,
-        executor=ExecutorSpec.parse(args.executor), dither_veh_h=args.dither,
-        train_seeds=args.train_seeds, train_dither_veh_h=args.train_dither,
-        train_input=args.train_input, progress=not args.no_progress, resume=args.resume,
-        allow_rejected=args.allow_rejected, allow_seed_overlap=args.allow_seed_overlap,
-    )  # fmt: skip
+    if args.resume and args.force:
+        raise ConfigError(
+            "give --resume (continue the batch in --out) or --force (clear it), not both"
+        )
+    out = Path(args.out)
+    try:
+        output = run_comparison(
+            scenario, controllers, args.seeds, out, jobs=args.jobs,
+            executor=ExecutorSpec.parse(args.executor), dither_veh_h=args.dither,
+            train_seeds=args.train_seeds, train_dither_veh_h=args.train_dither,
+            train_input=args.train_input, progress=not args.no_progress, resume=args.resume,
+            allow_rejected=args.allow_rejected, allow_seed_overlap=args.allow_seed_overlap,
+            earlier="clear" if args.force else "refuse",
+        )  # fmt: skip
+    except KeyboardInterrupt:
+        line = interrupted_line(out, controllers, args.seeds, args.train_seeds)
+        print(f"\nrampnet: {line}", file=sys.stderr)
+        return 130
     print("\n".join(summary_lines(output.summary)))
     print(f"\nresults written to {output.out} (wall time {output.wall_s:.1f} s)")
     for line in failure_lines(output.failures):
@@ -230,7 +238,8 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument(
         "target",
-        help="a .sumocfg, a .net.xml, a scenario .toml or a bundled scenario name",
+        help="a SUMO configuration or network (told from its root element, <configuration> or "
+        "<net>, whatever the file's name), a scenario .toml or a bundled scenario name",
     )
     p.add_argument(
         "--additional",
@@ -249,15 +258,18 @@ def build_parser() -> argparse.ArgumentParser:
     p = command(
         "check",
         "check a scenario against its network (ids, lanes, links, loops, SUMO options) "
-        "without simulating",
+        "without simulating; warn when its demand ends before the analysis window does or "
+        "starts after the burn-in",
     )
     p.add_argument("scenario", help=SCENARIO_HELP)
     p.set_defaults(func=_cmd_check)
 
     p = command("compare", "run controllers over seeds in-process and write result files")
     p.add_argument("--scenario", required=True, help=SCENARIO_HELP)
-    p.add_argument("--controllers", default="none,alinea", help=CONTROLLERS_HELP)
-    p.add_argument("--seeds", type=_seeds, default=[1], help="SUMO seeds, e.g. 1,2,3")
+    p.add_argument(
+        "--controllers", type=controller_list, default="none,alinea", help=CONTROLLERS_HELP
+    )
+    p.add_argument("--seeds", type=seed_list, default=[1], help="SUMO seeds, e.g. 1,2,3")
     p.add_argument("--out", required=True, help="results folder")
     p.add_argument(
         "--duration", type=positive_seconds, help="analysis window (s; default: the scenario's)"
@@ -287,20 +299,20 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument(
         "--dither",
-        type=float,
+        type=nonnegative_veh_h,
         default=0.0,
         help="excitation: uniform random offset in [-D, D] veh/h added to every rate",
     )
     p.add_argument(
         "--train-seeds",
-        type=_seeds,
+        type=seed_list,
         default=[101, 102, 103, 104, 105],
         help="seeds of the ALINEA runs an MPC's model is identified from when no "
         "model file is given",
     )
     p.add_argument(
         "--train-dither",
-        type=float,
+        type=nonnegative_veh_h,
         default=100.0,
         help="dither of those training runs (veh/h)",
     )
@@ -339,6 +351,12 @@ def build_parser() -> argparse.ArgumentParser:
         action="store_true",
         help="keep the runs already in OUT/runs/ (same scenario and options) and run only the "
         "missing ones; with none missing, rewrite the tables from them",
+    )
+    p.add_argument(
+        "--force",
+        action="store_true",
+        help="clear what an earlier batch left in OUT (runs/, sumo/, trajectories/, training/, "
+        "runs.json) before running; without it (or --resume) such a folder is refused",
     )
     p.set_defaults(func=_cmd_compare)  # fmt: skip
 
@@ -439,6 +457,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except RampnetError as exc:
         print(f"rampnet: error: {exc}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:  # a command that says more on Ctrl-C catches it itself
+        print(f"\nrampnet: {args.command} interrupted", file=sys.stderr)
+        return 130
 
 
 if __name__ == "__main__":
