@@ -11,7 +11,10 @@ controller, mean ± sample std over seeds of:
   control (veh/h per station);
 
 and the difference to the reference controller paired by seed, with the 95 % confidence interval
-of the mean paired difference (Student t, scipy.stats) for TTS and throughput::
+of the mean paired difference (Student t, scipy.stats) for TTS and throughput, in the figure's
+unit and in %: the mean over seeds of the per-seed percentage difference 100 · (a − b) / b
+(:func:`rampnet.results.tables.percent_differences`; not a ratio of the means), with the t
+interval of that mean, as the report's verdict gives it::
 
     python benchmarks/coordination_table.py results/eval_glendale --reference alinea \
         --none none --out results/eval_glendale/coordination.md
@@ -33,7 +36,7 @@ import pandas as pd
 
 from rampnet.common.errors import ConfigError, RampnetError
 from rampnet.results.frames import SUMMARY_COLUMNS, upgrade_columns
-from rampnet.results.tables import markdown_table, paired_ci, ramp_figures
+from rampnet.results.tables import markdown_table, paired_ci, percent_differences, ramp_figures
 
 __all__ = ["check_unique_runs", "coordination_table", "paired_ci", "ramp_figures", "read_folders"]
 
@@ -44,9 +47,11 @@ def _pm(values: pd.Series, digits: int = 1) -> str:
 
 
 def _ci(diff: pd.Series, base: pd.Series, digits: int = 1) -> str:
+    """The mean paired difference and its t interval, then the mean of the per-seed percentage
+    differences ``100 · diff_s / base_s`` and its t interval."""
     mean, lo, hi = paired_ci(diff.to_numpy())
-    pct = 100.0 * diff / base
-    pm, plo, phi = paired_ci(pct.to_numpy())
+    pct = percent_differences((base + diff).to_numpy(), base.to_numpy())
+    pm, plo, phi = paired_ci(pct)
     absolute = f"{mean:+.{digits}f} [{lo:+.{digits}f}, {hi:+.{digits}f}]"
     return f"{absolute} ({pm:+.2f} % [{plo:+.2f}, {phi:+.2f}])"
 

@@ -37,7 +37,7 @@ from rampnet.report.figures import TIMESERIES, diagnosis_sections, figure_sectio
 from rampnet.report.launch_sections import is_launch_folder, launch_sections
 from rampnet.report.learning import model_event_blocks
 from rampnet.report.lineage import runs_lineage_blocks
-from rampnet.report.verdict import verdict
+from rampnet.report.verdict import METHOD, verdict
 from rampnet.results import study_figures as study
 from rampnet.results.frames import METER_COLUMNS, STATION_COLUMNS, SUMMARY_COLUMNS, upgrade_columns
 from rampnet.results.tables import (
@@ -208,6 +208,7 @@ def _intro(folder: _Folder, show_study: bool) -> list[Block]:
     blocks: list[Block] = [
         Heading(2, "Verdict"),
         *(Text(sentence) for sentence in verdict(folder.summary)),
+        Text(METHOD),
         Text(f"A {kind} on scenario {folder.scenario or 'unknown'}: controllers "
              f"{', '.join(controllers)}; seeds {', '.join(map(str, seeds))}. Paths below are "
              "relative to the results folder."),

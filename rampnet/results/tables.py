@@ -16,6 +16,7 @@ __all__ = [
     "mean_std",
     "mean_std_table",
     "paired_ci",
+    "percent_differences",
     "ramp_figures",
     "totals_table",
 ]
@@ -50,6 +51,40 @@ def paired_ci(diff: np.ndarray, level: float = 0.95) -> tuple[float, float, floa
     mean = float(diff.mean())
     half = float(stats.t.ppf(0.5 + level / 2, diff.size - 1) * stats.sem(diff))
     return mean, mean - half, mean + half
+
+
+def percent_differences(values: np.ndarray, reference: np.ndarray) -> np.ndarray:
+    """Per-seed paired percentage differences ``100 · (a_s − b_s) / b_s``.
+
+    The percentage the report's verdict and the coordination table give is the mean of these
+    over the seeds both controllers ran, with the Student t interval of that mean
+    (:func:`paired_ci` of this array): a mean of per-seed ratios, not a ratio of means.
+
+    Parameters
+    ----------
+    values : ndarray, shape (k,)
+        The controller's figure per seed (in its unit, e.g. veh·h).
+    reference : ndarray, shape (k,)
+        The reference controller's figure on the same seeds, in the same order and unit.
+
+    Returns
+    -------
+    ndarray, shape (k,)
+        Percentages (%); NaN for a seed whose reference figure is 0 or not finite.
+
+    Raises
+    ------
+    ValueError
+        If the two arrays differ in length.
+    """
+    a = np.asarray(values, dtype=float)
+    b = np.asarray(reference, dtype=float)
+    if a.shape != b.shape:
+        raise ValueError(f"{a.size} values against {b.size} reference values: pair them by seed")
+    with np.errstate(divide="ignore", invalid="ignore"):
+        pct = 100.0 * (a - b) / b
+    pct[~np.isfinite(b) | (b == 0)] = np.nan
+    return pct
 
 
 def mean_std(values: pd.Series | np.ndarray, digits: int = 2) -> str:

@@ -118,3 +118,18 @@ def test_the_script_exits_with_code_2_on_a_duplicate_run(tmp_path: Path) -> None
     assert run.returncode == 2, run.stderr
     assert "controller 'alinea' seed 1" in run.stderr
     assert str(first) in run.stderr and str(second) in run.stderr
+
+
+def test_table_and_verdict_give_the_same_percentage() -> None:
+    """Both give the mean of the per-seed percentage differences with its t interval."""
+    from rampnet.report.verdict import verdict
+
+    summary = pd.DataFrame(_summary("alinea", [100.0, 200.0, 100.0], 5100.0)
+                           + _summary("mpc", [50.0, 190.0, 95.0], 5150.0))  # fmt: skip
+    series = pd.DataFrame(_meters("alinea", [1, 2]) + _meters("mpc", [1, 2]))
+    text, _ = table.coordination_table(summary, table.ramp_figures(series, {"M1": 40.0}),
+                                       "alinea", None)  # fmt: skip
+    cell = next(cells for cells in markdown_rows(text) if cells[0] == "mpc")[3]
+    pct, low, high = table.paired_ci(np.array([-50.0, -5.0, -5.0]))  # not -16.7 %, the ratio
+    assert cell.endswith(f"({pct:+.2f} % [{low:+.2f}, {high:+.2f}])")
+    assert f"{pct:+.1f} % (95 % CI [{low:+.1f}, {high:+.1f}] %)" in verdict(summary)[0]

@@ -176,16 +176,24 @@ def test_verdict_and_the_ramps_side_come_first(results: Path) -> None:
                      _ms(runs["ramp_time_per_served_s"], 1),
                      _ms(final[c], 0), _ms(queue, 1)])  # fmt: skip
     assert html.tables["The ramps' side"] == rows
-    # The verdict: the best TTS's paired difference to the other, with its t interval.
+    # The verdict: the best TTS's paired difference to the other, with its t intervals, in veh·h
+    # and as the mean of the per-seed percentage differences; a winner only when resolved.
     tts = summary.pivot(index="seed", columns="controller", values="tts_veh_h")
     best, other = tts.mean().sort_values(kind="stable").index[:2]
     mean, low, high = paired_ci((tts[best] - tts[other]).to_numpy())
-    clear = "clear" if low > 0 or high < 0 else "not clear: the interval holds 0"
-    assert (f"Best on TTS: {best} ({tts[best].mean():.1f} veh·h, mean over seeds), "
-            f"{mean:+.1f} veh·h ({100 * mean / tts[other].mean():+.1f} %) against {other}, "
-            f"paired over 2 seeds: 95 % CI [{low:+.1f}, {high:+.1f}] veh·h, {clear}"
-            ) in markdown  # fmt: skip
-    assert "Best on throughput: " in markdown
+    pct, plow, phigh = paired_ci((100 * (tts[best] - tts[other]) / tts[other]).to_numpy())
+    resolved = plow > 0 or phigh < 0
+    lead = (
+        f"Best on TTS: {best} ({tts[best].mean():.1f} veh·h, mean over seeds)"
+        if resolved
+        else f"TTS: no winner, the difference between {best} and {other} is not resolved"
+    )
+    status = "resolved" if resolved else "the interval holds 0: not resolved"
+    assert (f"{lead}; {best} against {other}: {mean:+.1f} veh·h (95 % CI [{low:+.1f}, "
+            f"{high:+.1f}]), {pct:+.1f} % (95 % CI [{plow:+.1f}, {phigh:+.1f}] %), paired over 2 "
+            f"seeds, {status}.") in markdown  # fmt: skip
+    assert "not a ratio of the means" in markdown  # the method is stated
+    assert "on throughput" in markdown.lower()
 
 
 def test_verdict_on_one_seed_and_one_controller() -> None:
@@ -200,17 +208,40 @@ def test_verdict_on_one_seed_and_one_controller() -> None:
         }
     )
     text = verdict(one_seed)
+    # One seed: no winner, however large the difference.
     assert text[0] == (
-        "Best on TTS: alinea (100.0 veh·h, mean over seeds), -20.0 veh·h "
-        "(-16.7 %) against none, on one seed: the spread over seeds is unknown."
+        "TTS: no winner, the difference between alinea and none is not resolved; alinea against "
+        "none: -20.0 veh·h, -16.7 % on one seed (the spread over seeds is unknown)."
     )
-    assert text[1].startswith("Best on throughput: alinea (1000 veh")
+    assert text[1].startswith("Throughput: no winner, the difference between alinea and none")
+    assert not any("Best" in sentence for sentence in text)
     assert verdict(one_seed.iloc[:1]) == ["Only none ran: nothing to compare it with."]
-    # Two seeds whose differences disagree in sign: not clear.
+    # Two seeds whose differences disagree in sign: not resolved, no winner.
     mixed = pd.DataFrame({"controller": ["a", "a", "b", "b"], "seed": [1, 2, 1, 2],
                           "tts_veh_h": [100.0, 110.0, 105.0, 104.0],
                           "throughput_veh": [1.0, 1.0, 1.0, 1.0]})  # fmt: skip
-    assert "not clear: the interval holds 0" in verdict(mixed)[0]
+    assert verdict(mixed)[0].startswith("TTS: no winner, the difference between b and a")
+    assert "the interval holds 0: not resolved" in verdict(mixed)[0]
+
+
+def test_verdict_percentage_is_the_mean_of_per_seed_percentages() -> None:
+    """The percentage is the mean of per-seed paired percentages (as the coordination table
+    gives it), not the mean difference over the mean reference."""
+    from rampnet.report.verdict import verdict
+
+    a = [50.0, 190.0, 95.0]  # against b: -50 %, -5 %, -5 %: mean -20 %; ratio of means -16.7 %
+    b = [100.0, 200.0, 100.0]
+    summary = pd.DataFrame({"controller": ["a"] * 3 + ["b"] * 3, "seed": [1, 2, 3] * 2,
+                            "tts_veh_h": a + b, "throughput_veh": [1.0] * 6})  # fmt: skip
+    pct, low, high = paired_ci(np.array([-50.0, -5.0, -5.0]))
+    sentence = verdict(summary)[0]
+    assert f"{pct:+.1f} % (95 % CI [{low:+.1f}, {high:+.1f}] %)" in sentence
+    assert "-20.0 %" in sentence and "-16.7" not in sentence
+    assert sentence.startswith("TTS: no winner")  # the interval holds 0 on three seeds
+    resolved = summary.assign(tts_veh_h=[90.0, 180.0, 91.0] + b)
+    sentence = verdict(resolved)[0]
+    assert sentence.startswith("Best on TTS: a (120.3 veh·h, mean over seeds); a against b: ")
+    assert sentence.endswith("paired over 3 seeds, resolved.")
 
 
 def test_plots_are_embedded(results: Path) -> None:
