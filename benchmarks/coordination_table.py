@@ -6,7 +6,8 @@ controller, mean ± sample std over seeds of:
 
 * TTS (veh·h; vehicles in the network plus those waiting to be inserted), throughput (veh);
 * mean and max ramp queue (on the ramp plus waiting to be inserted, veh), the max against the
-  meter's storage (``queue_limit_veh``), and the backlog at the end of the window (veh);
+  meter's storage (``queue_limit_veh``; "no storage given" where the scenario gives none), and
+  the backlog at the end of the window (veh);
 * the mean and p95 wait per vehicle at the meters (s), mean |occ − ô| (%), flow gain over no
   control (veh/h per station);
 
@@ -44,6 +45,16 @@ __all__ = ["check_unique_runs", "coordination_table", "paired_ci", "ramp_figures
 def _pm(values: pd.Series, digits: int = 1) -> str:
     std = values.std() if len(values) > 1 else float("nan")
     return f"{values.mean():.{digits}f} ± {std:.{digits}f}"
+
+
+#: The max queue / storage cell of a controller whose meters give no ``queue_limit_veh``.
+NO_STORAGE = "no storage given"
+
+
+def _storage(ratios: pd.Series) -> str:
+    """Max queue over storage, mean ± std over seeds, or :data:`NO_STORAGE` when no meter of the
+    scenario gives its storage (every ratio NaN)."""
+    return NO_STORAGE if ratios.isna().all() else _pm(ratios, 2)
 
 
 def _ci(diff: pd.Series, base: pd.Series, digits: int = 1) -> str:
@@ -105,7 +116,7 @@ def coordination_table(
                 _pm(runs["throughput_veh"], 0),
                 "—" if same else _ci(d_thr, ref.loc[seeds, "throughput_veh"], 0),
                 f"{_pm(runs['mean_total_queue_veh'], 0)} / {_pm(runs['max_total_queue_veh'], 0)}",
-                _pm(runs["max_queue_over_storage"], 2),
+                _storage(runs["max_queue_over_storage"]),
                 _pm(runs["final_backlog_veh"], 0),
                 f"{_pm(runs['ramp_wait_mean_s'])} / {_pm(runs['ramp_wait_p95_s'])}",
                 _pm(runs["mean_occ_dev_pct"], 2),

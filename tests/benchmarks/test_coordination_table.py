@@ -133,3 +133,14 @@ def test_table_and_verdict_give_the_same_percentage() -> None:
     pct, low, high = table.paired_ci(np.array([-50.0, -5.0, -5.0]))  # not -16.7 %, the ratio
     assert cell.endswith(f"({pct:+.2f} % [{low:+.2f}, {high:+.2f}])")
     assert f"{pct:+.1f} % (95 % CI [{low:+.1f}, {high:+.1f}] %)" in verdict(summary)[0]
+
+
+def test_no_storage_given_instead_of_nan() -> None:
+    summary = pd.DataFrame(_summary("alinea", [100.0, 110.0, 120.0], 5100.0))
+    series = pd.DataFrame(_meters("alinea", [1, 2]))
+    for storage in ({}, {"M1": float("nan")}):  # no queue_limit_veh in the scenario
+        text, _ = table.coordination_table(summary, table.ramp_figures(series, storage),
+                                           "alinea", None)  # fmt: skip
+        header, row = markdown_rows(text)[0], markdown_rows(text)[1]
+        assert row[header.index("max queue / storage")] == "no storage given"
+        assert "nan" not in text
