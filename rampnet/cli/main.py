@@ -123,6 +123,7 @@ def _cmd_compare(args: argparse.Namespace) -> int:
             train_input=args.train_input, progress=not args.no_progress, resume=args.resume,
             allow_rejected=args.allow_rejected, allow_seed_overlap=args.allow_seed_overlap,
             earlier="clear" if args.force else "refuse",
+            notify=lambda line: print(f"identification: {line}"),
         )  # fmt: skip
     except KeyboardInterrupt:
         line = interrupted_line(out, controllers, args.seeds, args.train_seeds)

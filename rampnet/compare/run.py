@@ -6,7 +6,7 @@ import dataclasses
 import json
 import shutil
 import time
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -15,6 +15,7 @@ import pandas as pd
 from rampnet.common.errors import ConfigError, ModelError, SimulationError
 from rampnet.common.scenario import Scenario
 from rampnet.compare.executors import Executor, ExecutorSpec, Task, open_executor
+from rampnet.compare.model_lines import validation_line
 from rampnet.control.episode import EpisodeResult, run_episode
 from rampnet.control.preflight import ModelVerdict, preflight, seed_overlap
 from rampnet.control.specs import MPC_KINDS, ControllerSpec
@@ -160,13 +161,16 @@ def _identify_missing_models(
     progress: bool,
     resume: bool,
     allow_rejected: bool,
+    notify: Callable[[str], None] | None = None,
 ) -> tuple[list[ControllerSpec], dict[str, object], dict[str, ModelVerdict]]:
     """Give every MPC controller without a model file one identified from ALINEA runs.
 
     The training runs use ``train_seeds`` (disjoint from the evaluation seeds) with dither; their
     trajectories (u the ``train_input``: commanded rates or served flows) go to
     ``out/training`` and the models to ``out/models/<kind>.json`` (a model its validation
-    rejected to ``out/models/<kind>.rejected.json``).
+    rejected to ``out/models/<kind>.rejected.json``). Each fitted model's verdict goes to
+    ``notify`` as one line (:func:`rampnet.compare.model_lines.validation_line`), a rejected one
+    before the ModelError.
 
     Raises
     ------
@@ -198,7 +202,10 @@ def _identify_missing_models(
         result = identify([training / "trajectories"], out / "models" / f"{kind}.json",
                           kind=kind, scenario=scenario)  # fmt: skip
         info[kind] = {"model": str(result.model_path), "accepted": result.validation.accepted,
-                      "validation": result.validation.summary()}  # fmt: skip
+                      "validation": result.validation.summary(),
+                      "validation_file": str(result.report_path)}  # fmt: skip
+        if notify is not None:
+            notify(validation_line(result.report_path))
         reasons = tuple(result.validation.reasons)
         if not result.accepted and not allow_rejected:
             raise ModelError(
@@ -260,6 +267,7 @@ def run_comparison(
     allow_rejected: bool = False,
     allow_seed_overlap: bool = False,
     earlier: str = "keep",
+    notify: Callable[[str], None] | None = None,
 ) -> CompareOutput:
     """Run each controller on each seed and write the result files into ``out``.
 
@@ -322,6 +330,10 @@ def run_comparison(
         :func:`rampnet.results.folder.earlier_batch`): keep it (default; its files of other
         runs stay beside the new ones), refuse it (ConfigError saying what it holds, before any
         run) or clear it first (:func:`rampnet.results.folder.clear_batch`).
+    notify : callable, optional
+        Called with one line per model the comparison fitted itself: accepted or rejected (and
+        why) by its validation, its held-out 1-step and N-step RMSE against persistence (%)
+        (:func:`rampnet.compare.model_lines.validation_line`). The command line prints them.
 
     Raises
     ------
@@ -355,7 +367,7 @@ def run_comparison(
                 scenario, controllers, seeds, out, train_seeds=train_seeds,
                 train_dither_veh_h=train_dither_veh_h, train_input=train_input,
                 executor=pool, progress=progress,
-                resume=resume, allow_rejected=allow_rejected,
+                resume=resume, allow_rejected=allow_rejected, notify=notify,
             )  # fmt: skip
             tasks = [(c, s) for c in controllers for s in seeds]
             ordered, failures = _run_batch(
