@@ -28,6 +28,7 @@ from rampnet.sim.measurement import IntervalMeasurement
 from rampnet.sim.meter import MeterClock, check_rate, program_phases
 from rampnet.sim.ramp_waits import VEHICLE_ID_LIST, RampWaitTracker
 from rampnet.sim.runfiles import meter_loop_ids, write_run_files
+from rampnet.sim.sumo_log import log_options
 
 __all__ = ["World"]
 
@@ -38,7 +39,8 @@ _VAR_ARRIVED_VEHICLES_NUMBER = 0x79
 _VAR_ARRIVED_VEHICLES_IDS = 0x7A
 _VAR_TELEPORT_STARTING_VEHICLES_NUMBER = 0x75
 _PROGRAM_ID = "rampnet"
-#: SUMO options every run gets unless the scenario sets them.
+#: SUMO options every run gets unless the scenario sets them; a run with an output folder also
+#: logs SUMO's messages, warnings included, to its ``sumo.log`` (:mod:`rampnet.sim.sumo_log`).
 _SUMO_DEFAULTS = (("no-step-log", "true"), ("no-warnings", "true"),
                   ("duration-log.disable", "true"))  # fmt: skip
 
@@ -60,7 +62,10 @@ class World:
     output_dir : Path, optional
         Folder for SUMO's own outputs of each run (the stations' E1 file
         ``e1_stations.xml``, the scenario's other detector files, and every output an option
-        names, such as ``--statistic-output``); created if missing. None (default) keeps none.
+        names, such as ``--statistic-output``), and SUMO's messages with its warnings in
+        ``sumo.log`` (:mod:`rampnet.sim.sumo_log`; unless the scenario sets ``message-log`` or
+        ``error-log`` itself); created if missing. None (default) keeps none, and SUMO's
+        warnings are not shown (``--no-warnings``).
 
     Notes
     -----
@@ -191,7 +196,7 @@ class World:
             "--end", f"{end_s:g}",
             "--seed", str(int(seed)),
             *command_line([*self.index.sumo_options, *self._sumo_args], self.output_dir,
-                          defaults=_SUMO_DEFAULTS),
+                          defaults=(*_SUMO_DEFAULTS, *log_options(self.output_dir))),
         ]  # fmt: skip
         api = self._backend.start(args)
         self._step = 0

@@ -1,6 +1,6 @@
 """What ``rampnet compare`` and ``rampnet launch`` print when a run ends: the summary table
-rounded, each controller's ramp side (insertion backlog, waits), and a distributed run's
-figures in their units."""
+rounded, each controller's ramp side (insertion backlog, waits), the warnings SUMO logged, and
+a distributed run's figures in their units."""
 
 from __future__ import annotations
 
@@ -10,7 +10,7 @@ from typing import Any
 
 import pandas as pd
 
-__all__ = ["distributed_line", "summary_lines"]
+__all__ = ["distributed_line", "sumo_warnings_line", "summary_lines"]
 
 
 def summary_lines(summary: pd.DataFrame) -> list[str]:
@@ -67,3 +67,34 @@ def distributed_line(distributed: Mapping[str, Any]) -> str:
         f"{_number(latency['p50'], 1, 1000.0)}/{_number(latency['p99'], 1, 1000.0)} ms; "
         f"wall {distributed['wall_s']:.1f} s"
     )
+
+
+def sumo_warnings_line(warnings: Mapping[str, int | None]) -> str:
+    """One line on the warnings SUMO wrote over a comparison's runs, and in which logs.
+
+    Parameters
+    ----------
+    warnings : mapping of str to int or None
+        Per run, its ``sumo.log`` (relative to the results folder) and the warnings in it; None
+        for a run without a log (:attr:`rampnet.compare.run.CompareOutput.sumo_warnings`).
+
+    Returns
+    -------
+    str
+        ``N SUMO warnings over K runs, in <log> (n), …`` (the logs that have any, most first), or
+        ``no SUMO warnings over K runs (logs in sumo/<run>/sumo.log)``; runs without a log are
+        counted apart.
+    """
+    counted = {path: n for path, n in warnings.items() if n is not None}
+    total = sum(counted.values())
+    runs = f"{len(counted)} run{'s' if len(counted) != 1 else ''}"
+    if total:
+        ranked = sorted(((n, p) for p, n in counted.items() if n), key=lambda x: (-x[0], x[1]))
+        files = ", ".join(f"{p} ({n})" for n, p in ranked)
+        line = f"{total} SUMO warning{'s' if total != 1 else ''} over {runs}, in {files}"
+    else:
+        line = f"no SUMO warnings over {runs} (logs in sumo/<run>/sumo.log)"
+    missing = len(warnings) - len(counted)
+    if missing:
+        line += f"; {missing} run{'s' if missing != 1 else ''} without a SUMO log"
+    return line

@@ -101,7 +101,7 @@ def _cmd_check(args: argparse.Namespace) -> int:
 
 
 def _cmd_compare(args: argparse.Namespace) -> int:
-    from rampnet.cli.console import summary_lines
+    from rampnet.cli.console import summary_lines, sumo_warnings_line
     from rampnet.compare.executors import ExecutorSpec
     from rampnet.compare.run import failure_lines, interrupted_line, run_comparison
     from rampnet.control.specs import parse_controllers
@@ -130,6 +130,7 @@ def _cmd_compare(args: argparse.Namespace) -> int:
         print(f"\nrampnet: {line}", file=sys.stderr)
         return 130
     print("\n".join(summary_lines(output.summary)))
+    print(sumo_warnings_line(output.sumo_warnings))
     print(f"\nresults written to {output.out} (wall time {output.wall_s:.1f} s)")
     for line in failure_lines(output.failures):
         print(f"rampnet: run failed: {line}", file=sys.stderr)

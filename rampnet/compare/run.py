@@ -21,8 +21,15 @@ from rampnet.control.preflight import ModelVerdict, preflight, seed_overlap
 from rampnet.control.specs import MPC_KINDS, ControllerSpec
 from rampnet.coordinator.identification.dataset import INPUT_KINDS
 from rampnet.results.folder import clear_batch, earlier_batch, save_run_trajectory, write_results
-from rampnet.results.run_records import read_run, run_path, sumo_dir, write_run
+from rampnet.results.run_records import (
+    read_run,
+    recorded_sumo_warnings,
+    run_path,
+    sumo_dir,
+    write_run,
+)
 from rampnet.results.versions import software_versions
+from rampnet.sim.sumo_log import SUMO_LOG, count_warnings
 
 __all__ = [
     "CompareOutput",
@@ -78,13 +85,16 @@ class RunsFailedError(SimulationError):
 
 @dataclass(frozen=True)
 class CompareOutput:
-    """A finished comparison: its folder, summary, runs and the runs that failed."""
+    """A finished comparison: its folder, summary, runs, the runs that failed, and per SUMO log
+    of its runs (training runs included; path relative to ``out``) the warnings in it (None:
+    no log)."""
 
     out: Path
     summary: pd.DataFrame
     results: list[EpisodeResult]
     failures: dict[tuple[str, int], str]
     wall_s: float
+    sumo_warnings: dict[str, int | None] = dataclasses.field(default_factory=dict)
 
 
 def _run_one(
@@ -109,8 +119,9 @@ def _run_batch(
     each run as it ends.
 
     Each run's SUMO outputs go to ``out/sumo/<label>_seed<k>/`` (:func:`sumo_dir`); its run file
-    (:mod:`rampnet.results.run_records`) and trajectory (its u the ``trajectory_input``: ``"rate"``
-    or ``"served"``) are written as soon as it ends. With ``resume``, tasks whose run file exists
+    (:mod:`rampnet.results.run_records`, with the warnings of the run's ``sumo.log``) and
+    trajectory (its u the ``trajectory_input``: ``"rate"`` or ``"served"``) are written as soon as
+    it ends. With ``resume``, tasks whose run file exists
     are read from it instead of run, and their trajectory is written again from it (so every
     trajectory in ``out`` has the same input kind).
     """
@@ -135,7 +146,8 @@ def _run_batch(
                 if finished.error is not None:
                     raise finished.error
                 results[key] = finished.value
-                write_run(results[key], out, dither_veh_h)
+                warnings = count_warnings(sumo_dir(out, *key) / SUMO_LOG)
+                write_run(results[key], out, dither_veh_h, sumo_warnings=warnings)
                 save_run_trajectory(results[key], out, dither_veh_h, input_kind=trajectory_input)
             except Exception as exc:  # noqa: BLE001 - one failed run must not lose the others
                 failures[key] = f"{type(exc).__name__}: {exc}"
@@ -226,6 +238,16 @@ def _identify_missing_models(
     return specs, info, by_label
 
 
+def _sumo_warnings(out: Path, runs: Sequence[tuple[str, int]]) -> dict[str, int | None]:
+    """Per run of results folder ``out``: its SUMO log (relative to ``out``) and the warnings
+    its run file records."""
+    return {
+        (sumo_dir(out, label, seed) / SUMO_LOG).relative_to(out).as_posix():
+            recorded_sumo_warnings(out, label, seed)
+        for label, seed in runs
+    }  # fmt: skip
+
+
 def _remove_if_no_run(out: Path) -> None:
     """Remove the results folder ``out`` unless some run (training included) finished in it."""
     if not any(out.glob("runs/*.json")) and not any(out.glob("training/runs/*.json")):
@@ -279,7 +301,9 @@ def run_comparison(
     trajectory ``trajectories/<controller>_seed<seed>.npz`` (characters of the label other than
     letters, digits and ``. + : -`` become ``_``). Each run's SUMO outputs (the stations' E1 file,
     the scenario's detector files and output options) go to ``sumo/<controller>_seed<seed>/`` (``:``
-    in the label written as ``_`` there). MPC controllers without a model file get one identified
+    in the label written as ``_`` there), with SUMO's messages in its ``sumo.log``; the warnings
+    in it are counted into the run file (``sumo_warnings``) and
+    :attr:`CompareOutput.sumo_warnings`. MPC controllers without a model file get one identified
     first (``models/``) from ALINEA runs on ``train_seeds`` (under ``training/``).
 
     Parameters
@@ -409,9 +433,15 @@ def run_comparison(
                 "wall_s": r.wall_s,
                 "teleports": int(sum(m.teleports for m in r.measurements)),
                 "law_notes": [list(n) for n in r.notes],
+                "sumo_warnings": recorded_sumo_warnings(out, r.controller, r.seed),
             }
             for r in ordered
         ],
     }
     (out / "runs.json").write_text(json.dumps(runs, indent=2, default=str))
-    return CompareOutput(out, summary, ordered, failures, wall_s)
+    trained = [("alinea", s) for s in train_seeds] if identification else []
+    warnings = {
+        **{f"training/{k}": v for k, v in _sumo_warnings(out / "training", trained).items()},
+        **_sumo_warnings(out, [(r.controller, r.seed) for r in ordered]),
+    }
+    return CompareOutput(out, summary, ordered, failures, wall_s, warnings)

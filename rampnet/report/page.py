@@ -318,9 +318,10 @@ def _settings(folder: Path, runs: dict[str, Any]) -> list[Block]:
     if per_run:
         frame = pd.DataFrame(
             [[r.get("seed"), cell(r.get("wall_s"), 1), r.get("teleports"),
-              len(r.get("law_notes") or [])] for r in per_run],
+              len(r.get("law_notes") or []),
+              "–" if r.get("sumo_warnings") is None else r["sumo_warnings"]] for r in per_run],
             index=pd.Index([r.get("controller") for r in per_run], name="controller"),
-            columns=["seed", "wall time (s)", "teleports", "law notes"],
+            columns=["seed", "wall time (s)", "teleports", "law notes", "SUMO warnings"],
         )  # fmt: skip
         blocks.append(Table(frame.astype(str)))
     failures = runs.get("failures") or []

@@ -2,10 +2,11 @@
 
 ``rampnet compare`` writes ``OUT/runs/<label>_seed<k>.json`` as soon as a run ends: the run's
 settings (scenario, control settings, dither), every interval measurement it kept, the laws'
-notes, each step's rate sources and solver records, and its wall time. Every result table can be
-rebuilt from these files (:func:`read_run`) without simulating again, and ``--resume`` skips the
-runs whose file is there. A file is written to a temporary name first and then renamed, so a
-run file that exists is complete.
+notes, each step's rate sources and solver records, its wall time, and the number of warnings
+SUMO wrote to the run's ``sumo/<run>/sumo.log`` (``sumo_warnings``, null without a log). Every
+result table can be rebuilt from these files (:func:`read_run`) without simulating again, and
+``--resume`` skips the runs whose file is there. A file is written to a temporary name first and
+then renamed, so a run file that exists is complete.
 """
 
 from __future__ import annotations
@@ -26,7 +27,15 @@ from rampnet.common.scenario import Scenario
 from rampnet.control.episode import EpisodeResult
 from rampnet.sim.measurement import IntervalMeasurement
 
-__all__ = ["RUN_FORMAT", "read_run", "run_path", "run_stem", "sumo_dir", "write_run"]
+__all__ = [
+    "RUN_FORMAT",
+    "read_run",
+    "recorded_sumo_warnings",
+    "run_path",
+    "run_stem",
+    "sumo_dir",
+    "write_run",
+]
 
 #: Version of the run file layout.
 RUN_FORMAT = 1
@@ -90,8 +99,22 @@ def _plain(value: Any) -> Any:
     raise TypeError(f"{type(value).__name__} is not JSON serializable")
 
 
-def write_run(result: EpisodeResult, out: Path, dither_veh_h: float) -> Path:
-    """Write ``result``'s run file under results folder ``out`` (atomically) and return its path."""
+def write_run(
+    result: EpisodeResult, out: Path, dither_veh_h: float, sumo_warnings: int | None = None
+) -> Path:
+    """Write ``result``'s run file under results folder ``out`` (atomically) and return its path.
+
+    Parameters
+    ----------
+    result : EpisodeResult
+    out : Path
+        The results folder.
+    dither_veh_h : float
+        The run's dither (veh/h).
+    sumo_warnings : int, optional
+        Warnings in the run's SUMO log (:func:`rampnet.sim.sumo_log.count_warnings`); None
+        (recorded as null) when it has none.
+    """
     path = run_path(out, result.controller, result.seed)
     path.parent.mkdir(parents=True, exist_ok=True)
     record = {
@@ -104,6 +127,7 @@ def write_run(result: EpisodeResult, out: Path, dither_veh_h: float) -> Path:
         "notes": [list(n) for n in result.notes],
         "sources": [list(s) for s in result.sources],
         "solver": result.solver,
+        "sumo_warnings": sumo_warnings,
     }
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
     try:
@@ -114,6 +138,19 @@ def write_run(result: EpisodeResult, out: Path, dither_veh_h: float) -> Path:
         Path(tmp).unlink(missing_ok=True)
         raise
     return path
+
+
+def recorded_sumo_warnings(out: Path, label: str, seed: int) -> int | None:
+    """The SUMO warnings the run file of (``label``, ``seed``) under ``out`` records; None when
+    there is no run file, or it records none (written before rampnet counted them, or without
+    a SUMO log)."""
+    try:
+        value = json.loads(run_path(out, label, seed).read_text(encoding="utf-8")).get(
+            "sumo_warnings"
+        )
+    except (OSError, ValueError, AttributeError):
+        return None
+    return value if isinstance(value, int) and not isinstance(value, bool) else None
 
 
 def read_run(
