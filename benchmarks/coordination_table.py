@@ -37,6 +37,7 @@ import pandas as pd
 
 from rampnet.common.errors import ConfigError, RampnetError
 from rampnet.results.frames import SUMMARY_COLUMNS, upgrade_columns
+from rampnet.results.merge import check_unique_runs
 from rampnet.results.tables import markdown_table, paired_ci, percent_differences, ramp_figures
 
 __all__ = ["check_unique_runs", "coordination_table", "paired_ci", "ramp_figures", "read_folders"]
@@ -135,37 +136,6 @@ def coordination_table(
                 }
             )
     return markdown_table(lines, header) + "\n", pd.DataFrame(out_rows)
-
-
-def check_unique_runs(summaries: Sequence[tuple[Path, pd.DataFrame]]) -> None:
-    """Check that no (controller, seed) run is in two of the folders (or twice in one).
-
-    Parameters
-    ----------
-    summaries : sequence of (Path, DataFrame)
-        Each folder with its ``summary.csv`` (columns ``controller`` and ``seed``).
-
-    Raises
-    ------
-    ConfigError
-        If a (controller, seed) appears twice; the message names the controller, the seed and
-        both folders.
-    """
-    seen: dict[tuple[str, int], Path] = {}
-    for folder, frame in summaries:
-        for controller, seed in zip(frame["controller"], frame["seed"], strict=True):
-            key = (str(controller), int(seed))
-            if key in seen:
-                where = (
-                    f"twice in folder {str(folder)!r}"
-                    if seen[key] == folder
-                    else f"in folder {str(seen[key])!r} and in folder {str(folder)!r}"
-                )
-                raise ConfigError(
-                    f"controller {key[0]!r} seed {key[1]} is {where}: give each (controller, "
-                    f"seed) run once"
-                )
-            seen[key] = folder
 
 
 def read_folders(folders: Sequence[Path]) -> tuple[pd.DataFrame, pd.DataFrame, str | None]:

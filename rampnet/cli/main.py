@@ -202,7 +202,7 @@ def _cmd_recipe(args: argparse.Namespace) -> int:
 def _cmd_report(args: argparse.Namespace) -> int:
     from rampnet.report.page import write_report
 
-    html, md = write_report(Path(args.dir), Path(args.out) if args.out else None)
+    html, md = write_report([Path(d) for d in args.dirs], Path(args.out) if args.out else None)
     print(f"report written to {html} and {md}")
     return 0
 
@@ -441,10 +441,19 @@ def build_parser() -> argparse.ArgumentParser:
     p = command(
         "report",
         "write report.html and report.md (figures in figures/) for a results folder of "
-        "'rampnet compare' or 'rampnet launch'",
+        "'rampnet compare' or 'rampnet launch', or one comparison of several",
     )
-    p.add_argument("dir", help="a results folder of rampnet compare or rampnet launch")
-    p.add_argument("--out", help="folder for the report files (default: DIR)")
+    p.add_argument(
+        "dirs",
+        nargs="+",
+        metavar="DIR",
+        help="results folders of rampnet compare or rampnet launch; several (same scenario and "
+        "control settings, each (controller, seed) run in one of them) make one comparison of "
+        "all their controllers",
+    )
+    p.add_argument(
+        "--out", help="folder for the report files (default: DIR; required with several DIRs)"
+    )
     p.set_defaults(func=_cmd_report)
 
     add_distributed_commands(sub)

@@ -6,6 +6,7 @@ one figure."""
 from __future__ import annotations
 
 import json
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -24,6 +25,7 @@ __all__ = [
     "TIMESERIES",
     "diagnosis_sections",
     "figure_sections",
+    "merged_runs",
     "model_path",
 ]
 
@@ -41,6 +43,44 @@ def model_path(folder: Path, recorded: str) -> Path | None:
         if candidate.is_file():
             return candidate
     return None
+
+
+def merged_runs(folders: Sequence[tuple[Path, dict[str, Any] | None]]) -> dict[str, Any] | None:
+    """One ``runs.json`` for the figures of several folders' runs drawn together.
+
+    Parameters
+    ----------
+    folders : sequence of (Path, dict or None)
+        Each results folder with its ``runs.json`` (None without one).
+
+    Returns
+    -------
+    dict or None
+        The first ``runs.json``'s scenario and scenario file, every folder's controllers and
+        failures, and per controller its model file found from its folder (a distributed
+        run's ``coordinator/model.json`` for its controllers); None when no folder has a
+        ``runs.json``.
+    """
+    present = [(path, runs) for path, runs in folders if runs is not None]
+    if not present:
+        return None
+    merged: dict[str, Any] = {
+        "scenario": present[0][1].get("scenario"),
+        "scenario_file": present[0][1].get("scenario_file"),
+        "controllers": [],
+        "models": {},
+        "failures": [],
+    }
+    for path, runs in present:
+        merged["controllers"] += list(runs.get("controllers") or [])
+        merged["failures"] += list(runs.get("failures") or [])
+        for controller, recorded in (runs.get("models") or {}).items():
+            found = model_path(path, str(recorded))
+            merged["models"][controller] = str(found.resolve()) if found else str(recorded)
+        if runs.get("mode") == "distributed" and (path / _LAUNCH_MODEL).is_file():
+            for controller in runs.get("controllers") or []:
+                merged["models"][controller] = str((path / _LAUNCH_MODEL).resolve())
+    return merged
 
 
 def _critical(folder: Path, runs: dict[str, Any]) -> dict[str, Any]:

@@ -10,11 +10,17 @@ model (:mod:`rampnet.results.diagnosis`), for a launch folder the distributed ru
 (:mod:`rampnet.report.launch_sections`), the settings of ``runs.json``, the identified models of
 ``models/`` and the software versions the run recorded. Paths are shown relative to the results
 folder.
+
+Several folders of one scenario and control settings (``rampnet report A B … --out R``) make one
+comparison of all their controllers (:func:`write_report`); a (controller, seed) run in two of
+them is refused, naming both (:mod:`rampnet.results.merge`).
 """
 
 from __future__ import annotations
 
 import json
+import re
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -33,13 +39,14 @@ from rampnet.report.blocks import (
     key_values,
     markdown_page,
 )
-from rampnet.report.figures import TIMESERIES, diagnosis_sections, figure_sections
+from rampnet.report.figures import TIMESERIES, diagnosis_sections, figure_sections, merged_runs
 from rampnet.report.launch_sections import is_launch_folder, launch_sections
 from rampnet.report.learning import model_event_blocks
 from rampnet.report.lineage import runs_lineage_blocks
 from rampnet.report.verdict import METHOD, verdict
 from rampnet.results import study_figures as study
 from rampnet.results.frames import METER_COLUMNS, STATION_COLUMNS, SUMMARY_COLUMNS, upgrade_columns
+from rampnet.results.merge import check_same_scenario, check_unique_runs
 from rampnet.results.tables import (
     BASELINE,
     flow_gains,
@@ -201,18 +208,26 @@ def _relative(folder: Path, value: object) -> object:
         return value
 
 
-def _intro(folder: _Folder, show_study: bool) -> list[Block]:
+def _intro(folder: _Folder, show_study: bool, sources: Sequence[_Folder] = ()) -> list[Block]:
     controllers = list(dict.fromkeys(folder.summary["controller"]))
     seeds = sorted(set(folder.summary["seed"]))
     kind = "distributed run (rampnet launch)" if is_launch_folder(folder.path) else "comparison"
+    where = "Paths below are relative to the results folder."
+    if len(sources) > 1:
+        kind = f"comparison of the runs of {len(sources)} results folders"
+        where = ("Each folder's own sections follow under its name, with paths relative to "
+                 "that folder.")  # fmt: skip
     blocks: list[Block] = [
         Heading(2, "Verdict"),
         *(Text(sentence) for sentence in verdict(folder.summary)),
         Text(METHOD),
         Text(f"A {kind} on scenario {folder.scenario or 'unknown'}: controllers "
-             f"{', '.join(controllers)}; seeds {', '.join(map(str, seeds))}. Paths below are "
-             "relative to the results folder."),
+             f"{', '.join(controllers)}; seeds {', '.join(map(str, seeds))}. {where}"),
     ]  # fmt: skip
+    if len(sources) > 1:
+        listed = "; ".join(f"{f.path}: {', '.join(dict.fromkeys(f.summary['controller']))}"
+                           for f in sources)  # fmt: skip
+        blocks.append(Text(f"Folders and their controllers: {listed}."))
     failures = (folder.runs or {}).get("failures") or []
     if failures:
         blocks.append(Text(f"{len(failures)} run(s) failed and are missing from the tables; "
@@ -385,15 +400,35 @@ def _versions(runs: dict[str, Any] | None) -> list[Block]:
             Table(frame, numeric=False)]  # fmt: skip
 
 
-def _document(folder: _Folder, out: Path) -> tuple[str, list[Block]]:
-    show_study = folder.scenario == study.STUDY_SCENARIO
-    title = f"rampnet report: {folder.scenario or folder.path.name}"
-    figures = out / FIGURES
+def _merge(folders: Sequence[_Folder]) -> _Folder:
+    """The folders' runs as one folder's: their tables and time series concatenated, one
+    ``runs.json`` for the figures (:func:`rampnet.report.figures.merged_runs`).
+
+    Raises
+    ------
+    ConfigError
+        If the folders ran different scenarios or control settings, or a (controller, seed)
+        run is in two of them; the message names both folders.
+    """
+    check_same_scenario([(f.path, f.scenario, (f.runs or {}).get("control")) for f in folders])
+    check_unique_runs([(f.path, f.summary) for f in folders])
+    series = [f.timeseries for f in folders if f.timeseries is not None]
+    return _Folder(
+        path=folders[0].path,
+        summary=pd.concat([f.summary for f in folders], ignore_index=True),
+        stations=pd.concat([f.stations for f in folders], ignore_index=True),
+        meters=pd.concat([f.meters for f in folders], ignore_index=True),
+        runs=merged_runs([(f.path, f.runs) for f in folders]),
+        scenario=next((f.scenario for f in folders if f.scenario is not None), None),
+        timeseries=pd.concat(series, ignore_index=True) if series else None,
+    )
+
+
+def _folder_sections(folder: _Folder, figures: Path) -> list[Block]:
+    """What one folder holds beside its runs' figures: diagnosis, learning, the distributed
+    run, settings, models, lineage and versions."""
     launch = launch_sections(folder.path, figures) if is_launch_folder(folder.path) else []
-    blocks = [
-        *_intro(folder, show_study),
-        *_result_tables(folder, show_study),
-        *figure_sections(folder.path, folder.runs, folder.timeseries, figures),
+    return [
         *diagnosis_sections(folder.path, folder.runs, folder.timeseries, figures),
         *model_event_blocks(folder.path),
         *launch,
@@ -402,22 +437,55 @@ def _document(folder: _Folder, out: Path) -> tuple[str, list[Block]]:
         *runs_lineage_blocks(folder.path, folder.runs),
         *_versions(folder.runs),
     ]
+
+
+def _tag(index: int, path: Path) -> str:
+    """A figures subfolder for the ``index``-th folder: its number and name, filename-safe."""
+    name = re.sub(r"[^\w.+-]", "_", path.name) or "folder"
+    return f"{index + 1}_{name}"
+
+
+def _document(folders: Sequence[_Folder], out: Path) -> tuple[str, list[Block]]:
+    merged = folders[0] if len(folders) == 1 else _merge(folders)
+    show_study = merged.scenario == study.STUDY_SCENARIO
+    figures = out / FIGURES
+    if len(folders) == 1:
+        title = f"rampnet report: {merged.scenario or merged.path.name}"
+        own = _folder_sections(merged, figures)
+    else:
+        title = f"rampnet report: {merged.scenario or 'unknown scenario'}, {len(folders)} folders"
+        own = []
+        for i, folder in enumerate(folders):
+            own += [Heading(2, f"Folder {i + 1}: {folder.path}"),
+                    *_folder_sections(folder, figures / _tag(i, folder.path))]  # fmt: skip
+    blocks = [
+        *_intro(merged, show_study, folders),
+        *_result_tables(merged, show_study),
+        *figure_sections(merged.path, merged.runs, merged.timeseries, figures),
+        *own,
+    ]
     return title, blocks
 
 
-def write_report(results_dir: Path, out: Path | None = None) -> tuple[Path, Path]:
-    """Write ``report.html`` (self-contained: plots inlined) and ``report.md`` for a folder.
+def write_report(results_dir: Path | Sequence[Path], out: Path | None = None) -> tuple[Path, Path]:
+    """Write ``report.html`` (self-contained: plots inlined) and ``report.md`` for a folder, or
+    one comparison of the runs of several.
 
     Parameters
     ----------
-    results_dir : Path
-        A ``rampnet compare`` or ``rampnet launch`` results folder. ``summary.csv``,
-        ``stations.csv`` and ``meters.csv`` are required; ``runs.json``, ``timeseries.parquet``,
-        ``models/`` and a launch folder's ``distributed.json``, ``coordinator/`` and
-        ``fault_report.json`` are optional (their sections are left out when absent).
+    results_dir : Path or sequence of Path
+        A ``rampnet compare`` or ``rampnet launch`` results folder, or several of the same
+        scenario and control settings: the verdict, tables and figures then compare all their
+        controllers together, and each folder's own sections (diagnosis, distributed run,
+        settings, models, lineage, versions) follow under its name, its figures in
+        ``figures/<n>_<folder name>/``. ``summary.csv``, ``stations.csv`` and ``meters.csv``
+        are required; ``runs.json``, ``timeseries.parquet``, ``models/`` and a launch folder's
+        ``distributed.json``, ``coordinator/`` and ``fault_report.json`` are optional (their
+        sections are left out when absent).
     out : Path, optional
-        Folder for the two files (created); default ``results_dir``. The figures are drawn into
-        its ``figures/``; the markdown links them by paths relative to it.
+        Folder for the two files (created); default ``results_dir`` for one folder, required
+        for several. The figures are drawn into its ``figures/``; the markdown links them by
+        paths relative to it.
 
     Returns
     -------
@@ -429,16 +497,28 @@ def write_report(results_dir: Path, out: Path | None = None) -> tuple[Path, Path
     ConfigError
         The folder is missing, or a required file is missing or unreadable, or a present
         ``runs.json``, model file, ``distributed.json``, solve log or fault report is not
-        readable; the message names the file.
+        readable; the message names the file. With several folders: ``out`` is not given, a
+        folder is given twice, two folders ran different scenarios or control settings, or a
+        (controller, seed) run is in two of them (the message names both folders).
     """
-    results_dir = Path(results_dir)
-    folder = _load(results_dir)
-    out = results_dir if out is None else Path(out)
+    dirs = [Path(results_dir)] if isinstance(results_dir, (str, Path)) else \
+        [Path(p) for p in results_dir]  # fmt: skip
+    if not dirs:
+        raise ConfigError("no results folder given")
+    if len(dirs) > 1 and out is None:
+        raise ConfigError(f"a report of {len(dirs)} folders needs a folder to write it to "
+                          "(--out)")  # fmt: skip
+    resolved = [p.resolve() for p in dirs]
+    for i, path in enumerate(resolved):
+        if path in resolved[:i]:
+            raise ConfigError(f"results folder {str(dirs[i])!r} is given twice")
+    folders = [_load(p) for p in dirs]
+    out = dirs[0] if out is None else Path(out)
     try:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise ConfigError(f"cannot create the report folder {out}: {exc}") from None
-    title, blocks = _document(folder, out)
+    title, blocks = _document(folders, out)
     html_path, md_path = out / "report.html", out / "report.md"
     html_path.write_text(html_page(title, blocks), encoding="utf-8")
     md_path.write_text(markdown_page(title, blocks, out), encoding="utf-8")

@@ -653,3 +653,56 @@ def test_an_alinea_only_folder_has_no_diagnosis_section(tmp_path: Path) -> None:
     assert DIAGNOSIS_HEADING not in markdown and DIAGNOSIS_FIGURE not in markdown
     assert not (out / "figures" / DIAGNOSIS_FIGURE).exists()
     assert re.findall(r"!\[[^]]*\]\(([^)]+)\)", markdown) == PLOTS
+
+
+def _split(folder: Path, controllers: list[str], path: Path) -> Path:
+    """A copy of ``folder`` with only the runs of ``controllers``."""
+    shutil.copytree(folder, path)
+    for name in ("summary.csv", "stations.csv", "meters.csv"):
+        frame = pd.read_csv(path / name)
+        frame[frame["controller"].isin(controllers)].to_csv(path / name, index=False)
+    runs = json.loads((path / "runs.json").read_text())
+    (path / "runs.json").write_text(json.dumps({**runs, "controllers": controllers}))
+    return path
+
+
+def test_several_folders_make_one_comparison(tmp_path: Path, capsys) -> None:
+    whole = _fake_folder(tmp_path / "whole", "glendale")
+    first = _split(whole, ["none", "alinea"], tmp_path / "first")
+    second = _split(whole, ["alinea+q", "sindyc-mpc:model.json"], tmp_path / "second")
+    assert main(["report", str(first), str(second)]) == 2  # --out is required
+    assert "--out" in capsys.readouterr().err
+    assert main(["report", str(first), str(second), "--out", str(tmp_path / "rep")]) == 0
+    merged = _html_tables(tmp_path / "rep" / "report.html").tables
+    alone = _html_tables(write_report(whole, tmp_path / "alone")[0]).tables
+    for heading in (OCC, GAIN, GREEN, TOTALS, "The ramps' side"):
+        assert merged[heading] == alone[heading], heading  # all four controllers, as one folder
+    markdown = (tmp_path / "rep" / "report.md").read_text(encoding="utf-8")
+    assert f"## Folder 1: {first}\n" in markdown and f"## Folder 2: {second}\n" in markdown
+    assert f"{first}: none, alinea; {second}: alinea+q, sindyc-mpc:model.json" in markdown
+    assert markdown.count("## Scenario and controller settings") == 2
+
+
+def test_several_folders_refuse_a_run_twice_or_another_scenario(tmp_path: Path) -> None:
+    whole = _fake_folder(tmp_path / "whole", "glendale")
+    first = _split(whole, ["none", "alinea"], tmp_path / "first")
+    second = _split(whole, ["alinea", "alinea+q"], tmp_path / "second")
+    with pytest.raises(ConfigError) as caught:
+        write_report([first, second], tmp_path / "rep")
+    message = str(caught.value)
+    assert "controller 'alinea' seed 1" in message and str(first) in message
+    assert str(second) in message
+    other = _fake_folder(tmp_path / "other", "corridor:2")
+    with pytest.raises(ConfigError) as caught:
+        write_report([first, other], tmp_path / "rep")
+    message = str(caught.value)
+    assert "'glendale'" in message and "'corridor:2'" in message
+    assert str(first) in message and str(other) in message
+    with pytest.raises(ConfigError, match="given twice"):
+        write_report([first, first], tmp_path / "rep")
+    runs = json.loads((second / "runs.json").read_text())
+    (second / "runs.json").write_text(json.dumps({**runs, "control": {"duration_s": 60.0}}))
+    (first / "runs.json").write_text(json.dumps({**runs, "control": {"duration_s": 120.0}}))
+    with pytest.raises(ConfigError, match=r"other control settings \(duration_s 120\.0 vs 60\.0"):
+        write_report([first, _split(whole, ["alinea+q"], tmp_path / "third"), second],
+                     tmp_path / "rep")  # fmt: skip
