@@ -32,10 +32,17 @@ class StationPlaces:
     def next_downstream(self, i: int) -> int | None:
         """The item nearest downstream of item ``i`` on its road class (Dijkstra over edge
         lengths), or None."""
+        found = self.downstream(i)
+        return None if found is None else found[0]
+
+    def downstream(self, i: int) -> tuple[int, float] | None:
+        """The item nearest downstream of item ``i`` on its road class and its distance along
+        the road from item ``i`` (m), or None (:meth:`next_downstream`)."""
         edge, pos = self.places[i]
         ahead = [(p - pos, j) for p, j in self.at_edge.get(edge, []) if p > pos and j != i]
         if ahead:
-            return min(ahead)[1]
+            distance_m, j = min(ahead)
+            return j, float(distance_m)
         start = self.net.getEdge(edge)
         road = start.getPriority()
         heap: list[tuple[float, int, str]] = []  # (distance m, item or -1 for an edge, edge)
@@ -50,7 +57,7 @@ class StationPlaces:
         while heap:
             distance, item, eid = heapq.heappop(heap)
             if item >= 0:  # items enter the heap at their distance: the first popped is nearest
-                return item
+                return item, float(distance)
             if eid in seen:
                 continue
             seen.add(eid)

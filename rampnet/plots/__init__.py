@@ -39,12 +39,17 @@ CAPTIONS = {
     "meter_rate.png": "Metering rate per meter over time, with r_min / r_max (dotted) and the "
     "source of each step (markers)",
     "tts_per_step.png": "Total time spent per control step, network and metered ramps",
-    "space_time_occupancy.png": "Occupancy, station × time per freeway, one column per controller",
-    "space_time_speed.png": "Speed, station × time per freeway, one column per controller",
+    "space_time_occupancy.png": "Occupancy, distance along the freeway (km, from its first "
+    "station; station order where the network gives no positions) × time per freeway, one "
+    "column per controller; dashed: the analysis window's start (end of the burn-in)",
+    "space_time_speed.png": "Speed (km/h), distance along the freeway (km, from its first "
+    "station; station order where the network gives no positions) × time per freeway, one "
+    "column per controller; dashed: the analysis window's start (end of the burn-in)",
     "station_occupancy.png": "Occupancy per station over time (dashed: the target tracked)",
     "station_flow.png": "Flow per station over time",
-    "station_occupancy_flow.png": "Occupancy against flow per station, analysis window, with the "
-    "critical occupancy the model estimated",
+    "station_occupancy_flow.png": "Occupancy against flow per station over the analysis window, "
+    "every seed; where a run's model file estimated a station's critical occupancy, a dashed "
+    "line there, and its fitted triangular fundamental diagram (solid) where the file has one",
 }
 
 
@@ -83,9 +88,10 @@ def write_plots(
         "meter_rate.png": meter_rates(ts, context),
         "tts_per_step.png": tts_per_step(ts),
         "space_time_occupancy.png": space_time(ts, context.freeways, "occupancy_pct",
-                                               "occupancy (%)", "magma_r"),
-        "space_time_speed.png": space_time(ts, context.freeways, "speed_m_s", "speed (m/s)",
-                                           "RdYlGn"),
+                                               "occupancy (%)", "magma_r",
+                                               km=context.station_km),
+        "space_time_speed.png": space_time(ts, context.freeways, "speed_m_s", "speed (km/h)",
+                                           "RdYlGn", km=context.station_km, scale=3.6),
         "station_occupancy.png": station_series(ts, "occupancy_pct", "occupancy (%)",
                                                 target_occupancy_pct),
         "station_flow.png": station_series(ts, "flow_veh_h", "flow (veh/h)"),

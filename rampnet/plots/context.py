@@ -44,6 +44,9 @@ class PlotContext:
         Meter id -> the scenario's ``queue_limit_veh`` (the ``+q`` override's and HERO's limit).
     freeways : tuple of tuple of str
         Station ids per freeway, in driving order.
+    station_km : mapping of str to float
+        Station id -> its distance along its freeway from the freeway's first station (km), for
+        the space-time views' axis; empty when the network gives no positions.
     critical : mapping of str to mapping of str to CriticalOccupancy
         Controller label -> station id -> what its model file estimated.
     """
@@ -53,6 +56,7 @@ class PlotContext:
     storage_veh: Mapping[str, float] = field(default_factory=dict)
     queue_limit_veh: Mapping[str, float] = field(default_factory=dict)
     freeways: tuple[tuple[str, ...], ...] = ()
+    station_km: Mapping[str, float] = field(default_factory=dict)
     critical: Mapping[str, Mapping[str, CriticalOccupancy]] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
@@ -103,9 +107,10 @@ def plot_context(
         The scenario's network cannot be read or does not hold its loops or queue edges.
     """
     from rampnet.networks.geometry import scenario_geometry
-    from rampnet.plots.freeways import station_freeways
+    from rampnet.plots.freeways import freeway_layout
 
     geometry = scenario_geometry(scenario)
+    freeways, station_km = freeway_layout(scenario)
     ids = scenario.meter_ids
     return PlotContext(
         r_min_veh_h=float(scenario.control.r_min_veh_h),
@@ -114,6 +119,7 @@ def plot_context(
         queue_limit_veh={
             m.id: float(m.queue_limit_veh) for m in scenario.meters if m.queue_limit_veh is not None
         },  # fmt: skip
-        freeways=station_freeways(scenario),
+        freeways=freeways,
+        station_km=station_km,
         critical=dict(critical or {}),
     )

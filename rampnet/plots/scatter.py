@@ -48,7 +48,8 @@ def occupancy_flow(ts: pd.DataFrame, context: PlotContext) -> Any:
                 flow = np.where(occ <= fd["critical_pct"], fd["free_slope"] * occ,
                                 fd["capacity_veh_h"]
                                 - fd["congested_slope"] * (occ - fd["critical_pct"]))  # fmt: skip
-                ax.plot(occ, np.maximum(flow, 0.0), color=color, lw=0.9, alpha=0.8)
+                ax.plot(occ, np.maximum(flow, 0.0), color=color, lw=0.9, alpha=0.8,
+                        label=f"fundamental diagram (model of {', '.join(names)})")  # fmt: skip
         ax.set_title(str(ident), fontsize=10)
         ax.set_xlabel("occupancy (%)", fontsize=8)
         ax.set_ylabel("flow (veh/h)", fontsize=9)
@@ -58,6 +59,7 @@ def occupancy_flow(ts: pd.DataFrame, context: PlotContext) -> Any:
         ax.legend(fontsize=6, loc="lower right")
     for ax in list(axes.flat)[len(ids) :]:
         ax.set_visible(False)
-    fig.suptitle("occupancy against flow per station, analysis window, every seed "
-                 "(lines: the model's fundamental diagram)", fontsize=11)  # fmt: skip
+    # one line per clause: with one or two panels a single line is wider than the figure
+    fig.suptitle("occupancy against flow per station\n(analysis window, every seed)",
+                 fontsize=11)  # fmt: skip
     return fig
