@@ -19,6 +19,7 @@ them is refused, naming both (:mod:`rampnet.results.merge`).
 from __future__ import annotations
 
 import json
+import os
 import re
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -28,6 +29,7 @@ from typing import Any
 import pandas as pd
 
 from rampnet.common.errors import ConfigError
+from rampnet.networks import cache_root
 from rampnet.report.blocks import (
     Block,
     Code,
@@ -208,6 +210,26 @@ def _relative(folder: Path, value: object) -> object:
         return value
 
 
+def _scenario_file(folder: Path, runs: dict[str, Any]) -> str:
+    """The scenario file ``runs.json`` records, as the report shows it: ``bundled scenario
+    <spec>`` for one rampnet built into its network cache (``<cache>/networks/<spec>-<key>/``),
+    else its path relative to ``folder`` (``–`` when none is recorded)."""
+    recorded, spec = runs.get("scenario_file"), runs.get("scenario")
+    if not isinstance(recorded, str) or not recorded:
+        return "–"
+    path = Path(recorded)
+    if isinstance(spec, str):
+        built = path.parent.parent.name == "networks" and path.parent.name.startswith(
+            f"{spec.replace(':', '_')}-"
+        )
+        if built or path.parent.parent == cache_root() / "networks":
+            return f"bundled scenario {spec} (built in rampnet's network cache)"
+    try:
+        return Path(os.path.relpath(path.resolve(), folder.resolve())).as_posix()
+    except (ValueError, OSError):  # another drive (Windows)
+        return recorded
+
+
 def _intro(folder: _Folder, show_study: bool, sources: Sequence[_Folder] = ()) -> list[Block]:
     controllers = list(dict.fromkeys(folder.summary["controller"]))
     seeds = sorted(set(folder.summary["seed"]))
@@ -310,7 +332,7 @@ def _settings(folder: Path, runs: dict[str, Any]) -> list[Block]:
     blocks: list[Block] = [
         Heading(2, "Scenario and controller settings (runs.json)"),
         key_values({"scenario": runs.get("scenario", "–"),
-                     "scenario file": _relative(folder, runs.get("scenario_file", "–")),
+                     "scenario file": _scenario_file(folder, runs),
                      "mode": runs.get("mode", "in-process (rampnet compare)")}, "setting"),
     ]  # fmt: skip
     if isinstance(runs.get("control"), dict):
@@ -363,7 +385,9 @@ def _settings(folder: Path, runs: dict[str, Any]) -> list[Block]:
 
 
 def _models(path: Path) -> list[Block]:
-    files = sorted((path / "models").glob("*.json"))
+    # a model's validation record (<stem>.validation.json) lies beside it: not a model
+    files = sorted(f for f in (path / "models").glob("*.json")
+                   if not f.name.endswith(".validation.json"))  # fmt: skip
     if not files:
         return []
     rows, names = [], []

@@ -706,3 +706,39 @@ def test_several_folders_refuse_a_run_twice_or_another_scenario(tmp_path: Path) 
     with pytest.raises(ConfigError, match=r"other control settings \(duration_s 120\.0 vs 60\.0"):
         write_report([first, _split(whole, ["alinea+q"], tmp_path / "third"), second],
                      tmp_path / "rep")  # fmt: skip
+
+
+def test_validation_records_are_not_listed_as_models(tmp_path: Path) -> None:
+    folder = _fake_folder(tmp_path / "v", "glendale")
+    (folder / "models").mkdir()
+    ids = {"station_ids": ["S1", "S2"], "meter_ids": ["M1"]}
+    (folder / "models" / "dmdc.json").write_text(json.dumps({"kind": "dmdc", **ids}))
+    record = {"model": "models/dmdc.json", "kind": "dmdc", "validation": {"accepted": True}}
+    (folder / "models" / "dmdc.validation.json").write_text(json.dumps(record))
+    (folder / "models" / "dmdc.rejected.validation.json").write_text(json.dumps(record))
+    text = write_report(folder)[1].read_text(encoding="utf-8")
+    assert has_row(text, "models/dmdc.json", "dmdc", "2", "1")
+    assert "dmdc.validation.json" not in text and "dmdc.rejected.validation.json" not in text
+    assert "0 stations" not in text and not has_row(text, "models/dmdc.validation.json")
+
+
+def test_the_scenario_file_is_the_bundled_name_or_relative(tmp_path: Path) -> None:
+    from rampnet.networks import cache_root
+
+    folder = _fake_folder(tmp_path / "b", "corridor:2")
+    runs = json.loads((folder / "runs.json").read_text())
+    for built in (
+        cache_root() / "networks" / "corridor_2-0123abcd" / "corridor_2.toml",
+        Path("/elsewhere/.cache/rampnet/networks/corridor_2-99/corridor_2.toml"),
+    ):
+        (folder / "runs.json").write_text(json.dumps({**runs, "scenario_file": str(built)}))
+        text = write_report(folder)[1].read_text(encoding="utf-8")
+        assert has_row(
+            text, "scenario file", "bundled scenario corridor:2 (built in rampnet's network cache)"
+        )
+        assert str(built) not in text
+    mine = tmp_path / "scenarios" / "mine.toml"
+    (folder / "runs.json").write_text(json.dumps({**runs, "scenario": "mine",
+                                                  "scenario_file": str(mine)}))  # fmt: skip
+    text = write_report(folder)[1].read_text(encoding="utf-8")
+    assert has_row(text, "scenario file", "../scenarios/mine.toml")
