@@ -40,10 +40,20 @@ from rampnet.results.frames import SUMMARY_COLUMNS, upgrade_columns
 from rampnet.results.merge import check_unique_runs
 from rampnet.results.tables import markdown_table, paired_ci, percent_differences, ramp_figures
 
-__all__ = ["check_unique_runs", "coordination_table", "paired_ci", "ramp_figures", "read_folders"]
+__all__ = [
+    "check_unique_runs",
+    "coordination_table",
+    "meter_series_from_runs",
+    "name_meters",
+    "paired_ci",
+    "ramp_figures",
+    "read_folders",
+]
 
 
 def _pm(values: pd.Series, digits: int = 1) -> str:
+    if values.isna().all():
+        return "–"  # not measured (a folder from before the figure existed)
     std = values.std() if len(values) > 1 else float("nan")
     return f"{values.mean():.{digits}f} ± {std:.{digits}f}"
 
@@ -138,6 +148,41 @@ def coordination_table(
     return markdown_table(lines, header) + "\n", pd.DataFrame(out_rows)
 
 
+def meter_series_from_runs(folder: Path) -> pd.DataFrame:
+    """The meters' rows of a time series (``controller``, ``seed``, ``k``, ``element``, ``id``,
+    ``queue_veh``, ``backlog_veh``) from a folder's ``runs/*.json``, for a kept folder without its
+    ``timeseries.parquet``. Meters are named by their index (``"0"``, ``"1"`` …) and mapped to
+    their ids by :func:`name_meters`.
+
+    Raises
+    ------
+    ConfigError
+        If the folder has no run files.
+    """
+    files = sorted((folder / "runs").glob("*.json"))
+    if not files:
+        raise ConfigError(f"{folder}: neither timeseries.parquet nor run files (runs/*.json)")
+    rows = []
+    for path in files:
+        record = json.loads(path.read_text())
+        for m in record["measurements"]:
+            pairs = zip(m["queue_veh"], m["backlog_veh"], strict=True)
+            for i, (queue, backlog) in enumerate(pairs):
+                rows.append({"controller": record["controller"], "seed": int(record["seed"]),
+                             "k": int(m["k"]), "element": "meter", "id": str(i),
+                             "queue_veh": float(queue), "backlog_veh": float(backlog)})  # fmt: skip
+    return pd.DataFrame(rows)
+
+
+def name_meters(series: pd.DataFrame, meter_ids: Sequence[str]) -> pd.DataFrame:
+    """Meters named by their index (:func:`meter_series_from_runs`) renamed to their ids."""
+    names = {str(i): mid for i, mid in enumerate(meter_ids)}
+    series = series.copy()
+    meters = series["element"] == "meter"
+    series.loc[meters, "id"] = series.loc[meters, "id"].map(lambda v: names.get(str(v), v))
+    return series
+
+
 def read_folders(folders: Sequence[Path]) -> tuple[pd.DataFrame, pd.DataFrame, str | None]:
     """The summaries and time series of ``folders`` concatenated, and the first folder's scenario
     file (``runs.json``, None without one).
@@ -152,11 +197,19 @@ def read_folders(folders: Sequence[Path]) -> tuple[pd.DataFrame, pd.DataFrame, s
         for folder in folders
     ]
     check_unique_runs(summaries)
-    series = [pd.read_parquet(folder / "timeseries.parquet") for folder in folders]
+    series = [
+        pd.read_parquet(folder / "timeseries.parquet")
+        if (folder / "timeseries.parquet").is_file()
+        else meter_series_from_runs(folder)
+        for folder in folders
+    ]
     spec = None
     for folder in folders:
         if (folder / "runs.json").is_file():
-            spec = json.loads((folder / "runs.json").read_text())["scenario_file"]
+            runs = json.loads((folder / "runs.json").read_text())
+            recorded = Path(runs["scenario_file"])
+            # a kept folder on another machine: the bundled scenario's name, rebuilt here
+            spec = str(recorded) if recorded.is_file() else runs["scenario"]
             break
     return (
         pd.concat([frame for _, frame in summaries], ignore_index=True),
@@ -188,7 +241,7 @@ def main() -> int:
     except RampnetError as exc:
         parser.error(str(exc))  # exit code 2
     storage = {m.id: float(m.queue_limit_veh or np.nan) for m in scenario.meters}
-    ramps = ramp_figures(series, storage)
+    ramps = ramp_figures(name_meters(series, scenario.meter_ids), storage)
     try:
         text, frame = coordination_table(summary, ramps, args.reference, args.none or None)
     except ValueError as exc:

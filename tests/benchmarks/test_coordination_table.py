@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import importlib.util
+import json
 import subprocess
 import sys
 from pathlib import Path
@@ -144,3 +145,21 @@ def test_no_storage_given_instead_of_nan() -> None:
         header, row = markdown_rows(text)[0], markdown_rows(text)[1]
         assert row[header.index("max queue / storage")] == "no storage given"
         assert "nan" not in text
+
+
+def test_a_kept_folder_without_its_parquet_gives_the_meters_from_its_run_files(
+    tmp_path: Path,
+) -> None:
+    (tmp_path / "runs").mkdir()
+    record = {"controller": "alinea", "seed": 3, "measurements": [
+        {"k": -1, "queue_veh": [1.0, 2.0], "backlog_veh": [0.0, 0.0]},
+        {"k": 0, "queue_veh": [4.0, 5.0], "backlog_veh": [1.0, 7.0]},
+    ]}  # fmt: skip
+    (tmp_path / "runs" / "alinea_seed3.json").write_text(json.dumps(record))
+    series = table.name_meters(table.meter_series_from_runs(tmp_path), ["M1", "M2"])
+    last = series[series.k == 0].set_index("id")
+    assert last.loc["M2", "queue_veh"] == 5.0 and last.loc["M2", "backlog_veh"] == 7.0
+    ramps = table.ramp_figures(series, {"M1": 10.0, "M2": 6.0})
+    assert ramps.iloc[0]["max_queue_over_storage"] == pytest.approx(2.0)  # (5 + 7) / 6
+    with pytest.raises(ConfigError, match="neither timeseries.parquet nor run files"):
+        table.meter_series_from_runs(tmp_path / "empty")
