@@ -124,6 +124,11 @@ class World:
         self.last_loop_readings: LoopReadings | None = None
         self._clocks: list[MeterClock] = []
         self._waits = RampWaitTracker([m.queue_edges for m in self.scenario.meters], self._dt)
+        #: The last interval's finished waits per meter: each vehicle's ``(id, start_s, end_s)``
+        #: (:meth:`rampnet.sim.ramp_waits.RampWaitTracker.take`; empty before the first one).
+        self.last_ramp_waits: list[list[tuple[str, float, float]]] = [
+            [] for _ in self.scenario.meters
+        ]
         self._step = 0  # absolute SUMO step
         self.k: int | None = None  # next control step to run; None before reset
 
