@@ -5,7 +5,8 @@ the meter (left the meter's queue edges, whose last edge ends at the stop line):
 
 * a vehicle that departs on a queue edge wanted to from its planned departure, so the time it
   waited to be inserted counts (``depart − departDelay``, SUMO's own figures for it);
-* a vehicle that drives onto the queue edges from elsewhere joins when it first stands on them.
+* a vehicle that drives onto the queue edges from elsewhere joins in the step it drove onto
+  them (SUMO's exit time of the edge before).
 
 The end is the SUMO step in which it left the last of the meter's queue edges on its route (a
 junction's internal lane between two queue edges still counts as queued): the begin of the
@@ -81,8 +82,8 @@ class RampWaitTracker:
                 if depart > t_s - self._step_s - 1e-9 and route[0] in edges:
                     # inserted onto the queue this step: its wait began at its planned departure
                     since[vid] = depart - float(vehicle.getDepartDelay(vid))
-                else:
-                    since[vid] = t_s
+                else:  # drove on during the step that began at t_s - step_s (SUMO's entry time)
+                    since[vid] = t_s - self._step_s
             for vid in [v for v in since if v not in here]:
                 if vid not in arrived and vehicle.getRouteIndex(vid) < self._last[i][vid]:
                     continue  # on a junction's internal lane between two queue edges
