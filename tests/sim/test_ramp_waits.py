@@ -61,3 +61,20 @@ def test_waits_are_sumos_in_congestion_and_free_flow(
         assert np.median(list(sumo.values())) > 120 and last.oldest_wait_s[0] > 120
     else:  # free flow: the drive along the ramp, well under a minute
         assert np.median(list(sumo.values())) < 60
+
+
+def test_waits_are_sumos_at_every_meter_of_the_bottleneck(tmp_path: Path) -> None:
+    """Four meters whose queues reach back onto their arterial streets (three queue edges each)."""
+    scenario = load_scenario("bottleneck").with_control(burn_in_s=600, duration_s=840)
+    with World(scenario, output_dir=tmp_path, sumo_args=_OUTPUTS) as world:
+        world.reset(seed=5)
+        t0, mine = world.time_s, [{} for _ in scenario.meters]
+        while not world.done:
+            world.step([600.0] * len(scenario.meters))
+            for i, done in enumerate(world.last_ramp_waits):
+                mine[i] |= {vid: end - start for vid, start, end in done}
+        t1 = world.time_s
+    for i, meter in enumerate(scenario.meters):
+        sumo = _sumo_waits(tmp_path, meter.queue_edges, (t0, t1))
+        assert set(mine[i]) == set(sumo) and len(sumo) > 20, meter.id
+        np.testing.assert_allclose([mine[i][v] for v in sumo], list(sumo.values()), atol=0.006)
