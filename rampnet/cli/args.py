@@ -6,6 +6,7 @@ import argparse
 import difflib
 import importlib
 import re
+import sys
 
 from rampnet.common.configfile import default_of
 from rampnet.common.scenario import Scenario
@@ -20,6 +21,7 @@ __all__ = [
     "HelpWithDefaults",
     "positive_seconds",
     "scenario_from_args",
+    "warn_demand_window",
 ]
 
 #: ``--scenario`` of every command; the range is :data:`rampnet.networks.corridor.MAX_RAMPS` (a test
@@ -94,6 +96,16 @@ def scenario_from_args(args: argparse.Namespace) -> Scenario:
 
     start = getattr(args, "start", None)
     return ScenarioRef(args.scenario, args.duration, args.burn_in, start).load()
+
+
+def warn_demand_window(scenario: Scenario) -> None:
+    """Warn on stderr where the scenario's analysis window outlasts the demand of its route
+    files, or the demand starts after the burn-in (with the times; nothing stops)."""
+    from rampnet.networks.demand_window import demand_span, window_warnings
+
+    c = scenario.control
+    for warning in window_warnings(demand_span(scenario.sumo.routes), c.burn_in_s, c.duration_s):
+        print(f"rampnet: warning: {warning}", file=sys.stderr)
 
 
 def _controller_families() -> tuple[str, ...]:

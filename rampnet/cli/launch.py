@@ -18,6 +18,7 @@ from rampnet.cli.args import (
     controller,
     positive_seconds,
     scenario_from_args,
+    warn_demand_window,
 )
 from rampnet.cli.processes import (
     add_mpc_option,
@@ -42,6 +43,7 @@ def _cmd_launch(args: argparse.Namespace) -> int:
     from rampnet.launch.run import launch
 
     scenario = scenario_from_args(args)
+    warn_demand_window(scenario)
     faults = FaultPlan.parse(args.inject or [], scenario.meter_ids)
     spec = ControllerSpec.parse(args.controller)
     given = {k: tuple(v) if isinstance(v, list) else v for k, v in given_flags(args).items()}

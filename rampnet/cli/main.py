@@ -16,6 +16,7 @@ from rampnet.cli.args import (
     controller_list,
     positive_seconds,
     scenario_from_args,
+    warn_demand_window,
 )
 from rampnet.cli.launch import add_distributed_commands
 from rampnet.common.argtypes import nonnegative_veh_h, seed_list
@@ -68,7 +69,7 @@ def _cmd_inspect(args: argparse.Namespace) -> int:
 def _cmd_check(args: argparse.Namespace) -> int:
     from rampnet.networks import load_scenario
     from rampnet.networks.check import check_network
-    from rampnet.networks.demand_window import demand_span, window_warnings
+    from rampnet.networks.demand_window import demand_span
 
     scenario = load_scenario(args.scenario)
     index = check_network(scenario)
@@ -95,8 +96,7 @@ def _cmd_check(args: argparse.Namespace) -> int:
     if span.first_s is not None and span.last_s is not None:
         print(f"  demand: {span.entries} vehicles, trips and flows departing "
               f"{span.first_s:g}-{span.last_s:g} s")  # fmt: skip
-    for warning in window_warnings(span, c.burn_in_s, c.duration_s):
-        print(f"rampnet: warning: {warning}", file=sys.stderr)
+    warn_demand_window(scenario)
     return 0
 
 
@@ -107,6 +107,7 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     from rampnet.control.specs import parse_controllers
 
     scenario = scenario_from_args(args)
+    warn_demand_window(scenario)
     controllers = [c.with_preset(args.mpc_preset) for c in parse_controllers(args.controllers)]
     if args.jobs is not None and args.jobs < 1:
         raise ConfigError(f"--jobs must be >= 1, got {args.jobs}")

@@ -223,3 +223,15 @@ def test_check_warns_of_a_window_that_outlasts_the_demand(tmp_path: Path, capsys
     assert "at 2160 s, the window runs from 1800 s (end of the burn-in) to 5400 s" in captured.err
     assert main(["check", "single"]) == 0
     assert capsys.readouterr().err == ""
+
+
+def test_compare_warns_of_a_window_that_outlasts_the_demand(tmp_path: Path, capsys) -> None:
+    # single's demand ends at 2160 s; a 2400 s analysis window after 120 s runs past it
+    out = tmp_path / "cmp"
+    argv = ["compare", "--scenario", "single", "--controllers", "fixed:1800", "--seeds", "1",
+            "--burn-in", "120", "--duration", "2400", "--out", str(out),
+            "--no-progress"]  # fmt: skip
+    assert main(argv) == 0
+    err = capsys.readouterr().err
+    assert "rampnet: warning: the demand ends before the analysis window" in err
+    assert "at 2160 s" in err
