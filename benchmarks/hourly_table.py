@@ -12,8 +12,8 @@ kept under ``benchmarks/results/``) and writes, per controller and hour of the w
     python benchmarks/hourly_table.py results/learn/day --reference sindyc-mpc:MODEL \
         --out results/learn/day/hourly.md
 
-A (controller, seed) run found in two folders is refused (exit code 2), as in
-``coordination_table.py``.
+A (controller, seed) run found in two folders is refused (exit code 2,
+:func:`rampnet.results.merge.check_unique_runs`).
 """
 
 from __future__ import annotations
@@ -27,6 +27,7 @@ import numpy as np
 import pandas as pd
 
 from rampnet.common.errors import ConfigError, RampnetError
+from rampnet.results.merge import check_unique_runs
 from rampnet.results.tables import markdown_table, paired_ci
 
 __all__ = ["hourly_frame", "hourly_table", "read_runs"]
@@ -38,23 +39,19 @@ def read_runs(folders: Sequence[Path]) -> list[dict]:
     Raises
     ------
     ConfigError
-        A folder without run files, or a (controller, seed) run in two folders.
+        A folder without run files, or a (controller, seed) run in two folders
+        (:func:`rampnet.results.merge.check_unique_runs`).
     """
     runs: list[dict] = []
-    seen: dict[tuple[str, int], Path] = {}
+    found: list[tuple[Path, pd.DataFrame]] = []
     for folder in folders:
         files = sorted((folder / "runs").glob("*.json"))
         if not files:
             raise ConfigError(f"{folder}: no run files (runs/*.json)")
-        for path in files:
-            record = json.loads(path.read_text())
-            key = (str(record["controller"]), int(record["seed"]))
-            if key in seen:
-                raise ConfigError(
-                    f"controller {key[0]!r} seed {key[1]} is in {seen[key]} and in {folder}"
-                )
-            seen[key] = folder
-            runs.append(record)
+        records = [json.loads(path.read_text()) for path in files]
+        found.append((folder, pd.DataFrame(records, columns=["controller", "seed"])))
+        runs += records
+    check_unique_runs(found)
     return runs
 
 

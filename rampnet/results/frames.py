@@ -26,6 +26,25 @@ __all__ = [
     "upgrade_columns",
 ]
 
+#: Network and per-meter columns of the ramps' waits and queues, added after the first result
+#: files were written (:data:`LATER_COLUMNS`).
+_SUMMARY_WAITS = [
+    "max_ramp_queue_incl_backlog_veh",
+    "ramp_time_per_served_s",
+    "ramp_wait_mean_s",
+    "ramp_wait_p95_s",
+    "ramp_wait_max_s",
+    "ramp_wait_over_limit_pct",
+]
+_METER_WAITS = [
+    "ramp_time_per_served_s",
+    "wait_mean_s",
+    "wait_p95_s",
+    "wait_max_s",
+    "wait_limit_s",
+    "wait_over_limit_pct",
+    "oldest_wait_end_s",
+]
 SUMMARY_COLUMNS = [
     "controller",
     "seed",
@@ -35,12 +54,7 @@ SUMMARY_COLUMNS = [
     "mean_flow_veh_h",
     "mean_green_share_pct",
     "max_ramp_queue_veh",
-    "max_ramp_queue_incl_backlog_veh",
-    "ramp_time_per_served_s",
-    "ramp_wait_mean_s",
-    "ramp_wait_p95_s",
-    "ramp_wait_max_s",
-    "ramp_wait_over_limit_pct",
+    *_SUMMARY_WAITS,
     "teleports",
     "backlog_end_veh",
 ]
@@ -54,34 +68,17 @@ METER_COLUMNS = [
     "max_queue_veh",
     "max_queue_incl_backlog_veh",
     "backlog_end_veh",
-    "ramp_time_per_served_s",
-    "wait_mean_s",
-    "wait_p95_s",
-    "wait_max_s",
-    "wait_limit_s",
-    "wait_over_limit_pct",
-    "oldest_wait_end_s",
+    *_METER_WAITS,
 ]
 
 
 #: Columns result files written before a metric existed lack (read as blank, NaN).
-LATER_COLUMNS = (
-    "teleports",
-    "backlog_end_veh",
-    "max_ramp_queue_incl_backlog_veh",
-    "max_queue_incl_backlog_veh",
-    "ramp_wait_mean_s",
-    "ramp_wait_p95_s",
-    "ramp_wait_max_s",
-    "ramp_wait_over_limit_pct",
-    "wait_mean_s",
-    "wait_p95_s",
-    "wait_max_s",
-    "wait_limit_s",
-    "wait_over_limit_pct",
-    "oldest_wait_end_s",
-    "ramp_time_per_served_s",
-)
+LATER_COLUMNS = tuple(
+    dict.fromkeys(
+        ["teleports", "backlog_end_veh", "max_queue_incl_backlog_veh", *_SUMMARY_WAITS,
+         *_METER_WAITS]
+    )
+)  # fmt: skip
 #: Old column names of result files and what they are called now.
 RENAMED_COLUMNS = {"mean_ramp_delay_s": "ramp_time_per_served_s"}
 
