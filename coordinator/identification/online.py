@@ -12,8 +12,9 @@ by ridge regression (scikit-learn) on the window with forgetting weights λ^age,
 ``gate_steps`` transitions held out. The candidate replaces the current model only through a
 gate: on those held-out steps (which neither fit saw) it must predict better than the current
 model by ``gate_margin`` one step and ``gate_horizon`` steps ahead (RMSE over every station, %),
-and, where the current model beats persistence one step ahead, beat persistence too (so a good
-model is never traded for one worse than holding the last measurement). Every swap and every
+and beat persistence, the forecast that nothing changes, on both too (``must_beat_persistence``):
+a candidate better than a poor current model but worse than holding the last measurement would
+steer by a worse forecast than no model at all. Every swap and every
 rejected candidate is logged with the figures that decided it (:class:`ModelEvent`); a fit that
 raises or gives a rejected candidate leaves the current model in place, so control never stops.
 
@@ -66,6 +67,10 @@ class OnlineConfig:
     gate_margin : float
         Relative improvement on the current model a candidate must show, one step and N steps
         ahead, in [0, 1): a few held-out steps let a candidate that fits noise win by chance.
+    must_beat_persistence : bool
+        A candidate must also predict better than persistence one step and N steps ahead on the
+        held-out steps (True); False asks that only where the current model beats persistence
+        one step ahead (the rule measured first, which let in candidates worse than persistence).
     """
 
     refit_every: int = 5
@@ -76,6 +81,7 @@ class OnlineConfig:
     min_fit_steps: int = 12
     ridge: float = 10.0
     gate_margin: float = 0.1
+    must_beat_persistence: bool = True
 
     def __post_init__(self) -> None:
         where = "online learning"
@@ -97,6 +103,11 @@ class OnlineConfig:
             raise ConfigError(f"{where}: forgetting must be in (0, 1], got {self.forgetting!r}")
         if not 0.0 <= float(self.gate_margin) < 1.0:
             raise ConfigError(f"{where}: gate_margin must be in [0, 1), got {self.gate_margin!r}")
+        if not isinstance(self.must_beat_persistence, bool):
+            raise ConfigError(
+                f"{where}: must_beat_persistence must be true or false, got "
+                f"{self.must_beat_persistence!r}"
+            )
         if not float(self.ridge) > 0.0 or not np.isfinite(self.ridge):
             raise ConfigError(f"{where}: ridge must be a finite number > 0, got {self.ridge!r}")
 
@@ -216,10 +227,13 @@ def gate_figures(
     return figures
 
 
-def _verdict(figures: dict[str, float], margin: float) -> tuple[bool, str]:
+def _verdict(
+    figures: dict[str, float], margin: float, must_beat_persistence: bool = True
+) -> tuple[bool, str]:
+    """Whether the gate lets a candidate in, and which figure decided (see the module docstring)."""
     c1, cn = figures["candidate_rmse_1_pct"], figures["candidate_rmse_n_pct"]
     k1, kn = figures["current_rmse_1_pct"], figures["current_rmse_n_pct"]
-    p1 = figures["persistence_rmse_1_pct"]
+    p1, pn = figures["persistence_rmse_1_pct"], figures["persistence_rmse_n_pct"]
     keep = 1.0 - margin
     if not (np.isfinite(c1) and np.isfinite(cn)):
         return False, "the candidate's predictions are not finite"
@@ -227,13 +241,19 @@ def _verdict(figures: dict[str, float], margin: float) -> tuple[bool, str]:
         return False, f"1-step {c1:.3f} % not below {keep:g} x the current model's {k1:.3f} %"
     if not cn < keep * kn:
         return False, f"N-step {cn:.3f} % not below {keep:g} x the current model's {kn:.3f} %"
-    if not c1 < p1 and k1 < p1:
+    if must_beat_persistence:
+        if not c1 < p1:
+            return False, f"1-step {c1:.3f} % not below persistence's {p1:.3f} %"
+        if not cn < pn:
+            return False, f"N-step {cn:.3f} % not below persistence's {pn:.3f} %"
+    elif not c1 < p1 and k1 < p1:
         # a current model worse than persistence may be replaced by a better one that is still
         # worse; a current model better than persistence only by one that stays better
         return False, f"1-step {c1:.3f} % not below persistence's {p1:.3f} %"
     return (
         True,
-        f"1-step {c1:.3f} < {k1:.3f} %, N-step {cn:.3f} < {kn:.3f} %, persistence {p1:.3f} %",
+        f"1-step {c1:.3f} < {k1:.3f} %, N-step {cn:.3f} < {kn:.3f} %, persistence {p1:.3f} / "
+        f"{pn:.3f} %",
     )
 
 
@@ -409,7 +429,9 @@ class OnlineLearner:
         else:
             gate_x, gate_u = self._gate
             figures = gate_figures(fit.model, self.model, gate_x, gate_u, self.config.gate_horizon)
-            accepted, reason = _verdict(figures, float(self.config.gate_margin))
+            accepted, reason = _verdict(
+                figures, float(self.config.gate_margin), self.config.must_beat_persistence
+            )
             if accepted:
                 self.model = fit.model
                 self.version += 1

@@ -13,6 +13,7 @@ from rampnet.coordinator.identification.online import (
     OnlineConfig,
     OnlineLearner,
     fit_correction,
+    _verdict,
     gate_figures,
 )
 from rampnet.coordinator.model import DynamicsModel
@@ -150,6 +151,33 @@ def test_a_bounded_wait_takes_a_slow_fit_at_a_later_step() -> None:
     assert learner.take(14) is not None  # done by now: taken without waiting
 
 
+def _figures(candidate: tuple[float, float], current: tuple[float, float],
+             persistence: tuple[float, float]) -> dict[str, float]:  # fmt: skip
+    """Gate figures (1-step, N-step RMSE in %) of the three forecasts."""
+    return {f"{who}_rmse_{h}_pct": value
+            for who, pair in (("candidate", candidate), ("current", current),
+                              ("persistence", persistence))
+            for h, value in zip(("1", "n"), pair, strict=True)}  # fmt: skip
+
+
+def test_a_candidate_better_than_the_model_but_worse_than_persistence_is_rejected() -> None:
+    # the measured glendale case: the current model is worse than persistence, the candidate
+    # better than it but still worse than persistence (one step, then N steps ahead)
+    one_step = _figures(candidate=(5.0, 8.0), current=(10.0, 12.0), persistence=(4.0, 9.0))
+    n_step = _figures(candidate=(3.0, 8.0), current=(10.0, 12.0), persistence=(4.0, 6.0))
+    accepted, reason = _verdict(one_step, 0.1)
+    assert not accepted and "not below persistence's 4.000 %" in reason
+    accepted, reason = _verdict(n_step, 0.1)
+    assert not accepted and "N-step 8.000 % not below persistence's 6.000 %" in reason
+    # the first rule let both in, since the current model does not beat persistence either
+    assert _verdict(one_step, 0.1, must_beat_persistence=False)[0]
+    assert _verdict(n_step, 0.1, must_beat_persistence=False)[0]
+    better = _figures(candidate=(3.0, 5.0), current=(10.0, 12.0), persistence=(4.0, 6.0))
+    assert _verdict(better, 0.1) == (
+        True, "1-step 3.000 < 10.000 %, N-step 5.000 < 12.000 %, persistence 4.000 / 6.000 %"
+    )  # fmt: skip
+
+
 @pytest.mark.parametrize(
     ("changes", "match"),
     [
@@ -158,6 +186,7 @@ def test_a_bounded_wait_takes_a_slow_fit_at_a_later_step() -> None:
         ({"ridge": 0.0}, "ridge must be a finite number > 0"),
         ({"gate_horizon": 9}, "gate_horizon"),
         ({"window_steps": 10}, "window_steps"),
+        ({"must_beat_persistence": "yes"}, "must_beat_persistence must be true or false"),
     ],
 )
 def test_settings_are_checked(changes, match) -> None:
