@@ -59,8 +59,11 @@ def served_trajectories(folder: Path, out: Path) -> list[Path]:
             controller=label,
             seed=seed,
             source=str(target),
-            extra={"dither_veh_h": float(record["dither_veh_h"]),
-                   "scenario_file": str(scenario.path), "run_record": str(path)},  # fmt: skip
+            extra={
+                "dither_veh_h": float(record["dither_veh_h"]),
+                "scenario_file": str(scenario.path),
+                "run_record": str(path),
+            },  # fmt: skip
             input_kind="served",
         )
         written.append(save_trajectory(trajectory, target))

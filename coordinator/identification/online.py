@@ -40,7 +40,14 @@ import numpy as np
 from rampnet.common.errors import ConfigError, ModelError
 from rampnet.coordinator.model import DynamicsModel
 
-__all__ = ["CorrectedModel", "ModelEvent", "OnlineConfig", "OnlineLearner", "gate_figures"]
+__all__ = [
+    "CorrectedModel",
+    "ModelEvent",
+    "OnlineConfig",
+    "OnlineLearner",
+    "gate_figures",
+    "gate_verdict",
+]
 
 
 @dataclass(frozen=True)
@@ -227,7 +234,7 @@ def gate_figures(
     return figures
 
 
-def _verdict(
+def gate_verdict(
     figures: dict[str, float], margin: float, must_beat_persistence: bool = True
 ) -> tuple[bool, str]:
     """Whether the gate lets a candidate in, and which figure decided (see the module docstring)."""
@@ -429,7 +436,7 @@ class OnlineLearner:
         else:
             gate_x, gate_u = self._gate
             figures = gate_figures(fit.model, self.model, gate_x, gate_u, self.config.gate_horizon)
-            accepted, reason = _verdict(
+            accepted, reason = gate_verdict(
                 figures, float(self.config.gate_margin), self.config.must_beat_persistence
             )
             if accepted:

@@ -13,8 +13,8 @@ from rampnet.coordinator.identification.online import (
     OnlineConfig,
     OnlineLearner,
     fit_correction,
-    _verdict,
     gate_figures,
+    gate_verdict,
 )
 from rampnet.coordinator.model import DynamicsModel
 
@@ -165,15 +165,15 @@ def test_a_candidate_better_than_the_model_but_worse_than_persistence_is_rejecte
     # better than it but still worse than persistence (one step, then N steps ahead)
     one_step = _figures(candidate=(5.0, 8.0), current=(10.0, 12.0), persistence=(4.0, 9.0))
     n_step = _figures(candidate=(3.0, 8.0), current=(10.0, 12.0), persistence=(4.0, 6.0))
-    accepted, reason = _verdict(one_step, 0.1)
+    accepted, reason = gate_verdict(one_step, 0.1)
     assert not accepted and "not below persistence's 4.000 %" in reason
-    accepted, reason = _verdict(n_step, 0.1)
+    accepted, reason = gate_verdict(n_step, 0.1)
     assert not accepted and "N-step 8.000 % not below persistence's 6.000 %" in reason
     # the first rule let both in, since the current model does not beat persistence either
-    assert _verdict(one_step, 0.1, must_beat_persistence=False)[0]
-    assert _verdict(n_step, 0.1, must_beat_persistence=False)[0]
+    assert gate_verdict(one_step, 0.1, must_beat_persistence=False)[0]
+    assert gate_verdict(n_step, 0.1, must_beat_persistence=False)[0]
     better = _figures(candidate=(3.0, 5.0), current=(10.0, 12.0), persistence=(4.0, 6.0))
-    assert _verdict(better, 0.1) == (
+    assert gate_verdict(better, 0.1) == (
         True, "1-step 3.000 < 10.000 %, N-step 5.000 < 12.000 %, persistence 4.000 / 6.000 %"
     )  # fmt: skip
 
