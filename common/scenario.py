@@ -32,6 +32,11 @@ A scenario file looks like this (paths are relative to the file)::
     queue_limit_veh = 40        # optional, for queue override
     ramp_class = "local"        # optional: "local" or "freeway" (freeway-to-freeway)
     max_wait_s = 240            # optional: this meter's wait limit, else its class's
+    queue_detector = "M1_queue"     # optional, with passage_detector: E1 loop at the ramp's
+    passage_detector = "M1_passage" # entrance and at (or just past) the stop line; the
+                                    # queue the controllers read is then estimated from them
+    [queue_estimate]            # optional: the estimator's noise settings
+    count_error_share = 0.02    # (rampnet.common.queue_estimate.QueueEstimateSettings)
 
 Instead of ``net`` and ``routes``, ``[sumo]`` may name the user's own SUMO configuration, ``config =
 "my.sumocfg"`` (see :mod:`rampnet.common.sumocfg`): network, routes, additional files, step length
@@ -55,6 +60,7 @@ from typing import Any
 
 from rampnet.common.activation import ActivationSettings
 from rampnet.common.errors import ScenarioError
+from rampnet.common.queue_estimate import QueueEstimateSettings
 from rampnet.common.sumocfg import read_sumo_config
 
 __all__ = [
@@ -270,7 +276,10 @@ class MeterSpec:
     """A ramp meter: the traffic light that actuates it and the ramp it holds.
 
     ``ramp_class`` is ``"local"`` or ``"freeway"`` (a freeway-to-freeway ramp); ``max_wait_s``
-    (s) overrides its class's wait limit from ``[control]``.
+    (s) overrides its class's wait limit from ``[control]``. ``queue_detector`` and
+    ``passage_detector`` (both or neither) are the ids of the E1 loops at the ramp's entrance
+    and at its meter from which the queue the controllers read is estimated
+    (:mod:`rampnet.sim.queue_estimate`); without them they read the exact count.
     """
 
     id: str
@@ -281,13 +290,39 @@ class MeterSpec:
     queue_limit_veh: float | None = None
     ramp_class: str = "local"
     max_wait_s: float | None = None
+    queue_detector: str | None = None
+    passage_detector: str | None = None
 
     def __post_init__(self) -> None:
+        loops = (self.queue_detector, self.passage_detector)
+        for name, value in zip(("queue_detector", "passage_detector"), loops, strict=True):
+            if value is not None and (not isinstance(value, str) or not value):
+                raise ScenarioError(
+                    f"meter {self.id!r}: {name} must be a loop id (a non-empty string), "
+                    f"got {value!r}"
+                )
+        if (self.queue_detector is None) != (self.passage_detector is None):
+            raise ScenarioError(
+                f"meter {self.id!r}: queue_detector = {self.queue_detector!r} and "
+                f"passage_detector = {self.passage_detector!r}: give both loops or neither"
+            )
+        if self.queue_detector is not None and self.queue_detector == self.passage_detector:
+            raise ScenarioError(
+                f"meter {self.id!r}: queue_detector and passage_detector are the same loop "
+                f"{self.queue_detector!r}; the entrance and the meter need a loop each"
+            )
         if self.ramp_class not in RAMP_CLASSES:
             raise ScenarioError(
                 f"meter {self.id!r}: ramp_class must be one of {list(RAMP_CLASSES)}, "
                 f"got {self.ramp_class!r}"
             )
+
+    @property
+    def queue_loops(self) -> tuple[str, str] | None:
+        """``(queue_detector, passage_detector)``, or None when the meter declares none."""
+        if self.queue_detector is None or self.passage_detector is None:
+            return None
+        return self.queue_detector, self.passage_detector
 
 
 @dataclass(frozen=True)
@@ -303,6 +338,9 @@ class Scenario:
     control : ControlSettings
     stations : tuple of StationSpec, shape (n,)
     meters : tuple of MeterSpec, shape (m,)
+    queue_estimate : QueueEstimateSettings
+        The detector queue estimator's settings (``[queue_estimate]``), for the meters that
+        declare queue loops.
     """
 
     name: str
@@ -312,6 +350,7 @@ class Scenario:
     control: ControlSettings
     stations: tuple[StationSpec, ...]
     meters: tuple[MeterSpec, ...]
+    queue_estimate: QueueEstimateSettings = QueueEstimateSettings()
 
     def __post_init__(self) -> None:
         if not self.stations:
@@ -330,6 +369,15 @@ class Scenario:
         _disjoint("loop", [(s.id, s.loops) for s in self.stations], "station")
         _disjoint("lane", [(m.id, m.lanes) for m in self.meters], "meter")
         _disjoint("queue edge", [(m.id, m.queue_edges) for m in self.meters], "meter")
+        _disjoint("queue loop", [(m.id, m.queue_loops or ()) for m in self.meters], "meter")
+        station_loops = {lid: s.id for s in self.stations for lid in s.loops}
+        for meter in self.meters:
+            for lid in meter.queue_loops or ():
+                if lid in station_loops:
+                    raise ScenarioError(
+                        f"meter {meter.id!r}: queue loop {lid!r} is a loop of station "
+                        f"{station_loops[lid]!r}; a ramp's loops must be its own"
+                    )
         for meter in self.meters:
             if meter.max_wait_s is not None:
                 check_wait_limit(
@@ -348,6 +396,11 @@ class Scenario:
             else control.max_wait_s
             for m in self.meters
         )
+
+    @property
+    def has_queue_loops(self) -> bool:
+        """True when at least one meter declares queue loops (its queue is estimated)."""
+        return any(m.queue_loops is not None for m in self.meters)
 
     @property
     def station_ids(self) -> tuple[str, ...]:
@@ -409,12 +462,13 @@ def _disjoint(kind: str, owners: list[tuple[str, tuple[str, ...]]], owner_kind: 
             claimed[item] = owner
 
 
-_TOP_KEYS = {"name", "description", "sumo", "control", "stations", "meters"}
+_TOP_KEYS = {"name", "description", "sumo", "control", "stations", "meters", "queue_estimate"}
 _SUMO_KEYS = {"net", "routes", "additional", "step_length_s", "extra_args", "config"}
 _STATION_KEYS = {"id", "loops"}
 _METER_KEYS = {"id", "tls", "lanes", "queue_edges", "station", "queue_limit_veh", "ramp_class",
-               "max_wait_s"}  # fmt: skip
-_METER_OPTIONAL = {"queue_limit_veh", "ramp_class", "max_wait_s"}
+               "max_wait_s", "queue_detector", "passage_detector"}  # fmt: skip
+_METER_OPTIONAL = {"queue_limit_veh", "ramp_class", "max_wait_s", "queue_detector",
+                   "passage_detector"}  # fmt: skip
 
 
 def _check_keys(where: str, table: Any, allowed: set[str], required: set[str]) -> dict[str, Any]:
@@ -464,6 +518,8 @@ def _parse_meter(i: int, raw: Any) -> MeterSpec:
         queue_limit_veh=limit,
         ramp_class=table.get("ramp_class", "local"),
         max_wait_s=max_wait,
+        queue_detector=table.get("queue_detector"),
+        passage_detector=table.get("passage_detector"),
     )
 
 
@@ -548,6 +604,9 @@ def parse_scenario(data: Mapping[str, Any], path: Path) -> Scenario:
     name = table.get("name", path.stem)
     if not isinstance(name, str) or not name:
         raise ScenarioError(f"scenario name must be a non-empty string, got {name!r}")
+    estimate_raw = table.get("queue_estimate", {})
+    allowed = {f.name for f in dataclasses.fields(QueueEstimateSettings)}
+    _check_keys("[queue_estimate]", estimate_raw, allowed, set())
     return Scenario(
         name=name,
         description=str(table.get("description", "")),
@@ -556,6 +615,7 @@ def parse_scenario(data: Mapping[str, Any], path: Path) -> Scenario:
         control=control,
         stations=tuple(_parse_station(i, s) for i, s in enumerate(stations_raw)),
         meters=tuple(_parse_meter(i, m) for i, m in enumerate(meters_raw)),
+        queue_estimate=QueueEstimateSettings(**estimate_raw),
     )
 
 

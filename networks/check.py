@@ -6,16 +6,18 @@ scenario entry, not with a SUMO error half-way through a run.
 
 from __future__ import annotations
 
+import dataclasses
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 from rampnet.common.errors import ScenarioError
-from rampnet.common.scenario import Scenario
+from rampnet.common.scenario import MeterSpec, Scenario
 from rampnet.common.sumofiles import require_sumo_file
 from rampnet.networks.sumo_options import OptionSetting, scenario_settings
 
-__all__ = ["InductionLoop", "MeterLinks", "NetworkIndex", "check_network"]
+__all__ = ["InductionLoop", "MeterLinks", "NetworkIndex", "QueueLoops", "check_network"]
 
 # Most permissive first: a link the meter does not own is held at the best state its own
 # program ever gives it, so a metering light at a merge leaves the mainline flowing.
@@ -56,6 +58,28 @@ class MeterLinks:
 
 
 @dataclass(frozen=True)
+class QueueLoops:
+    """A meter's queue and passage loops and the stretch of ramp between them.
+
+    Attributes
+    ----------
+    queue_loop, passage_loop : InductionLoop
+        The loop at the ramp's entrance and the one at (or just past) its stop line, their
+        positions from their lanes' start (m; a negative position in the file counts from the
+        lane's end).
+    edges : tuple of str
+        The edges from the queue loop's to the passage loop's, in driving order.
+    length_m : float
+        Lane length between the two loops (m).
+    """
+
+    queue_loop: InductionLoop
+    passage_loop: InductionLoop
+    edges: tuple[str, ...]
+    length_m: float
+
+
+@dataclass(frozen=True)
 class NetworkIndex:
     """What the world needs from the SUMO files, per scenario entry.
 
@@ -73,6 +97,8 @@ class NetworkIndex:
     sumo_options : tuple of OptionSetting
         The scenario's own SUMO options (its configuration's, then ``extra_args``), checked
         against SUMO's option table (:func:`rampnet.networks.sumo_options.scenario_settings`).
+    queue_loops : tuple of (QueueLoops or None), shape (m,)
+        Each meter's queue and passage loops, None where it declares none.
     """
 
     meters: tuple[MeterLinks, ...]
@@ -81,6 +107,7 @@ class NetworkIndex:
     lane_lengths_m: dict[str, float]
     station_speed_limit_m_s: tuple[float, ...]
     sumo_options: tuple[OptionSetting, ...] = ()
+    queue_loops: tuple[QueueLoops | None, ...] = ()
 
 
 def read_induction_loops(paths: tuple[Path, ...]) -> dict[str, InductionLoop]:
@@ -209,6 +236,7 @@ def check_network(scenario: Scenario) -> NetworkIndex:
                 ramp_lanes=meter.lanes,
             )
         )
+    queue_loops = tuple(_queue_loops(meter, loops, lanes, scenario) for meter in scenario.meters)
     held_state: dict[str, str] = {}
     for tls_id, chars in held.items():
         chars = list(chars)
@@ -229,7 +257,85 @@ def check_network(scenario: Scenario) -> NetworkIndex:
             max(lanes[loops[lid].lane].getSpeed() for lid in s.loops) for s in scenario.stations
         ),
         sumo_options=sumo_options,
+        queue_loops=queue_loops,
     )
+
+
+def _queue_loops(
+    meter: MeterSpec,
+    loops: dict[str, InductionLoop],
+    lanes: dict[str, Any],
+    scenario: Scenario,
+) -> QueueLoops | None:
+    """Check a meter's queue and passage loops against the network and lay out the stretch of
+    ramp between them: the queue loop on a single-lane queue edge, the passage loop further
+    down the queue edges or on a lane the meter's lanes lead into."""
+    if meter.queue_loops is None:
+        return None
+    where = f"meter {meter.id!r}"
+    found = []
+    for name, lid in zip(("queue_detector", "passage_detector"), meter.queue_loops, strict=True):
+        if lid not in loops:
+            raise ScenarioError(
+                f"{where}: {name} {lid!r} is not an induction loop declared in the additional "
+                f"files {[str(p) for p in scenario.sumo.additional]}"
+            )
+        if loops[lid].lane not in lanes:
+            raise ScenarioError(
+                f"{where}: {name} {lid!r} sits on lane {loops[lid].lane!r}, which the network "
+                f"does not have"
+            )
+        found.append(loops[lid])
+    queue, passage = found
+    order = list(meter.queue_edges)
+    q_lane = lanes[queue.lane]
+    q_edge = q_lane.getEdge().getID()
+    if q_edge not in order:
+        raise ScenarioError(
+            f"{where}: queue_detector {queue.id!r} sits on lane {queue.lane!r} of edge "
+            f"{q_edge!r}, which is not one of the meter's queue edges {order}: it must lie on the "
+            f"ramp, at its entrance"
+        )
+    if q_lane.getEdge().getLaneNumber() != 1:
+        raise ScenarioError(
+            f"{where}: queue_detector {queue.id!r} sits on lane {queue.lane!r} of a "
+            f"{q_lane.getEdge().getLaneNumber()}-lane edge; one loop counts one lane, so the "
+            f"queue is estimated on single-lane ramps only"
+        )
+    p_lane = lanes[passage.lane]
+    p_edge = p_lane.getEdge().getID()
+    after_meter = {c.getToLane().getID() for lane in meter.lanes for c in lanes[lane].getOutgoing()}
+    if p_edge in order:
+        edges = order[order.index(q_edge) : order.index(p_edge) + 1]
+    elif passage.lane in after_meter:
+        edges = [*order[order.index(q_edge) :], p_edge]
+    else:
+        raise ScenarioError(
+            f"{where}: passage_detector {passage.id!r} sits on lane {passage.lane!r}, which is "
+            f"neither on the meter's queue edges {order} nor a lane its lanes {list(meter.lanes)} "
+            f"lead into: it must lie at the meter"
+        )
+    same = q_edge == p_edge
+    if not edges or (same and passage.pos_m <= queue.pos_m):
+        raise ScenarioError(
+            f"{where}: passage_detector {passage.id!r} (lane {passage.lane!r}, "
+            f"{passage.pos_m:g} m) is not downstream of queue_detector {queue.id!r} (lane "
+            f"{queue.lane!r}, {queue.pos_m:g} m)"
+        )
+    q_pos, p_pos = _loop_pos(queue, q_lane), _loop_pos(passage, p_lane)
+    if same:
+        length = p_pos - q_pos
+    else:
+        edge_length = {lane.getEdge().getID(): lane.getLength() for lane in lanes.values()}
+        length = q_lane.getLength() - q_pos + sum(edge_length[e] for e in edges[1:-1]) + p_pos
+    at_q, at_p = dataclasses.replace(queue, pos_m=q_pos), dataclasses.replace(passage, pos_m=p_pos)
+    return QueueLoops(at_q, at_p, tuple(edges), float(length))
+
+
+def _loop_pos(loop: InductionLoop, lane: Any) -> float:
+    """A loop's position on its lane (m from the lane's start; SUMO reads a negative one from
+    the lane's end)."""
+    return loop.pos_m + lane.getLength() if loop.pos_m < 0 else loop.pos_m
 
 
 def _most_permissive(states: list[str], index: int) -> str:
