@@ -32,6 +32,10 @@ class IntervalReading(Protocol):
     def backlog_veh(self) -> np.ndarray: ...
     @property
     def rate_veh_h(self) -> np.ndarray: ...
+    @property
+    def seen_queue_veh(self) -> np.ndarray: ...
+    @property
+    def seen_backlog_veh(self) -> np.ndarray: ...
 
 
 @dataclass(frozen=True)
@@ -87,6 +91,18 @@ class IntervalMeasurement:
     oldest_wait_s : ndarray, shape (m,)
         How long the longest-standing vehicle still on each meter's queue edges at the end of
         the interval has stood there (s); NaN in older records.
+    queue_estimate_veh : ndarray, shape (m,)
+        The queue the meter's queue and passage loops give at the end of the interval
+        (:mod:`rampnet.sim.queue_estimate`; veh); NaN for a meter without them.
+    queue_between_loops_veh : ndarray, shape (m,)
+        The true number of vehicles between those two loops at the end of the interval (veh),
+        what the estimate estimates; NaN for a meter without them.
+
+    Notes
+    -----
+    ``queue_veh``, ``backlog_veh`` and the other ramp fields are SUMO's exact counts, what the
+    metrics use. The controllers read :attr:`seen_queue_veh`, :attr:`seen_backlog_veh` and
+    :attr:`ramp_queue_veh`: the loops' estimate where a meter declares queue loops.
     """
 
     k: int
@@ -111,14 +127,17 @@ class IntervalMeasurement:
     max_queue_incl_backlog_veh: np.ndarray = field(default_factory=lambda: np.array([]))
     ramp_waits_s: tuple[np.ndarray, ...] = ()
     oldest_wait_s: np.ndarray = field(default_factory=lambda: np.array([]))
+    queue_estimate_veh: np.ndarray = field(default_factory=lambda: np.array([]))
+    queue_between_loops_veh: np.ndarray = field(default_factory=lambda: np.array([]))
 
     def __post_init__(self) -> None:
         m = len(self.rate_veh_h)
-        # records from before these were measured: NaN and no waits, one per meter
-        if len(self.max_queue_incl_backlog_veh) != m:
-            object.__setattr__(self, "max_queue_incl_backlog_veh", np.full(m, np.nan))
-        if len(self.oldest_wait_s) != m:
-            object.__setattr__(self, "oldest_wait_s", np.full(m, np.nan))
+        # records from before these were measured (or a world without queue loops): NaN and no
+        # waits, one per meter
+        for name in ("max_queue_incl_backlog_veh", "oldest_wait_s", "queue_estimate_veh",
+                     "queue_between_loops_veh"):  # fmt: skip
+            if len(getattr(self, name)) != m:
+                object.__setattr__(self, name, np.full(m, np.nan))
         if len(self.ramp_waits_s) != m:
             object.__setattr__(self, "ramp_waits_s", tuple(np.array([]) for _ in range(m)))
 
@@ -128,9 +147,34 @@ class IntervalMeasurement:
         return self.t_end_s - self.t_start_s
 
     @property
+    def estimated(self) -> np.ndarray:
+        """Where the controllers' queue is the loops' estimate, shape (m,) of bool."""
+        return np.isfinite(self.queue_estimate_veh)
+
+    @property
+    def seen_queue_veh(self) -> np.ndarray:
+        """The queue on each ramp as the controllers see it at the end of the interval (veh),
+        shape (m,): the loops' estimate where a meter declares queue loops, else the exact
+        count on its queue edges (``queue_veh``)."""
+        return np.where(self.estimated, self.queue_estimate_veh, self.queue_veh)
+
+    @property
+    def seen_backlog_veh(self) -> np.ndarray:
+        """The insertion backlog as the controllers see it (veh), shape (m,): SUMO's where a
+        meter has no queue loops, 0 where it has (no loop sees a vehicle not yet inserted)."""
+        return np.where(self.estimated, 0.0, self.backlog_veh)
+
+    @property
     def ramp_queue_veh(self) -> np.ndarray:
-        """Vehicles queued at each meter at the end of the interval, on the ramp plus waiting
-        to be inserted (veh), shape (m,)."""
+        """Vehicles queued at each meter at the end of the interval as the controllers see it
+        (veh), shape (m,): on the ramp plus waiting to be inserted, or the loops' estimate where
+        a meter declares queue loops (:attr:`seen_queue_veh` + :attr:`seen_backlog_veh`)."""
+        return self.seen_queue_veh + self.seen_backlog_veh
+
+    @property
+    def true_ramp_queue_veh(self) -> np.ndarray:
+        """SUMO's exact count of what queues at each meter: on its queue edges plus waiting to
+        be inserted (veh), shape (m,)."""
         return self.queue_veh + self.backlog_veh
 
     @property
@@ -169,4 +213,5 @@ class IntervalMeasurement:
 
 
 #: Fields added after run records were first written; older records rebuild without them.
-_LATER_FIELDS = frozenset({"max_queue_incl_backlog_veh", "ramp_waits_s", "oldest_wait_s"})
+_LATER_FIELDS = frozenset({"max_queue_incl_backlog_veh", "ramp_waits_s", "oldest_wait_s",
+                           "queue_estimate_veh", "queue_between_loops_veh"})  # fmt: skip

@@ -7,7 +7,8 @@
   every element with a ``file`` attribute writes into the run's output folder (``NUL`` when the
   run keeps no SUMO output), so parallel runs cannot overwrite each other.
 * The stations' loops write into ``e1_stations.xml`` in the run's output folder (SUMO's own E1
-  aggregates, to check the world's readings against).
+  aggregates, to check the world's readings against), the meters' queue and passage loops
+  into ``e1_queues.xml``.
 * One stop-line loop per metered lane counts the vehicles each meter serves.
 """
 
@@ -19,10 +20,12 @@ from pathlib import Path
 from rampnet.common.scenario import Scenario
 from rampnet.networks.check import NetworkIndex
 
-__all__ = ["STATION_E1_FILE", "meter_loop_ids", "write_run_files"]
+__all__ = ["QUEUE_E1_FILE", "STATION_E1_FILE", "meter_loop_ids", "write_run_files"]
 
 #: File (in the run's output folder) of SUMO's E1 output for the stations' loops.
 STATION_E1_FILE = "e1_stations.xml"
+#: File (in the run's output folder) of SUMO's E1 output for the meters' queue and passage loops.
+QUEUE_E1_FILE = "e1_queues.xml"
 
 
 def meter_loop_ids(meter_index: int, lanes: tuple[str, ...]) -> list[str]:
@@ -52,6 +55,7 @@ def write_run_files(
     """
     interval = scenario.control.interval_s
     station_loops = {loop for station in scenario.stations for loop in station.loops}
+    queue_loops = {loop for meter in scenario.meters for loop in meter.queue_loops or ()}
     files: list[Path] = []
     for i, path in enumerate(scenario.sumo.additional):
         tree = ET.parse(path)
@@ -65,6 +69,8 @@ def write_run_files(
                 el.set("file", "NUL")
             elif el.get("id") in station_loops and el.tag in ("inductionLoop", "e1Detector"):
                 el.set("file", str(output_dir / STATION_E1_FILE))
+            elif el.get("id") in queue_loops and el.tag in ("inductionLoop", "e1Detector"):
+                el.set("file", str(output_dir / QUEUE_E1_FILE))
             else:
                 name = Path(el.get("file", "")).name or "output.xml"
                 el.set("file", str(output_dir / f"{i:02d}-{name}"))

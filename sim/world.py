@@ -5,7 +5,8 @@ One :meth:`World.step` applies a metering rate per meter for one control interva
 interval; per SUMO step the world only advances the simulation, reads a few subscribed values
 (vehicles in the network, waiting insertions, arrivals, vehicles on each ramp edge) and integrates
 the loops' occupied time (:mod:`rampnet.sim.loop_reading`), so that station occupancy is SUMO's E1
-output value.
+output value. A meter that declares a queue and a passage loop has its queue estimated from them
+each interval (:mod:`rampnet.sim.queue_estimate`); that is the queue its controllers read.
 """
 
 from __future__ import annotations
@@ -26,6 +27,7 @@ from rampnet.sim.backend import Backend, BackendName
 from rampnet.sim.loop_reading import LoopIntervalReader, LoopReadings
 from rampnet.sim.measurement import IntervalMeasurement
 from rampnet.sim.meter import MeterClock, check_rate, program_phases
+from rampnet.sim.queue_estimate import LoopCounts, QueueEstimator
 from rampnet.sim.ramp_waits import VEHICLE_ID_LIST, RampWaitTracker
 from rampnet.sim.runfiles import meter_loop_ids, write_run_files
 from rampnet.sim.sumo_log import log_options
@@ -113,15 +115,26 @@ class World:
             col += len(meter.queue_edges)
         self._edge_to_meter = incidence
         self._tls = sorted({links.tls for links in self.index.meters})
-        groups = [*self._station_loops, *self._meter_loops]
+        #: Meters whose queue the loops estimate, and their (queue, passage) loop ids.
+        self._estimated = [i for i, q in enumerate(self.index.queue_loops) if q is not None]
+        queue_groups = [
+            [q.queue_loop.id, q.passage_loop.id] for q in self.index.queue_loops if q is not None
+        ]
+        groups = [*self._station_loops, *self._meter_loops, *queue_groups]
         ends = np.cumsum([len(g) for g in groups])
         parts = [slice(int(e) - len(g), int(e)) for g, e in zip(groups, ends, strict=True)]
         self._station_parts = parts[: self.n_stations]  # each station's loops in the reader
-        self._meter_parts = parts[self.n_stations :]
+        self._meter_parts = parts[self.n_stations : self.n_stations + self.n_meters]
+        self._queue_parts = parts[self.n_stations + self.n_meters :]
         self._loops = LoopIntervalReader([d for g in groups for d in g], self._dt)
-        #: The last interval's per-loop readings: the stations' loops in scenario order, then
-        #: the meters' stop-line loops (None before the first interval).
+        #: The last interval's per-loop readings: the stations' loops in scenario order, the
+        #: meters' stop-line loops, then each estimated meter's queue and passage loops (None
+        #: before the first interval).
         self.last_loop_readings: LoopReadings | None = None
+        self._estimators: list[QueueEstimator] = []
+        self._last_green = np.zeros(self.n_meters, dtype=bool)
+        #: The last interval's estimator input per meter (None for a meter without queue loops).
+        self.last_queue_inputs: list[LoopCounts | None] = [None] * self.n_meters
         self._clocks: list[MeterClock] = []
         self._waits = RampWaitTracker([m.queue_edges for m in self.scenario.meters], self._dt)
         #: The last interval's finished waits per meter: each vehicle's ``(id, start_s, end_s)``
@@ -207,6 +220,13 @@ class World:
         self._step = 0
         self._clocks = [MeterClock(self._green_steps, self._dt) for _ in self.scenario.meters]
         self._waits = RampWaitTracker([m.queue_edges for m in self.scenario.meters], self._dt)
+        self._estimators = [
+            QueueEstimator(q.length_m, self.scenario.queue_estimate)
+            for q in self.index.queue_loops
+            if q is not None
+        ]
+        self._last_green[:] = False
+        self.last_queue_inputs = [None] * self.n_meters
         for edge in self._queue_edges:
             api.edge.subscribe(
                 edge, [_LAST_STEP_VEHICLE_NUMBER, _VAR_PENDING_VEHICLES, VEHICLE_ID_LIST]
@@ -308,7 +328,9 @@ class World:
         return measurement
 
     # ----------------------------------------------------------------- internals
-    def _apply(self, rates: np.ndarray | None, dark: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def _apply(
+        self, rates: np.ndarray | None, dark: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, list[int | None]]:
         n = self._steps_per_interval
         masks = []
         for i, clock in enumerate(self._clocks):
@@ -332,7 +354,14 @@ class World:
         green_share = np.array([100.0 * m.mean() for m in masks])
         r_max = self.scenario.control.r_max_veh_h
         applied = np.full(self.n_meters, r_max) if rates is None else np.where(dark, r_max, rates)
-        return applied, green_share
+        greens: list[int | None] = []
+        for i, mask in enumerate(masks):
+            before = np.concatenate([[self._last_green[i]], mask[:-1]])
+            # a dark meter, or one at a rate that leaves no red, offers no greens to count
+            off = rates is None or bool(dark[i]) or bool(mask.all())
+            greens.append(None if off else int(np.sum(mask & ~before)))
+            self._last_green[i] = bool(mask[-1])
+        return applied, green_share, greens
 
     def _run_interval(
         self, k: int, rates: np.ndarray | None, dark: np.ndarray | None = None
@@ -341,7 +370,7 @@ class World:
         n = self._steps_per_interval
         t_start = self.time_s
         dark = np.full(self.n_meters, rates is None) if dark is None else dark
-        applied, green_share = self._apply(rates, dark)
+        applied, green_share, greens = self._apply(rates, dark)
         edge_veh = np.zeros((n, len(self._queue_edges)))
         edge_pending = np.zeros((n, len(self._queue_edges)))
         in_system = np.zeros(n)
@@ -387,6 +416,7 @@ class World:
         discharged = np.array([readings.count_veh[p].sum() for p in self._meter_parts])
         queue_per_step = edge_veh @ self._edge_to_meter.T  # (n, m)
         backlog_per_step = edge_pending @ self._edge_to_meter.T
+        estimate, between = self._estimate_queues(readings, greens)
         return IntervalMeasurement(
             k=k,
             t_start_s=t_start,
@@ -410,4 +440,49 @@ class World:
             teleports=int(teleports),
             ramp_waits_s=tuple(np.array([end - start for _, start, end in done]) for done in waits),
             oldest_wait_s=self._waits.oldest_s(self.time_s),
+            queue_estimate_veh=estimate,
+            queue_between_loops_veh=between,
         )
+
+    def _estimate_queues(
+        self, readings: LoopReadings, greens: list[int | None]
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Each estimated meter's estimate and the true vehicles between its loops (veh), NaN
+        for the other meters; stores the estimators' input in :attr:`last_queue_inputs`."""
+        estimate = np.full(self.n_meters, np.nan)
+        between = np.full(self.n_meters, np.nan)
+        inputs: list[LoopCounts | None] = [None] * self.n_meters
+        for i, part, estimator in zip(self._estimated, self._queue_parts, self._estimators,
+                                      strict=True):  # fmt: skip
+            c_in, c_out = readings.count_veh[part]
+            counts = LoopCounts(
+                count_in_veh=float(c_in),
+                count_out_veh=float(c_out),
+                occupancy_in_pct=float(readings.occupancy_pct[part][0]),
+                greens=greens[i],
+                passage_speed_m_s=float(readings.speed_m_s[part][1]),
+            )
+            inputs[i] = counts
+            estimate[i] = estimator.update(counts)
+            between[i] = self._vehicles_between_loops(i)
+        self.last_queue_inputs = inputs
+        return estimate, between
+
+    def _vehicles_between_loops(self, i: int) -> float:
+        """Vehicles whose back is past meter ``i``'s queue loop and not yet past its passage
+        loop (the loops count a vehicle when its back leaves them), now."""
+        loops = self.index.queue_loops[i]
+        assert loops is not None  # only estimated meters are asked
+        api = self._backend.api
+        first, last = loops.edges[0], loops.edges[-1]
+        q_pos, p_pos = loops.queue_loop.pos_m, loops.passage_loop.pos_m
+        n = 0
+        for edge in loops.edges:
+            for vid in api.edge.getLastStepVehicleIDs(edge):
+                if edge not in (first, last):
+                    n += 1
+                    continue
+                back = api.vehicle.getLanePosition(vid) - api.vehicle.getLength(vid)
+                if (edge != first or back >= q_pos) and (edge != last or back < p_pos):
+                    n += 1
+        return float(n)
