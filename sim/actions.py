@@ -223,7 +223,7 @@ class ResidualActions:
         rates, notes = self.baseline.decide(
             measurement.occupancy_pct[s],
             measurement.flow_veh_h[s],
-            measurement.queue_veh,
+            measurement.seen_queue_veh,
             measurement.rate_veh_h,
         )
         return BaselineRates(np.asarray(rates, dtype=float), tuple(notes))

@@ -164,7 +164,7 @@ def _publish(outbox: Outbox, keys: Keys, scenario: Scenario, m: IntervalMeasurem
                 meter=meter.id,
                 occupancy_pct=float(m.occupancy_pct[s]),
                 flow_veh_h=float(m.flow_veh_h[s]),
-                queue_veh=float(m.queue_veh[i]),
+                queue_veh=float(m.seen_queue_veh[i]),
                 rate_veh_h=float(m.rate_veh_h[i]),
             ),
         )
@@ -177,9 +177,9 @@ def _publish(outbox: Outbox, keys: Keys, scenario: Scenario, m: IntervalMeasurem
             occupancy_pct=tuple(map(float, m.occupancy_pct)),
             flow_veh_h=tuple(map(float, m.flow_veh_h)),
             speed_m_s=tuple(None if math.isnan(v) else float(v) for v in m.speed_m_s),
-            queue_veh=tuple(map(float, m.queue_veh)),
+            queue_veh=tuple(map(float, m.seen_queue_veh)),
             rate_veh_h=tuple(map(float, m.rate_veh_h)),
-            backlog_veh=tuple(map(float, m.backlog_veh)),
+            backlog_veh=tuple(map(float, m.seen_backlog_veh)),
             served_veh_h=tuple(map(float, m.served_veh_h)),
         ),
     )

@@ -163,8 +163,8 @@ class ObservationScales:
             m.occupancy_pct[s] / 100.0,
             m.flow_veh_h[s] / self.flow_veh_h[s],
             np.where(np.isnan(speed), 1.0, speed / self.speed_m_s[s]),
-            m.queue_veh / self.queue_veh,
-            m.backlog_veh / self.queue_veh,
+            m.seen_queue_veh / self.queue_veh,
+            m.seen_backlog_veh / self.queue_veh,
             m.rate_veh_h / self.r_max_veh_h,
         ]
         if self.observation == "neighbours":
@@ -176,7 +176,7 @@ class ObservationScales:
         """Columns 6-10 of ``neighbours`` (see :mod:`rampnet.sim.ramp_env`), shape (m,) each."""
         n, meters = len(self.flow_veh_h), np.arange(len(self.station_of))
         occupancy = m.occupancy_pct / 100.0
-        queue = m.queue_veh / self.queue_veh
+        queue = m.seen_queue_veh / self.queue_veh
         share = min(max((m.k + 1) / self.steps, 0.0), 1.0)
         return [
             _take(occupancy, _neighbour(self.station_of, -1, n)),
@@ -194,8 +194,8 @@ class ObservationScales:
             m.occupancy_pct / 100.0,
             m.flow_veh_h / self.flow_veh_h,
             speed / self.speed_m_s,
-            m.queue_veh / self.queue_veh,
-            m.backlog_veh / self.queue_veh,
+            m.seen_queue_veh / self.queue_veh,
+            m.seen_backlog_veh / self.queue_veh,
             m.rate_veh_h / self.r_max_veh_h,
         ]
         return np.concatenate(parts).astype(np.float32)

@@ -88,7 +88,10 @@ class StepController(abc.ABC):
 
 class LocalLawsController(StepController):
     """One local law per meter, each reading its own station and ramp (the laws stepped by
-    :class:`rampnet.agents.baseline.LocalLawBaseline`, the residual policies' baseline)."""
+    :class:`rampnet.agents.baseline.LocalLawBaseline`, the residual policies' baseline).
+
+    A law reads its ramp's queue as the measurement's ``seen_queue_veh``: the loops' estimate
+    where the meter declares queue loops."""
 
     def __init__(self, scenario: Scenario, laws: list[ControlLaw]) -> None:
         self.scenario = scenario
@@ -101,7 +104,7 @@ class LocalLawsController(StepController):
         rates, notes = self._baseline.decide(
             measurement.occupancy_pct[s],
             measurement.flow_veh_h[s],
-            measurement.queue_veh,
+            measurement.seen_queue_veh,
             measurement.rate_veh_h,
         )
         meters = self.scenario.meters
@@ -214,7 +217,8 @@ class HeroController(_NetworkLawController):
     """HERO over the whole network (:mod:`rampnet.agents.hero`).
 
     Each ramp's queue is what is on it plus what waits to be inserted (``queue_veh +
-    backlog_veh``); its served flow is the vehicles past its stop line over the interval.
+    backlog_veh``), or the loops' estimate where the meter declares queue loops
+    (``ramp_queue_veh``); its served flow is the vehicles past its stop line over the interval.
     """
 
     def __init__(self, scenario: Scenario, hero: Hero) -> None:

@@ -236,6 +236,8 @@ def timeseries_frame(results: Sequence[EpisodeResult]) -> pd.DataFrame:
                         "discharged_veh": float(m.discharged_veh[i]),
                         "ramp_time_veh_s": float(m.ramp_time_veh_s[i]),
                         "green_share_pct": float(m.green_share_pct[i]),
+                        "queue_estimate_veh": float(m.queue_estimate_veh[i]),
+                        "queue_between_loops_veh": float(m.queue_between_loops_veh[i]),
                         "source": "dark" if m.dark[i] else r.sources[j - 1][i],
                     }
                 )

@@ -37,7 +37,9 @@ class StateReading:
     occupancy_pct, flow_veh_h, speed_m_s : ndarray, shape (n,)
         Per station (%, veh/h, m/s; speed NaN where the state has none).
     queue_veh, backlog_veh, rate_veh_h : ndarray, shape (m,)
-        Per meter (veh, veh, veh/h).
+        Per meter (veh, veh, veh/h): the queue and backlog as the bridge published them,
+        which is as the controllers see them (the loops' estimate and no backlog where a
+        meter declares queue loops).
     """
 
     k: int
@@ -47,6 +49,16 @@ class StateReading:
     queue_veh: np.ndarray
     backlog_veh: np.ndarray
     rate_veh_h: np.ndarray
+
+    @property
+    def seen_queue_veh(self) -> np.ndarray:
+        """The queue as the controllers see it: the published one (veh), shape (m,)."""
+        return self.queue_veh
+
+    @property
+    def seen_backlog_veh(self) -> np.ndarray:
+        """The backlog as the controllers see it: the published one (veh), shape (m,)."""
+        return self.backlog_veh
 
     @classmethod
     def of(cls, state: NetworkState, scenario: Scenario) -> StateReading:
