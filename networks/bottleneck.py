@@ -16,7 +16,10 @@ onto the approach and blocks the through traffic: the storage is a real limit, a
 it costs time spent on the arterial (it is in the network's TTS). A ramp's storage is its
 ``ramp<i>_in`` edge plus the 50 m stop-line approach; its ``queue_limit_veh`` is 60 % of that at
 7.5 m per vehicle (60, 52, 44, 16 vehicles); the meter's queue also counts what waits on the
-shared approach (as a queue detector on the arterial would). The ramp nearest the bottleneck has
+shared approach (as a queue detector on the arterial would). Each ramp also has a queue loop
+``M<i>_queue`` 8 m into ``ramp<i>_in`` and a passage loop ``M<i>_passage`` 1 m before its stop
+line: the queue its controllers read is estimated from those two (between them, so neither the
+approach nor the insertion backlog, which no ramp loop sees). The ramp nearest the bottleneck has
 the shortest storage and the highest demand, so it cannot hold the excess of the peak alone: at
 its limit it must be helped by the ramps upstream, whose storage together can.
 
@@ -281,11 +284,13 @@ def design(layout: BottleneckLayout | None = None) -> Design:
         stations.append(Station(f"S{i}", tuple(loop.id for loop in ramp.loops)))
         # The queue counts what waits on the shared approach too (as a queue detector at the
         # arterial would); the limit stays the ramp's own storage.
+        queue_loop, passage_loop = ramp.queue_loops(f"M{i}")
         meters.append(
             Meter(f"M{i}", f"M{i}", (ramp.stop_lane,), (approach, *ramp.queue_edges), f"S{i}",
-                  ramp.queue_limit_veh)
+                  ramp.queue_limit_veh, queue_loop.id, passage_loop.id)
         )  # fmt: skip
         loops.extend(ramp.loops)
+        loops.extend((queue_loop, passage_loop))
     (bottleneck_loops,) = ids.detectors
     stations.append(Station(BOTTLENECK_STATION, tuple(loop.id for loop in bottleneck_loops)))
     loops.extend(bottleneck_loops)

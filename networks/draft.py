@@ -34,6 +34,13 @@ def format_inspection(found: NetworkInspection) -> str:
         lines.append(f"    meter light: {meter_light}")
         lines.append(f"    queue edges: {', '.join(r.queue_edges)}")
         lines.append(f"    station downstream: {r.station or 'none found'}")
+        if r.queue_detector is not None:
+            lines.append(
+                f"    queue loops: {r.queue_detector} at the entrance, {r.passage_detector} at "
+                f"the meter"
+            )
+        for loop in r.proposed_loops:
+            lines.append(f"    proposed loop: {loop.xml()}")
     lines += ["", f"induction loop groups by prefix and edge ({len(found.loop_groups)}): "
               f"station candidates"]  # fmt: skip
     for g in found.loop_groups:
@@ -83,6 +90,18 @@ def draft_scenario(found: NetworkInspection, source: DraftSumo, name: str) -> st
             meter.add("station", r.station)
         else:
             meter.add(tomlkit.comment("station = ...  (no loop group found downstream)"))
+        if r.queue_detector is not None and r.passage_detector is not None:
+            meter.add("queue_detector", r.queue_detector)
+            meter.add("passage_detector", r.passage_detector)
+        elif r.proposed_loops:
+            queue, passage = r.proposed_loops
+            for line in [
+                "Queue from detectors: add these loops to an additional file,",
+                *(f"  {loop.xml(c.interval_s)}" for loop in r.proposed_loops),
+                f'then: queue_detector = "{queue.id}", passage_detector = "{passage.id}"',
+                "(without them the controllers read the exact queue count)",
+            ]:
+                meter.add(tomlkit.comment(line))
         meters.append(meter)
     if meters:
         doc.add("meters", array_of_tables(meters))

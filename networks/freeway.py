@@ -61,6 +61,12 @@ VEHICLE_SPACE_M = 7.5
 QUEUE_LIMIT_SHARE = 0.6
 #: Minimum distance (m) between two mainline nodes.
 MIN_SPACING_M = 20.0
+#: Where a ramp's queue loop sits on its storage edge (m from its start): past the front of a
+#: vehicle inserted at the edge's start, so that every vehicle on the ramp passes it.
+QUEUE_LOOP_POS_M = 8.0
+#: How far upstream of the stop line a ramp's passage loop sits (m): under the vehicle waiting
+#: at red, which it counts as it leaves.
+PASSAGE_LOOP_BEFORE_STOP_M = 1.0
 
 _MAIN_PRIORITY = 3
 _RAMP_PRIORITY = 1
@@ -203,6 +209,8 @@ class RampIds:
         Its station's loops, lane 0 first.
     storage_m : float
         Length (m) of the ramp upstream of the stop line.
+    approach_m : float
+        Length (m) of the stop-line approach edge.
     """
 
     in_edge: str
@@ -210,6 +218,20 @@ class RampIds:
     tls: str | None
     loops: tuple[Loop, ...]
     storage_m: float
+    approach_m: float = RAMP_APPROACH_M
+
+    def queue_loops(self, meter_id: str) -> tuple[Loop, Loop]:
+        """The meter's queue loop ``<meter>_queue`` at the ramp's entrance and its passage loop
+        ``<meter>_passage`` just upstream of the stop line (what the scenario's
+        ``queue_detector`` and ``passage_detector`` name)."""
+        return (
+            Loop(f"{meter_id}_queue", f"{self.in_edge}_0", QUEUE_LOOP_POS_M),
+            Loop(
+                f"{meter_id}_passage",
+                self.stop_lane,
+                round(self.approach_m - PASSAGE_LOOP_BEFORE_STOP_M, 2),
+            ),
+        )
 
     @property
     def stop_lane(self) -> str:
@@ -426,7 +448,8 @@ def lay_out(net: NetBuilder, fw: Freeway) -> FreewayIds:
                 feature.loop_prefix,
                 f"on-ramp {feature.prefix}",
             )
-            ramps.append(RampIds(in_edge, meter_edge, feature.tls, loops, storage))
+            approach = storage - feature.storage_m
+            ramps.append(RampIds(in_edge, meter_edge, feature.tls, loops, storage, approach))
         elif isinstance(feature, OffRamp):
             end = f"{feature.edge}_end"
             side = net.lanes(up) * LANE_WIDTH_M

@@ -8,7 +8,12 @@
   a chain of single predecessors), its queue edges (the metered edge and its chain of single
   predecessors) and the first loop group downstream on the wider road;
 * the induction loops of the additional files, grouped by a common prefix (``S1_0``, ``S1_1``
-  → ``S1``) and edge: the station candidates.
+  → ``S1``) and edge: the station candidates;
+* for each metered ramp, its queue and passage loops (the scenario's ``queue_detector`` and
+  ``passage_detector``): a loop at the ramp's entrance (its first single-lane queue edge that
+  carries only the ramp's traffic) and one at the meter (its stop-line lane's last 10 m or the
+  first 10 m past it), taken from the additional files where they have them, else proposed
+  (:class:`ProposedLoop`) for the user to add.
 
 :mod:`rampnet.networks.draft` lists it as text and turns it into a scenario TOML for the user to
 edit.
@@ -34,6 +39,7 @@ __all__ = [
     "DraftSumo",
     "LoopGroup",
     "NetworkInspection",
+    "ProposedLoop",
     "RampCandidate",
     "TrafficLight",
     "inspect_files",
@@ -46,6 +52,10 @@ MAX_STATION_DOWNSTREAM_M = 2000.0
 #: Longest chain of queue edges (m).
 MAX_QUEUE_M = 3000.0
 _LANE_SUFFIX = re.compile(r"[_.:-]?\d+$")
+#: How near the stop line a passage loop may be (m), and where a proposed queue loop goes on
+#: the ramp's entrance edge (m from its start, past the front of a vehicle inserted there).
+PASSAGE_WITHIN_M = 10.0
+QUEUE_LOOP_POS_M = 8.0
 
 
 @dataclass(frozen=True)
@@ -87,6 +97,22 @@ class LoopGroup:
 
 
 @dataclass(frozen=True)
+class ProposedLoop:
+    """An E1 loop the network's additional files lack: ``id`` on ``lane`` at ``pos_m`` (m)."""
+
+    id: str
+    lane: str
+    pos_m: float
+
+    def xml(self, period_s: float = 120.0) -> str:
+        """The loop as an additional file's ``<inductionLoop>`` element."""
+        return (
+            f'<inductionLoop id="{self.id}" lane="{self.lane}" pos="{self.pos_m:.2f}" '
+            f'period="{period_s:g}" file="NUL"/>'
+        )
+
+
+@dataclass(frozen=True)
 class RampCandidate:
     """A narrower road joining a wider one.
 
@@ -112,6 +138,12 @@ class RampCandidate:
         upstream first.
     station : str or None
         The first loop group downstream of the merge on the wider road.
+    queue_detector, passage_detector : str or None
+        Loops of the additional files at the ramp's entrance and at its meter (metered ramps
+        only).
+    proposed_loops : tuple of ProposedLoop
+        The queue and passage loops to add where the files lack them (metered single-lane
+        ramps only).
     """
 
     edge: str
@@ -123,6 +155,9 @@ class RampCandidate:
     meter_lanes: tuple[str, ...]
     queue_edges: tuple[str, ...]
     station: str | None
+    queue_detector: str | None = None
+    passage_detector: str | None = None
+    proposed_loops: tuple[ProposedLoop, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -251,7 +286,67 @@ def _station_downstream(edge: Any, by_edge: dict[str, list[LoopGroup]]) -> str |
     return None
 
 
-def _ramps(net: Any, groups: list[LoopGroup]) -> tuple[RampCandidate, ...]:
+def _entrance(net: Any, queue_edges: tuple[str, ...]) -> Any | None:
+    """The ramp's entrance edge: from the metered edge upstream along the queue edges, the
+    first of a run of single-lane edges each leading only to the next (so that everything
+    passing a loop on it goes to the meter); None if the metered edge is not single-lane."""
+    chain = [net.getEdge(e) for e in queue_edges]
+    if chain[-1].getLaneNumber() != 1:
+        return None
+    k = len(chain) - 1
+    while k > 0:
+        up = chain[k - 1]
+        nexts = [e for e in up.getOutgoing() if _drivable(e)]
+        if up.getLaneNumber() != 1 or nexts != [chain[k]]:
+            break
+        k -= 1
+    return chain[k]
+
+
+def _ramp_loops(
+    net: Any,
+    tls: str,
+    meter_lanes: tuple[str, ...],
+    queue_edges: tuple[str, ...],
+    loops: dict[str, tuple[str, float]],
+) -> tuple[str | None, str | None, tuple[ProposedLoop, ...]]:
+    """A metered ramp's queue and passage loops found in the files, or the ones to add."""
+    entrance = _entrance(net, queue_edges)
+    if entrance is None or len(meter_lanes) != 1:
+        return None, None, ()
+    (meter_lane,) = meter_lanes
+    stop = net.getLane(meter_lane)
+    on_ramp = list(queue_edges[queue_edges.index(entrance.getID()) :])
+    after = {c.getToLane().getID() for c in stop.getOutgoing()}
+    passage_found = sorted(
+        (pos, lid)
+        for lid, (lane, pos) in loops.items()
+        if (lane == meter_lane and pos >= stop.getLength() - PASSAGE_WITHIN_M)
+        or (lane in after and pos <= PASSAGE_WITHIN_M)
+    )
+    edge_of = {lid: net.getLane(lane).getEdge().getID() for lid, (lane, _) in loops.items()}
+    passing = {lid for _, lid in passage_found}
+    queue_found = sorted(
+        (on_ramp.index(edge_of[lid]), pos, lid)
+        for lid, (_, pos) in loops.items()
+        if edge_of[lid] in on_ramp and lid not in passing
+    )
+    if queue_found and passage_found:
+        return queue_found[0][2], passage_found[0][1], ()
+    pos = min(QUEUE_LOOP_POS_M, entrance.getLength() / 4.0)
+    return (
+        None,
+        None,
+        (
+            ProposedLoop(f"{tls}_queue", entrance.getLanes()[0].getID(), round(pos, 2)),
+            ProposedLoop(f"{tls}_passage", meter_lane, round(max(stop.getLength() - 1.0, 0.0), 2)),
+        ),
+    )
+
+
+def _ramps(
+    net: Any, groups: list[LoopGroup], loops: dict[str, tuple[str, float]]
+) -> tuple[RampCandidate, ...]:
     by_edge: dict[str, list[LoopGroup]] = {}
     for group in groups:
         by_edge.setdefault(group.edge, []).append(group)
@@ -268,6 +363,12 @@ def _ramps(net: Any, groups: list[LoopGroup]) -> tuple[RampCandidate, ...]:
                     continue
                 meter = _meter_upstream(edge)
                 metered_edge, tls, lanes = meter if meter is not None else (edge, None, ())
+                queue_edges = _queue_chain(metered_edge)
+                found = (
+                    _ramp_loops(net, tls, lanes, queue_edges, loops)
+                    if tls is not None
+                    else (None, None, ())
+                )
                 ramps.append(
                     RampCandidate(
                         edge=edge.getID(),
@@ -277,8 +378,11 @@ def _ramps(net: Any, groups: list[LoopGroup]) -> tuple[RampCandidate, ...]:
                         node=node.getID(),
                         tls=tls,
                         meter_lanes=lanes,
-                        queue_edges=_queue_chain(metered_edge),
+                        queue_edges=queue_edges,
                         station=_station_downstream(out, by_edge),
+                        queue_detector=found[0],
+                        passage_detector=found[1],
+                        proposed_loops=found[2],
                     )
                 )
     return tuple(ramps)
@@ -300,11 +404,21 @@ def inspect_network(net_file: Path, additional: tuple[Path, ...] = ()) -> Networ
     """
     net = _read_net(Path(net_file))
     groups, stray = _loop_groups(net, tuple(additional))
+    lanes = {lane.getID() for edge in net.getEdges() for lane in edge.getLanes()}
+    loops = {
+        lid: (loop.lane, loop.pos_m)
+        for lid, loop in read_induction_loops(tuple(additional)).items()
+        if loop.lane in lanes
+    }
+    ramps = _ramps(net, groups, loops)
+    # a ramp's queue and passage loops are no station
+    ramp_loops = {lid for r in ramps for lid in (r.queue_detector, r.passage_detector) if lid}
+    groups = [g for g in groups if not set(g.loops) <= ramp_loops]
     return NetworkInspection(
         net=Path(net_file),
         additional=tuple(additional),
         lights=_lights(net),
-        ramps=_ramps(net, groups),
+        ramps=ramps,
         loop_groups=tuple(groups),
         stray_loops=tuple(stray),
     )

@@ -125,7 +125,8 @@ class Station:
 
 @dataclass(frozen=True)
 class Meter:
-    """A ramp meter as the scenario file describes it (see ``scenario.toml``)."""
+    """A ramp meter as the scenario file describes it (see ``scenario.toml``); ``queue_detector``
+    and ``passage_detector`` name its queue loops, if it has them."""
 
     id: str
     tls: str
@@ -133,6 +134,8 @@ class Meter:
     queue_edges: tuple[str, ...]
     station: str
     queue_limit_veh: int
+    queue_detector: str | None = None
+    passage_detector: str | None = None
 
 
 @dataclass(frozen=True)

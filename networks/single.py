@@ -6,6 +6,9 @@ Layout (m from the mainline entry; 3 lanes at 29.1 m/s unless noted)::
     -> main_2 (1200-1700, station S1 at 1250) -> main_3 (1700-2300, 11 m/s) -> main_4 (2300-3000)
     ramp_in (400 m) -> ramp_meter (50 m) -> signal M1 -> ramp_merge (40 m) -> merge
 
+The meter's queue loop ``M1_queue`` sits 8 m into ``ramp_in``, its passage loop ``M1_passage``
+1 m before the stop line (:meth:`~rampnet.networks.freeway.RampIds.queue_loops`).
+
 ``main_3`` is the bottleneck: a speed-restricted stretch (a curve, say) that carries about
 5050 veh/h. A station downstream of a merge bottleneck only ever sees traffic discharging from
 it (about 11 % occupancy at capacity in SUMO), so it is a bottleneck downstream of the station
@@ -65,7 +68,9 @@ def design(variant: str = "") -> Design:
     ids = lay_out(net, Freeway("main", (0.0, 0.0), 0.0, LENGTH_M, 3, features))
     (r,) = ids.ramps
     station = Station("S1", tuple(loop.id for loop in r.loops))
-    meter = Meter("M1", "M1", (r.stop_lane,), r.queue_edges, "S1", r.queue_limit_veh)
+    queue_loop, passage_loop = r.queue_loops("M1")
+    meter = Meter("M1", "M1", (r.stop_lane,), r.queue_edges, "S1", r.queue_limit_veh,
+                  queue_loop.id, passage_loop.id)  # fmt: skip
     where = "at the merge node" if at_merge else "on the ramp"
     if jam:
         where += ", a lane drop to one lane downstream"
@@ -78,7 +83,7 @@ def design(variant: str = "") -> Design:
             Flow("main", ids.entry_edge, ids.exit_edge, MAINLINE_VEH_H),
             Flow("ramp", r.in_edge, ids.exit_edge, RAMP_VEH_H, RAMP_DEPART_SPEED),
         ),
-        loops=r.loops,
+        loops=(*r.loops, queue_loop, passage_loop),
         stations=(station,),
         meters=(meter,),
         control=Control(burn_in_s=360, duration_s=1800),

@@ -79,6 +79,8 @@ def scenario_toml(design: Design) -> str:
                 ("queue_edges", list(m.queue_edges)),
                 ("station", m.station),
                 ("queue_limit_veh", m.queue_limit_veh),
+                *([] if m.queue_detector is None else [("queue_detector", m.queue_detector)]),
+                *([] if m.passage_detector is None else [("passage_detector", m.passage_detector)]),
             ])
             for m in design.meters
         ))  # fmt: skip

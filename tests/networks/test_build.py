@@ -37,8 +37,14 @@ def test_scenario_schema(built, spec):
     assert toml["control"]["burn_in"] == ("alinea" if spec == "glendale" else "dark")
     for station in toml["stations"]:
         assert set(station) == {"id", "loops"}
+    keys = {"id", "tls", "lanes", "queue_edges", "station", "queue_limit_veh"}
+    loops = {"queue_detector", "passage_detector"} if spec in QUEUE_LOOP_SPECS else set()
     for meter in toml["meters"]:
-        assert set(meter) == {"id", "tls", "lanes", "queue_edges", "station", "queue_limit_veh"}
+        assert set(meter) == keys | loops
+
+
+#: The bundled scenarios whose meters declare queue loops.
+QUEUE_LOOP_SPECS = ("single", "single:merge", "bottleneck")
 
 
 @pytest.mark.parametrize("spec", SPECS)
@@ -57,7 +63,24 @@ def test_station_loops_exist_one_per_mainline_lane(built, spec):
         (edge,) = edges
         assert sorted(lane.getIndex() for lane in lanes) == list(range(edge.getLaneNumber()))
     listed = {loop for s in b.toml["stations"] for loop in s["loops"]}
-    assert listed == set(b.loops)
+    ramp_loops = {m[k] for m in b.toml["meters"] for k in ("queue_detector", "passage_detector")
+                  if k in m}  # fmt: skip
+    assert listed | ramp_loops == set(b.loops)
+    assert not listed & ramp_loops
+
+
+@pytest.mark.parametrize("spec", QUEUE_LOOP_SPECS)
+def test_queue_loops_at_each_ramps_entrance_and_stop_line(built, spec):
+    b: Built = built[spec]
+    for meter in b.toml["meters"]:
+        q_lane, q_pos = b.loops[meter["queue_detector"]]
+        p_lane, p_pos = b.loops[meter["passage_detector"]]
+        queue_edge = b.net.getLane(q_lane).getEdge().getID()
+        # at the entrance of the ramp proper: its storage edge, just past its start
+        assert queue_edge == meter["queue_edges"][-2] and 0.0 < q_pos < 10.0
+        # on the stop-line lane, 1 m before the stop line
+        assert p_lane in meter["lanes"]
+        assert p_pos == pytest.approx(b.net.getLane(p_lane).getLength() - 1.0, abs=0.01)
 
 
 @pytest.mark.parametrize("spec", SPECS)

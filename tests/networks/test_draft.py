@@ -35,6 +35,37 @@ def test_the_draft_scenario_checks_against_the_network(spec: str) -> None:
         assert (mine.lanes, mine.queue_edges) == (meter.lanes, meter.queue_edges)
         station = draft.stations[draft.station_index(mine.station)]
         assert station.loops == scenario.stations[scenario.station_index(meter.station)].loops
+        # the ramp's own queue and passage loops where the network has them
+        assert mine.queue_loops == meter.queue_loops
+
+
+def test_the_draft_proposes_queue_loops_a_network_lacks() -> None:
+    scenario = load_scenario("corridor:3")
+    assert not scenario.has_queue_loops
+    found, source = inspect_files(scenario.path, scenario=scenario)
+    text = draft_scenario(found, source, "c")
+    for meter in scenario.meters:
+        (ramp,) = [r for r in found.ramps if r.tls == meter.tls]
+        queue, passage = ramp.proposed_loops
+        assert queue.lane == f"{meter.queue_edges[0]}_0" and queue.pos_m == 8.0
+        assert passage.lane == meter.lanes[0]
+        assert f"#   {queue.xml()}" in text
+        assert f'queue_detector = "{queue.id}", passage_detector = "{passage.id}"' in text
+    assert "proposed loop: <inductionLoop" in format_inspection(found)
+
+
+def test_inspect_finds_a_ramps_loops_past_a_shared_approach() -> None:
+    """On the bottleneck the queue edges start on an arterial shared with through traffic: the
+    queue loop is the one on the ramp proper, and it is no station."""
+    scenario = load_scenario("bottleneck")
+    found, _ = inspect_files(scenario.path, scenario=scenario)
+    by_light = {r.tls: r for r in found.ramps if r.tls is not None}
+    for meter in scenario.meters:
+        ramp = by_light[meter.tls]
+        assert (ramp.queue_detector, ramp.passage_detector) == meter.queue_loops
+        assert ramp.proposed_loops == ()
+    station_loops = {lid for g in found.loop_groups for lid in g.loops}
+    assert not station_loops & {lid for m in scenario.meters for lid in m.queue_loops or ()}
 
 
 def test_glendale_connectors_are_candidates_without_a_light() -> None:
