@@ -12,7 +12,8 @@ numbers it turns an occupancy into vehicles with. Every entry is optional::
     vehicle_length_m = 5.0       # effective vehicle length: vehicle + loop (m)
     jam_spacing_m = 8.0          # space a standing vehicle takes in a ramp's queue (m)
     queue_occupancy_pct = 50.0   # entrance occupancy from which the queue covers the loop (%)
-    unused_greens = 2            # greens a meter offered and no vehicle took: its queue ran out
+    unused_greens = 2            # greens a meter offered and no vehicle took, at least this
+    unused_green_share = 0.25    # and this share of its greens: its queue ran out
     free_passage_speed_m_s = 8.0 # a dark meter's passing speed above which nothing queues (m/s)
 """
 
@@ -62,6 +63,10 @@ class QueueEstimateSettings:
         Greens a meter offered in an interval beyond the vehicles that passed it, from which
         its queue is taken to have run out (the occupancy then measures the ramp's vehicles in
         both directions too), >= 1.
+    unused_green_share : float
+        ... and at least this share of the greens offered, in [0, 1): at short cycles a
+        queued vehicle misses a green now and then (SUMO's bottleneck cars, 1.5 m/s², miss
+        2 in 37 greens at 1100 veh/h behind a queue of 14).
     free_passage_speed_m_s : float
         For a dark meter (no greens counted): mean speed (m/s) of the vehicles passing its loop
         above which nothing is taken to queue on the ramp, > 0.
@@ -80,10 +85,11 @@ class QueueEstimateSettings:
     jam_spacing_m: float = 8.0
     queue_occupancy_pct: float = 50.0
     unused_greens: int = 2
+    unused_green_share: float = 0.25
     free_passage_speed_m_s: float = 8.0
 
     def __post_init__(self) -> None:
-        for name in ("count_error_share", "occupancy_sd_share"):
+        for name in ("count_error_share", "occupancy_sd_share", "unused_green_share"):
             config_nonnegative(_WHERE, name, getattr(self, name), error=ScenarioError)
         for name in ("count_error_floor_veh", "occupancy_sd_veh", "vehicle_length_m",
                      "jam_spacing_m", "queue_occupancy_pct", "free_passage_speed_m_s"):  # fmt: skip
@@ -93,6 +99,10 @@ class QueueEstimateSettings:
             raise ScenarioError(
                 f"{_WHERE}.queue_occupancy_pct must be below 100 %, got "
                 f"{self.queue_occupancy_pct!r}"
+            )
+        if self.unused_green_share >= 1.0:
+            raise ScenarioError(
+                f"{_WHERE}.unused_green_share must be below 1, got {self.unused_green_share!r}"
             )
         if self.jam_spacing_m < self.vehicle_length_m:
             raise ScenarioError(

@@ -71,12 +71,16 @@ class QueueLoops:
         The edges from the queue loop's to the passage loop's, in driving order.
     length_m : float
         Lane length between the two loops (m).
+    junction_lanes : tuple of str
+        The junctions' internal lanes between those edges (a vehicle on one is between the
+        loops too).
     """
 
     queue_loop: InductionLoop
     passage_loop: InductionLoop
     edges: tuple[str, ...]
     length_m: float
+    junction_lanes: tuple[str, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -329,7 +333,17 @@ def _queue_loops(
         edge_length = {lane.getEdge().getID(): lane.getLength() for lane in lanes.values()}
         length = q_lane.getLength() - q_pos + sum(edge_length[e] for e in edges[1:-1]) + p_pos
     at_q, at_p = dataclasses.replace(queue, pos_m=q_pos), dataclasses.replace(passage, pos_m=p_pos)
-    return QueueLoops(at_q, at_p, tuple(edges), float(length))
+    via = sorted(
+        {
+            c.getViaLaneID()
+            for a, b in zip(edges, edges[1:], strict=False)
+            for lane in lanes.values()
+            if lane.getEdge().getID() == a
+            for c in lane.getOutgoing()
+            if c.getToLane().getEdge().getID() == b and c.getViaLaneID()
+        }
+    )
+    return QueueLoops(at_q, at_p, tuple(edges), float(length), tuple(via))
 
 
 def _loop_pos(loop: InductionLoop, lane: Any) -> float:

@@ -114,7 +114,8 @@ class QueueEstimator:
                 math.isfinite(speed) and speed >= s.free_passage_speed_m_s
             )
         else:
-            free = counts.greens - counts.count_out_veh >= s.unused_greens
+            unused = counts.greens - counts.count_out_veh
+            free = unused >= max(s.unused_greens, s.unused_green_share * counts.greens)
         return "free" if free else "bound"
 
     def update(self, counts: LoopCounts) -> float:

@@ -485,4 +485,8 @@ class World:
                 back = api.vehicle.getLanePosition(vid) - api.vehicle.getLength(vid)
                 if (edge != first or back >= q_pos) and (edge != last or back < p_pos):
                     n += 1
+        # on a junction between two of the edges: past the queue loop and not yet the passage
+        # loop (a vehicle whose front is past a junction is on the next edge)
+        for lane in loops.junction_lanes:
+            n += len(api.lane.getLastStepVehicleIDs(lane))
         return float(n)
