@@ -49,6 +49,9 @@ class PlotContext:
         the space-time views' axis; empty when the network gives no positions.
     critical : mapping of str to mapping of str to CriticalOccupancy
         Controller label -> station id -> what its model file estimated.
+    loop_storage_veh : mapping of str to float
+        Meter id -> vehicles the stretch between its queue and passage loops holds at a
+        standstill (meters with queue loops only; the scenario's ``jam_spacing_m``).
     """
 
     r_min_veh_h: float | None = None
@@ -58,6 +61,7 @@ class PlotContext:
     freeways: tuple[tuple[str, ...], ...] = ()
     station_km: Mapping[str, float] = field(default_factory=dict)
     critical: Mapping[str, Mapping[str, CriticalOccupancy]] = field(default_factory=dict)
+    loop_storage_veh: Mapping[str, float] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         if (self.r_min_veh_h is None) != (self.r_max_veh_h is None):
@@ -106,10 +110,13 @@ def plot_context(
     ScenarioError, ConfigError
         The scenario's network cannot be read or does not hold its loops or queue edges.
     """
+    from rampnet.networks.check import check_network
     from rampnet.networks.geometry import scenario_geometry
     from rampnet.plots.freeways import freeway_layout
 
     geometry = scenario_geometry(scenario)
+    spacing = scenario.queue_estimate.jam_spacing_m
+    loops = check_network(scenario).queue_loops if scenario.has_queue_loops else ()
     freeways, station_km = freeway_layout(scenario)
     ids = scenario.meter_ids
     return PlotContext(
@@ -122,4 +129,9 @@ def plot_context(
         freeways=freeways,
         station_km=station_km,
         critical=dict(critical or {}),
+        loop_storage_veh={
+            m.id: q.length_m / spacing
+            for m, q in zip(scenario.meters, loops, strict=True)
+            if q is not None
+        },
     )

@@ -15,6 +15,11 @@ import pandas as pd
 from rampnet.common.errors import RampnetError
 from rampnet.plots import CAPTIONS, PlotContext, critical_from_model, plot_context, write_plots
 from rampnet.plots.prediction import prediction_errors_plot
+from rampnet.plots.queue_estimate import (
+    estimated_meters,
+    queue_estimate_errors,
+    queue_estimate_plot,
+)
 from rampnet.plots.style import save
 from rampnet.report.blocks import Block, Heading, Image, Table, Text, cell
 from rampnet.results.diagnosis import ALL_STATIONS, Diagnosis, diagnose_folder, mpc_controllers
@@ -145,6 +150,49 @@ def figure_sections(folder: Path, runs: dict[str, Any] | None, ts: pd.DataFrame 
         blocks.append(Text("This time series records no ramp time per step (an older rampnet "
                            "wrote it): the TTS figure shows the network only."))  # fmt: skip
     blocks += [Image(written[name], caption) for name, caption in CAPTIONS.items()]
+    blocks += _queue_estimate_blocks(ts, context, figures)
+    return blocks
+
+
+#: What the report says of the queues when no meter declared queue loops.
+EXACT_QUEUE_NOTE = "exact queue count (no queue loops declared)"
+
+
+def _queue_estimate_blocks(ts: pd.DataFrame, context: PlotContext, figures: Path) -> list[Block]:
+    """How the controllers saw the ramps' queues: the loops' estimate against the truth per
+    meter (a table and a figure), or the note that they read the exact count."""
+    blocks: list[Block] = [Heading(3, "Queues from detectors")]
+    meters = estimated_meters(ts)
+    if not meters:
+        blocks.append(Text(f"The controllers read the {EXACT_QUEUE_NOTE}."))
+        return blocks
+    errors = queue_estimate_errors(ts, context)
+    frame = pd.DataFrame(
+        {
+            "intervals": [str(n) for n in errors["intervals"]],
+            "p95 error (veh)": [cell(float(v), 1) for v in errors["p95_error_veh"]],
+            "max error (veh)": [cell(float(v), 1) for v in errors["max_error_veh"]],
+            "storage between the loops (veh)": [cell(float(v), 0) for v in errors["storage_veh"]],
+            "p95 error (% of storage)": [
+                cell(float(v), 1) for v in errors["p95_error_pct_of_storage"]
+            ],
+        },
+        index=pd.Index(list(errors["meter"]), name="meter"),
+    )
+    blocks.append(Text(
+        "The controllers read each of these meters' queue from its queue and passage loops "
+        "(count balance corrected by the entrance loop's occupancy, rampnet.sim.queue_estimate); "
+        "the metrics keep SUMO's exact counts. Error of the estimate against the true vehicles "
+        "between the loops at the end of every interval of every run:"
+    ))  # fmt: skip
+    blocks.append(Table(frame, numeric=False))
+    others = [m for m in dict.fromkeys(ts.loc[ts["element"] == "meter", "id"]) if m not in meters]
+    if others:
+        blocks.append(Text(f"Meters {', '.join(others)}: {EXACT_QUEUE_NOTE}."))
+    path = save(queue_estimate_plot(ts, context), figures / "queue_estimate.png")
+    caption = ("Queue estimated from the loops against the true vehicles between them, per "
+               "meter (dotted: ±10 % of the storage between the loops)")  # fmt: skip
+    blocks.append(Image(path, caption))
     return blocks
 
 
