@@ -134,6 +134,14 @@ class MPCConfig:
         ε, weight of ‖Δu / rate_scale‖² added to the objective (see the module docstring).
     rate_scale : float
         veh/h per internal rate unit.
+    queue_scale : float
+        veh per internal queue unit (default 50, a ramp's storage in tens of vehicles): inside
+        the QP only, each ramp queue state (and its slack) is in units of this many vehicles, so
+        that queues of tens to thousands of vehicles sit beside occupancies in % (conditioning:
+        the QP's optimum is the same, and the plans, predictions and costs the MPC reports stay
+        in veh; OSQP's tolerances apply in the internal units). 1: the QP in vehicles, ~5x the
+        ADMM iterations on ``glendale`` (BENCHMARKS.md, "Solve time: conditioning the QP").
+        Used with ``ramp_queues`` only.
     formulation : {"sparse", "condensed"}
         QP layout: stacked states, rates and slacks with banded dynamics rows ("sparse"), or rates
         and slacks only with the states eliminated through the linearised dynamics ("condensed").
@@ -281,6 +289,7 @@ class MPCConfig:
     slack_penalty_quadratic: float = 1.0
     du_regularisation: float = 1.0e-5
     rate_scale: float = 100.0
+    queue_scale: float = 50.0
     formulation: Literal["sparse", "condensed"] = "sparse"
     shooting: Literal["auto", "multiple", "single"] = "auto"
     tol_defect: float = 1.0e-4
@@ -360,6 +369,7 @@ class MPCConfig:
                 "positive semidefinite; use du_regularisation > 0 (default 1e-5)"
             )
         _check_positive("rate_scale", self.rate_scale)
+        _check_positive("queue_scale", self.queue_scale)
         if self.formulation not in ("sparse", "condensed"):
             raise ConfigError(
                 f"formulation must be 'sparse' or 'condensed', got {self.formulation!r}"

@@ -6,6 +6,7 @@ exactly the same function.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 from typing import Protocol
 
@@ -215,6 +216,46 @@ class Problem:
     def for_model(cls, config: MPCConfig, model: DynamicsModel) -> Problem:
         """Resolve ``config`` for ``model``'s state and meter counts."""
         return cls.build(config, len(model.station_ids), len(model.meter_ids))
+
+    @property
+    def state_scale(self) -> np.ndarray:
+        """Each state's unit inside the QP, in its own unit, shape (n,): 1 for the occupancies
+        (%), ``config.queue_scale`` for the ramp queues (veh per internal unit)."""
+        scale = np.ones(self.n)
+        scale[self.n_occ :] = self.config.queue_scale
+        return scale
+
+    def scaled(self, scale: np.ndarray) -> Problem:
+        """The same problem in the states x̃ = x / ``scale`` (per state, shape (n,), > 0).
+
+        Weights, bounds and penalties change with the unit so that every cost is the same
+        function: stage_q · scale², stage_c · scale, rho1 · scale, rho2 · scale² (the slack s̃ =
+        s / scale), bounds, target and boxes / scale. An all-ones ``scale`` returns ``self``.
+
+        Raises
+        ------
+        ConfigError
+            ``scale`` is not n finite values > 0.
+        """
+        d = np.asarray(scale, dtype=float)
+        if d.shape != (self.n,) or not np.all(np.isfinite(d)) or np.any(d <= 0):
+            raise ConfigError(f"a state scale must be {self.n} finite values > 0, got {d!r}")
+        if np.all(d == 1.0):
+            return self
+        return dataclasses.replace(
+            self,
+            stage_q=self.stage_q * d**2,
+            stage_c=self.stage_c * d,
+            target=self.target / d,
+            x_lo=self.x_lo / d,
+            x_hi=self.x_hi / d,
+            rho1=self.rho1 * d,
+            rho2=self.rho2 * d**2,
+            box_lo=self.box_lo / d,
+            box_hi=self.box_hi / d,
+            probe_lo=self.probe_lo / d,
+            probe_hi=self.probe_hi / d,
+        )
 
     @property
     def blocked(self) -> bool:

@@ -176,6 +176,11 @@ class LinearisedQP(abc.ABC):
         curvature_mask: np.ndarray | None = None,
     ) -> None:
         self.problem = problem
+        #: each state's unit inside the QP (``Problem.state_scale``); the calls take and return
+        #: states in their own units (%, veh), the QP solves x̃ = x / scale
+        self.state_scale = problem.state_scale
+        self._unit = bool(np.all(self.state_scale == 1.0))
+        self._pr = problem.scaled(self.state_scale)
         self.setups = 0
         self._settings = problem.config.osqp_settings()
         n, m, n_h = problem.n, problem.m, problem.horizon
@@ -211,6 +216,7 @@ class LinearisedQP(abc.ABC):
             )
         self.mask_a = mask_a.copy()
         self.mask_b = mask_b.copy()
+        self._pr = self.problem.scaled(self.state_scale)  # the current soft bounds
         self._build()
         self._var_shift = _shift_index(self._var_segments)
         self._con_shift = _shift_index(self._con_segments)
@@ -241,6 +247,11 @@ class LinearisedQP(abc.ABC):
             False when As and Bs are the ones of the previous call (a linear model): the matrix
             values are then not sent to OSQP again, so it keeps its factorisation.
         """
+        if not self._unit:  # x̃ = x / d: Ã = D⁻¹ A D, B̃ = D⁻¹ B, c̃ = D⁻¹ c
+            d = self.state_scale
+            As = As * (d[None, None, :] / d[None, :, None])
+            Bs = Bs / d[None, :, None]
+            c = c / d
         self._As = As
         self._Bs = Bs
         self._c = c
@@ -272,6 +283,10 @@ class LinearisedQP(abc.ABC):
         else:
             if w_ref is None:
                 raise ConfigError("set_curvature needs the reference point w_ref with K")
+            if not self._unit:  # over (x̃, v): D_w K D_w around D_w⁻¹ w̄
+                dw = np.concatenate([self.state_scale, np.ones(self.problem.m)])
+                K = K * dw[None, :, None] * dw[None, None, :]  # noqa: N806
+                w_ref = w_ref / dw
             self._K = K
             self._w_ref = w_ref
         self._curv_dirty = True
@@ -288,13 +303,15 @@ class LinearisedQP(abc.ABC):
                 return None
             y = self._last[1]
         lo, hi, nx = self._lo_row, self._hi_row, self.problem.horizon * self.problem.n
-        return (y[lo : lo + nx] + y[hi : hi + nx]).reshape(self.problem.horizon, self.problem.n)
+        duals = (y[lo : lo + nx] + y[hi : hi + nx]).reshape(self.problem.horizon, self.problem.n)
+        return duals if self._unit else duals / self.state_scale
 
     def curvature_value(self, x_states: np.ndarray, v: np.ndarray) -> float:
         """½ Σ_l Δw_l' K_l Δw_l of states x_1..x_N (N, n) and scaled rates v (N, m)."""
         if self._K is None:
             return 0.0
         n = self.problem.n
+        x_states = x_states / self.state_scale
         dw = np.empty_like(self._w_ref)
         dw[0, :n] = 0.0
         dw[1:, :n] = x_states[:-1] - self._w_ref[1:, :n]
@@ -313,8 +330,12 @@ class LinearisedQP(abc.ABC):
     def update_state_bounds(self) -> None:
         """Take the problem's soft state bounds (``x_lo``, ``x_hi``, changed in place) into the
         next solves; only bounds change (no refactorisation)."""
-        self._set_state_bounds(np.tile(self.problem.x_lo, self.problem.horizon),
-                               np.tile(self.problem.x_hi, self.problem.horizon))  # fmt: skip
+        pr, d = self.problem, self.state_scale
+        lo, hi = pr.x_lo / d, pr.x_hi / d
+        if self._pr is not pr:
+            self._pr.x_lo[:] = lo
+            self._pr.x_hi[:] = hi
+        self._set_state_bounds(np.tile(lo, pr.horizon), np.tile(hi, pr.horizon))
 
     @abc.abstractmethod
     def _set_state_bounds(self, lo: np.ndarray, hi: np.ndarray) -> None:
@@ -325,13 +346,13 @@ class LinearisedQP(abc.ABC):
         self._v_prev = v_prev
 
     def propagate(self, v: np.ndarray) -> np.ndarray:
-        """States x_1..x_N (%) of the linear dynamics under scaled rates ``v`` (N, m)."""
+        """States x_1..x_N (%, veh) of the linear dynamics under scaled rates ``v`` (N, m)."""
         n_h = self.problem.horizon
         x = np.empty((n_h, self.problem.n))
         x[0] = self._Bs[0] @ v[0] + self._c[0]
         for stage in range(1, n_h):
             x[stage] = self._As[stage] @ x[stage - 1] + self._Bs[stage] @ v[stage] + self._c[stage]
-        return x
+        return x if self._unit else x * self.state_scale
 
     # -- OSQP -------------------------------------------------------------------------------
     @property
@@ -563,7 +584,7 @@ class SparseQP(LinearisedQP):
     _p_varies = False
 
     def _build(self) -> None:
-        pr = self.problem
+        pr = self._pr
         n, m, n_h = pr.n, pr.m, pr.horizon
         nx, nv = n_h * n, n_h * m
         ox, ov, os_ = 0, nx, nx + nv  # column offsets of x, v, s
@@ -663,10 +684,10 @@ class SparseQP(LinearisedQP):
         self._hi[2 * nx : 3 * nx] = hi
 
     def primal(self, x_states: np.ndarray, v: np.ndarray) -> np.ndarray:
-        """Primal vector [x_1..x_N, v, s] with slacks at the states' violation."""
-        return np.concatenate(
-            [x_states.ravel(), v.ravel(), self.problem.violation(x_states).ravel()]
-        )
+        """Primal vector [x_1..x_N, v, s] with slacks at the states' violation (states in
+        their own units)."""
+        xs = x_states / self.state_scale
+        return np.concatenate([xs.ravel(), v.ravel(), self._pr.violation(xs).ravel()])
 
 
 class CondensedQP(LinearisedQP):
@@ -682,7 +703,7 @@ class CondensedQP(LinearisedQP):
     convexify = False
 
     def _build(self) -> None:
-        pr = self.problem
+        pr = self._pr
         n, m, n_h = pr.n, pr.m, pr.horizon
         nx, nv = n_h * n, n_h * m
         ov, os_ = 0, nv
@@ -824,14 +845,17 @@ class CondensedQP(LinearisedQP):
         self._hi[nx : 2 * nx] = self._xhi - d
 
     def _states(self, z: np.ndarray, v: np.ndarray) -> np.ndarray:
-        return (self._g @ v.ravel() + self._d).reshape(self.problem.horizon, self.problem.n)
+        x = (self._g @ v.ravel() + self._d).reshape(self.problem.horizon, self.problem.n)
+        return x if self._unit else x * self.state_scale
 
     def _set_state_bounds(self, lo: np.ndarray, hi: np.ndarray) -> None:
         self._xlo, self._xhi = lo, hi
 
     def primal(self, x_states: np.ndarray, v: np.ndarray) -> np.ndarray:
-        """Primal vector [v, s] with slacks at the states' violation."""
-        return np.concatenate([v.ravel(), self.problem.violation(x_states).ravel()])
+        """Primal vector [v, s] with slacks at the states' violation (states in their own
+        units)."""
+        xs = x_states / self.state_scale
+        return np.concatenate([v.ravel(), self._pr.violation(xs).ravel()])
 
 
 def _project_psd(h: np.ndarray) -> np.ndarray:
