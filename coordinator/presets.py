@@ -52,6 +52,13 @@ RAMPNET: Mapping[str, Any] = {
     "ramp_queues": True,
     "queue_penalty": 5.0,
     "queue_limits_where": "reachable",
+    # with the queues scaled inside the QP (MPCConfig.queue_scale), OSQP to 1e-6 and polished:
+    # the plans of the converged QPs (within 2 veh/h of OSQP at 1e-8 on every recorded glendale
+    # state) in 0.6x the time of the QP in vehicles at 1e-5 (BENCHMARKS.md, "Solve time:
+    # conditioning the QP")
+    "osqp_eps_abs": 1.0e-6,
+    "osqp_eps_rel": 1.0e-6,
+    "osqp_polish": True,
 }
 
 

@@ -37,8 +37,12 @@ def test_rampnet_adds_ramp_queues_bounded_by_storage(glendale) -> None:
     }
     assert changed == {"preset", "ramp_queues", "queue_limits", "queue_penalty",
                        "queue_limits_where", "vehicles_per_pct", "fd_critical_pct",
-                       "fd_capacity_veh_h"}  # fmt: skip
+                       "fd_capacity_veh_h", "osqp_eps_abs", "osqp_eps_rel",
+                       "osqp_polish"}  # fmt: skip
     assert config.ramp_queues and config.queue_limits_where == "reachable"
+    # the QPs with the queues scaled (MPCConfig.queue_scale), to 1e-6 and polished
+    assert config.queue_scale == base.queue_scale == 50.0
+    assert (config.osqp_eps_abs, config.osqp_eps_rel, config.osqp_polish) == (1e-6, 1e-6, True)
     # glendale's meters give queue_limit_veh = 36 veh each; without it the ramp's length would
     assert config.queue_limits == tuple(m.queue_limit_veh for m in scenario.meters) == (36.0,) * 6
     assert config.tts_weight == 0.0 and not config.offset_free
