@@ -39,8 +39,9 @@ class PlanOutcome:
     rates_veh_h : ndarray, shape (m,), or None
         Rates for the next interval (veh/h); None when the step has no usable plan.
     solver : dict
-        ``status``, ``solve_time_s``, ``iterations``, ``objective`` and ``x_pred`` (the plan's
-        predicted states, (N+1) lists, occupancies first) — or ``status`` = ``rejected_input``
+        ``status``, ``solve_time_s``, ``iterations`` (SQP), ``qp_iterations`` (OSQP's ADMM
+        iterations, all QPs), ``objective`` and ``x_pred`` (the plan's predicted states, (N+1)
+        lists, occupancies first) — or ``status`` = ``rejected_input``
         and ``message`` for a measurement the MPC cannot use.
     """
 
@@ -254,6 +255,7 @@ class Planner:
             "status": result.status.value,
             "solve_time_s": result.solve_time,
             "iterations": result.iterations,
+            "qp_iterations": result.qp_iterations,
             "objective": result.objective,
             "x_pred": np.asarray(result.x_pred, dtype=float).tolist(),
         }
