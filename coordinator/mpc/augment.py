@@ -107,6 +107,11 @@ class RampQueueModel:
         served = self.demand_veh_h + (w - w_next) / self.hours
         return w_next, served, _sigmoid(z)
 
+    def queue_step(self, w: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """The queues w⁺ (veh, shape (m,)) one step on from queues ``w`` (veh) under rates
+        ``u`` (veh/h), the demand as set (the queue part of :meth:`predict`)."""
+        return self._served(np.asarray(w, dtype=float), np.asarray(u, dtype=float))[0]
+
     def served_plan(self, x0: np.ndarray, u_plan: np.ndarray) -> np.ndarray:
         """The flow each stage of a rate plan serves (veh/h, shape (N, m)) from state ``x0``.
 

@@ -25,6 +25,8 @@ Ramp-aware options (all off in the study's formulation, :func:`study`; see
   (:mod:`rampnet.coordinator.mpc.planning`), q_l the served flow (the rate, capped by what the queue
   holds, ``queue_cap``); queue soft bounds 0 <= w <= ``queue_limits`` (storage, veh) with their
   own exact penalty ``queue_penalty`` per vehicle and stage.
+* ``wait_limits_s``: each queue servable within its meter's wait limit W at the planned rate,
+  w_{l+1} <= (W / 3600) u_l, hard where the horizon can meet it, else priced at ``wait_penalty``.
 * ``queue_weight``: a linear cost per queued vehicle and stage (a ramp-delay term).
 * ``tts_weight``: the economic objective: predicted total time spent, T/3600 · (Σ_i κ_i x_i +
   Σ_j w_j) veh·h per stage, κ = ``vehicles_per_pct`` (veh per % of station occupancy, from the
@@ -255,6 +257,23 @@ class MPCConfig:
     queue_cap : bool
         Served flow = min(rate, demand + w/T) (smoothly) in the prediction; else the rate, the
         cap only through the bound w >= 0. The linear MPC always uses the latter.
+    wait_limits_s : float or array_like, shape (m,), or None
+        Each meter's wait limit W (s): the queue at the end of every stage must be servable
+        within W at that stage's rate, w_{l+1} <= (W / 3600) u_l (the rate r_w = w · 3600 / W of
+        the queue override and HERO, :func:`rampnet.agents.queue_override.wait_limit_rate`).
+        A mixed state-input row per stage and meter with a slack priced at ``wait_penalty``:
+        hard (its slack fixed at 0) where the QP's linear dynamics meet it with every rate at the
+        top of its box, soft where they cannot (a queue no rate clears in time), so the QP stays
+        feasible. None: no wait rows. Needs ``ramp_queues`` and the sparse layout.
+    wait_limits_where : {"reachable", "always"}
+        Which meters have wait rows: all (``"always"``), or (``"reachable"``) those whose queue
+        r_max brings within the limit by the end of the horizon, w_N <= (W / 3600) r_max with
+        every rate at r_max (set by the planner each step from the queues and demand, as the
+        storage bounds are): a queue no rate clears in time even then (hundreds of vehicles
+        waiting to enter, as on ``glendale``) would only force its meter to r_max.
+    wait_penalty : float
+        Exact penalty per vehicle and stage by which a queue exceeds its wait limit's
+        (w_{l+1} − (W / 3600) u_l): the soft rows' price and the merit's term for every row.
     queue_weight : float
         Linear cost per queued vehicle and stage.
     tts_weight : float
@@ -327,6 +346,9 @@ class MPCConfig:
     queue_penalty: float = 1.0e3
     queue_limits_where: Literal["reachable", "servable", "always"] = "servable"
     queue_cap: bool = True
+    wait_limits_s: Weight | None = None
+    wait_limits_where: Literal["reachable", "always"] = "reachable"
+    wait_penalty: float = 1.0e3
     queue_weight: float = 0.0
     tts_weight: float = 0.0
     vehicles_per_pct: Weight = 0.0
@@ -436,6 +458,21 @@ class MPCConfig:
                 self, "queue_limits", _as_weight("queue_limits", self.queue_limits, positive=True)
             )
         _check_positive("queue_penalty", self.queue_penalty)
+        if self.wait_limits_s is not None:
+            object.__setattr__(
+                self, "wait_limits_s", _as_weight("wait_limits_s", self.wait_limits_s,
+                                                  positive=True)
+            )  # fmt: skip
+            if not self.ramp_queues:
+                raise ConfigError("wait_limits_s (the wait rows) needs ramp_queues = True")
+            if self.formulation != "sparse":
+                raise ConfigError("wait_limits_s needs formulation = 'sparse' (the condensed "
+                                  "layout has no wait rows)")  # fmt: skip
+        _check_positive("wait_penalty", self.wait_penalty)
+        if self.wait_limits_where not in ("reachable", "always"):
+            raise ConfigError(
+                f"wait_limits_where must be 'reachable' or 'always', got {self.wait_limits_where!r}"
+            )
         if self.queue_limits_where not in ("reachable", "servable", "always"):
             raise ConfigError(
                 "queue_limits_where must be 'reachable', 'servable' or 'always', got "

@@ -88,6 +88,13 @@ class LinearMPC:
         ``problem.x_hi``), e.g. queue limits that depend on the ramps' demand."""
         self._qp.update_state_bounds()
 
+    @property
+    def wait_soft(self) -> np.ndarray | None:
+        """Per stage and meter (N, m), whether the last QP's wait row was soft (no rate in its
+        box met it); None without wait limits or before a QP."""
+        soft = self._qp.wait_soft
+        return None if soft is None else soft.copy()
+
     def reset(self) -> None:
         """Forget the previous solution (the next solve starts cold)."""
         self._prev_plan = None

@@ -23,11 +23,16 @@ from rampnet.common.errors import MeasurementError, ModelError, RateOutOfRangeEr
 from rampnet.coordinator.model import DynamicsModel
 from rampnet.coordinator.mpc import SQPMPC, LinearMPC, MPCConfig
 from rampnet.coordinator.mpc.augment import OffsetFreeModel, RampQueueModel
+from rampnet.coordinator.mpc.problem import Problem
 
-__all__ = ["DEMAND_FILTER", "PlanOutcome", "Planner", "RampReadings", "make_mpc"]
+__all__ = ["DEMAND_FILTER", "WAIT_TOLERANCE_VEH", "PlanOutcome", "Planner", "RampReadings",
+           "make_mpc", "wait_record"]  # fmt: skip
 
 #: Weight of the newest interval in the ramp demand estimate (exponential filter), in (0, 1].
 DEMAND_FILTER = 0.5
+
+#: A plan's wait row counts as active within this of its limit, as violated beyond it (veh).
+WAIT_TOLERANCE_VEH = 0.5
 
 
 @dataclass(frozen=True)
@@ -41,8 +46,8 @@ class PlanOutcome:
     solver : dict
         ``status``, ``solve_time_s``, ``iterations`` (SQP), ``qp_iterations`` (OSQP's ADMM
         iterations, all QPs), ``objective`` and ``x_pred`` (the plan's predicted states, (N+1)
-        lists, occupancies first) — or ``status`` = ``rejected_input``
-        and ``message`` for a measurement the MPC cannot use.
+        lists, occupancies first); with wait limits also :func:`wait_record`'s entries — or
+        ``status`` = ``rejected_input`` and ``message`` for a measurement the MPC cannot use.
     """
 
     rates_veh_h: np.ndarray | None
@@ -78,6 +83,49 @@ class RampReadings:
             if bad.size:
                 i = int(bad[0])
                 raise MeasurementError(f"{name}[{i}] = {float(value[i])!r} is not usable")
+
+
+def wait_record(
+    problem: Problem, x_pred: np.ndarray, u_plan: np.ndarray, soft: np.ndarray | None
+) -> dict[str, object]:
+    """What a plan does with its wait rows w_{l+1} <= (W / 3600) u_l (empty without them).
+
+    Parameters
+    ----------
+    problem : Problem
+        The MPC's problem (its ``wait_h``).
+    x_pred : ndarray, shape (N+1, n)
+        The plan's prediction (occupancies %, queues veh).
+    u_plan : ndarray, shape (N, m)
+        Its rates (veh/h).
+    soft : ndarray of bool, shape (N, m), or None
+        Which rows the last QP had soft (no rate in its box met them), if known.
+
+    Returns
+    -------
+    dict
+        ``wait_on`` (per meter: its wait rows apply, see ``MPCConfig.wait_limits_where``),
+        ``wait_active`` (per meter with rows: at some stage the queue is within
+        :data:`WAIT_TOLERANCE_VEH` of, or over, what the limit allows), ``wait_violated`` (per
+        meter with rows: over it by more than that), ``wait_over_veh`` (their largest excess,
+        veh, >= 0) and ``wait_soft`` (per meter: some row soft in the last QP; all False when
+        unknown).
+    """
+    if problem.wait_h is None:
+        return {}
+    on = np.ones(problem.m, dtype=bool) if problem.wait_on is None else problem.wait_on.copy()
+    with np.errstate(invalid="ignore"):
+        excess = problem.wait_excess(np.asarray(x_pred, dtype=float)[1:], np.asarray(u_plan))
+    excess = np.where(on, excess, -np.inf)
+    finite = not bool(np.any(np.isnan(excess) | (excess == np.inf)))
+    soft_any = np.zeros(problem.m, dtype=bool) if soft is None else np.any(soft, axis=0)
+    return {
+        "wait_on": on.tolist(),
+        "wait_active": (excess >= -WAIT_TOLERANCE_VEH).any(axis=0).tolist(),
+        "wait_violated": (excess > WAIT_TOLERANCE_VEH).any(axis=0).tolist(),
+        "wait_over_veh": max(0.0, float(excess.max())) if finite else None,
+        "wait_soft": soft_any.tolist(),
+    }
 
 
 def make_mpc(model: DynamicsModel, config: MPCConfig, *, linear: bool) -> SQPMPC | LinearMPC:
@@ -184,6 +232,20 @@ class Planner:
             problem = self.mpc.problem
             problem.x_hi[self.n :] = np.where(bounded, storage, np.inf)
             self.mpc.update_state_bounds()
+        wait_on = self.mpc.problem.wait_on
+        if wait_on is not None and self.config.wait_limits_where == "reachable":
+            wait_on[:] = self._wait_reachable(queues, queue)
+
+    def _wait_reachable(self, queues: RampQueueModel, queue: np.ndarray) -> np.ndarray:
+        """Per meter, whether r_max brings its queue within the wait limit by the end of the
+        horizon (w_N <= (W / 3600) r_max, every rate at r_max, the demand held)."""
+        wait_h = self.mpc.problem.wait_h
+        assert wait_h is not None  # called only with wait limits
+        top = np.full(self.m, self.config.r_max)
+        w = np.asarray(queue, dtype=float)
+        for _ in range(self.config.horizon):
+            w = queues.queue_step(w, top)
+        return np.asarray(w <= wait_h * top)
 
     def observe(
         self,
@@ -259,6 +321,8 @@ class Planner:
             "objective": result.objective,
             "x_pred": np.asarray(result.x_pred, dtype=float).tolist(),
         }
+        solver.update(wait_record(self.mpc.problem, result.x_pred, result.u_plan,
+                                  self.mpc.wait_soft))  # fmt: skip
         if not result.ok:
             return PlanOutcome(None, solver)
         return PlanOutcome(np.asarray(result.rates, dtype=float).copy(), solver)

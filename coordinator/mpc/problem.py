@@ -57,6 +57,9 @@ class Costs:
     """J + rate regularisation + slack penalty: the minimised function."""
     max_violation: float
     """Largest state-bound violation (%)."""
+    max_wait_violation: float = 0.0
+    """Largest excess of a queue over what its wait limit allows, w_{l+1} − (W / 3600) u_l
+    (veh; 0 without wait limits or when every wait row holds)."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -105,6 +108,15 @@ class Problem:
         Merit weight per (veh/h)² of rate change: R + ε / s_u².
     blocks : ndarray of int, shape (N,)
         Block index of each stage's rates (``config.move_blocks``; 0..N-1 when unblocked).
+    wait_h : ndarray, shape (m,), or None
+        Each meter's wait limit W / 3600 (h): the wait rows w_{l+1} − wait_h · u_l <= 0 (None:
+        no wait rows).
+    wait_rho1, wait_rho2 : float
+        Linear and quadratic penalty per vehicle (and vehicle²) and stage of a wait row's
+        excess.
+    wait_on : ndarray of bool, shape (m,), or None
+        Which meters' wait rows apply (changed in place by the planner under
+        ``wait_limits_where = "reachable"``; the QP takes it in at every solve).
     """
 
     config: MPCConfig
@@ -130,6 +142,10 @@ class Problem:
     v_hi: float
     w_du: np.ndarray
     blocks: np.ndarray
+    wait_h: np.ndarray | None = None
+    wait_rho1: float = 0.0
+    wait_rho2: float = 0.0
+    wait_on: np.ndarray | None = None
 
     @classmethod
     def build(cls, config: MPCConfig, n: int, m: int) -> Problem:
@@ -181,6 +197,11 @@ class Problem:
         box_hi = np.concatenate([np.full(n_occ, 100.0), np.full(n_q, np.inf)])
         probe_hi = np.concatenate([x_hi_occ, np.where(np.isfinite(limits), limits, 100.0)])
         su = config.rate_scale
+        wait_h = (
+            None
+            if config.wait_limits_s is None
+            else _vector("wait_limits_s", config.wait_limits_s, m, "meters") / 3600.0
+        )
         blocks = (
             np.repeat(np.arange(len(config.move_blocks)), config.move_blocks)
             if config.move_blocks
@@ -210,6 +231,10 @@ class Problem:
             v_hi=config.r_max / su,
             w_du=r + config.du_regularisation / su**2,
             blocks=blocks,
+            wait_h=wait_h,
+            wait_rho1=config.wait_penalty if wait_h is not None else 0.0,
+            wait_rho2=1.0e-3 if wait_h is not None else 0.0,
+            wait_on=np.ones(m, dtype=bool) if wait_h is not None else None,
         )
 
     @classmethod
@@ -272,6 +297,38 @@ class Problem:
             out[rows] = u_plan[rows].mean(axis=0)
         return out
 
+    def wait_excess(self, x_states: np.ndarray, u_plan: np.ndarray) -> np.ndarray:
+        """Each wait row's w_{l+1} − (W / 3600) u_l (veh, shape (N, m); <= 0 where it holds),
+        whether or not the row applies (``wait_on``).
+
+        Parameters
+        ----------
+        x_states : ndarray, shape (N, n)
+            States x_1..x_N (occupancies %, queues veh).
+        u_plan : ndarray, shape (N, m)
+            Rates u_0..u_{N-1} (veh/h).
+
+        Raises
+        ------
+        ConfigError
+            The problem has no wait limits.
+        """
+        if self.wait_h is None:
+            raise ConfigError("this MPC problem has no wait limits (MPCConfig.wait_limits_s)")
+        return x_states[:, self.n_occ :] - self.wait_h * u_plan
+
+    def _wait_penalty(self, x_states: np.ndarray, u_plan: np.ndarray) -> tuple[float, float]:
+        """Penalty of the wait rows' excess and the largest excess (veh), (0, 0) without."""
+        if self.wait_h is None:
+            return 0.0, 0.0
+        over = np.maximum(0.0, self.wait_excess(x_states, u_plan))
+        if self.wait_on is not None and not self.wait_on.all():
+            over = over * self.wait_on
+        if not over.any():
+            return 0.0, 0.0
+        pen = self.wait_rho1 * float(over.sum()) + self.wait_rho2 * float(np.vdot(over, over))
+        return pen, float(over.max())
+
     def violation(self, x: np.ndarray) -> np.ndarray:
         """State-bound violation of states ``x`` (..., n), in each state's unit."""
         return np.maximum(0.0, np.maximum(x - self.x_hi, self.x_lo - x))
@@ -324,7 +381,9 @@ class Problem:
         move = float(np.vdot(self.r, du2.sum(axis=0)))
         reg = self.config.du_regularisation / self.config.rate_scale**2 * float(du2.sum())
         pen, worst = self._penalty(x)
-        return Costs(objective=track + move, merit=track + move + reg + pen, max_violation=worst)
+        wait_pen, wait_worst = self._wait_penalty(x, u_plan)
+        return Costs(objective=track + move, merit=track + move + reg + pen + wait_pen,
+                     max_violation=worst, max_wait_violation=wait_worst)  # fmt: skip
 
     def merit(self, x_states: np.ndarray, u_plan: np.ndarray, u_prev: np.ndarray) -> float:
         """The merit of a plan (``Costs.merit``, computed faster; ``inf`` if not finite).
@@ -342,7 +401,7 @@ class Problem:
         value += float(np.vdot(self.w_du, self._du2(u_plan, u_prev).sum(axis=0)))
         if not np.isfinite(value):
             return np.inf
-        return value + self._penalty(x_states)[0]
+        return value + self._penalty(x_states)[0] + self._wait_penalty(x_states, u_plan)[0]
 
     @staticmethod
     def _du2(u_plan: np.ndarray, u_prev: np.ndarray) -> np.ndarray:

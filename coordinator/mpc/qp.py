@@ -52,6 +52,10 @@ __all__ = ["CondensedQP", "LinearisedQP", "QPData", "QPSolution", "SparseQP", "m
            "qp_status"]  # fmt: skip
 
 _INF = np.inf
+#: A hard wait row holds with a margin of this many times OSQP's tolerance (internal queue
+#: units; 100 x 1e-6 x 50 veh = 0.005 veh in the rampnet preset), so that the solution's primal
+#: residual does not leave it violated (and priced at ``wait_penalty`` in the merit).
+_WAIT_MARGIN = 100.0
 _OK_STATUSES = frozenset(
     {
         osqp.SolverStatus.OSQP_SOLVED,
@@ -201,6 +205,10 @@ class LinearisedQP(abc.ABC):
         self.curvature_mask = curvature_mask
         self._K = np.zeros((n_h, d, d)) if curvature_mask is not None else None
         self._w_ref = np.zeros((n_h, d))
+        self._n_wait = 0
+        self._wait_row = 0
+        #: per stage and meter, whether the last solve's wait row was soft (None: no wait rows)
+        self.wait_soft: np.ndarray | None = None
         self.set_masks(mask_a, mask_b)
 
     # -- data -------------------------------------------------------------------------------
@@ -292,7 +300,8 @@ class LinearisedQP(abc.ABC):
         self._curv_dirty = True
 
     def bound_duals(self, y: np.ndarray | None = None) -> np.ndarray | None:
-        """Multipliers of the soft state bounds, lower + upper row, shape (N, n).
+        """Multipliers of the soft state bounds, lower + upper row, shape (N, n), per unit of
+        each state (% or veh); with wait rows, each queue's also has its wait row's.
 
         In OSQP's convention (Lagrangian f + y'Az): negative where a lower bound is active,
         positive at an upper one. ``y`` defaults to the last usable solution's duals (None if
@@ -302,8 +311,12 @@ class LinearisedQP(abc.ABC):
             if self._last is None:
                 return None
             y = self._last[1]
-        lo, hi, nx = self._lo_row, self._hi_row, self.problem.horizon * self.problem.n
-        duals = (y[lo : lo + nx] + y[hi : hi + nx]).reshape(self.problem.horizon, self.problem.n)
+        pr = self.problem
+        lo, hi, nx = self._lo_row, self._hi_row, pr.horizon * pr.n
+        duals = (y[lo : lo + nx] + y[hi : hi + nx]).reshape(pr.horizon, pr.n)
+        if self._n_wait:  # a wait row's multiplier acts on its queue w_{l+1} alike
+            r_w = self._wait_row
+            duals[:, pr.n_occ :] += y[r_w : r_w + self._n_wait].reshape(pr.horizon, pr.m)
         return duals if self._unit else duals / self.state_scale
 
     def curvature_value(self, x_states: np.ndarray, v: np.ndarray) -> float:
@@ -347,12 +360,17 @@ class LinearisedQP(abc.ABC):
 
     def propagate(self, v: np.ndarray) -> np.ndarray:
         """States x_1..x_N (%, veh) of the linear dynamics under scaled rates ``v`` (N, m)."""
+        x = self._propagate_internal(v)
+        return x if self._unit else x * self.state_scale
+
+    def _propagate_internal(self, v: np.ndarray) -> np.ndarray:
+        """:meth:`propagate` in the QP's state units (x / ``state_scale``)."""
         n_h = self.problem.horizon
         x = np.empty((n_h, self.problem.n))
         x[0] = self._Bs[0] @ v[0] + self._c[0]
         for stage in range(1, n_h):
             x[stage] = self._As[stage] @ x[stage - 1] + self._Bs[stage] @ v[stage] + self._c[stage]
-        return x if self._unit else x * self.state_scale
+        return x
 
     # -- OSQP -------------------------------------------------------------------------------
     @property
@@ -588,6 +606,9 @@ class SparseQP(LinearisedQP):
         n, m, n_h = pr.n, pr.m, pr.horizon
         nx, nv = n_h * n, n_h * m
         ox, ov, os_ = 0, nx, nx + nv  # column offsets of x, v, s
+        ot = 2 * nx + nv  # column offset of the wait rows' slacks t
+        n_w = nv if pr.wait_h is not None else 0
+        n_cols = 2 * nx + nv + n_w
         self._v_slice = slice(ov, ov + nv)
         self._var_segments = [(n_h, n), (n_h, m), (n_h, n)]
         self._con_segments = [(n_h, n), (n_h, n), (n_h, n), (n_h, m), (n_h, n)]
@@ -605,6 +626,20 @@ class SparseQP(LinearisedQP):
         n_rows = 4 * nx + nv + n_blk
         if n_blk:
             self._con_segments.append((1, n_blk))
+        r_w = n_rows  # wait rows x̃_{l+1,q} − (W su / 3600 σ) v_l − t_l <= 0, then 0 <= t_l
+        if n_w:
+            assert pr.wait_h is not None
+            sigma = self.state_scale[pr.n_occ :]
+            self._wait_coef = pr.wait_h * self.problem.config.rate_scale / sigma
+            iw = np.arange(n_w)
+            w_stage, meter = np.divmod(iw, m)
+            rows += [r_w + iw, r_w + iw, r_w + iw, r_w + n_w + iw]
+            cols += [ox + w_stage * n + pr.n_occ + meter, ov + iw, ot + iw, ot + iw]
+            vals += [np.ones(n_w), -self._wait_coef[meter], -np.ones(n_w), np.ones(n_w)]
+            self._var_segments.append((n_h, m))
+            self._con_segments += [(n_h, m), (n_h, m)]
+            n_rows += 2 * n_w
+        self._n_wait, self._wait_row, self._wait_col = n_w, r_w, ot
         n_const = sum(v.size for v in vals)
         # -A_l (l >= 1): row block of x_{l+1}, column block of x_l
         ai, aj = np.nonzero(self.mask_a)
@@ -618,7 +653,7 @@ class SparseQP(LinearisedQP):
         n_a = (n_h - 1) * ai.size
         vals.append(np.zeros(n_a + n_h * bi.size))
         pos = self._set_a_structure(np.concatenate(rows), np.concatenate(cols),
-                                    np.concatenate(vals), (n_rows, 2 * nx + nv))  # fmt: skip
+                                    np.concatenate(vals), (n_rows, n_cols))  # fmt: skip
         self._pos_a = pos[n_const : n_const + n_a]
         self._pos_b = pos[n_const + n_a :]
         # the objective's Hessian (upper triangle), plus the curvature blocks' pattern
@@ -626,6 +661,11 @@ class SparseQP(LinearisedQP):
         p_rows = [ix, ov + pr_rows, os_ + ix]
         p_cols = [ix, ov + pr_cols, os_ + ix]
         p_vals = [2.0 * pr.stage_q.ravel(), pr_vals, np.tile(2.0 * pr.rho2, n_h)]
+        w_sigma = np.tile(self.state_scale[pr.n_occ :], n_h) if n_w else np.zeros(0)
+        if n_w:  # the wait slacks' price per vehicle, t = σ t̃
+            p_rows.append(ot + np.arange(n_w))
+            p_cols.append(ot + np.arange(n_w))
+            p_vals.append(2.0 * pr.wait_rho2 * w_sigma**2)
         n_base = sum(v.size for v in p_vals)
         if self.curvature_mask is not None:
             st, ka, kb, _ = self._stage_gather()
@@ -639,19 +679,20 @@ class SparseQP(LinearisedQP):
             p_vals.append(np.zeros(st.size))
             self._k_gather = (st, ka, kb)
         pos = self._set_p_structure(np.concatenate(p_rows), np.concatenate(p_cols),
-                                    np.concatenate(p_vals), 2 * nx + nv)  # fmt: skip
+                                    np.concatenate(p_vals), n_cols)  # fmt: skip
         self._p_base = self._p_data.copy()
         self._pos_k = pos[n_base:]
         # constant parts of q and the bounds
-        self._q_const = np.concatenate([pr.stage_c.ravel(), np.zeros(nv), np.tile(pr.rho1, n_h)])
+        self._q_const = np.concatenate([pr.stage_c.ravel(), np.zeros(nv), np.tile(pr.rho1, n_h),
+                                        pr.wait_rho1 * w_sigma])  # fmt: skip
         self._q = self._q_const.copy()
         self._lo = np.concatenate(
             [np.zeros(nx), np.tile(pr.x_lo, n_h), np.full(nx, -_INF), np.full(nv, pr.v_lo),
-             np.zeros(nx), np.zeros(n_blk)]
+             np.zeros(nx), np.zeros(n_blk), np.full(n_w, -_INF), np.zeros(n_w)]
         )  # fmt: skip
         self._hi = np.concatenate(
             [np.zeros(nx), np.full(nx, _INF), np.tile(pr.x_hi, n_h), np.full(nv, pr.v_hi),
-             np.full(nx, _INF), np.zeros(n_blk)]
+             np.full(nx, _INF), np.zeros(n_blk), np.zeros(n_w), np.full(n_w, _INF)]
         )  # fmt: skip
         self._nx, self._ov, self._m, self._nv = nx, ov, m, nv
         self._q_vprev = -2.0 * pr.w_dv
@@ -677,6 +718,33 @@ class SparseQP(LinearisedQP):
         c = self._c.ravel()
         self._lo[: self._nx] = c
         self._hi[: self._nx] = c
+        if self._n_wait:
+            self._set_wait_rows()
+
+    def _set_wait_rows(self) -> None:
+        """Each wait row hard (its slack fixed at 0, the row held with a small margin) where the
+        linear dynamics meet it with every rate at the top of its box (then that plan satisfies
+        all hard rows at once: the QP stays feasible), soft (slack >= 0, priced) elsewhere."""
+        pr = self.problem
+        cfg = pr.config
+        nv = pr.horizon * pr.m
+        margin = _WAIT_MARGIN * max(cfg.osqp_eps_abs, cfg.osqp_eps_rel)
+        v_top = self._hi[self._rate_row : self._rate_row + nv].reshape(pr.horizon, pr.m)
+        with np.errstate(all="ignore"):
+            x_top = self._propagate_internal(v_top)
+            excess = x_top[:, pr.n_occ :] - self._wait_coef * v_top
+        hard = excess <= -2.0 * margin  # NaN: soft
+        on = np.ones(pr.m, dtype=bool) if pr.wait_on is None else pr.wait_on
+        row_hi = np.where(hard, -margin, 0.0)
+        row_hi[:, ~on] = _INF  # a meter without wait rows: the row open, its slack 0
+        slack_hi = np.where(hard | ~on, 0.0, _INF)
+        self.wait_soft = soft = ~hard & on
+        r_w, n_w, ot = self._wait_row, self._n_wait, self._wait_col
+        self._hi[r_w : r_w + n_w] = row_hi.ravel()
+        self._hi[r_w + n_w : r_w + 2 * n_w] = slack_hi.ravel()
+        # only a soft row's slack is priced: a fixed slack's price (wait_penalty · σ per unit,
+        # 5e4 by default) would only set OSQP's cost scaling (~6x the ADMM iterations)
+        self._q[ot : ot + n_w] *= soft.ravel()
 
     def _set_state_bounds(self, lo: np.ndarray, hi: np.ndarray) -> None:
         nx = self._nx
@@ -684,10 +752,15 @@ class SparseQP(LinearisedQP):
         self._hi[2 * nx : 3 * nx] = hi
 
     def primal(self, x_states: np.ndarray, v: np.ndarray) -> np.ndarray:
-        """Primal vector [x_1..x_N, v, s] with slacks at the states' violation (states in
-        their own units)."""
+        """Primal vector [x_1..x_N, v, s(, t)] with slacks at the states' violation (and the
+        wait rows' excess), states in their own units."""
         xs = x_states / self.state_scale
-        return np.concatenate([xs.ravel(), v.ravel(), self._pr.violation(xs).ravel()])
+        parts = [xs.ravel(), v.ravel(), self._pr.violation(xs).ravel()]
+        if self._n_wait:
+            pr = self.problem
+            excess = pr.wait_excess(x_states, v * pr.config.rate_scale)
+            parts.append((np.maximum(0.0, excess) / self.state_scale[pr.n_occ :]).ravel())
+        return np.concatenate(parts)
 
 
 class CondensedQP(LinearisedQP):
@@ -704,6 +777,8 @@ class CondensedQP(LinearisedQP):
 
     def _build(self) -> None:
         pr = self._pr
+        if pr.wait_h is not None:
+            raise ConfigError("the condensed QP has no wait rows: use formulation = 'sparse'")
         n, m, n_h = pr.n, pr.m, pr.horizon
         nx, nv = n_h * n, n_h * m
         ov, os_ = 0, nv

@@ -122,6 +122,8 @@ class IpoptMPC:
         v = ca.SX.sym("v", m, n_h)
         x = ca.SX.sym("x", n, n_h)
         s = ca.SX.sym("s", n, n_h)
+        n_t = m if pr.wait_h is not None else 0
+        t = ca.SX.sym("t", n_t, n_h)  # the wait rows' slacks (veh)
         par = ca.SX.sym("p", n + m)
         x0, v_prev = par[:n], par[n:]
         f: ca.SX | float = pr.residual_const if (pr.config.economic or pr.config.ramp_queues) else 0
@@ -142,18 +144,24 @@ class IpoptMPC:
             if pr.config.economic or pr.config.ramp_queues:
                 f += ca.dot(lin[:, stage], x[:, stage])
             f += ca.dot(rho1, s[:, stage]) + ca.dot(rho2 * s[:, stage], s[:, stage])
+            if pr.wait_h is not None:  # w_{l+1} − (W / 3600) u_l <= t_l, t_l >= 0, priced
+                g.append(x[pr.n_occ :, stage] - ca.DM(pr.wait_h) * v[:, stage] * su - t[:, stage])
+                f += pr.wait_rho1 * ca.sum1(t[:, stage])
+                f += pr.wait_rho2 * ca.dot(t[:, stage], t[:, stage])
             state, v_last = x[:, stage], v[:, stage]
-        w = ca.vertcat(ca.vec(v), ca.vec(x), ca.vec(s))
+        w = ca.vertcat(ca.vec(v), ca.vec(x), ca.vec(s), ca.vec(t))
         self._solver = ca.nlpsol("mpc_ref", plugin, {"x": w, "f": f, "g": ca.vertcat(*g),
                                                      "p": par}, opts)  # fmt: skip
         inf = np.inf
-        nv, nx = n_h * m, n_h * n
-        self._lbw = np.concatenate([np.full(nv, pr.v_lo), np.full(nx, -inf), np.zeros(nx)])
-        self._ubw = np.concatenate([np.full(nv, pr.v_hi), np.full(nx, inf), np.full(nx, inf)])
+        nv, nx, nt = n_h * m, n_h * n, n_h * n_t
+        self._lbw = np.concatenate([np.full(nv, pr.v_lo), np.full(nx, -inf), np.zeros(nx),
+                                    np.zeros(nt)])  # fmt: skip
+        self._ubw = np.concatenate([np.full(nv, pr.v_hi), np.full(nx, inf), np.full(nx, inf),
+                                    np.full(nt, inf)])  # fmt: skip
         lbg, ubg = [], []
         for _ in range(n_h):
-            lbg += [np.zeros(n), pr.x_lo, np.full(n, -inf)]
-            ubg += [np.zeros(n), np.full(n, inf), pr.x_hi]
+            lbg += [np.zeros(n), pr.x_lo, np.full(n, -inf), np.full(n_t, -inf)]
+            ubg += [np.zeros(n), np.full(n, inf), pr.x_hi, np.zeros(n_t)]
         self._lbg, self._ubg = np.concatenate(lbg), np.concatenate(ubg)
         self._prev: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
         self._last_rates: np.ndarray | None = None
@@ -241,7 +249,10 @@ class IpoptMPC:
             if not np.all(np.isfinite(xr)):
                 xr = np.tile(x0, (n_h + 1, 1))
             v0, xg, sg = u_held / su, xr[1:], pr.violation(xr[1:])
-        w0 = np.concatenate([v0.ravel(), xg.ravel(), sg.ravel()])
+        parts = [v0.ravel(), xg.ravel(), sg.ravel()]
+        if pr.wait_h is not None:  # column-major like ca.vec: stage by stage
+            parts.append(np.maximum(0.0, pr.wait_excess(xg, v0 * su)).ravel())
+        w0 = np.concatenate(parts)
         sol = self._solver(x0=w0, lbx=self._lbw, ubx=self._ubw, lbg=self._lbg, ubg=self._ubg,
                            p=np.concatenate([x0, u_prev / su]))  # fmt: skip
         try:
@@ -251,7 +262,7 @@ class IpoptMPC:
         w = np.asarray(sol["x"], dtype=float).ravel()
         nv, nx = n_h * m, n_h * n
         v = w[:nv].reshape(n_h, m)
-        xs, ss = w[nv : nv + nx].reshape(n_h, n), w[nv + nx :].reshape(n_h, n)
+        xs, ss = w[nv : nv + nx].reshape(n_h, n), w[nv + nx : nv + 2 * nx].reshape(n_h, n)
         rs = stats.get("return_status", "unknown")
         if rs in _IPOPT_OK or (rs != "unknown" and bool(stats.get("success"))):
             status = MPCStatus.OPTIMAL

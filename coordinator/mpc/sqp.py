@@ -475,6 +475,13 @@ class SQPMPC:
         self._qp.update_state_bounds()
 
     @property
+    def wait_soft(self) -> np.ndarray | None:
+        """Per stage and meter (N, m), whether the last QP's wait row was soft (no rate in its
+        box met it); None without wait limits or before a QP."""
+        soft = self._qp.wait_soft
+        return None if soft is None else soft.copy()
+
+    @property
     def last_qp_rates(self) -> np.ndarray | None:
         """Rates (veh/h, shape (N, m)) of the last QP solution the returned plan took a step
         from, as OSQP returned them: not clipped into [r_min, r_max], so checking them checks the

@@ -11,7 +11,13 @@ from rampnet.common.errors import ConfigError, MeasurementError
 from rampnet.coordinator.mpc import SQPMPC, LinearMPC, MPCConfig
 from rampnet.coordinator.mpc.augment import OffsetFreeModel, RampQueueModel
 from rampnet.coordinator.mpc.config import study
-from rampnet.coordinator.mpc.planning import DEMAND_FILTER, Planner, RampReadings
+from rampnet.coordinator.mpc.planning import (
+    DEMAND_FILTER,
+    WAIT_TOLERANCE_VEH,
+    Planner,
+    RampReadings,
+    wait_record,
+)
 from rampnet.coordinator.mpc.problem import Problem
 from rampnet.coordinator.mpc.synthetic import AffineModel, corridor_model
 
@@ -318,3 +324,130 @@ class TestServedStart:
         out = planner.plan(np.array([40.0, 40.0]), np.array([1800.0, 1800.0]), readings)
         assert out.rates_veh_h is not None
         assert np.all(out.rates_veh_h < 900.0), out.rates_veh_h  # held below the demand
+
+
+class TestWaitLimits:
+    """w_{l+1} <= (W / 3600) u_l per stage and meter: hard where the rates can meet it, soft and
+    reported where they cannot."""
+
+    Z0 = np.array([30.0, 30.0, 10.0, 5.0])  # both stations far above target: tracking meters hard
+    U_PREV = np.array([600.0, 600.0])
+
+    @staticmethod
+    def _mpc(cls, cap: bool, wait, demand=(900.0, 700.0)):
+        model = RampQueueModel(two_station_affine(), T, cap=cap)
+        model.set_demand(list(demand))
+        cfg = MPCConfig(ramp_queues=True, interval_s=T, target=(15.0, 15.0), queue_cap=cap,
+                        wait_limits_s=wait)  # fmt: skip
+        return cls(model, cfg)
+
+    @pytest.mark.parametrize(("cls", "cap"), [(SQPMPC, True), (SQPMPC, False), (LinearMPC, False)])
+    def test_the_plan_keeps_every_queue_servable_within_its_wait_limit(self, cls, cap) -> None:
+        limits = np.array([120.0, 240.0])
+        free = self._mpc(cls, cap, None).solve(self.Z0, self.U_PREV)
+        tied_mpc = self._mpc(cls, cap, tuple(limits))
+        tied = tied_mpc.solve(self.Z0, self.U_PREV)
+        assert free.ok and tied.ok
+
+        def excess(res):
+            return res.x_pred[1:, 2:] - limits / 3600.0 * res.u_plan
+
+        # tracking alone holds both meters at r_min and lets the queues grow past their limits
+        assert free.rates == pytest.approx([200.0, 200.0], abs=1.0)
+        assert excess(free).max() > 20.0
+        assert excess(tied).max() <= 0.05  # (OSQP's tolerance)
+        assert tied.rates[0] > 500.0  # 10 veh + 30 arriving in 120 s need ~600 veh/h
+        assert not tied_mpc.wait_soft.any()  # r_max meets every row: all hard
+        assert tied.objective > free.objective  # the limit costs tracking
+        costs = tied_mpc.problem.costs(tied.x_pred, tied.u_plan, self.U_PREV)
+        assert costs.max_wait_violation <= 0.05
+
+    @pytest.mark.parametrize(("cls", "cap"), [(SQPMPC, True), (LinearMPC, False)])
+    def test_a_queue_no_rate_clears_in_time_stays_solvable_with_its_slack_reported(
+        self, cls, cap
+    ) -> None:
+        # ramp 1 holds 500 veh: within 120 s only 60 can pass even at r_max
+        mpc = self._mpc(cls, cap, (120.0, 120.0))
+        z0 = np.array([30.0, 30.0, 500.0, 5.0])
+        res = mpc.solve(z0, self.U_PREV)
+        assert res.ok
+        assert res.u_plan[:, 0] == pytest.approx(1800.0, abs=0.5)  # the best it can do
+        assert mpc.wait_soft[:, 0].all() and not mpc.wait_soft[:, 1].any()
+        record = wait_record(mpc.problem, res.x_pred, res.u_plan, mpc.wait_soft)
+        assert record["wait_soft"] == [True, False]
+        assert record["wait_violated"] == [True, False]
+        assert record["wait_active"][0] and record["wait_active"][1]  # ramp 2 at its limit
+        over = res.x_pred[1:, 2] - 120.0 / 3600.0 * res.u_plan[:, 0]
+        assert record["wait_over_veh"] == pytest.approx(over.max(), abs=1e-6)
+        assert over.max() > 300.0
+        assert res.merit > res.objective + mpc.problem.wait_rho1 * over.sum() - 1.0
+
+    def test_the_planner_reports_the_wait_rows_each_step(self) -> None:
+        cfg = MPCConfig(ramp_queues=True, interval_s=T, target=(15.0, 15.0),
+                        wait_limits_s=(120.0, 240.0))  # fmt: skip
+        planner = Planner(two_station_affine(), cfg, linear=False)
+        readings = RampReadings(np.array([10.0, 5.0]), np.array([900.0, 700.0]))
+        out = planner.plan(self.Z0[:2], self.U_PREV, readings)
+        assert out.ok
+        assert out.solver["wait_soft"] == [False, False]
+        assert out.solver["wait_violated"] == [False, False]
+        assert out.solver["wait_active"] == [True, True]
+        assert 0.0 <= out.solver["wait_over_veh"] <= WAIT_TOLERANCE_VEH
+        plain = Planner(two_station_affine(), dataclasses.replace(cfg, wait_limits_s=None),
+                        linear=False)  # fmt: skip
+        out = plain.plan(self.Z0[:2], self.U_PREV, readings)
+        assert "wait_active" not in out.solver
+
+    def test_reachable_wait_rows_drop_a_queue_the_horizon_cannot_clear(self) -> None:
+        # ramp 1: 500 veh; even at r_max over N = 4 steps (1800 - 900 veh/h demand: 30 fewer per
+        # step) 380 remain, against 1800 · 120 / 3600 = 60 servable in 120 s. Ramp 2: 5 veh.
+        cfg = MPCConfig(ramp_queues=True, interval_s=T, target=(15.0, 15.0),
+                        wait_limits_s=(120.0, 120.0))  # fmt: skip
+        readings = RampReadings(np.array([500.0, 5.0]), np.array([900.0, 700.0]))
+        reachable = Planner(two_station_affine(), cfg, linear=False)
+        out = reachable.plan(self.Z0[:2], self.U_PREV, readings)
+        assert out.ok and out.solver["wait_on"] == [False, True]
+        assert out.solver["wait_soft"] == [False, False]
+        assert out.solver["wait_violated"] == [False, False]  # ramp 1's rows do not apply
+        assert out.rates_veh_h[0] < 1000.0  # tracking meters ramp 1 as without a limit
+        always_cfg = dataclasses.replace(cfg, wait_limits_where="always")
+        always = Planner(two_station_affine(), always_cfg, linear=False)
+        out = always.plan(self.Z0[:2], self.U_PREV, readings)
+        assert out.ok and out.solver["wait_on"] == [True, True]
+        assert out.solver["wait_soft"] == [True, False]
+        assert out.solver["wait_violated"] == [True, False]
+        assert out.rates_veh_h[0] == pytest.approx(1800.0, abs=0.5)
+        # within reach by the horizon's end (ramp 1: 100 veh): on, soft at first, r_max
+        near = RampReadings(np.array([100.0, 5.0]), np.array([900.0, 700.0]))
+        out = Planner(two_station_affine(), cfg, linear=False).plan(self.Z0[:2], self.U_PREV,
+                                                                     near)  # fmt: skip
+        assert out.solver["wait_on"] == [True, True] and out.solver["wait_soft"][0]
+        assert out.rates_veh_h[0] == pytest.approx(1800.0, abs=0.5)
+
+    def test_the_ipopt_reference_agrees_with_the_wait_rows(self) -> None:
+        pytest.importorskip("casadi", reason="CasADi (test extra) is not installed")
+        from rampnet.coordinator.mpc.reference import IpoptMPC
+
+        for z0 in (self.Z0, np.array([30.0, 30.0, 500.0, 5.0])):
+            sqp = self._mpc(SQPMPC, True, (120.0, 240.0))
+            model = sqp.model
+            ipopt = IpoptMPC.from_model(model, sqp.config)
+            a = sqp.solve(z0, self.U_PREV, warm=False)
+            b = ipopt.solve(z0, self.U_PREV, warm=False)
+            assert a.ok and b.ok
+            assert a.merit == pytest.approx(b.merit, rel=1e-3)
+            assert a.rates == pytest.approx(b.rates, abs=5.0)
+
+    @pytest.mark.parametrize(
+        ("changes", "match"),
+        [
+            ({"wait_limits_s": 120.0}, "ramp_queues"),
+            ({"wait_limits_s": (120.0, 0.0), "ramp_queues": True}, "wait_limits_s"),
+            ({"wait_limits_s": 120.0, "ramp_queues": True, "formulation": "condensed"},
+             "sparse"),
+            ({"wait_penalty": 0.0}, "wait_penalty"),
+        ],
+    )  # fmt: skip
+    def test_bad_wait_settings_are_clear_errors(self, changes, match) -> None:
+        with pytest.raises(ConfigError, match=match):
+            MPCConfig(**changes)
