@@ -148,6 +148,7 @@ def mpc_config(
         base.update(
             queue_limits=tuple(float(v) for v in limits),
             vehicles_per_pct=tuple(geometry.vehicles_per_pct),
+            wait_limits_s=tuple(float(w) for w in scenario.wait_limits_s),
         )
         fits = _model_targets(path, saved)
         if fits is not None and np.all(fits[2] > 0):

@@ -38,7 +38,9 @@ def test_rampnet_adds_ramp_queues_bounded_by_storage(glendale) -> None:
     assert changed == {"preset", "ramp_queues", "queue_limits", "queue_penalty",
                        "queue_limits_where", "vehicles_per_pct", "fd_critical_pct",
                        "fd_capacity_veh_h", "osqp_eps_abs", "osqp_eps_rel",
-                       "osqp_polish"}  # fmt: skip
+                       "osqp_polish", "wait_limits_s"}  # fmt: skip
+    # every meter's wait limit (glendale: the default 240 s at a local ramp)
+    assert config.wait_limits_s == scenario.wait_limits_s == (240.0,) * 6
     assert config.ramp_queues and config.queue_limits_where == "reachable"
     # the QPs with the queues scaled (MPCConfig.queue_scale), to 1e-6 and polished
     assert config.queue_scale == base.queue_scale == 50.0
