@@ -10,15 +10,19 @@ rotated from state to state (interleaved, so load changes hit all variants alike
 (overrides of the ``rampnet`` preset):
 
 ``vehicles``
-    The preset before item 4: queues in vehicles inside the QP, OSQP to 1e-5, no polishing. It
-    replays the recorded runs exactly (checked: the largest difference from the recorded
-    predictions is printed and kept).
+    The preset before item 4: queues in vehicles inside the QP, OSQP to 1e-5, no polishing, no
+    wait rows. It replays the recorded runs exactly (checked: the largest difference from the
+    recorded predictions is printed and kept).
 ``scaled``
     Queues in units of 50 veh inside the QP (``queue_scale``), OSQP as before.
-``rampnet``
-    The preset now: scaled queues, OSQP to 1e-6 and polished.
+``conditioned``
+    Item 4's settings: scaled queues, OSQP to 1e-6 and polished (no wait rows).
 ``reference``, ``reference-scaled``
     OSQP to 1e-8 (converged QPs), in vehicles and scaled: what the plans converge to.
+``rampnet``, ``reference-wait``
+    The preset as it is now: item 4's settings plus the wait rows of issue 25 (a different
+    problem: compared with ``vehicles`` for how the plans change, and with ``reference-wait``,
+    the same problem to OSQP 1e-8).
 ``study``
     The `study` preset, for its time only (a different problem: no plan comparison).
 
@@ -54,18 +58,20 @@ FOLDERS = {
     "study": ROOT / "benchmarks/results/learn_glendale_study_warm",
 }
 MODEL = ROOT / "networks/models/glendale_sindyc.json"
-_BEFORE = {"osqp_eps_abs": 1e-5, "osqp_eps_rel": 1e-5, "osqp_polish": False}
+_NO_WAIT = {"wait_limits_s": None}  # the problem of item 4: no wait rows (issue 25)
+_BEFORE = {"osqp_eps_abs": 1e-5, "osqp_eps_rel": 1e-5, "osqp_polish": False, **_NO_WAIT}
 _TIGHT = {"osqp_eps_abs": 1e-8, "osqp_eps_rel": 1e-8, "osqp_polish": False}
-#: variant -> (preset, overrides)
-VARIANTS: dict[str, tuple[str, dict[str, object] | None]] = {
-    "vehicles": ("rampnet", {"queue_scale": 1.0, **_BEFORE}),
-    "scaled": ("rampnet", {"queue_scale": 50.0, **_BEFORE}),
-    "rampnet": ("rampnet", None),
-    "reference": ("rampnet", {"queue_scale": 1.0, **_TIGHT}),
-    "reference-scaled": ("rampnet", {"queue_scale": 50.0, **_TIGHT}),
-    "study": ("study", None),
+#: variant -> (preset, overrides, the variant solving the same problem to OSQP 1e-8)
+VARIANTS: dict[str, tuple[str, dict[str, object] | None, str | None]] = {
+    "vehicles": ("rampnet", {"queue_scale": 1.0, **_BEFORE}, "reference"),
+    "scaled": ("rampnet", {"queue_scale": 50.0, **_BEFORE}, "reference"),
+    "conditioned": ("rampnet", _NO_WAIT, "reference"),
+    "reference": ("rampnet", {"queue_scale": 1.0, **_TIGHT, **_NO_WAIT}, "reference"),
+    "reference-scaled": ("rampnet", {"queue_scale": 50.0, **_TIGHT, **_NO_WAIT}, "reference"),
+    "rampnet": ("rampnet", None, "reference-wait"),
+    "reference-wait": ("rampnet", {"queue_scale": 50.0, **_TIGHT}, "reference-wait"),
+    "study": ("study", None, None),
 }
-COMPARED = ("vehicles", "reference")
 #: plans agree when the first rates are within this (veh/h) and J within this (relative)
 RATE_TOL_VEH_H, OBJ_TOL_REL = 1.0, 1e-4
 
@@ -104,7 +110,7 @@ def replay(folders: dict[str, Path], runs: int | None) -> tuple[pd.DataFrame, fl
         scenario = load_scenario(json.loads((folder / "runs.json").read_text())["scenario"])
         configs = {
             v: mpc_config(preset, scenario, MODEL, overrides=ov)
-            for v, (preset, ov) in VARIANTS.items()
+            for v, (preset, ov, _) in VARIANTS.items()
         }
         files = sorted((folder / "runs").glob("sindyc-mpc*.json"))[:runs]
         for path in files:
@@ -137,16 +143,17 @@ def replay(folders: dict[str, Path], runs: int | None) -> tuple[pd.DataFrame, fl
                         "status": out.solver["status"],
                         "objective": out.solver["objective"],
                     }  # fmt: skip
-                    for other in COMPARED:
-                        ref = outcomes[other]
+                    reference = VARIANTS[v][2]
+                    for column, other in (("vehicles", "vehicles"), ("reference", reference or "")):
                         du = dobj = np.nan
-                        if v != "study" and out.ok and ref.ok:
+                        ref = outcomes[other] if reference is not None else None
+                        if ref is not None and out.ok and ref.ok:
                             du = float(np.abs(out.rates_veh_h - ref.rates_veh_h).max())
                             j = float(out.solver["objective"])
                             j_ref = float(ref.solver["objective"])
                             dobj = (j - j_ref) / abs(j_ref)
-                        row[f"du_vs_{other}"] = du
-                        row[f"dobj_vs_{other}"] = dobj
+                        row[f"du_vs_{column}"] = du
+                        row[f"dobj_vs_{column}"] = dobj
                     rows.append(row)
     return pd.DataFrame(rows), replay_err
 
@@ -165,6 +172,8 @@ def table(df: pd.DataFrame, meta: dict[str, object]) -> str:
         "",
         "Time: the MPC's wall time per plan (ms); `× vehicles`: median against the `vehicles` "
         "variant's on the same states. QP it.: OSQP iterations per plan (all QPs, median). "
+        "`vs reference`: against the same problem solved to OSQP 1e-8 (`reference`; for "
+        "`rampnet`, with its wait rows, `reference-wait`). "
         f"Agreement of the applied (first) rates and of J: share of states with |Δu| > "
         f"{RATE_TOL_VEH_H:g} veh/h, largest |Δu| (veh/h), largest |ΔJ| / J.",
         "",
@@ -187,7 +196,7 @@ def table(df: pd.DataFrame, meta: dict[str, object]) -> str:
                      f"{t.quantile(0.9):.2f}", f"{t.quantile(0.99):.1f}",
                      f"{t.median() / base:.2f}", f"{g['qp_iterations'].median():.0f}",
                      f"{g['sqp_iterations'].mean():.2f}"]  # fmt: skip
-            for other in COMPARED:
+            for other in ("vehicles", "reference"):
                 du, dj = g[f"du_vs_{other}"], g[f"dobj_vs_{other}"].abs()
                 if du.isna().all():
                     cells.append("—")
