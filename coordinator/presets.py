@@ -14,7 +14,10 @@
     the options BENCHMARKS.md ("Coordination that pays") lists: with the bounds where reachable, as
     TTS-efficient as ``study`` there (−3.4 % against ALINEA), where the first rule, bounds wherever
     d < r_max (``"servable"``), cost 0.9 points; offset-free prediction and the economic TTS
-    objective lost.
+    objective lost. Since then (issues 24 and 25, not re-evaluated on those seeds): its QPs to
+    OSQP 1e-6, polished, with the queues scaled inside the QP (``queue_scale``), and each meter's
+    wait limit (the scenario's ``wait_limits_s``) as wait rows where reachable
+    (``wait_limits_s``, ``wait_limits_where``).
 
 Both the in-process runner and the coordinator process build their MPC here, so a preset means
 the same thing in ``rampnet compare`` and ``rampnet launch``.
