@@ -54,7 +54,8 @@ class Costs:
     objective: float
     """The study's J (tracking + R-weighted rate changes)."""
     merit: float
-    """J + rate regularisation + slack penalty: the minimised function."""
+    """J + rate regularisation + slack penalty (+ the wait rows' penalty): the minimised
+    function."""
     max_violation: float
     """Largest state-bound violation (%)."""
     max_wait_violation: float = 0.0

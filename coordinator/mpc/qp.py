@@ -26,6 +26,19 @@ Move blocking (``MPCConfig.move_blocks``) adds rows v_l − v_{l−1} = 0 for th
 are tied to the previous stage's (after every other row). Every state has its own soft bounds,
 penalties and linear cost (:class:`~rampnet.coordinator.mpc.problem.Problem`).
 
+State units: inside the QP the states are x̃ = x / ``state_scale`` (``Problem.state_scale``: 1 for
+occupancies, ``MPCConfig.queue_scale`` veh for ramp queues), the weights, bounds and penalties
+rescaled with them (``Problem.scaled``), the dynamics Ã = D⁻¹AD, B̃ = D⁻¹B, c̃ = D⁻¹c. Every call
+takes and returns states in their own units (%, veh) and multipliers per unit of them; ``z``, ``y``
+and the :class:`QPData` snapshot are in the internal ones.
+
+Wait rows (sparse layout, ``MPCConfig.wait_limits_s``): after the blocking rows, per stage and
+meter x̃_{l+1,q} − (W s_u / 3600 σ) v_l − t̃_l <= 0 and 0 <= t̃_l, t = σ t̃ the excess in veh priced
+at ``wait_penalty`` (+ 1e-3 per veh²) and appended to the variables. At every solve each row is
+hard (slack fixed at 0, the row held with a margin of 100 x OSQP's tolerance) where the linear
+dynamics meet it with every rate at the top of its box, soft elsewhere, open at a meter whose
+rows are off (``Problem.wait_on``); only soft slacks are priced.
+
 The sparsity structure (and the OSQP setup, i.e. the symbolic factorisation) is built once per
 mask pair; ``set_masks`` rebuilds it when a Jacobian grows a new nonzero.
 

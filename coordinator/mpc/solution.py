@@ -18,8 +18,8 @@ duality gap
 
 and, as OSQP's termination test, their tolerances ``eps_abs + eps_rel · scale`` with the scales
 max(‖Az‖, ‖Π(Az)‖), max(‖Pz‖, ‖A'y‖, ‖q‖) and max(|z'Pz|, |q'z|, |σ(y)|). The residuals are in
-the QP's internal units (rows of % and of scaled rates v = u / ``rate_scale``, see
-:class:`~rampnet.coordinator.mpc.config.MPCConfig`).
+the QP's internal units (rows of % and of scaled rates v = u / ``rate_scale``, ramp queues in
+units of ``queue_scale`` veh, see :class:`~rampnet.coordinator.mpc.config.MPCConfig`).
 
 :class:`SolverError` is what :meth:`QPSolution.check` (and
 :meth:`~rampnet.coordinator.mpc.config.MPCResult.check`) raise for a solve that is not optimal.
