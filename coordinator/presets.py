@@ -14,7 +14,10 @@
     the options BENCHMARKS.md ("Coordination that pays") lists: with the bounds where reachable, as
     TTS-efficient as ``study`` there (−3.4 % against ALINEA), where the first rule, bounds wherever
     d < r_max (``"servable"``), cost 0.9 points; offset-free prediction and the economic TTS
-    objective lost.
+    objective lost. Since then (issues 24 and 25, not re-evaluated on those seeds): its QPs to
+    OSQP 1e-6, polished, with the queues scaled inside the QP (``queue_scale``), and each meter's
+    wait limit (the scenario's ``wait_limits_s``) as wait rows where reachable
+    (``wait_limits_s``, ``wait_limits_where``).
 
 Both the in-process runner and the coordinator process build their MPC here, so a preset means
 the same thing in ``rampnet compare`` and ``rampnet launch``.
@@ -52,6 +55,13 @@ RAMPNET: Mapping[str, Any] = {
     "ramp_queues": True,
     "queue_penalty": 5.0,
     "queue_limits_where": "reachable",
+    # with the queues scaled inside the QP (MPCConfig.queue_scale), OSQP to 1e-6 and polished:
+    # the plans of the converged QPs (within 2 veh/h of OSQP at 1e-8 on every recorded glendale
+    # state) in 0.6x the time of the QP in vehicles at 1e-5 (BENCHMARKS.md, "Solve time:
+    # conditioning the QP")
+    "osqp_eps_abs": 1.0e-6,
+    "osqp_eps_rel": 1.0e-6,
+    "osqp_polish": True,
 }
 
 
@@ -141,6 +151,7 @@ def mpc_config(
         base.update(
             queue_limits=tuple(float(v) for v in limits),
             vehicles_per_pct=tuple(geometry.vehicles_per_pct),
+            wait_limits_s=tuple(float(w) for w in scenario.wait_limits_s),
         )
         fits = _model_targets(path, saved)
         if fits is not None and np.all(fits[2] > 0):

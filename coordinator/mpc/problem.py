@@ -6,6 +6,7 @@ exactly the same function.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 from typing import Protocol
 
@@ -53,9 +54,13 @@ class Costs:
     objective: float
     """The study's J (tracking + R-weighted rate changes)."""
     merit: float
-    """J + rate regularisation + slack penalty: the minimised function."""
+    """J + rate regularisation + slack penalty (+ the wait rows' penalty): the minimised
+    function."""
     max_violation: float
     """Largest state-bound violation (%)."""
+    max_wait_violation: float = 0.0
+    """Largest excess of a queue over what its wait limit allows, w_{l+1} − (W / 3600) u_l
+    (veh; 0 without wait limits or when every wait row holds)."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -104,6 +109,15 @@ class Problem:
         Merit weight per (veh/h)² of rate change: R + ε / s_u².
     blocks : ndarray of int, shape (N,)
         Block index of each stage's rates (``config.move_blocks``; 0..N-1 when unblocked).
+    wait_h : ndarray, shape (m,), or None
+        Each meter's wait limit W / 3600 (h): the wait rows w_{l+1} − wait_h · u_l <= 0 (None:
+        no wait rows).
+    wait_rho1, wait_rho2 : float
+        Linear and quadratic penalty per vehicle (and vehicle²) and stage of a wait row's
+        excess.
+    wait_on : ndarray of bool, shape (m,), or None
+        Which meters' wait rows apply (changed in place by the planner under
+        ``wait_limits_where = "reachable"``; the QP takes it in at every solve).
     """
 
     config: MPCConfig
@@ -129,6 +143,10 @@ class Problem:
     v_hi: float
     w_du: np.ndarray
     blocks: np.ndarray
+    wait_h: np.ndarray | None = None
+    wait_rho1: float = 0.0
+    wait_rho2: float = 0.0
+    wait_on: np.ndarray | None = None
 
     @classmethod
     def build(cls, config: MPCConfig, n: int, m: int) -> Problem:
@@ -180,6 +198,11 @@ class Problem:
         box_hi = np.concatenate([np.full(n_occ, 100.0), np.full(n_q, np.inf)])
         probe_hi = np.concatenate([x_hi_occ, np.where(np.isfinite(limits), limits, 100.0)])
         su = config.rate_scale
+        wait_h = (
+            None
+            if config.wait_limits_s is None
+            else _vector("wait_limits_s", config.wait_limits_s, m, "meters") / 3600.0
+        )
         blocks = (
             np.repeat(np.arange(len(config.move_blocks)), config.move_blocks)
             if config.move_blocks
@@ -209,12 +232,56 @@ class Problem:
             v_hi=config.r_max / su,
             w_du=r + config.du_regularisation / su**2,
             blocks=blocks,
+            wait_h=wait_h,
+            wait_rho1=config.wait_penalty if wait_h is not None else 0.0,
+            wait_rho2=1.0e-3 if wait_h is not None else 0.0,
+            wait_on=np.ones(m, dtype=bool) if wait_h is not None else None,
         )
 
     @classmethod
     def for_model(cls, config: MPCConfig, model: DynamicsModel) -> Problem:
         """Resolve ``config`` for ``model``'s state and meter counts."""
         return cls.build(config, len(model.station_ids), len(model.meter_ids))
+
+    @property
+    def state_scale(self) -> np.ndarray:
+        """Each state's unit inside the QP, in its own unit, shape (n,): 1 for the occupancies
+        (%), ``config.queue_scale`` for the ramp queues (veh per internal unit)."""
+        scale = np.ones(self.n)
+        scale[self.n_occ :] = self.config.queue_scale
+        return scale
+
+    def scaled(self, scale: np.ndarray) -> Problem:
+        """The same problem in the states x̃ = x / ``scale`` (per state, shape (n,), > 0).
+
+        Weights, bounds and penalties change with the unit so that every cost is the same
+        function: stage_q · scale², stage_c · scale, rho1 · scale, rho2 · scale² (the slack s̃ =
+        s / scale), bounds, target and boxes / scale. An all-ones ``scale`` returns ``self``.
+
+        Raises
+        ------
+        ConfigError
+            ``scale`` is not n finite values > 0.
+        """
+        d = np.asarray(scale, dtype=float)
+        if d.shape != (self.n,) or not np.all(np.isfinite(d)) or np.any(d <= 0):
+            raise ConfigError(f"a state scale must be {self.n} finite values > 0, got {d!r}")
+        if np.all(d == 1.0):
+            return self
+        return dataclasses.replace(
+            self,
+            stage_q=self.stage_q * d**2,
+            stage_c=self.stage_c * d,
+            target=self.target / d,
+            x_lo=self.x_lo / d,
+            x_hi=self.x_hi / d,
+            rho1=self.rho1 * d,
+            rho2=self.rho2 * d**2,
+            box_lo=self.box_lo / d,
+            box_hi=self.box_hi / d,
+            probe_lo=self.probe_lo / d,
+            probe_hi=self.probe_hi / d,
+        )
 
     @property
     def blocked(self) -> bool:
@@ -230,6 +297,38 @@ class Problem:
             rows = self.blocks == b
             out[rows] = u_plan[rows].mean(axis=0)
         return out
+
+    def wait_excess(self, x_states: np.ndarray, u_plan: np.ndarray) -> np.ndarray:
+        """Each wait row's w_{l+1} − (W / 3600) u_l (veh, shape (N, m); <= 0 where it holds),
+        whether or not the row applies (``wait_on``).
+
+        Parameters
+        ----------
+        x_states : ndarray, shape (N, n)
+            States x_1..x_N (occupancies %, queues veh).
+        u_plan : ndarray, shape (N, m)
+            Rates u_0..u_{N-1} (veh/h).
+
+        Raises
+        ------
+        ConfigError
+            The problem has no wait limits.
+        """
+        if self.wait_h is None:
+            raise ConfigError("this MPC problem has no wait limits (MPCConfig.wait_limits_s)")
+        return x_states[:, self.n_occ :] - self.wait_h * u_plan
+
+    def _wait_penalty(self, x_states: np.ndarray, u_plan: np.ndarray) -> tuple[float, float]:
+        """Penalty of the wait rows' excess and the largest excess (veh), (0, 0) without."""
+        if self.wait_h is None:
+            return 0.0, 0.0
+        over = np.maximum(0.0, self.wait_excess(x_states, u_plan))
+        if self.wait_on is not None and not self.wait_on.all():
+            over = over * self.wait_on
+        if not over.any():
+            return 0.0, 0.0
+        pen = self.wait_rho1 * float(over.sum()) + self.wait_rho2 * float(np.vdot(over, over))
+        return pen, float(over.max())
 
     def violation(self, x: np.ndarray) -> np.ndarray:
         """State-bound violation of states ``x`` (..., n), in each state's unit."""
@@ -283,7 +382,9 @@ class Problem:
         move = float(np.vdot(self.r, du2.sum(axis=0)))
         reg = self.config.du_regularisation / self.config.rate_scale**2 * float(du2.sum())
         pen, worst = self._penalty(x)
-        return Costs(objective=track + move, merit=track + move + reg + pen, max_violation=worst)
+        wait_pen, wait_worst = self._wait_penalty(x, u_plan)
+        return Costs(objective=track + move, merit=track + move + reg + pen + wait_pen,
+                     max_violation=worst, max_wait_violation=wait_worst)  # fmt: skip
 
     def merit(self, x_states: np.ndarray, u_plan: np.ndarray, u_prev: np.ndarray) -> float:
         """The merit of a plan (``Costs.merit``, computed faster; ``inf`` if not finite).
@@ -301,7 +402,7 @@ class Problem:
         value += float(np.vdot(self.w_du, self._du2(u_plan, u_prev).sum(axis=0)))
         if not np.isfinite(value):
             return np.inf
-        return value + self._penalty(x_states)[0]
+        return value + self._penalty(x_states)[0] + self._wait_penalty(x_states, u_plan)[0]
 
     @staticmethod
     def _du2(u_plan: np.ndarray, u_prev: np.ndarray) -> np.ndarray:
