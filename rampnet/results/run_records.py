@@ -1,6 +1,9 @@
 """One file per finished run: everything its tables are made from, so a batch can resume.
 
-``rampnet compare`` writes ``OUT/runs/<label>_seed<k>.json`` as soon as a run ends: the run's
+``rampnet compare`` writes ``OUT/runs/<short label>_seed<k>.json`` as soon as a run ends (the
+label as written where it is a plain name, ``alinea``, ``hero``, ``sindyc-mpc@study+q``; with a
+path in it, the law, the file's stem and a digest of the whole spec, see :func:`short_label`; the
+full spec is the record's ``controller``): the run's
 settings (scenario, control settings, dither), every interval measurement it kept, the laws'
 notes, each step's rate sources and solver records, its wall time, and the number of warnings
 SUMO wrote to the run's ``sumo/<run>/sumo.log`` (``sumo_warnings``, null without a log). Every
@@ -13,11 +16,12 @@ from __future__ import annotations
 
 import dataclasses
 import filecmp
+import hashlib
 import json
 import os
 import re
 import tempfile
-from pathlib import Path
+from pathlib import Path, PureWindowsPath
 from typing import Any
 
 import numpy as np
@@ -33,6 +37,7 @@ __all__ = [
     "recorded_sumo_warnings",
     "run_path",
     "run_stem",
+    "short_label",
     "sumo_dir",
     "write_run",
 ]
@@ -41,25 +46,72 @@ __all__ = [
 RUN_FORMAT = 1
 
 
-def run_stem(label: str, seed: int) -> str:
-    """A flat file name for a (controller, seed) run (``policy:runs/a.zip`` has a path in it).
+#: A label that is already a portable file name (no ``:``, ``/`` or spaces).
+_PLAIN_LABEL = re.compile(r"[\w.+@-]+")
+#: ``law:ARG[@preset][+q][+learn[:SETTINGS]]``, the order :meth:`ControllerSpec.parse` reads.
+_SPEC = re.compile(
+    r"(?P<law>[^:]+):(?P<arg>.*?)(?P<preset>@[\w-]+)?(?P<q>\+q)?(?P<learn>\+learn(?::.+)?)?"
+)
 
-    Characters of the label other than letters, digits and ``. + : -`` become ``_``.
+
+def _stem(path: str) -> str:
+    # PureWindowsPath splits at "/" and at "\\": a spec written on Windows names the same stem
+    return re.sub(r"[^\w.-]", "_", PureWindowsPath(path).stem) or "_"
+
+
+def short_label(label: str) -> str:
+    """The name a controller's run files go by: portable (no ``:`` or ``/``) and short.
+
+    A plain label stays as it is (``alinea``, ``sindyc-mpc@study+q``). One with an argument keeps
+    what a reader tells runs apart by: ``fixed:600`` → ``fixed-600``; a path argument becomes its
+    file's stem plus the first 6 hex digits of the SHA-1 of the whole label, so two model files
+    of the same name in different folders get different names
+    (``sindyc-mpc:results/learn/model.json@study+learn`` → ``sindyc-mpc-model@study+learn-1f3a9c``).
     """
+    if _PLAIN_LABEL.fullmatch(label):
+        return label
+    spec = _SPEC.fullmatch(label)
+    if spec is None:  # no argument, but characters a file name should not carry
+        return re.sub(r"[^\w.+@-]", "_", label) + "-" + _digest(label)
+    arg, learn = spec["arg"], spec["learn"] or ""
+    has_path = bool(re.search(r"[/\\]|\.\w+$", arg)) or ":" in learn
+    learn = "+learn-" + _stem(learn.partition(":")[2]) if ":" in learn else learn
+    name = spec["law"] + "-" + (_stem(arg) if has_path else re.sub(r"[^\w.-]", "_", arg))
+    name += f"{spec['preset'] or ''}{spec['q'] or ''}{learn}"
+    return f"{name}-{_digest(label)}" if has_path else name
+
+
+def _digest(label: str) -> str:
+    return hashlib.sha1(label.encode("utf-8")).hexdigest()[:6]
+
+
+def run_stem(label: str, seed: int) -> str:
+    """The file name stem of a (controller, seed) run: ``<short label>_seed<k>``."""
+    return f"{short_label(label)}_seed{seed}"
+
+
+def _legacy_stem(label: str, seed: int) -> str:
+    """The stem run files had before :func:`short_label` (``:`` kept, a path's ``/`` as ``_``):
+    read, never written, so folders of earlier batches still resume and report."""
     flat = re.sub(r"[^\w.+:-]", "_", label)
     return f"{flat}_seed{seed}"
 
 
 def sumo_dir(out: Path, label: str, seed: int) -> Path:
     """The folder for SUMO's outputs of (controller ``label``, ``seed``) under results folder
-    ``out``: ``sumo/<label>_seed<k>/`` with ``:`` written as ``_`` too (SUMO takes a file name
-    with a colon for a ``host:port`` socket)."""
-    return out / "sumo" / run_stem(label, seed).replace(":", "_")
+    ``out``: ``sumo/<run stem>/``."""
+    return out / "sumo" / run_stem(label, seed)
 
 
 def run_path(out: Path, label: str, seed: int) -> Path:
-    """Where the run file of (controller ``label``, ``seed``) lives under results folder ``out``."""
-    return out / "runs" / f"{run_stem(label, seed)}.json"
+    """Where the run file of (controller ``label``, ``seed``) is under results folder ``out``:
+    ``runs/<run stem>.json``, or the name an earlier rampnet gave it if only that exists."""
+    path = out / "runs" / f"{run_stem(label, seed)}.json"
+    if not path.is_file():
+        legacy = out / "runs" / f"{_legacy_stem(label, seed)}.json"
+        if legacy.is_file():
+            return legacy
+    return path
 
 
 def _settings(scenario: Scenario, dither_veh_h: float) -> dict[str, Any]:
@@ -115,7 +167,7 @@ def write_run(
         Warnings in the run's SUMO log (:func:`rampnet.sim.sumo_log.count_warnings`); None
         (recorded as null) when it has none.
     """
-    path = run_path(out, result.controller, result.seed)
+    path = out / "runs" / f"{run_stem(result.controller, result.seed)}.json"
     path.parent.mkdir(parents=True, exist_ok=True)
     record = {
         "format": RUN_FORMAT,
