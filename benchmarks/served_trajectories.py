@@ -3,29 +3,26 @@
 ``rampnet compare`` and ``rampnet learn`` write each run's identification trajectory with the
 input they were asked for (``--train-input`` / ``--input``, default the commanded rates). The run
 records (``runs/*.json``) keep every interval's discharged vehicles, so the same runs give the
-served-flow trajectory too: u = discharged_veh · 3600 / T (veh/h), from the last burn-in interval
-on, as :func:`rampnet.results.folder.save_run_trajectory` writes it. This script writes those into
-``OUT/trajectories/`` so that ``rampnet identify --data OUT`` fits the served-flow model on the
-very runs the rate model was fitted on::
+served-flow trajectory too (:func:`rampnet.results.folder.recorded_trajectory`): u =
+discharged_veh · 3600 / T (veh/h), from the last burn-in interval on. This script writes those
+into ``OUT/trajectories/`` so that ``rampnet identify --data OUT`` fits the served-flow model on
+the very runs the rate model was fitted on::
 
-    python benchmarks/served_trajectories.py results/learn/glendale_learn_sindyc/round_0 \
+    python benchmarks/served_trajectories.py results/learn/glendale_learn_sindyc/round_0 \\
         --out results/learn/glendale_served_round0
-    rampnet identify --data results/learn/glendale_served_round0 \
+    rampnet identify --data results/learn/glendale_served_round0 \\
         --out results/learn/glendale_served_round0/models/sindyc_served.json
 """
 
 from __future__ import annotations
 
 import argparse
-import json
 from pathlib import Path
 
 from rampnet.common.errors import RampnetError
-from rampnet.common.scenario import load_scenario
-from rampnet.coordinator.identification.dataset import save_trajectory, trajectory_from_measurements
-from rampnet.networks.registry import resolve
+from rampnet.coordinator.identification.dataset import save_trajectory
+from rampnet.results.folder import recorded_trajectory
 from rampnet.results.run_records import run_stem
-from rampnet.sim.measurement import IntervalMeasurement
 
 
 def served_trajectories(folder: Path, out: Path) -> list[Path]:
@@ -42,30 +39,9 @@ def served_trajectories(folder: Path, out: Path) -> list[Path]:
         raise RampnetError(f"{folder}: no run records in runs/")
     written = []
     for path in records:
-        record = json.loads(path.read_text(encoding="utf-8"))
-        scenario_file = Path(record.get("scenario_file") or "")
-        if not scenario_file.is_file():  # a folder from another machine: the bundled scenario
-            scenario_file = resolve(str(record["scenario"]))
-        scenario = load_scenario(scenario_file)
-        measurements = [IntervalMeasurement.from_record(m) for m in record["measurements"]]
-        label, seed = record["controller"], int(record["seed"])
-        target = out / "trajectories" / f"{run_stem(label, seed)}.npz"
+        trajectory = recorded_trajectory(path, "served")
+        target = out / "trajectories" / f"{run_stem(trajectory.controller, trajectory.seed)}.npz"
         target.parent.mkdir(parents=True, exist_ok=True)
-        trajectory = trajectory_from_measurements(
-            [m for m in measurements if m.k >= -1],
-            station_ids=scenario.station_ids,
-            meter_ids=scenario.meter_ids,
-            scenario=scenario.name,
-            controller=label,
-            seed=seed,
-            source=str(target),
-            extra={
-                "dither_veh_h": float(record["dither_veh_h"]),
-                "scenario_file": str(scenario.path),
-                "run_record": str(path),
-            },  # fmt: skip
-            input_kind="served",
-        )
         written.append(save_trajectory(trajectory, target))
     return written
 

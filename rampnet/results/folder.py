@@ -11,17 +11,28 @@ import json
 import shutil
 from collections.abc import Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import pandas as pd
 
-from rampnet.common.scenario import Scenario
+from rampnet.common.scenario import Scenario, load_scenario
 from rampnet.control.episode import EpisodeResult
 from rampnet.plots import write_plots
 from rampnet.results.frames import meters_frame, stations_frame, summary_frame, timeseries_frame
 from rampnet.results.run_records import run_stem
 from rampnet.results.tables import comparison_tables
 
-__all__ = ["BATCH_PARTS", "clear_batch", "earlier_batch", "save_run_trajectory", "write_results"]
+if TYPE_CHECKING:
+    from rampnet.coordinator.identification.dataset import Trajectory
+
+__all__ = [
+    "BATCH_PARTS",
+    "clear_batch",
+    "earlier_batch",
+    "recorded_trajectory",
+    "save_run_trajectory",
+    "write_results",
+]
 
 #: The folders a batch writes run by run into its results folder (beside ``runs.json``).
 BATCH_PARTS = ("runs", "sumo", "trajectories", "training")
@@ -133,6 +144,53 @@ def save_run_trajectory(
         input_kind=input_kind,
     )
     return save_trajectory(trajectory, path)
+
+
+def recorded_trajectory(record_path: Path, input_kind: str = "rate") -> Trajectory:
+    """The identification trajectory of a kept run file, with either input.
+
+    The run files (``runs/*.json``) keep every interval's rates and discharged vehicles, so a
+    folder whose trajectories were written with one input (or not kept) gives either one again:
+    the same intervals as :func:`save_run_trajectory` (from the last burn-in step on).
+
+    Parameters
+    ----------
+    record_path : Path
+        A run file written by :func:`rampnet.results.run_records.write_run`.
+    input_kind : {"rate", "served"}
+        u from the commanded rates or the served flows (veh/h).
+
+    Raises
+    ------
+    ConfigError
+        If the record's scenario file is gone and its scenario is not a bundled one.
+    DatasetError
+        If its measurements do not make a trajectory (see ``trajectory_from_measurements``).
+    """
+    from rampnet.coordinator.identification.dataset import trajectory_from_measurements
+    from rampnet.networks.registry import resolve
+    from rampnet.sim.measurement import IntervalMeasurement
+
+    record = json.loads(Path(record_path).read_text(encoding="utf-8"))
+    scenario_file = Path(record.get("scenario_file") or "")
+    if not scenario_file.is_file():  # a folder from another machine: the bundled scenario
+        scenario_file = resolve(str(record["scenario"]))
+    scenario = load_scenario(scenario_file)
+    measurements = [IntervalMeasurement.from_record(m) for m in record["measurements"]]
+    return trajectory_from_measurements(
+        [m for m in measurements if m.k >= -1],
+        station_ids=scenario.station_ids,
+        meter_ids=scenario.meter_ids,
+        scenario=scenario.name,
+        controller=str(record["controller"]),
+        seed=int(record["seed"]),
+        source=str(record_path),
+        extra={
+            "dither_veh_h": float(record["dither_veh_h"]),
+            "scenario_file": str(scenario.path),
+        },  # fmt: skip
+        input_kind=input_kind,
+    )
 
 
 def write_results(
