@@ -39,6 +39,8 @@ from rampnet.common.wire.protocol import (
     key_chunk,
 )
 from rampnet.networks import ScenarioRef
+from rampnet.sim.backend import BackendName
+from rampnet.sim.gui import GuiSettings, gui_settings
 from rampnet.sim.measurement import IntervalMeasurement
 from rampnet.sim.world import World
 
@@ -65,6 +67,12 @@ class BridgeConfig:
     pace_s : float
         Least wall time per step (s): with 0 the world runs as fast as the agents answer; with
         the control interval it runs in real time.
+    gui : bool
+        Run the world in ``sumo-gui`` over TraCI (``--gui``; :mod:`rampnet.sim.gui`), its
+        settings file in the bridge's ``sumo/`` folder; needs a display (``$DISPLAY``). The run
+        is the same as without it.
+    gui_delay_ms : float
+        The GUI's delay between SUMO steps (ms, ``--gui-delay``); only with ``gui``.
     """
 
     seed: int = 1
@@ -72,6 +80,13 @@ class BridgeConfig:
     start_timeout_s: float = 120.0
     expect_coordinator: bool = False
     pace_s: float = 0.0
+    gui: bool = False
+    gui_delay_ms: float = 0.0
+
+    @property
+    def gui_settings(self) -> GuiSettings | None:
+        """The world's GUI settings; None without the GUI."""
+        return gui_settings(self.gui, self.gui_delay_ms)
 
     def __post_init__(self) -> None:
         if not 0.0 <= self.pace_s <= 86400.0:
@@ -82,6 +97,7 @@ class BridgeConfig:
             raise ConfigError(
                 f"start_timeout_s must be in (0, 86400] s, got {self.start_timeout_s!r}"
             )
+        gui_settings(self.gui, self.gui_delay_ms)  # a bad delay, or one without the GUI
 
 
 @dataclass(frozen=True)
@@ -247,7 +263,10 @@ def run_bridge(
         _wait_for_peers(inbox, agents, coordinators, list(chunks), config)
         step_log = _StepLog(steps_path)
         try:
-            with World(scenario, output_dir=out / "sumo") as world:
+            gui = config.gui_settings
+            backend: BackendName = "libsumo" if gui is None else "traci"
+            world = World(scenario, output_dir=out / "sumo", backend=backend, gui=gui or False)
+            with world:
                 measurement = world.reset(seed=config.seed, burn_in=control.burn_in)
                 step_log.append({"k": None, "measurement": measurement.to_record()})
                 steps = range(world.first_step, control.steps)

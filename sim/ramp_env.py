@@ -68,6 +68,7 @@ from rampnet.sim.actions import (
     ResidualActions,
 )
 from rampnet.sim.backend import BackendName
+from rampnet.sim.gui import GuiSettings
 from rampnet.sim.measurement import IntervalMeasurement
 from rampnet.sim.observation import (
     ObservationScales,
@@ -89,8 +90,16 @@ class RampMeteringEnv(ParallelEnv):
         A bundled spec (``"single"``, ``"corridor:25"``, ``"glendale"``) or a scenario file.
     reward : str
         A name from :data:`rampnet.sim.rewards.REWARDS` (default ``"shared_tts"``).
-    backend : {"libsumo", "traci"}
-    gui : bool
+    backend : {"libsumo", "traci"}, optional
+        SUMO's API; default libsumo, or traci for the GUI (``render_mode="human"`` or
+        ``gui``), which libsumo cannot drive.
+    gui : bool or GuiSettings
+        Run the world in ``sumo-gui`` (as ``render_mode="human"`` does; settings as
+        :class:`rampnet.sim.gui.GuiSettings`).
+    render_mode : {None, "human"}
+        PettingZoo's render mode: None (default) shows nothing; ``"human"`` runs the world in
+        ``sumo-gui`` (over TraCI, the meters' signals drawn; needs a display, ``$DISPLAY``),
+        which draws every step itself, so :meth:`render` does nothing.
     duration_s, burn_in_s : float, optional
         Override the scenario's analysis window and burn-in (s).
     sumo_args : tuple of str
@@ -114,19 +123,22 @@ class RampMeteringEnv(ParallelEnv):
     ------
     ConfigError
         An unknown action or observation mode, a residual scale that is not > 0, a missing
-        baseline in ``residual`` mode (or one given in ``rate`` mode), or a baseline without one
-        law per meter.
+        baseline in ``residual`` mode (or one given in ``rate`` mode), a baseline without one
+        law per meter, a ``render_mode`` other than None or ``"human"`` (a ValueError too,
+        naming it and the modes), or the GUI with ``backend="libsumo"``.
     """
 
-    metadata = {"name": "rampnet_v0", "render_modes": [], "is_parallelizable": True}
+    #: PettingZoo's render modes: ``"human"`` runs the world in sumo-gui.
+    RENDER_MODES = ("human",)
+    metadata = {"name": "rampnet_v0", "render_modes": list(RENDER_MODES), "is_parallelizable": True}
 
     def __init__(
         self,
         scenario: Scenario | str | Path,
         *,
         reward: str = "shared_tts",
-        backend: BackendName = "libsumo",
-        gui: bool = False,
+        backend: BackendName | None = None,
+        gui: bool | GuiSettings = False,
         duration_s: float | None = None,
         burn_in_s: float | None = None,
         sumo_args: tuple[str, ...] = (),
@@ -135,7 +147,18 @@ class RampMeteringEnv(ParallelEnv):
         residual_scale_veh_h: float = DEFAULT_RESIDUAL_SCALE_VEH_H,
         observation: str = "local",
         baseline: BaselineLaws | None = None,
+        render_mode: str | None = None,
     ) -> None:
+        modes = list(self.RENDER_MODES)
+        if render_mode is not None and render_mode not in modes:
+            raise ConfigError(
+                f"render_mode must be None or one of {modes} (sumo-gui draws the run), got "
+                f"{render_mode!r}"
+            )
+        if render_mode == "human" and not gui:
+            gui = True
+        if backend is None:
+            backend = "traci" if gui else "libsumo"
         self.action_settings = ActionSettings(action, residual_scale_veh_h)
         self.observation_mode = check_observation_mode(observation)
         scn = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
@@ -148,7 +171,7 @@ class RampMeteringEnv(ParallelEnv):
         self._reward = make_reward(reward, self.scenario, targets_pct)
         self.possible_agents = list(self.scenario.meter_ids)
         self.agents: list[str] = []
-        self.render_mode = None
+        self.render_mode = render_mode
         self._scales = ObservationScales.for_scenario(self.scenario, self.world.index, observation)
         self._last: IntervalMeasurement | None = None
         self._baseline: BaselineRates | None = None
@@ -236,6 +259,7 @@ class RampMeteringEnv(ParallelEnv):
         return self._scales.state(self._require_measurement())
 
     def render(self) -> None:
+        """Nothing to do: under ``render_mode="human"`` sumo-gui draws every step itself."""
         return None
 
     def close(self) -> None:

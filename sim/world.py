@@ -24,6 +24,14 @@ from rampnet.networks import load_scenario
 from rampnet.networks.check import NetworkIndex, check_network
 from rampnet.networks.sumo_options import command_line, parse_args
 from rampnet.sim.backend import Backend, BackendName
+from rampnet.sim.gui import (
+    GUI_OPTIONS,
+    VIEW_ID,
+    GuiSettings,
+    gui_options,
+    meter_view,
+    write_gui_settings,
+)
 from rampnet.sim.loop_reading import LoopIntervalReader, LoopReadings
 from rampnet.sim.measurement import IntervalMeasurement
 from rampnet.sim.meter import MeterClock, check_rate, program_phases
@@ -56,8 +64,12 @@ class World:
         A loaded scenario, a bundled spec (``"single"``, ``"corridor:25"``) or a scenario file.
     backend : {"libsumo", "traci"}
         SUMO API; libsumo allows one simulation per process.
-    gui : bool
-        Show ``sumo-gui`` (needs ``backend="traci"``).
+    gui : bool or GuiSettings
+        Run the world in ``sumo-gui`` (needs ``backend="traci"``): with these settings, or
+        :class:`~rampnet.sim.gui.GuiSettings`'s defaults for True. SUMO starts at once and
+        quits at the run's end; its settings file goes into ``output_dir`` (else the run's
+        temporary folder) and the view is zoomed onto the meters (:mod:`rampnet.sim.gui`).
+        The simulation is the same as without the GUI.
     sumo_args : sequence of str
         Extra SUMO options on top of the scenario's own (its configuration's and
         ``extra_args``).
@@ -69,6 +81,12 @@ class World:
         ``error-log`` itself); created if missing. None (default) keeps none, and SUMO's
         warnings are not shown (``--no-warnings``).
 
+    Raises
+    ------
+    ConfigError
+        A scenario that does not fit its network, a bad option, the GUI on libsumo, or a
+        scenario that sets a SUMO option the GUI needs (:data:`rampnet.sim.gui.GUI_OPTIONS`).
+
     Notes
     -----
     The network is checked against the scenario in the constructor, before SUMO starts.
@@ -79,14 +97,26 @@ class World:
         scenario: Scenario | str | Path,
         *,
         backend: BackendName = "libsumo",
-        gui: bool = False,
+        gui: bool | GuiSettings = False,
         sumo_args: Sequence[str] = (),
         output_dir: Path | None = None,
     ) -> None:
         self.scenario = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
         self.index: NetworkIndex = check_network(self.scenario)
-        self._backend = Backend(backend, gui)
+        #: The GUI's settings; None for a world without GUI.
+        self.gui: GuiSettings | None = (
+            gui if isinstance(gui, GuiSettings) else GuiSettings() if gui else None
+        )
+        self._backend = Backend(backend, self.gui is not None)
         self._sumo_args = parse_args(tuple(sumo_args), "World sumo_args") if sumo_args else []
+        if self.gui is not None:
+            taken = [s for s in [*self.index.sumo_options, *self._sumo_args]
+                     if s.option.name in GUI_OPTIONS]  # fmt: skip
+            if taken:
+                raise ConfigError(
+                    f"with the GUI rampnet sets SUMO option --{taken[0].option.name} itself; "
+                    f"remove it from {taken[0].source} (value {taken[0].value!r})"
+                )
         self.output_dir = None if output_dir is None else Path(output_dir).resolve()
         if self.output_dir is not None:
             if ":" in str(self.output_dir):
@@ -216,7 +246,13 @@ class World:
             *command_line([*self.index.sumo_options, *self._sumo_args], self.output_dir,
                           defaults=(*_SUMO_DEFAULTS, *log_options(self.output_dir))),
         ]  # fmt: skip
+        if self.gui is not None:
+            folder = self._workdir if self.output_dir is None else self.output_dir
+            args += gui_options(self.gui, write_gui_settings(folder, self.gui))
         api = self._backend.start(args)
+        if self.gui is not None:
+            lanes = [lane for links in self.index.meters for lane in links.ramp_lanes]
+            api.gui.setBoundary(VIEW_ID, *meter_view(api.lane.getShape(lane) for lane in lanes))
         self._step = 0
         self._clocks = [MeterClock(self._green_steps, self._dt) for _ in self.scenario.meters]
         self._waits = RampWaitTracker([m.queue_edges for m in self.scenario.meters], self._dt)
@@ -246,6 +282,28 @@ class World:
         self.k = dark_steps - control.burn_in_steps
         assert last is not None  # burn_in_steps >= 1 checked above
         return last
+
+    def screenshot(self, path: Path) -> None:
+        """Save the GUI's view as an image (PNG for ``.png``) once the next SUMO step is drawn.
+
+        SUMO takes it at the end of the next simulation step, so the file is there after the
+        next :meth:`step` (or :meth:`reset`'s burn-in).
+
+        Parameters
+        ----------
+        path : Path
+            The image file (its suffix picks the format).
+
+        Raises
+        ------
+        SimulationError
+            Without the GUI, or before :meth:`reset`.
+        """
+        if self.gui is None:
+            raise SimulationError("World.screenshot() needs the GUI (World(..., gui=True))")
+        if not self._backend.running:
+            raise SimulationError("World.screenshot() before reset()")
+        self._backend.api.gui.screenshot(VIEW_ID, str(Path(path).resolve()))
 
     def close(self) -> None:
         """Stop SUMO and remove the run's temporary files."""

@@ -10,10 +10,14 @@ import sys
 
 from rampnet.common.configfile import default_of
 from rampnet.common.scenario import Scenario
+from rampnet.sim.gui import MAX_DELAY_MS
 
 __all__ = [
     "controller",
     "controller_list",
+    "GUI_DELAY_HELP",
+    "GUI_HELP",
+    "gui_delay_ms",
     "START_CHOICES",
     "START_HELP",
     "CONTROLLERS_HELP",
@@ -67,6 +71,28 @@ class HelpWithDefaults(argparse.HelpFormatter):
         if isinstance(shown, (list, tuple)):
             shown = ",".join(map(str, shown))
         return f"{text} (default: {str(shown).replace('%', '%%')})"
+
+
+#: ``--gui`` of ``compare``, ``launch`` and ``bridge`` (each adds what it shows).
+GUI_HELP = (
+    "run the world in sumo-gui (over TraCI) with the meters' signals drawn at their stop lines: "
+    "it starts at once and closes at the run's end; needs a display ($DISPLAY)"
+)
+#: ``--gui-delay``.
+GUI_DELAY_HELP = "with --gui: wall time between two SUMO steps (ms; 0: as fast as it draws)"
+
+
+def gui_delay_ms(text: str) -> float:
+    """An argparse type: the GUI's delay between SUMO steps, in [0, 10000] ms."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected milliseconds, got {text!r}") from None
+    if not 0.0 <= value <= MAX_DELAY_MS:  # NaN fails too
+        raise argparse.ArgumentTypeError(
+            f"expected a delay in [0, {MAX_DELAY_MS:g}] ms, got {text!r}"
+        )
+    return value
 
 
 def positive_seconds(text: str) -> float:

@@ -11,11 +11,14 @@ from pathlib import Path
 from typing import Any
 
 from rampnet.cli.args import (
+    GUI_DELAY_HELP,
+    GUI_HELP,
     SCENARIO_HELP,
     START_CHOICES,
     START_HELP,
     HelpWithDefaults,
     controller,
+    gui_delay_ms,
     positive_seconds,
     scenario_from_args,
     warn_demand_window,
@@ -201,6 +204,18 @@ def _add_launch(sub: Any) -> None:
         action="store_true",
         help="run the MPC on a model its validation rejected (recorded in runs.json); without "
         "it such a model is refused before anything starts",
+    )
+    config_flag(
+        p, "--gui", to="gui", action="store_true", help=f"{GUI_HELP}; the bridge's world runs in it"
+    )
+    config_flag(
+        p,
+        "--gui-delay",
+        to="gui_delay_ms",
+        defaults=launch,
+        type=gui_delay_ms,
+        metavar="MS",
+        help=GUI_DELAY_HELP,
     )
     add_mpc_option(p)
     p.add_argument("--no-progress", action="store_true", help="no progress bar")

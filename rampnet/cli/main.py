@@ -9,11 +9,14 @@ from pathlib import Path
 
 from rampnet.cli.args import (
     CONTROLLERS_HELP,
+    GUI_DELAY_HELP,
+    GUI_HELP,
     SCENARIO_HELP,
     START_CHOICES,
     START_HELP,
     HelpWithDefaults,
     controller_list,
+    gui_delay_ms,
     positive_seconds,
     scenario_from_args,
     warn_demand_window,
@@ -105,7 +108,9 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     from rampnet.compare.executors import ExecutorSpec
     from rampnet.compare.run import failure_lines, interrupted_line, run_comparison
     from rampnet.control.specs import parse_controllers
+    from rampnet.sim.gui import gui_settings
 
+    gui = gui_settings(args.gui, args.gui_delay)
     scenario = scenario_from_args(args)
     warn_demand_window(scenario)
     controllers = [c.with_preset(args.mpc_preset) for c in parse_controllers(args.controllers)]
@@ -124,7 +129,7 @@ def _cmd_compare(args: argparse.Namespace) -> int:
             train_input=args.train_input, progress=not args.no_progress, resume=args.resume,
             allow_rejected=args.allow_rejected, allow_seed_overlap=args.allow_seed_overlap,
             earlier="clear" if args.force else "refuse",
-            notify=lambda line: print(f"identification: {line}"),
+            notify=lambda line: print(f"identification: {line}"), gui=gui,
         )  # fmt: skip
     except KeyboardInterrupt:
         line = interrupted_line(out, controllers, args.seeds, args.train_seeds)
@@ -348,6 +353,13 @@ def build_parser() -> argparse.ArgumentParser:
         "fit, held-out and lineage seeds of its provenance; recorded in runs.json); without it "
         "such seeds are refused before any run",
     )
+    p.add_argument(
+        "--gui",
+        action="store_true",
+        help=f"{GUI_HELP}; exactly one run (one controller, one seed, no training runs), in "
+        "this process",
+    )
+    p.add_argument("--gui-delay", type=gui_delay_ms, default=0.0, metavar="MS", help=GUI_DELAY_HELP)
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument(
         "--resume",

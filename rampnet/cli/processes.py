@@ -19,10 +19,13 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any, TypeVar
 
 from rampnet.cli.args import (
+    GUI_DELAY_HELP,
+    GUI_HELP,
     SCENARIO_HELP,
     START_CHOICES,
     START_HELP,
     HelpWithDefaults,
+    gui_delay_ms,
     positive_seconds,
 )
 from rampnet.common.argtypes import seed
@@ -580,6 +583,16 @@ def _add_bridge(sub: Any) -> None:
         defaults=bridge,
         type=float,
         help="least wall time per control step (s; 0: as fast as possible)",
+    )
+    config_flag(p, "--gui", to="bridge.gui", action="store_true", help=GUI_HELP)
+    config_flag(
+        p,
+        "--gui-delay",
+        to="bridge.gui_delay_ms",
+        defaults=bridge,
+        type=gui_delay_ms,
+        metavar="MS",
+        help=GUI_DELAY_HELP,
     )
     config_flag(p, "--progress", to="progress", action="store_true", help="per-step progress bar")
     p.set_defaults(func=_cmd_bridge)

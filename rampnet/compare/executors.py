@@ -10,6 +10,9 @@ runs nothing else at the same time (libsumo holds one simulation per process), a
   ``folder`` is ``task.folder`` itself. The workers ignore SIGINT: Ctrl-C reaches the batch's
   process alone, which then stops the workers at once (their runs unfinished, no traceback
   from them) and raises ``KeyboardInterrupt``.
+* :class:`InProcessExecutor` (``rampnet compare --gui``): every call in this process, one
+  after the other; ``folder`` is ``task.folder`` itself. For runs that must not leave the
+  process (a GUI run on TraCI); a world on libsumo there holds the process's one simulation.
 * :class:`RayExecutor` (``--executor ray`` or ``ray://HOST:PORT``): every call is a Ray task
   with ``num_cpus=1`` and ``max_calls=1``, so each runs in a fresh worker process that exits
   after it. The task writes into a temporary folder on its node and returns the files with its
@@ -41,6 +44,7 @@ __all__ = [
     "Executor",
     "ExecutorSpec",
     "Finished",
+    "InProcessExecutor",
     "LocalExecutor",
     "RayExecutor",
     "Task",
@@ -181,6 +185,26 @@ class LocalExecutor:
             _stop_workers(pool)
             raise
         pool.shutdown(wait=True)
+
+
+class InProcessExecutor:
+    """Every call in this process, one after the other (``rampnet compare --gui``).
+
+    A call that raises an ``Exception`` is a failed call (:attr:`Finished.error`); Ctrl-C
+    (``KeyboardInterrupt``) stops the batch at once.
+    """
+
+    label = "in-process"
+    parallelism = 1
+
+    def run(self, fn: Callable[..., Any], tasks: Sequence[Task]) -> Iterator[Finished]:
+        for index, task in enumerate(tasks):
+            try:
+                value = fn(*task.args, task.folder)
+            except Exception as exc:  # noqa: BLE001 - one failed call must not lose the others
+                yield Finished(index, error=exc)
+            else:
+                yield Finished(index, value=value)
 
 
 def _ignore_interrupts() -> None:

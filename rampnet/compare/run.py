@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import json
 import shutil
@@ -14,7 +15,13 @@ import pandas as pd
 
 from rampnet.common.errors import ConfigError, ModelError, SimulationError
 from rampnet.common.scenario import Scenario
-from rampnet.compare.executors import Executor, ExecutorSpec, Task, open_executor
+from rampnet.compare.executors import (
+    Executor,
+    ExecutorSpec,
+    InProcessExecutor,
+    Task,
+    open_executor,
+)
 from rampnet.compare.model_lines import validation_line
 from rampnet.control.episode import EpisodeResult, run_episode
 from rampnet.control.preflight import ModelVerdict, preflight, seed_overlap
@@ -29,11 +36,13 @@ from rampnet.results.run_records import (
     write_run,
 )
 from rampnet.results.versions import software_versions
+from rampnet.sim.gui import GuiSettings
 from rampnet.sim.sumo_log import SUMO_LOG, count_warnings
 
 __all__ = [
     "CompareOutput",
     "RunsFailedError",
+    "check_gui_batch",
     "failure_lines",
     "interrupted_line",
     "run_comparison",
@@ -98,9 +107,57 @@ class CompareOutput:
 
 
 def _run_one(
-    scenario: Scenario, controller: ControllerSpec, seed: int, dither_veh_h: float, sumo_out: Path
+    scenario: Scenario,
+    controller: ControllerSpec,
+    seed: int,
+    dither_veh_h: float,
+    gui: GuiSettings | None,
+    sumo_out: Path,
 ) -> EpisodeResult:
-    return run_episode(scenario, controller, seed, dither_veh_h=dither_veh_h, output_dir=sumo_out)
+    return run_episode(
+        scenario, controller, seed, dither_veh_h=dither_veh_h, output_dir=sumo_out, gui=gui
+    )
+
+
+def check_gui_batch(
+    controllers: Sequence[ControllerSpec],
+    seeds: Sequence[int],
+    train_seeds: Sequence[int],
+    executor: ExecutorSpec,
+) -> None:
+    """Refuse a batch that ``--gui`` cannot show: it shows exactly one run, in this process.
+
+    Parameters
+    ----------
+    controllers : sequence of ControllerSpec
+    seeds : sequence of int
+        The evaluation seeds.
+    train_seeds : sequence of int
+        The seeds of the training runs an MPC without a model file would need.
+    executor : ExecutorSpec
+        Must be ``local`` (the run stays in this process, not on a pool or Ray).
+
+    Raises
+    ------
+    ConfigError
+        Naming the counts of controllers, seeds and training runs, or the executor.
+    """
+    untrained = [c.label for c in controllers if c.is_mpc and c.model_path is None]
+    training = len(train_seeds) if untrained else 0
+    if len(controllers) != 1 or len(seeds) != 1 or training:
+        runs = len(controllers) * len(seeds)
+        train = (f", and {training} training runs (alinea, for the model of "
+                 f"{', '.join(untrained)}: give it a model file, {untrained[0]}:MODEL.json)"
+                 if training else "")  # fmt: skip
+        raise ConfigError(
+            f"--gui shows exactly one run (one controller, one seed, no training runs); got "
+            f"{len(controllers)} controller(s) ({', '.join(c.label for c in controllers)}) x "
+            f"{len(seeds)} seed(s) ({', '.join(map(str, seeds))}) = {runs} run(s){train}"
+        )
+    if executor.kind != "local":
+        raise ConfigError(
+            f"--gui runs its one run in this process; it takes no --executor {executor.label}"
+        )
 
 
 def _run_batch(
@@ -114,6 +171,7 @@ def _run_batch(
     desc: str,
     resume: bool = False,
     trajectory_input: str = "rate",
+    gui: GuiSettings | None = None,
 ) -> tuple[list[EpisodeResult], dict[tuple[str, int], str]]:
     """Run (controller, seed) tasks on ``executor`` (one run per worker process at a time); save
     each run as it ends.
@@ -136,7 +194,7 @@ def _run_batch(
                 results[(c.label, s)] = done
                 save_run_trajectory(done, out, dither_veh_h, input_kind=trajectory_input)
     todo = [(c, s) for c, s in tasks if (c.label, s) not in results]
-    calls = [Task((scenario, c, s, dither_veh_h), sumo_dir(out, c.label, s)) for c, s in todo]
+    calls = [Task((scenario, c, s, dither_veh_h, gui), sumo_dir(out, c.label, s)) for c, s in todo]
     bar = tqdm(total=len(tasks), initial=len(tasks) - len(todo), desc=desc, unit="run",
                disable=not progress)  # fmt: skip
     try:
@@ -290,6 +348,7 @@ def run_comparison(
     allow_seed_overlap: bool = False,
     earlier: str = "keep",
     notify: Callable[[str], None] | None = None,
+    gui: GuiSettings | None = None,
 ) -> CompareOutput:
     """Run each controller on each seed and write the result files into ``out``.
 
@@ -358,6 +417,12 @@ def run_comparison(
         Called with one line per model the comparison fitted itself: accepted or rejected (and
         why) by its validation, its held-out 1-step and N-step RMSE against persistence (%)
         (:func:`rampnet.compare.model_lines.validation_line`). The command line prints them.
+    gui : GuiSettings, optional
+        Show the run in ``sumo-gui`` (``--gui``): the batch must be exactly one run
+        (:func:`check_gui_batch`), which then runs in this process on TraCI instead of on
+        ``executor`` (``jobs`` unused), its GUI settings file in its ``sumo/`` folder
+        (:mod:`rampnet.sim.gui`). The files written are those of a run without GUI;
+        ``runs.json`` records the settings (``gui``) and the executor ``in-process``.
 
     Raises
     ------
@@ -367,7 +432,8 @@ def run_comparison(
         not ``"rate"`` or ``"served"`` (before ``out`` is created), the executor is
         unknown or Ray is asked for and not installed (before ``out`` is created), a model file
         was fitted or validated on an evaluation seed without ``allow_seed_overlap`` (before
-        ``out`` is created), ``out`` holds an earlier batch and ``earlier`` is ``"refuse"``
+        ``out`` is created), ``gui`` with more than one run, with training runs or with Ray
+        (before ``out`` is created), ``out`` holds an earlier batch and ``earlier`` is ``"refuse"``
         (before any run), or a model was rejected by its validation without
         ``allow_rejected`` (ModelError).
     RunsFailedError
@@ -378,12 +444,17 @@ def run_comparison(
         raise ConfigError(
             f"train_input must be one of {', '.join(map(repr, INPUT_KINDS))}, got {train_input!r}"
         )
+    spec = executor if isinstance(executor, ExecutorSpec) else ExecutorSpec.parse(executor)
+    if gui is not None:
+        check_gui_batch(controllers, seeds, train_seeds, spec)
     verdicts = preflight(scenario, controllers, allow_rejected=allow_rejected)
     overlaps = seed_overlap(controllers, seeds, allow_seed_overlap=allow_seed_overlap)
     _handle_earlier_batch(out, earlier, resume)
-    spec = executor if isinstance(executor, ExecutorSpec) else ExecutorSpec.parse(executor)
     started = time.perf_counter()
-    with open_executor(spec, jobs) as pool:
+    executors: contextlib.AbstractContextManager[Executor] = (
+        open_executor(spec, jobs) if gui is None else contextlib.nullcontext(InProcessExecutor())
+    )
+    with executors as pool:
         created = not out.exists()
         out.mkdir(parents=True, exist_ok=True)
         try:
@@ -396,7 +467,7 @@ def run_comparison(
             tasks = [(c, s) for c in controllers for s in seeds]
             ordered, failures = _run_batch(
                 scenario, tasks, out, executor=pool, dither_veh_h=dither_veh_h,
-                progress=progress, desc=f"compare {scenario.name}", resume=resume,
+                progress=progress, desc=f"compare {scenario.name}", resume=resume, gui=gui,
             )  # fmt: skip
             if not ordered:
                 raise RunsFailedError(f"compare {scenario.name}", failures, len(tasks))
@@ -423,6 +494,7 @@ def run_comparison(
         "executor": executor_label,
         "jobs": parallelism,
         "dither_veh_h": dither_veh_h,
+        "gui": None if gui is None else dataclasses.asdict(gui),
         "wall_s": wall_s,
         "versions": software_versions(),
         "failures": [{"controller": c, "seed": s, "error": e} for (c, s), e in failures.items()],

@@ -15,6 +15,8 @@ from rampnet.common.checks import config_nonnegative
 from rampnet.common.errors import ConfigError
 from rampnet.common.scenario import Scenario
 from rampnet.control.specs import ControllerSpec
+from rampnet.sim.backend import BackendName
+from rampnet.sim.gui import GuiSettings
 from rampnet.sim.measurement import IntervalMeasurement
 from rampnet.sim.metrics import RunMetrics, run_metrics
 from rampnet.sim.world import World
@@ -104,6 +106,7 @@ def run_episode(
     dither_seed: int | None = None,
     progress: bool = False,
     output_dir: Path | None = None,
+    gui: GuiSettings | None = None,
 ) -> EpisodeResult:
     """Run ``controller`` over ``scenario``'s burn-in and analysis window with SUMO seed ``seed``.
 
@@ -130,6 +133,10 @@ def run_episode(
     output_dir : Path, optional
         Folder for SUMO's outputs of the run (see :class:`rampnet.sim.world.World`); None keeps
         none.
+    gui : GuiSettings, optional
+        Run the world in ``sumo-gui`` over TraCI with these settings (its settings file goes
+        into ``output_dir``; :mod:`rampnet.sim.gui`); None (default): ``sumo`` on libsumo. The
+        run is the same either way.
 
     Returns
     -------
@@ -149,7 +156,8 @@ def run_episode(
     notes: list[tuple[int, str, str]] = []
     sources: list[tuple[str, ...]] = []
     solver: list[dict[str, object]] = []
-    with World(scenario, output_dir=output_dir) as world:
+    backend: BackendName = "libsumo" if gui is None else "traci"
+    with World(scenario, output_dir=output_dir, backend=backend, gui=gui or False) as world:
         measurement = world.reset(seed=seed, burn_in=control.burn_in)
         history = [measurement]
         steps = range(world.first_step, control.steps)

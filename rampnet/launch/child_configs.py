@@ -195,6 +195,8 @@ def child_configs(
             deadline_s=config.deadline_s,
             expect_coordinator=spec.uses_coordinator,
             pace_s=config.pace_s,
+            gui=config.gui,
+            gui_delay_ms=config.gui_delay_ms,
         ),
         out=out / "bridge",
         bus=bus,

@@ -16,6 +16,7 @@ from rampnet.control.specs import ControllerSpec
 from rampnet.coordinator.config import CoordinatorConfig
 from rampnet.launch.fault_plan import FaultPlan
 from rampnet.sim.bridge import BridgeConfig
+from rampnet.sim.gui import gui_settings
 
 __all__ = ["LaunchConfig"]
 
@@ -61,6 +62,11 @@ class LaunchConfig:
         How long to wait for every token (s).
     allow_rejected : bool
         Run the MPC on a model file its validation rejected (else refused before any start).
+    gui : bool
+        The bridge runs its world in ``sumo-gui`` (``--gui``; :attr:`BridgeConfig.gui`); the
+        bridge process needs a display (``$DISPLAY``, which it inherits).
+    gui_delay_ms : float
+        The GUI's delay between SUMO steps (ms, ``--gui-delay``); only with ``gui``.
     """
 
     controller: ControllerSpec
@@ -80,12 +86,15 @@ class LaunchConfig:
     fault_report: bool = False
     start_timeout_s: float = 180.0
     allow_rejected: bool = False
+    gui: bool = BridgeConfig.gui
+    gui_delay_ms: float = BridgeConfig.gui_delay_ms
 
     @property
     def reports_faults(self) -> bool:
         return self.fault_report or not self.faults.empty
 
     def __post_init__(self) -> None:
+        gui_settings(self.gui, self.gui_delay_ms)  # a bad delay, or one without the GUI
         if self.deadline_s <= self.plan_timeout_s:
             raise ConfigError(
                 f"the bridge's deadline ({self.deadline_s} s) must exceed the agents' plan "

@@ -284,6 +284,7 @@ def _write_outputs(
         "model_validation": {label: v.to_dict() for label, v in verdicts.items()},
         "seeds": [config.seed],
         "mode": "distributed",
+        "gui": {"delay_ms": config.gui_delay_ms} if config.gui else None,
         "wall_s": result.wall_s,
         "versions": software_versions(),
         "runs": [
