@@ -16,6 +16,8 @@ own are refused by the world (its configuration or ``extra_args`` naming one).
 from __future__ import annotations
 
 import math
+import os
+import sys
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -33,6 +35,7 @@ __all__ = [
     "gui_options",
     "gui_settings",
     "meter_view",
+    "require_display",
     "write_gui_settings",
 ]
 
@@ -92,6 +95,21 @@ class GuiSettings:
             raise ConfigError(
                 f"GUI window_size must be (width, height), integers >= 100 pixels, got {size!r}"
             )
+
+
+def require_display() -> None:
+    """Refuse to start sumo-gui where it has no display to open (an X11 program on Linux).
+
+    Raises
+    ------
+    ConfigError
+        On Linux when ``$DISPLAY`` is not set, saying how to get a virtual display.
+    """
+    if sys.platform.startswith("linux") and not os.environ.get("DISPLAY"):
+        raise ConfigError(
+            "--gui (sumo-gui) needs a display and $DISPLAY is not set; on a machine without "
+            "one start a virtual display (Xvfb :99 -screen 0 1280x800x24 &) and set DISPLAY=:99"
+        )
 
 
 def gui_settings(gui: bool, delay_ms: float = 0.0) -> GuiSettings | None:

@@ -30,6 +30,7 @@ from rampnet.sim.gui import (
     GuiSettings,
     gui_options,
     meter_view,
+    require_display,
     write_gui_settings,
 )
 from rampnet.sim.loop_reading import LoopIntervalReader, LoopReadings
@@ -84,8 +85,9 @@ class World:
     Raises
     ------
     ConfigError
-        A scenario that does not fit its network, a bad option, the GUI on libsumo, or a
-        scenario that sets a SUMO option the GUI needs (:data:`rampnet.sim.gui.GUI_OPTIONS`).
+        A scenario that does not fit its network, a bad option, the GUI on libsumo or without
+        a display (:func:`rampnet.sim.gui.require_display`), or a scenario that sets a SUMO
+        option the GUI needs (:data:`rampnet.sim.gui.GUI_OPTIONS`).
 
     Notes
     -----
@@ -117,6 +119,7 @@ class World:
                     f"with the GUI rampnet sets SUMO option --{taken[0].option.name} itself; "
                     f"remove it from {taken[0].source} (value {taken[0].value!r})"
                 )
+            require_display()
         self.output_dir = None if output_dir is None else Path(output_dir).resolve()
         if self.output_dir is not None:
             if ":" in str(self.output_dir):

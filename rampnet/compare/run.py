@@ -36,7 +36,7 @@ from rampnet.results.run_records import (
     write_run,
 )
 from rampnet.results.versions import software_versions
-from rampnet.sim.gui import GuiSettings
+from rampnet.sim.gui import GuiSettings, require_display
 from rampnet.sim.sumo_log import SUMO_LOG, count_warnings
 
 __all__ = [
@@ -432,10 +432,10 @@ def run_comparison(
         not ``"rate"`` or ``"served"`` (before ``out`` is created), the executor is
         unknown or Ray is asked for and not installed (before ``out`` is created), a model file
         was fitted or validated on an evaluation seed without ``allow_seed_overlap`` (before
-        ``out`` is created), ``gui`` with more than one run, with training runs or with Ray
-        (before ``out`` is created), ``out`` holds an earlier batch and ``earlier`` is ``"refuse"``
-        (before any run), or a model was rejected by its validation without
-        ``allow_rejected`` (ModelError).
+        ``out`` is created), ``gui`` with more than one run, with training runs, with Ray or
+        without a display (before ``out`` is created), ``out`` holds an earlier batch and
+        ``earlier`` is ``"refuse"`` (before any run), or a model was rejected by its
+        validation without ``allow_rejected`` (ModelError).
     RunsFailedError
         If every run failed, or a training run did (one line per failed run); a folder this
         call created is removed again unless a run finished in it.
@@ -447,6 +447,7 @@ def run_comparison(
     spec = executor if isinstance(executor, ExecutorSpec) else ExecutorSpec.parse(executor)
     if gui is not None:
         check_gui_batch(controllers, seeds, train_seeds, spec)
+        require_display()
     verdicts = preflight(scenario, controllers, allow_rejected=allow_rejected)
     overlaps = seed_overlap(controllers, seeds, allow_seed_overlap=allow_seed_overlap)
     _handle_earlier_batch(out, earlier, resume)

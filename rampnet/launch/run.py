@@ -40,6 +40,7 @@ from rampnet.launch.fault_plan import ProcessEvent
 from rampnet.launch.fault_report import format_fault_report, write_fault_report
 from rampnet.results.folder import save_run_trajectory, write_results
 from rampnet.results.versions import software_versions
+from rampnet.sim.gui import require_display
 
 __all__ = ["LaunchOutput", "launch"]
 
@@ -97,13 +98,16 @@ def launch(
     ConfigError
         If the scenario does not fit its network or the controller does not fit the scenario
         (:func:`rampnet.control.preflight.preflight`: before anything starts or ``out`` is created),
-        e.g. a model its validation rejected without ``config.allow_rejected`` (ModelError).
+        e.g. a model its validation rejected without ``config.allow_rejected`` (ModelError),
+        or ``config.gui`` without a display (:func:`rampnet.sim.gui.require_display`).
     BusError
         If a process does not show up in time (naming it, with its error), or the bridge fails
         (naming its error; after a planned ``kill-bridge`` too: the fault report is written
         first).
     """
     verdicts = preflight(scenario, [config.controller], allow_rejected=config.allow_rejected)
+    if config.gui:
+        require_display()  # the bridge inherits $DISPLAY
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     started = time.perf_counter()

@@ -84,6 +84,12 @@ def test_gui_is_refused_on_libsumo_and_with_a_gui_option_of_the_scenario(short) 
         world.screenshot(Path("x.png"))
 
 
+def test_gui_without_a_display_is_refused_before_sumo_starts(short, monkeypatch) -> None:
+    monkeypatch.delenv("DISPLAY", raising=False)
+    with pytest.raises(ConfigError, match=r"needs a display and \$DISPLAY is not set.*Xvfb"):
+        World(short, backend="traci", gui=True)
+
+
 def _near(image: np.ndarray, pixel: tuple[int, int], colour: tuple[int, int, int]) -> int:
     """Pixels of ``colour`` within 20 px of ``pixel`` (column, row)."""
     col, row = pixel

@@ -76,6 +76,14 @@ def test_compare_gui_refuses_a_batch_of_more_than_one_run(
     assert not out.exists()
 
 
+def test_compare_gui_without_a_display_is_refused(tmp_path: Path, capsys, monkeypatch) -> None:
+    monkeypatch.delenv("DISPLAY", raising=False)
+    out = tmp_path / "out"
+    assert main(["compare", *SHORT, "--controllers", "alinea", "--out", str(out), "--gui"]) == 2
+    assert "--gui (sumo-gui) needs a display and $DISPLAY is not set" in capsys.readouterr().err
+    assert not out.exists()
+
+
 def test_a_gui_delay_needs_the_gui_and_a_range(tmp_path: Path, capsys) -> None:
     out = tmp_path / "out"
     assert main(["compare", *SHORT, "--out", str(out), "--gui-delay", "5"]) == 2

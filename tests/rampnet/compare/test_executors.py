@@ -22,7 +22,7 @@ import pytest
 
 from rampnet.cli.main import main
 from rampnet.common.errors import ConfigError
-from rampnet.compare.executors import ExecutorSpec, Task, open_executor
+from rampnet.compare.executors import ExecutorSpec, InProcessExecutor, Task, open_executor
 from rampnet.compare.run import RunsFailedError, run_comparison
 from rampnet.control.specs import ControllerSpec
 from rampnet.networks import load_scenario
@@ -182,6 +182,19 @@ def test_each_call_in_a_process_of_its_own_with_its_files(
     assert os.getpid() not in pids
     if spec != "local":  # max_calls=1: a fresh worker process for every call
         assert len(set(pids)) == len(pids)
+
+
+def test_the_in_process_executor_runs_each_call_here_in_order(tmp_path: Path) -> None:
+    """``compare --gui``'s executor: every call in this process, one after the other, a
+    failed call one failed result."""
+    executor = InProcessExecutor()
+    assert executor.label == "in-process" and executor.parallelism == 1
+    tasks = [Task((n,), tmp_path / f"call{n}") for n in range(5)]
+    finished = list(executor.run(_pid_and_file, tasks))
+    assert [f.index for f in finished] == list(range(5))
+    assert type(finished[3].error) is ConfigError and str(finished[3].error) == "call 3 refuses"
+    assert all(f.value == (f.index**2, os.getpid()) for f in finished if f.index != 3)
+    assert (tmp_path / "call4" / "out.txt").read_text() == "call 4"
 
 
 def test_a_stopped_local_batch_ends_its_workers_at_once(tmp_path: Path) -> None:

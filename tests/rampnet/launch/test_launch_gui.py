@@ -42,6 +42,14 @@ def test_launch_gui_runs_the_bridges_world_in_sumo_gui(display, tmp_path: Path) 
     assert set(out.distributed["exit_codes"].values()) == {0}
 
 
+def test_launch_gui_without_a_display_is_refused_before_any_start(tmp_path, monkeypatch) -> None:
+    monkeypatch.delenv("DISPLAY", raising=False)
+    config = LaunchConfig(ControllerSpec.parse("alinea"), gui=True)
+    with pytest.raises(ConfigError, match=r"needs a display and \$DISPLAY is not set"):
+        launch(load_scenario("single"), config, tmp_path / "run", progress=False)
+    assert not (tmp_path / "run").exists()
+
+
 def test_a_gui_delay_without_the_gui_is_refused(tmp_path: Path, capsys) -> None:
     with pytest.raises(ConfigError, match=r"--gui-delay 5.0 needs --gui"):
         LaunchConfig(ControllerSpec.parse("alinea"), gui_delay_ms=5.0)
