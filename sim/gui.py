@@ -134,7 +134,8 @@ def gui_settings(gui: bool, delay_ms: float = 0.0) -> GuiSettings | None:
     """
     if not gui:
         if delay_ms != 0:
-            raise ConfigError(f"--gui-delay {delay_ms!r} needs --gui (the delay is the GUI's)")
+            shown = f"{delay_ms:g}" if isinstance(delay_ms, int | float) else repr(delay_ms)
+            raise ConfigError(f"--gui-delay {shown} needs --gui (the delay is the GUI's)")
         return None
     return GuiSettings(delay_ms=delay_ms)
 

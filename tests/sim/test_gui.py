@@ -62,7 +62,7 @@ def test_a_bad_delay_is_refused_naming_it(delay) -> None:
 def test_settings_from_the_flags() -> None:
     assert gui_settings(False) is None
     assert gui_settings(True, 40.0) == GuiSettings(delay_ms=40.0)
-    with pytest.raises(ConfigError, match=r"--gui-delay 40.0 needs --gui"):
+    with pytest.raises(ConfigError, match=r"--gui-delay 40 needs --gui"):
         gui_settings(False, 40.0)
     with pytest.raises(ConfigError, match="window_size"):
         GuiSettings(window_size=(1280, 50))

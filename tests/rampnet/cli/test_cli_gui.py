@@ -87,7 +87,7 @@ def test_compare_gui_without_a_display_is_refused(tmp_path: Path, capsys, monkey
 def test_a_gui_delay_needs_the_gui_and_a_range(tmp_path: Path, capsys) -> None:
     out = tmp_path / "out"
     assert main(["compare", *SHORT, "--out", str(out), "--gui-delay", "5"]) == 2
-    assert "--gui-delay 5.0 needs --gui" in capsys.readouterr().err
+    assert "--gui-delay 5 needs --gui" in capsys.readouterr().err
     with pytest.raises(SystemExit) as exc:
         main(["compare", *SHORT, "--out", str(out), "--gui", "--gui-delay", "-3"])
     assert exc.value.code == 2

@@ -51,14 +51,14 @@ def test_launch_gui_without_a_display_is_refused_before_any_start(tmp_path, monk
 
 
 def test_a_gui_delay_without_the_gui_is_refused(tmp_path: Path, capsys) -> None:
-    with pytest.raises(ConfigError, match=r"--gui-delay 5.0 needs --gui"):
+    with pytest.raises(ConfigError, match=r"--gui-delay 5 needs --gui"):
         LaunchConfig(ControllerSpec.parse("alinea"), gui_delay_ms=5.0)
-    with pytest.raises(ConfigError, match=r"--gui-delay 5.0 needs --gui"):
+    with pytest.raises(ConfigError, match=r"--gui-delay 5 needs --gui"):
         BridgeConfig(gui_delay_ms=5.0)
     out = tmp_path / "out"
     args = ["--scenario", "single", "--out", str(out), "--gui-delay", "5"]
     assert main(["launch", *args]) == 2
     assert main(["bridge", *args]) == 2
     err = capsys.readouterr().err
-    assert err.count("--gui-delay 5.0 needs --gui") == 2
+    assert err.count("--gui-delay 5 needs --gui") == 2
     assert not out.exists()
