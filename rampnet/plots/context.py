@@ -133,5 +133,7 @@ def plot_context(
             m.id: q.length_m / spacing
             for m, q in zip(scenario.meters, loops, strict=True)
             if q is not None
-        },
+        }
+        if loops
+        else {},  # no queue loops declared: the queues are exact counts
     )
