@@ -9,7 +9,7 @@ from pathlib import Path
 
 from rampnet.common.errors import ConfigError
 
-from . import bottleneck, cache, corridor, glendale, glendale_day, single
+from . import bottleneck, cache, corridor, glendale, glendale_day, glendale_storage, single
 from .model import Design
 
 
@@ -70,6 +70,12 @@ _BUNDLED = (
         "glendale:day",
     ),
     BundledScenario(
+        "glendale:storage",
+        "As glendale with on-ramp demands inside the meters' range: ramp queues outgrow their "
+        "storage under ALINEA, yet r_max clears them",
+        "glendale:storage",
+    ),
+    BundledScenario(
         "bottleneck",
         "4 closely spaced metered on-ramps with short storage upstream of a lane drop "
         "(capacity drop; a peak the nearest ramp cannot hold alone)",
@@ -80,7 +86,7 @@ _BUNDLED = (
 _VALID = (
     "valid: single, single:merge, single:jam, "
     f"corridor:N (1 <= N <= {corridor.MAX_RAMPS}), glendale, glendale:dark, glendale:day, "
-    "bottleneck, "
+    "glendale:storage, bottleneck, "
     "or the path of an existing .toml scenario file"
 )
 
@@ -108,6 +114,8 @@ def _plan(spec: str) -> _Plan:
         return _Plan(spec, {"start": "dark"}, lambda: glendale.design(start="dark"))
     if name == "glendale" and arg == "day":
         return _Plan(spec, {}, glendale_day.design)
+    if name == "glendale" and arg == "storage":
+        return _Plan(spec, {}, glendale_storage.design)
     if name == "bottleneck" and not colon:
         return _Plan(spec, {}, bottleneck.design)
     if name == "corridor" and colon:
@@ -132,8 +140,8 @@ def resolve(spec: str) -> Path:
     ----------
     spec : str
         A bundled scenario (``"single"``, ``"single:merge"``, ``"corridor:25"``,
-        ``"glendale"``, ``"glendale:day"``, ``"bottleneck"``) or the path of an existing
-        ``.toml`` file.
+        ``"glendale"``, ``"glendale:day"``, ``"glendale:storage"``, ``"bottleneck"``) or the
+        path of an existing ``.toml`` file.
 
     Returns
     -------

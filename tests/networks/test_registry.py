@@ -21,6 +21,7 @@ def test_bundled_lists_every_family():
         "glendale",
         "glendale:dark",
         "glendale:day",
+        "glendale:storage",
         "bottleneck",
     ]
     assert all(b.description and b.example_spec for b in items)
@@ -39,6 +40,7 @@ def test_bundled_lists_every_family():
         "corridor",
         "nosuch",
         "glendale:2",
+        "glendale:Storage",
         "bottleneck:2",
         "single:nope",
         "Single",

@@ -75,6 +75,7 @@ def test_scenario_and_controller_help_list_every_name() -> None:
         "corridor:N",
         "glendale",
         "glendale:day",
+        "glendale:storage",
         "bottleneck",
     ):
         assert name in SCENARIO_HELP
