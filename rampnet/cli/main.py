@@ -94,8 +94,8 @@ def _cmd_check(args: argparse.Namespace) -> int:
     print(f"  window: burn-in {c.burn_in_s:g} s ({c.burn_in}), analysis {c.duration_s:g} s "
           f"in {c.steps} steps of {c.interval_s:g} s")  # fmt: skip
     if span.first_s is not None and span.last_s is not None:
-        print(f"  demand: {span.entries} vehicles, trips and flows departing "
-              f"{span.first_s:g}-{span.last_s:g} s")  # fmt: skip
+        print(f"  demand: {span.entries} route file entries (vehicles, trips and flows; a flow "
+              f"is one entry) departing {span.first_s:g}-{span.last_s:g} s")  # fmt: skip
     warn_demand_window(scenario)
     return 0
 

@@ -53,6 +53,16 @@ def new_figure(
     return fig, axes
 
 
+def fitted_title(fig: Any, title: str, fontsize: float = 11) -> None:
+    """The figure's title, wrapped at spaces so that it fits the figure's width (a one-panel
+    figure is narrower than a title that names the seeds)."""
+    import textwrap
+
+    # the average glyph of DejaVu Sans at ``fontsize`` points is about 0.55 of it wide
+    per_line = max(20, int(fig.get_figwidth() * 72 / (0.55 * fontsize)) - 4)
+    fig.suptitle(textwrap.fill(title, per_line, break_long_words=False), fontsize=fontsize)
+
+
 def plain_axis(ax: Any) -> None:
     """No offset or scientific notation on the y axis (a constant 1800 reads as 1800)."""
     ax.ticklabel_format(axis="y", style="plain", useOffset=False)

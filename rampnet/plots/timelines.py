@@ -10,6 +10,7 @@ import pandas as pd
 from rampnet.plots.context import PlotContext
 from rampnet.plots.style import (
     controller_colors,
+    fitted_title,
     grid,
     new_figure,
     over_seeds,
@@ -41,7 +42,7 @@ def _finish(fig: Any, axes: np.ndarray, n: int, title: str) -> Any:
         ax.set_visible(False)
     for ax in axes.flat[:n]:
         ax.set_xlabel("simulation time (min)", fontsize=8)
-    fig.suptitle(title, fontsize=11)
+    fitted_title(fig, title)
     return fig
 
 

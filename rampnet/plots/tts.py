@@ -8,6 +8,7 @@ import pandas as pd
 
 from rampnet.plots.style import (
     controller_colors,
+    fitted_title,
     new_figure,
     over_seeds,
     plain_axis,
@@ -42,5 +43,5 @@ def tts_per_step(ts: pd.DataFrame) -> Any:
         ax.set_ylim(bottom=0)
         plain_axis(ax)
     axes[0, 0].legend(fontsize=7)
-    fig.suptitle(f"total time spent per control step ({over_seeds(network)})", fontsize=11)
+    fitted_title(fig, f"total time spent per control step ({over_seeds(network)})")
     return fig

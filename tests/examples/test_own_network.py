@@ -23,7 +23,11 @@ def test_the_walk_through_from_a_sumo_cfg_to_a_report(tmp_path: Path, capsys) ->
     scenario.write_text(draft)
 
     assert main(["check", str(scenario)]) == 0
-    warned = capsys.readouterr().err
+    checked = capsys.readouterr()
+    assert "demand: 2 route file entries (vehicles, trips and flows; a flow is one entry)" in (
+        checked.out
+    )  # the two flows, not "2 vehicles"
+    warned = checked.err
     assert "warning" in warned and "2160" in warned  # the routes end at 2160 s, the window later
 
     # the README's edit: a window inside the demand

@@ -1,6 +1,7 @@
 """Details of the report's views on a small hand-made time series (no SUMO run): the space-time
 views against distance in km with speed in km/h and the burn-in marked, the occupancy–flow
-figure's title inside the figure and its lines named."""
+figure's title inside the figure and its lines named, and every timeline's title inside a
+one-panel figure."""
 
 from __future__ import annotations
 
@@ -13,6 +14,8 @@ from rampnet.networks import load_scenario
 from rampnet.plots import CAPTIONS, CriticalOccupancy, plot_context
 from rampnet.plots.scatter import occupancy_flow
 from rampnet.plots.spacetime import ANALYSIS_START, space_time
+from rampnet.plots.timelines import meter_queues, meter_rates, station_series
+from rampnet.plots.tts import tts_per_step
 
 
 @pytest.fixture(autouse=True)
@@ -87,3 +90,30 @@ def test_occupancy_flow_title_fits_and_its_lines_are_named() -> None:
     assert not any("model of a" in label and "fundamental" in label for label in labels)
     assert "fundamental diagram" not in fig._suptitle.get_text()  # no promise in the title
     assert "where the file has one" in CAPTIONS["station_occupancy_flow.png"]
+
+
+def _with_a_meter(ts: pd.DataFrame) -> pd.DataFrame:
+    """The series plus one meter's rows (rate, queue, backlog, ramp time) for every step."""
+    steps = ts[ts.element == "station"].drop_duplicates(["controller", "seed", "k"])
+    meter = steps.assign(element="meter", id="M1", rate_veh_h=900.0, source="local",
+                         queue_veh=10.0, backlog_veh=2.0, ramp_time_veh_s=1200.0,
+                         tts_veh_h=5.0)  # fmt: skip
+    network = steps.assign(element="network", id="network", tts_veh_h=50.0)
+    return pd.concat([ts, meter, network], ignore_index=True)
+
+
+def test_every_timeline_title_fits_a_one_panel_figure() -> None:
+    # a scenario of one station and one meter: one panel, narrower than the titles that name
+    # the seeds (the metering-rate title was cut at both ends in such a report)
+    context = plot_context(load_scenario("single"))
+    one = _series(["S1"])
+    ts = _with_a_meter(pd.concat([one.assign(seed=seed) for seed in (1, 2, 3)]))
+    figures = {
+        "rates": meter_rates(ts, context),
+        "queues": meter_queues(ts, context),
+        "occupancy": station_series(ts, "occupancy_pct", "occupancy (%)", 15.0),
+        "tts": tts_per_step(ts),
+    }
+    for name, fig in figures.items():
+        assert _inside(fig), name
+    assert "metering rate per meter" in figures["rates"]._suptitle.get_text().replace("\n", " ")
