@@ -90,6 +90,12 @@ def draft_scenario(found: NetworkInspection, source: DraftSumo, name: str) -> st
             meter.add("station", r.station)
         else:
             meter.add(tomlkit.comment("station = ...  (no loop group found downstream)"))
+        # what +q and HERO keep the queue within; the queue edges' standstill storage, as the
+        # MPC takes it without one
+        meter.add("queue_limit_veh", int(r.storage_veh))
+        meter["queue_limit_veh"].comment(
+            f"the queue edges hold {r.storage_veh:.0f} veh at a standstill: set the ramp's own"
+        )
         if r.queue_detector is not None and r.passage_detector is not None:
             meter.add("queue_detector", r.queue_detector)
             meter.add("passage_detector", r.passage_detector)

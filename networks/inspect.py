@@ -33,6 +33,7 @@ from rampnet.common.sumocfg import read_sumo_config
 from rampnet.common.sumofiles import require_sumo_file
 
 from .check import read_induction_loops
+from .geometry import VEHICLE_SPACE_M
 
 __all__ = [
     "ControlledLink",
@@ -144,6 +145,10 @@ class RampCandidate:
     proposed_loops : tuple of ProposedLoop
         The queue and passage loops to add where the files lack them (metered single-lane
         ramps only).
+    storage_veh : float
+        Vehicles the queue edges hold at a standstill: their lanes' length over
+        :data:`rampnet.networks.geometry.VEHICLE_SPACE_M` (the storage the MPC takes where a
+        scenario gives no ``queue_limit_veh``).
     """
 
     edge: str
@@ -158,6 +163,7 @@ class RampCandidate:
     queue_detector: str | None = None
     passage_detector: str | None = None
     proposed_loops: tuple[ProposedLoop, ...] = ()
+    storage_veh: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -383,6 +389,12 @@ def _ramps(
                         queue_detector=found[0],
                         passage_detector=found[1],
                         proposed_loops=found[2],
+                        storage_veh=sum(
+                            lane.getLength()
+                            for e in queue_edges
+                            for lane in net.getEdge(e).getLanes()
+                        )
+                        / VEHICLE_SPACE_M,
                     )
                 )
     return tuple(ramps)

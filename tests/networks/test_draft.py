@@ -11,6 +11,7 @@ from rampnet.common.scenario import parse_scenario
 from rampnet.networks import load_scenario
 from rampnet.networks.check import check_network
 from rampnet.networks.draft import draft_scenario, format_inspection
+from rampnet.networks.geometry import scenario_geometry
 from rampnet.networks.inspect import inspect_files
 from tests.scenario_files import sumocfg_scenario
 
@@ -37,6 +38,10 @@ def test_the_draft_scenario_checks_against_the_network(spec: str) -> None:
         assert station.loops == scenario.stations[scenario.station_index(meter.station)].loops
         # the ramp's own queue and passage loops where the network has them
         assert mine.queue_loops == meter.queue_loops
+    # each meter's queue limit: its queue edges' standstill storage, as the MPC takes it
+    storage = scenario_geometry(draft).storage_veh
+    assert [m.queue_limit_veh for m in draft.meters] == [int(v) for v in storage]
+    assert all(m.queue_limit_veh > 0 for m in draft.meters)
 
 
 def test_the_draft_proposes_queue_loops_a_network_lacks() -> None:
