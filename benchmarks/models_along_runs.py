@@ -12,7 +12,7 @@ rollouts from every step, %, and of persistence x(k+h) = x(k)). ::
     python benchmarks/models_along_runs.py --runs results/learn/glendale_learn_sindyc/round_1 \\
         --models shipped=networks/models/glendale_sindyc.json \\
                  round_0=results/learn/glendale_learn_sindyc/models/round_0.json \\
-        --out results/along_round1
+        --seeds 306,307 --out results/along_round1
     python benchmarks/models_along_runs.py --table results/along_round1/along_runs.csv
 
 Writes ``OUT/along_runs.csv`` (model, horizon, station, RMSE, persistence's) and
@@ -35,9 +35,14 @@ from rampnet.results.folder import recorded_trajectory
 
 
 def errors_along_runs(
-    folders: list[Path], models: dict[str, Path], horizons: tuple[int, ...] = (1, 4, 7)
+    folders: list[Path],
+    models: dict[str, Path],
+    horizons: tuple[int, ...] = (1, 4, 7),
+    seeds: set[int] | None = None,
 ) -> pd.DataFrame:
     """One row per (model, horizon, station): ``rmse_pct``, ``persistence_rmse_pct``, ``runs``.
+
+    ``seeds``: only the runs of these seeds (e.g. those no model was fitted on); None: all.
 
     Raises
     ------
@@ -50,6 +55,10 @@ def errors_along_runs(
         if not found:
             raise RampnetError(f"{folder}: no run files in runs/")
         records += found
+    if seeds is not None:
+        records = [r for r in records if int(json.loads(r.read_text())["seed"]) in seeds]
+        if not records:
+            raise RampnetError(f"no run of seeds {sorted(seeds)} in {[str(f) for f in folders]}")
     rows = []
     for name, path in models.items():
         saved = read_model_file(path)
@@ -91,6 +100,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--runs", type=Path, nargs="+", help="results folders with runs/*.json")
     parser.add_argument("--models", nargs="+", metavar="NAME=MODEL", help="model files")
     parser.add_argument("--horizons", default="1,4,7", help="steps ahead (default: 1,4,7)")
+    parser.add_argument("--seeds", help="only the runs of these seeds (comma-separated)")
     parser.add_argument("--out", type=Path, help="folder for along_runs.csv and along_runs.md")
     parser.add_argument("--table", type=Path, help="rebuild the table from this along_runs.csv")
     args = parser.parse_args(argv)
@@ -106,7 +116,8 @@ def main(argv: list[str] | None = None) -> int:
             parser.error(f"--models: expected NAME=MODEL, got {item!r}")
         models[name] = Path(path)
     horizons = tuple(int(h) for h in args.horizons.split(","))
-    errors = errors_along_runs(args.runs, models, horizons)
+    seeds = None if args.seeds is None else {int(v) for v in args.seeds.split(",")}
+    errors = errors_along_runs(args.runs, models, horizons, seeds)
     args.out.mkdir(parents=True, exist_ok=True)
     errors.to_csv(args.out / "along_runs.csv", index=False)
     text = table(errors)

@@ -54,3 +54,10 @@ def test_the_table_is_rebuilt_from_the_csv(tmp_path: Path, capsys) -> None:
 def test_a_folder_without_runs_is_named(tmp_path: Path) -> None:
     with pytest.raises(RampnetError, match="no run files"):
         along.errors_along_runs([tmp_path], {"m": MODEL})
+
+
+def test_only_the_seeds_asked_for(tmp_path: Path) -> None:
+    errors = along.errors_along_runs([FOLDER], {"m": MODEL}, seeds={106, 107})
+    assert set(errors.runs) == {2}
+    with pytest.raises(RampnetError, match=r"no run of seeds \[9\]"):
+        along.errors_along_runs([FOLDER], {"m": MODEL}, seeds={9})
