@@ -66,8 +66,8 @@ def test_force_clears_the_earlier_batch_first(tmp_path: Path, capsys) -> None:
     argv = ["compare", "--scenario", "single", "--controllers", "fixed:600", "--seeds", "3",
             "--out", str(out), "--force", *SHORT]  # fmt: skip
     assert main(argv) == 0, capsys.readouterr().err
-    assert sorted(p.name for p in (out / "runs").iterdir()) == ["fixed:600_seed3.json"]
-    assert sorted(p.name for p in (out / "sumo").iterdir()) == ["fixed_600_seed3"]
-    assert sorted(p.name for p in (out / "trajectories").iterdir()) == ["fixed:600_seed3.npz"]
+    assert sorted(p.name for p in (out / "runs").iterdir()) == ["fixed-600_seed3.json"]
+    assert sorted(p.name for p in (out / "sumo").iterdir()) == ["fixed-600_seed3"]
+    assert sorted(p.name for p in (out / "trajectories").iterdir()) == ["fixed-600_seed3.npz"]
     runs = json.loads((out / "runs.json").read_text())
     assert (runs["controllers"], runs["seeds"]) == (["fixed:600"], [3])

@@ -82,15 +82,15 @@ def test_sumo_warnings_are_logged_counted_and_shown(compared) -> None:
         assert record["sumo_warnings"] == _warnings(log)
         counts[log.relative_to(out).as_posix()] = record["sumo_warnings"]
     assert len(counts) == 6  # three runs and three training runs
-    assert counts["sumo/fixed_200_seed2/sumo.log"] >= 1  # logged though the console is quiet
+    assert counts["sumo/fixed-200_seed2/sumo.log"] >= 1  # logged though the console is quiet
     total = sum(counts.values())
     line = next(line for line in printed.splitlines() if "SUMO warning" in line)
     assert line == sumo_warnings_line(counts)
     assert line.startswith(f"{total} SUMO warnings over 6 runs, in ")
-    assert "sumo/fixed_200_seed2/sumo.log (" in line and "none_seed2" not in line
+    assert "sumo/fixed-200_seed2/sumo.log (" in line and "none_seed2" not in line
     runs = json.loads((out / "runs.json").read_text())["runs"]
     assert {r["controller"]: r["sumo_warnings"] for r in runs}["fixed:200"] == counts[
-        "sumo/fixed_200_seed2/sumo.log"
+        "sumo/fixed-200_seed2/sumo.log"
     ]
 
 
@@ -120,7 +120,7 @@ def test_the_report_lists_the_warnings_per_run(compared, tmp_path: Path) -> None
 
     out, _ = compared
     _, md = write_report(out, tmp_path / "rep")
-    record = json.loads((out / "runs" / "fixed:200_seed2.json").read_text())
+    record = json.loads((out / "runs" / "fixed-200_seed2.json").read_text())
     text = md.read_text(encoding="utf-8")
     assert "SUMO warnings" in text
     row = next(r for r in text.splitlines() if r.startswith("| fixed:200 ") and "| 2 " in r)

@@ -26,6 +26,8 @@ from rampnet.results.tables import paired_ci
 from tests.markdown import has_row, markdown_rows, markdown_tables
 
 PLOTS = [f"figures/{name}" for name in CAPTIONS]
+#: The queue estimate against the truth: in every report of a scenario with queue loops (single).
+QUEUE_FIGURE = "figures/queue_estimate.png"
 OCC = "Average deviation from the desired occupancy |occ − ô| per station (%)"
 GAIN = "Average flow gain over no control per station (veh/h)"
 GREEN = "Average green share per meter (%)"
@@ -640,7 +642,7 @@ def test_an_mpc_folder_has_the_diagnosis_section(single_models, tmp_path: Path) 
     assert f"](figures/{DIAGNOSIS_FIGURE})" in markdown
     assert (tmp_path / "rep" / "figures" / DIAGNOSIS_FIGURE).stat().st_size > 0
     sources = re.findall(r'<img src="([^"]*)"', html_path.read_text(encoding="utf-8"))
-    assert len(sources) == len(PLOTS) + 1
+    assert len(sources) == len(PLOTS) + 2  # the diagnosis and the queue estimate (single's loops)
 
 
 def test_an_alinea_only_folder_has_no_diagnosis_section(tmp_path: Path) -> None:
@@ -652,7 +654,8 @@ def test_an_alinea_only_folder_has_no_diagnosis_section(tmp_path: Path) -> None:
     markdown = md_path.read_text(encoding="utf-8")
     assert DIAGNOSIS_HEADING not in markdown and DIAGNOSIS_FIGURE not in markdown
     assert not (out / "figures" / DIAGNOSIS_FIGURE).exists()
-    assert re.findall(r"!\[[^]]*\]\(([^)]+)\)", markdown) == PLOTS
+    images = re.findall(r"!\[[^]]*\]\(([^)]+)\)", markdown)
+    assert [i for i in images if i != QUEUE_FIGURE] == PLOTS and QUEUE_FIGURE in images
 
 
 def _split(folder: Path, controllers: list[str], path: Path) -> Path:

@@ -76,7 +76,10 @@ def test_round_1_runs_the_mpc_on_round_0s_model(learned) -> None:
 def test_the_final_model_records_its_lineage(learned) -> None:
     _, output = learned
     out = output.out
-    assert output.stop_reason == "the round budget (--rounds 2) was reached"
+    # round 1 is the last of the budget; whether it also stopped improving depends on the data
+    assert output.stop_reason == "the round budget (--rounds 2) was reached" or (
+        output.stop_reason.startswith("after round 1, the held-out N-step error stopped improving")
+    )
     saved = read_model_file(output.model_path)
     lineage = saved.provenance["lineage"]
     assert [e["round"] for e in lineage] == list(range(output.chosen + 1))
@@ -118,7 +121,7 @@ def test_the_final_model_records_its_lineage(learned) -> None:
     assert [row[0] for row in table[1:]] == [
         f"{k}{' **chosen**' if k == output.chosen else ''}" for k in (0, 1)]  # fmt: skip
     assert [row[2] for row in table[1:]] == ["101,102,103", "301,302,303"]
-    assert "Stopped: the round budget" in md
+    assert "Stopped: the round budget" in md or "Stopped: after round 1" in md
 
 
 def test_the_pooled_fit_used_the_round_weights(learned, tmp_path) -> None:

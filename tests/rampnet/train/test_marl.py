@@ -36,14 +36,18 @@ def _train(*flags: str) -> int:
 
 def _local_observation(station: pd.Series, ramp: pd.Series, scales, control) -> list[float]:
     """The 6 ``local`` values (the env's layout) rebuilt by hand from the time series rows
-    of one station and its meter."""
+    of one station and its meter: the queue as the controllers see it (the loops' estimate and
+    no backlog where the meter declares queue loops, as ``single`` does)."""
     speed = station["speed_m_s"] / scales.speed_m_s[0]
+    estimated = np.isfinite(ramp["queue_estimate_veh"])
+    queue = ramp["queue_estimate_veh"] if estimated else ramp["queue_veh"]
+    backlog = 0.0 if estimated else ramp["backlog_veh"]
     return [
         station["occupancy_pct"] / 100.0,
         station["flow_veh_h"] / scales.flow_veh_h[0],
         1.0 if np.isnan(speed) else speed,
-        ramp["queue_veh"] / scales.queue_veh[0],
-        ramp["backlog_veh"] / scales.queue_veh[0],
+        queue / scales.queue_veh[0],
+        backlog / scales.queue_veh[0],
         ramp["rate_veh_h"] / control.r_max_veh_h,
     ]
 
@@ -101,7 +105,7 @@ def test_policy_runs_in_compare(trained: Path, tmp_path: Path) -> None:
     # The label holds a path; its trajectory is still one flat file in trajectories/.
     files = sorted(p.name for p in (tmp_path / "trajectories").iterdir())
     assert len(files) == 2 and all(p.is_file() for p in (tmp_path / "trajectories").iterdir())
-    assert files[0] == "none_seed1.npz" and files[1].startswith("policy:_")
+    assert files[0] == "none_seed1.npz" and files[1].startswith("policy-")
 
 
 def test_budget_stops_at_whole_episodes_and_mid_start_begins_mid_range(tmp_path: Path) -> None:
