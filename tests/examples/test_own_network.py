@@ -37,7 +37,7 @@ def test_the_walk_through_from_a_sumo_cfg_to_a_report(tmp_path: Path, capsys) ->
     assert "warning" not in capsys.readouterr().err
 
     out = tmp_path / "results" / "own"
-    assert main(["compare", "--scenario", str(scenario), "--controllers", "none,alinea",
+    assert main(["compare", "--scenario", str(scenario), "--controllers", "none,alinea,alinea+q",
                  "--seeds", "1", "--duration", "240", "--burn-in", "120", "--out", str(out),
                  "--no-progress"]) == 0  # fmt: skip
     assert main(["report", str(out)]) == 0
