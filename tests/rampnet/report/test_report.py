@@ -524,8 +524,8 @@ def launched(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return out
 
 
-LAUNCH_PLOTS = [*PLOTS, f"figures/{DIAGNOSIS_FIGURE}", "figures/latency_histogram.png",
-                "figures/solve_log.png"]  # fmt: skip
+LAUNCH_PLOTS = [*PLOTS, QUEUE_FIGURE, f"figures/{DIAGNOSIS_FIGURE}",
+                "figures/latency_histogram.png", "figures/solve_log.png"]  # fmt: skip
 
 
 def test_launch_folder_report_holds_the_distributed_run(launched: Path) -> None:
