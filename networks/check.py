@@ -141,6 +141,24 @@ def read_induction_loops(paths: tuple[Path, ...]) -> dict[str, InductionLoop]:
     return loops
 
 
+def _declared_loop(
+    where: str, name: str, lid: str, loops: dict, lanes: dict, scenario: Scenario
+) -> Any:
+    """The induction loop ``lid`` that ``where`` names as its ``name``, or a ScenarioError saying
+    that no additional file declares it or that its lane is not in the network."""
+    if lid not in loops:
+        raise ScenarioError(
+            f"{where}: {name} {lid!r} is not declared in the additional files "
+            f"{[str(p) for p in scenario.sumo.additional]}"
+        )
+    if loops[lid].lane not in lanes:
+        raise ScenarioError(
+            f"{where}: {name} {lid!r} sits on lane {loops[lid].lane!r}, which the network does "
+            f"not have"
+        )
+    return loops[lid]
+
+
 def check_network(scenario: Scenario) -> NetworkIndex:
     """Validate every id the scenario names against its SUMO files.
 
@@ -179,16 +197,7 @@ def check_network(scenario: Scenario) -> NetworkIndex:
     loops = read_induction_loops(scenario.sumo.additional)
     for station in scenario.stations:
         for lid in station.loops:
-            if lid not in loops:
-                raise ScenarioError(
-                    f"station {station.id!r}: induction loop {lid!r} is not declared in the "
-                    f"additional files {[str(p) for p in scenario.sumo.additional]}"
-                )
-            if loops[lid].lane not in lanes:
-                raise ScenarioError(
-                    f"station {station.id!r}: loop {lid!r} sits on lane {loops[lid].lane!r}, "
-                    f"which the network does not have"
-                )
+            _declared_loop(f"station {station.id!r}", "induction loop", lid, loops, lanes, scenario)
 
     meters: list[MeterLinks] = []
     held: dict[str, list[str]] = {}
@@ -279,17 +288,7 @@ def _queue_loops(
     where = f"meter {meter.id!r}"
     found = []
     for name, lid in zip(("queue_detector", "passage_detector"), meter.queue_loops, strict=True):
-        if lid not in loops:
-            raise ScenarioError(
-                f"{where}: {name} {lid!r} is not an induction loop declared in the additional "
-                f"files {[str(p) for p in scenario.sumo.additional]}"
-            )
-        if loops[lid].lane not in lanes:
-            raise ScenarioError(
-                f"{where}: {name} {lid!r} sits on lane {loops[lid].lane!r}, which the network "
-                f"does not have"
-            )
-        found.append(loops[lid])
+        found.append(_declared_loop(where, name, lid, loops, lanes, scenario))
     queue, passage = found
     order = list(meter.queue_edges)
     q_lane = lanes[queue.lane]

@@ -40,7 +40,8 @@ def test_the_bundled_loops_lay_out_the_ramp_between_them() -> None:
 
 def test_a_loop_id_no_additional_file_declares(tmp_path: Path) -> None:
     scenario = load_scenario(_with_loops(tmp_path, "nowhere", "M1_passage"))
-    with pytest.raises(ScenarioError, match=r"meter 'M1': queue_detector 'nowhere' is not an"):
+    expected = r"meter 'M1': queue_detector 'nowhere' is not declared in the additional files"
+    with pytest.raises(ScenarioError, match=expected):
         check_network(scenario)
 
 
