@@ -24,7 +24,9 @@ Everything it learns is on disk in its state folder as it goes: ``data/segment_*
 trajectory per uninterrupted run of steps, rewritten atomically each step), ``model.json`` (the
 accepted model, written atomically), ``mpc_config.json`` (every setting of the MPC it plans with),
 ``solve_log.csv`` (one flushed line per step: phase, solver status, solve time, the plan's
-incarnation and sequence number, and a network law's notes as ``detail``). A coordinator
+incarnation and sequence number, the model version, a network law's notes as ``detail``, and with
+the MPC's wait rows the meters they apply to, bind at, overrun and had soft, with the largest
+overrun in vehicles). A coordinator
 restarted on the same folder resumes: it loads the accepted model (back to planning at once) and
 keeps the data it had, starting a new segment.
 
@@ -102,7 +104,15 @@ _LOG_FIELDS = (
     "detail",
     "incarnation",
     "model_version",
+    "wait_on",
+    "wait_active",
+    "wait_violated",
+    "wait_soft",
+    "wait_over_veh",
 )
+#: The solver record's per-meter wait flags, written to the solve log as the meters' ids where
+#: they hold (``;``-separated, empty for none).
+_WAIT_FLAGS = ("wait_on", "wait_active", "wait_violated", "wait_soft")
 #: Longest wait of a step for the online learner's candidate fit started at the step before (s);
 #: a fit takes milliseconds, so it is in by then, and a slow one is taken at a later step.
 ONLINE_FIT_WAIT_S = 0.2
@@ -434,9 +444,15 @@ class CoordinatorCore:
     def log_step(self, answer: StepAnswer, wall_s: float) -> None:
         """One flushed solve-log line for the step just answered."""
         plan = answer.plan
+        record = dict(answer.solver)
+        for name in _WAIT_FLAGS:
+            if name in record:
+                flags = record[name]
+                record[name] = ";".join(m for m, on in zip(self.scenario.meter_ids, flags,
+                                                           strict=True) if on)  # fmt: skip
         self.solve_log.write(k=plan.k, t_s=plan.t_s, phase=self.phase.value, seq=plan.seq,
                              incarnation=plan.incarnation, wall_s=wall_s,
-                             **answer.solver)  # fmt: skip
+                             **record)  # fmt: skip
 
     def start_fit_if_due(self) -> None:
         if self.fitter is None and _fit_due(self.config, self.phase, self.store.steps,

@@ -1,9 +1,10 @@
-"""The coordinator without the bus: plan numbering that no clock can make look old."""
+"""The coordinator without the bus: plan numbering that no clock can make look old, its solve log."""
 
 from __future__ import annotations
 
 import time
 
+import pandas as pd
 import pytest
 
 from rampnet.agents.agent_process import AgentCore
@@ -14,6 +15,7 @@ from rampnet.common.wire.protocol import NetworkState, RampMeasurement
 from rampnet.coordinator.config import CoordinatorConfig
 from rampnet.coordinator.process import CoordinatorCore
 from rampnet.networks import load_scenario
+from rampnet.networks.registry import MODELS_DIR
 
 BOUNDS = RateBounds(200.0, 1800.0)
 
@@ -65,3 +67,27 @@ def test_plans_stay_fresh_when_the_clock_steps_back(tmp_path, monkeypatch) -> No
         with pytest.raises(ProtocolError) as info:
             agent.check_plan(old)
         assert info.value.reason == "replay"
+
+
+def test_the_solve_log_names_the_meters_the_wait_rows_bind(tmp_path) -> None:
+    # glendale's shipped model in the rampnet preset (wait rows on by default); one long queue.
+    glendale = load_scenario("glendale")
+    config = CoordinatorConfig(model_path=MODELS_DIR / "glendale_sindyc.json")
+    core = CoordinatorCore(glendale, config, tmp_path / "state")
+    n, m = len(glendale.station_ids), len(glendale.meter_ids)
+    queues = (5.0, 5.0, 60.0, 5.0, 5.0, 5.0)
+    answer = core.answer(NetworkState(k=0, t_s=1920.0, sender="bridge", occupancy_pct=(18.0,) * n,
+                                      flow_veh_h=(5000.0,) * n, speed_m_s=(20.0,) * n,
+                                      queue_veh=queues, rate_veh_h=(600.0,) * m,
+                                      backlog_veh=(0.0,) * m,
+                                      served_veh_h=(600.0,) * m))  # fmt: skip
+    assert answer.plan.status == "ok"
+    core.log_step(answer, 0.01)
+    core.solve_log.close()
+    row = pd.read_csv(tmp_path / "state" / "solve_log.csv", keep_default_na=False).iloc[0]
+    for name in ("wait_on", "wait_active", "wait_violated", "wait_soft"):
+        named = [m for m, on in zip(glendale.meter_ids, answer.solver[name], strict=True) if on]
+        assert row[name] == ";".join(named), name
+    assert row["wait_on"]  # some meter's rows apply
+    assert set(str(row["wait_active"]).split(";")) - {""} <= set(row["wait_on"].split(";"))
+    assert float(row["wait_over_veh"]) == pytest.approx(answer.solver["wait_over_veh"])
