@@ -144,7 +144,9 @@ class Control:
 
     Times are in seconds, rates in veh/h, occupancy in percent; ``burn_in`` is how the meters
     run through the burn-in (``dark``, ``law`` or ``alinea``, see
-    :class:`rampnet.common.scenario.ControlSettings`).
+    :class:`rampnet.common.scenario.ControlSettings`); ``activation`` and its thresholds (% or
+    veh/h) when the meters run (:mod:`rampnet.common.activation`; written only when not
+    ``always``, so the files of the scenarios without it stay as they were).
     """
 
     burn_in_s: int
@@ -155,6 +157,9 @@ class Control:
     green_s: int = 2
     target_occupancy_pct: float = 15
     burn_in: str = "dark"
+    activation: str = "always"
+    activation_on: float | None = None
+    activation_off: float | None = None
 
 
 @dataclass(frozen=True)

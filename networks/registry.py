@@ -9,7 +9,16 @@ from pathlib import Path
 
 from rampnet.common.errors import ConfigError
 
-from . import bottleneck, cache, corridor, glendale, glendale_day, glendale_storage, single
+from . import (
+    bottleneck,
+    cache,
+    corridor,
+    glendale,
+    glendale_day,
+    glendale_morning,
+    glendale_storage,
+    single,
+)
 from .model import Design
 
 
@@ -76,6 +85,12 @@ _BUNDLED = (
         "glendale:storage",
     ),
     BundledScenario(
+        "glendale:morning",
+        "As glendale over 2.5 h of its morning shoulder: an hour of free flow rising into "
+        "today's demand, the meters dark until their station calls for them",
+        "glendale:morning",
+    ),
+    BundledScenario(
         "bottleneck",
         "4 closely spaced metered on-ramps with short storage upstream of a lane drop "
         "(capacity drop; a peak the nearest ramp cannot hold alone)",
@@ -86,7 +101,7 @@ _BUNDLED = (
 _VALID = (
     "valid: single, single:merge, single:jam, "
     f"corridor:N (1 <= N <= {corridor.MAX_RAMPS}), glendale, glendale:dark, glendale:day, "
-    "glendale:storage, bottleneck, "
+    "glendale:storage, glendale:morning, bottleneck, "
     "or the path of an existing .toml scenario file"
 )
 
@@ -116,6 +131,8 @@ def _plan(spec: str) -> _Plan:
         return _Plan(spec, {}, glendale_day.design)
     if name == "glendale" and arg == "storage":
         return _Plan(spec, {}, glendale_storage.design)
+    if name == "glendale" and arg == "morning":
+        return _Plan(spec, {}, glendale_morning.design)
     if name == "bottleneck" and not colon:
         return _Plan(spec, {}, bottleneck.design)
     if name == "corridor" and colon:
@@ -140,8 +157,8 @@ def resolve(spec: str) -> Path:
     ----------
     spec : str
         A bundled scenario (``"single"``, ``"single:merge"``, ``"corridor:25"``,
-        ``"glendale"``, ``"glendale:day"``, ``"glendale:storage"``, ``"bottleneck"``) or the
-        path of an existing ``.toml`` file.
+        ``"glendale"``, ``"glendale:day"``, ``"glendale:storage"``, ``"glendale:morning"``,
+        ``"bottleneck"``) or the path of an existing ``.toml`` file.
 
     Returns
     -------

@@ -65,6 +65,11 @@ def scenario_toml(design: Design) -> str:
         ("r_max_veh_h", ctl.r_max_veh_h),
         ("green_s", ctl.green_s),
         ("target_occupancy_pct", ctl.target_occupancy_pct),
+        *([] if ctl.activation == "always" else [
+            ("activation", ctl.activation),
+            ("activation_on", ctl.activation_on),
+            ("activation_off", ctl.activation_off),
+        ]),
     ]))  # fmt: skip
     if design.stations:
         doc.add("stations", array_of_tables(

@@ -34,7 +34,8 @@ SCENARIO_HELP = (
     "a bundled scenario (single, single:merge, single:jam, corridor:N with 1 <= N <= 200, "
     "glendale (the study's start: ALINEA through the burn-in), glendale:dark (meters dark "
     "through it), glendale:day, glendale:storage (ramp demands the meters can serve), "
-    "bottleneck; `rampnet scenarios` lists them) or a scenario .toml file"
+    "glendale:morning (free flow rising, meters dark until needed), bottleneck; "
+    "`rampnet scenarios` lists them) or a scenario .toml file"
 )
 #: ``compare --controllers``.
 CONTROLLERS_HELP = (

@@ -22,6 +22,7 @@ def test_bundled_lists_every_family():
         "glendale:dark",
         "glendale:day",
         "glendale:storage",
+        "glendale:morning",
         "bottleneck",
     ]
     assert all(b.description and b.example_spec for b in items)

@@ -76,6 +76,7 @@ def test_scenario_and_controller_help_list_every_name() -> None:
         "glendale",
         "glendale:day",
         "glendale:storage",
+        "glendale:morning",
         "bottleneck",
     ):
         assert name in SCENARIO_HELP
