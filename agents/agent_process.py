@@ -466,6 +466,7 @@ def run_agent(
     bridge_gone_at: float | None = None
     seen_bridge = cut_off = False
     states: dict[int, NetworkState] = {}  # network states that came before their measurement
+    refused = ""  # why the last plan refused during the open step was, for the applied note
     waits_for = "network state" if state_law is not None else "plan"
     with bus.open() as session:
         subscribers = [
@@ -520,7 +521,8 @@ def run_agent(
             while True:
                 now = time.monotonic()
                 if deadline is not None and now >= deadline:
-                    reply(None, f"no {waits_for} before the deadline")
+                    why = f"no {waits_for} before the deadline"
+                    reply(None, f"{why} (refused a plan: {refused})" if refused else why)
                     continue
                 if bridge_gone_at is not None and now - bridge_gone_at > config.bridge_grace_s:
                     if not on_the_bus(session):  # our own link is down: wait for it
@@ -556,7 +558,7 @@ def run_agent(
                         if core.open:  # the bridge moved on before we answered
                             reply(None, "superseded by a newer measurement")
                         core.on_measurement(message)
-                        received_at = item.received
+                        received_at, refused = item.received, ""
                         early = core.early_plan()
                         if core.in_burn_in:
                             states = {k: v for k, v in states.items() if k > message.k}
@@ -598,6 +600,8 @@ def run_agent(
                 except RampnetError as exc:
                     reason = exc.reason if isinstance(exc, ProtocolError) else type(exc).__name__
                     rejects.reject(reason, item.channel, item.key, exc)
+                    if item.channel == "plan" and reason != "stale":
+                        refused = f"{reason}: {exc}"[:300]
         finally:
             if core.open and deadline is not None:
                 reply(None, "agent stopping")

@@ -64,7 +64,14 @@ from rampnet.common.wire.bus import (
     on_the_bus,
 )
 from rampnet.common.wire.faults import FaultInjector, FaultSpec
-from rampnet.common.wire.protocol import Codec, EndOfRun, NetworkState, Plan
+from rampnet.common.wire.protocol import (
+    Codec,
+    CoordinatorStatus,
+    EndOfRun,
+    Keys,
+    NetworkState,
+    Plan,
+)
 from rampnet.coordinator.config import CoordinatorConfig
 from rampnet.coordinator.identification.dataset import Trajectory, load_trajectory, save_trajectory
 from rampnet.coordinator.identification.model_io import load_model
@@ -334,6 +341,10 @@ class CoordinatorCore:
         self.learner: OnlineLearner | None = None
         self.fitter: _Fitter | None = None
         self.planned = 0
+        self.models_loaded = 0
+        self.refits_accepted = 0
+        self.refits_rejected = 0
+        self.model_note = ""
         if planner is None:
             self._resume()
         self.phase = Phase.CONTROLLING if self.planner is not None else Phase.COLLECTING
@@ -361,6 +372,7 @@ class CoordinatorCore:
         )
         mpc_config = config.mpc or preset_config(config.mpc_preset, scenario, path)
         self.planner = Planner(model, mpc_config, linear=config.kind == "dmdc")
+        self.models_loaded += 1
         if config.online is not None:
             self.learner = OnlineLearner(model, config.online, wait_s=ONLINE_FIT_WAIT_S)
         write_config(self.state_dir / MPC_CONFIG_FILE, mpc_config)
@@ -427,6 +439,7 @@ class CoordinatorCore:
             with (self.state_dir / MODEL_EVENTS_FILE).open("a", encoding="utf-8") as fh:
                 fh.write(json.dumps(event.to_dict(), default=float) + "\n")
             verdict = "accepted" if event.accepted else "rejected"
+            self._count_refit(event.accepted, f"step {state.k}: candidate {verdict}: {event.reason}")
             log.info("coordinator: model candidate %s at step %d: %s", verdict, state.k,
                      event.reason)  # fmt: skip
         return record
@@ -458,12 +471,38 @@ class CoordinatorCore:
             self.phase = keep
         elif not fitter.result.accepted:
             log.warning("coordinator: model rejected: %s", fitter.result.validation.summary())
+            self._count_refit(False, f"fit rejected: {fitter.result.validation.summary()}")
             self.phase = keep
         else:
             _copy_atomic(fitter.result.model_path, self.model_file)
+            self._count_refit(True, f"fit on {fitter.steps} steps accepted")
             self._load(self.model_file)
             log.info("coordinator: model accepted, controlling")
             self.phase = Phase.CONTROLLING
+
+    def _count_refit(self, accepted: bool, note: str) -> None:
+        if accepted:
+            self.refits_accepted += 1
+        else:
+            self.refits_rejected += 1
+        self.model_note = note
+
+    @property
+    def model_version(self) -> int:
+        """The version of the model that plans: the online learner's, else the count of models
+        loaded (0 for the first); -1 without a model (collecting, or a network law)."""
+        if self.learner is not None:
+            return int(self.learner.version)
+        return self.models_loaded - 1
+
+    def status(self, plan: Plan) -> CoordinatorStatus:
+        """What an observer sees of the coordinator after ``plan`` (:class:`CoordinatorStatus`)."""
+        return CoordinatorStatus(k=plan.k, t_s=plan.t_s, sender="coordinator",
+                                 incarnation=self.stamps.incarnation, phase=self.phase.value,
+                                 planner=self.config.planner, model_version=self.model_version,
+                                 refits_accepted=self.refits_accepted,
+                                 refits_rejected=self.refits_rejected,
+                                 note=self.model_note[:500])  # fmt: skip
 
     def close(self, exit_reason: str, counters: Mapping[str, object]) -> CoordinatorRun:
         """Close the solve log, write ``coordinator.json`` (with the bus ``counters``); how the
@@ -532,7 +571,7 @@ def run_coordinator(
                  coordinator.stamps.incarnation, coordinator.phase.value,
                  config.planner)  # fmt: skip
         try:
-            exit_reason = _serve(coordinator, inbox, codec, outbox, keys.plan,
+            exit_reason = _serve(coordinator, inbox, codec, outbox, keys,
                                  Presence(keys, "bridge"), rejected,
                                  lambda: on_the_bus(session))  # fmt: skip
         finally:
@@ -550,7 +589,7 @@ def _serve(
     inbox: Inbox,
     codec: Codec,
     outbox: Outbox,
-    plan_key: str,
+    keys: Keys,
     bridges: Presence,
     rejected: RejectLog,
     connected: Callable[[], bool],
@@ -591,8 +630,9 @@ def _serve(
             return f"end of run: {message.reason}"
         started = time.perf_counter()
         answer = coordinator.answer(message)
-        outbox.put(plan_key, answer.plan)
+        outbox.put(keys.plan, answer.plan)
         coordinator.log_step(answer, time.perf_counter() - started)
+        outbox.put(keys.coordinator_status, coordinator.status(answer.plan))  # after: off the plan's path
         coordinator.start_fit_if_due()
 
 

@@ -34,6 +34,7 @@ from rampnet.common.wire.protocol import (
     Codec,
     EndOfRun,
     Keys,
+    Layout,
     NetworkState,
     RampMeasurement,
     key_chunk,
@@ -167,6 +168,43 @@ def read_steps(path: Path) -> list[dict[str, Any]]:
     return records
 
 
+def run_layout(scenario: Scenario, first_k: int) -> Layout:
+    """The run's :class:`Layout`, which the bridge answers observers' queries with.
+
+    Parameters
+    ----------
+    scenario : Scenario
+    first_k : int
+        The first step the bridge publishes.
+    """
+    control = scenario.control
+    return Layout(
+        k=first_k,
+        t_s=0.0,
+        sender="bridge",
+        scenario=scenario.name,
+        scenario_file=str(scenario.path),
+        station_ids=scenario.station_ids,
+        target_occupancy_pct=tuple(control.target_occupancy_pct for _ in scenario.stations),
+        meter_ids=scenario.meter_ids,
+        meter_stations=tuple(m.station for m in scenario.meters),
+        storage_veh=tuple(float(m.queue_limit_veh or 0.0) for m in scenario.meters),
+        interval_s=float(control.interval_s),
+        first_k=first_k,
+        steps=control.steps,
+    )
+
+
+def _answer_layout(payload: bytes) -> Any:
+    """A queryable callback that replies with ``payload`` (encoded once, beforehand): the one
+    callback of the bridge that calls Zenoh, a non-blocking reply of ready bytes."""
+
+    def on_query(query: Any) -> None:
+        query.reply(query.key_expr, payload)
+
+    return on_query
+
+
 def _publish(outbox: Outbox, keys: Keys, scenario: Scenario, m: IntervalMeasurement) -> None:
     t_s = float(m.t_end_s)
     for i, meter in enumerate(scenario.meters):
@@ -252,7 +290,7 @@ def run_bridge(
     steps_path = out / STEPS_FILE
     started = time.perf_counter()
     with bus.open() as session:
-        subscribers = [
+        subscribers: list[Any] = [
             session.declare_subscriber(keys.all_applied, inbox.callback("applied")),
             session.liveliness().declare_subscriber(
                 keys.all_alive(), inbox.liveliness_callback(), history=True
@@ -268,6 +306,10 @@ def run_bridge(
             world = World(scenario, output_dir=out / "sumo", backend=backend, gui=gui or False)
             with world:
                 measurement = world.reset(seed=config.seed, burn_in=control.burn_in)
+                layout = codec.encode(run_layout(scenario, measurement.k))
+                subscribers.append(
+                    session.declare_queryable(keys.layout, _answer_layout(layout))
+                )
                 step_log.append({"k": None, "measurement": measurement.to_record()})
                 steps = range(world.first_step, control.steps)
                 if progress:

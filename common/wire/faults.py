@@ -18,7 +18,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from rampnet.common.errors import ConfigError
-from rampnet.common.wire.protocol import MESSAGE_TYPES, EndOfRun, MessageType
+from rampnet.common.wire.protocol import MESSAGE_TYPES, OBSERVER_TYPES, EndOfRun, MessageType
 
 __all__ = ["FaultInjector", "FaultSpec"]
 
@@ -141,7 +141,9 @@ class FaultInjector:
         self._rng = random.Random(spec.seed)
 
     def _applies(self, kind: str) -> bool:
-        return kind != EndOfRun.TYPE and (not self.spec.types or kind in self.spec.types)
+        if kind == EndOfRun.TYPE or kind in OBSERVER_TYPES:
+            return False
+        return not self.spec.types or kind in self.spec.types
 
     def fate(self, kind: str) -> float | None:
         """None to drop the message, else its delay (s)."""

@@ -21,8 +21,13 @@ key                                publisher             message
 ``<p>/plan``                       coordinator           :class:`Plan`
 ``<p>/applied/<meter>``            agent                 :class:`Applied`
 ``<p>/control``                    bridge                :class:`EndOfRun`
+``<p>/layout``                     bridge (queryable)    :class:`Layout`, as a query's reply
+``<p>/status/coordinator``         coordinator           :class:`CoordinatorStatus`
 ``<p>/alive/<role>/<id>``          every process         liveliness token (no payload)
 =================================  ====================  =====================================
+
+The layout and the coordinator's status are for observers (``rampnet dashboard``): no process of
+the control loop reads them, so an observer that joins late or never changes nothing.
 
 ``<meter>`` is the meter id with every character outside ``[A-Za-z0-9_.-]`` written as ``~xx``
 (its code point in hex), since Zenoh reserves ``*``, ``$``, ``?``, ``#`` and ``/``.
@@ -53,13 +58,16 @@ from rampnet.common.errors import ConfigError, ProtocolError
 
 __all__ = [
     "MESSAGE_TYPES",
+    "OBSERVER_TYPES",
     "ROLES",
     "SCHEMA_VERSION",
     "SOURCES",
     "Applied",
     "Codec",
+    "CoordinatorStatus",
     "EndOfRun",
     "Keys",
+    "Layout",
     "Message",
     "MessageType",
     "NetworkState",
@@ -76,7 +84,7 @@ SCHEMA_VERSION = 4
 #: Roles that declare liveliness tokens.
 ROLES: tuple[str, ...] = ("agent", "coordinator", "bridge", "launcher")
 #: A message's ``type`` on the wire (each :class:`Message` subclass's ``TYPE``).
-MessageType = Literal["measurement", "state", "plan", "applied", "end"]
+MessageType = Literal["measurement", "state", "plan", "applied", "end", "layout", "status"]
 #  Where an agent's applied rate came from: ``local`` (its own law), ``policy`` (a trained  policy
 # the agent runs on the network state, :mod:`rampnet.agents.state_law`) or the law that made the
 # coordinator's plan: ``mpc``, ``metaline``, or HERO with the ramp's role (``hero-master``,
@@ -86,6 +94,9 @@ Source = Literal["mpc", "local", "policy", "hero", "hero-master", "hero-slave", 
 PlanStatus = Literal["ok", "no_plan"]
 #: The ``type`` of each message class.
 MESSAGE_TYPES: tuple[MessageType, ...] = get_args(MessageType)
+#: Message types for observers only (no process of the control loop reads them); the fault layer
+#: leaves them alone, so an observer's messages never change what a fault does to the loop's.
+OBSERVER_TYPES: tuple[MessageType, ...] = ("layout", "status")
 #: Where an agent's applied rate came from.
 SOURCES: tuple[Source, ...] = get_args(Source)
 #: The sources that mean a coordinator's plan was applied.
@@ -147,6 +158,20 @@ class Keys:
     @property
     def control(self) -> str:
         return f"{self.prefix}/control"
+
+    @property
+    def layout(self) -> str:
+        """The bridge's queryable: the run's :class:`Layout` for an observer that asks."""
+        return f"{self.prefix}/layout"
+
+    @property
+    def coordinator_status(self) -> str:
+        return f"{self.prefix}/status/coordinator"
+
+    @property
+    def everything(self) -> str:
+        """Every key of the deployment (for an observer's one subscription)."""
+        return f"{self.prefix}/**"
 
     def alive(self, role: str, identifier: str) -> str:
         if role not in ROLES:
@@ -524,10 +549,126 @@ class EndOfRun(Message):
     reason: str
 
 
+@dataclass(frozen=True)
+class Layout(Message):
+    """What the run is made of, for an observer: the bridge answers a query on ``<p>/layout``.
+
+    Attributes
+    ----------
+    scenario : str
+        The scenario's name.
+    scenario_file : str
+        The scenario file on the bridge's host (an observer on a host with the same file, or a
+        bundled scenario, may read the network from it, e.g. the freeways in driving order).
+    station_ids : tuple of str, shape (n,)
+        In the order of every per-station field of :class:`NetworkState`.
+    target_occupancy_pct : tuple of float, shape (n,)
+        Each station's occupancy target (%): the scenario's fixed target, or the per-station
+        targets of ``target = "auto"`` where the bridge was given them.
+    meter_ids : tuple of str, shape (m,)
+        In the order of every per-meter field of :class:`NetworkState`.
+    meter_stations : tuple of str, shape (m,)
+        The station each meter's local law reads.
+    storage_veh : tuple of float, shape (m,)
+        Each ramp's storage (its queue limit, veh); 0 where the scenario gives none.
+    interval_s : float
+        Control interval (s).
+    first_k, steps : int
+        The first step the bridge publishes (negative in a metered burn-in) and the number of
+        analysis steps (k = 0 … steps − 1).
+    """
+
+    TYPE: ClassVar[str] = "layout"
+    FIELDS: ClassVar[Mapping[str, Callable[[str, Any], Any]]] = {
+        **_HEADER,
+        "scenario": _ident,
+        "scenario_file": _text,
+        "station_ids": _array(_ident),
+        "target_occupancy_pct": _array(_occupancy),
+        "meter_ids": _array(_ident),
+        "meter_stations": _array(_ident),
+        "storage_veh": _array(_nonnegative),
+        "interval_s": _nonnegative,
+        "first_k": _int,
+        "steps": _int,
+    }
+
+    scenario: str
+    scenario_file: str
+    station_ids: tuple[str, ...]
+    target_occupancy_pct: tuple[float, ...]
+    meter_ids: tuple[str, ...]
+    meter_stations: tuple[str, ...]
+    storage_veh: tuple[float, ...]
+    interval_s: float
+    first_k: int
+    steps: int
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        for name, like, size in [
+            ("target_occupancy_pct", "station_ids", len(self.station_ids)),
+            ("meter_stations", "meter_ids", len(self.meter_ids)),
+            ("storage_veh", "meter_ids", len(self.meter_ids)),
+        ]:
+            if len(getattr(self, name)) != size:
+                raise _bad(name, getattr(self, name), f"must have one entry per {like} ({size})")
+        for name in ("station_ids", "meter_ids"):
+            ids = getattr(self, name)
+            if len(set(ids)) != len(ids):
+                raise _bad(name, ids, "names an id twice")
+        unknown = sorted(set(self.meter_stations) - set(self.station_ids))
+        if unknown:
+            raise _bad("meter_stations", self.meter_stations, f"names unknown stations {unknown}")
+
+
+@dataclass(frozen=True)
+class CoordinatorStatus(Message):
+    """The coordinator's state after answering step ``k``, for observers (coordinator → any).
+
+    Attributes
+    ----------
+    incarnation : str
+        As in its plans.
+    phase : str
+        ``collecting``, ``fitting`` or ``controlling``.
+    planner : str
+        What plans: ``mpc`` or a network law's name.
+    model_version : int
+        Version of the model that planned (0 for the model it started with, +1 per model
+        swapped in by refitting); -1 without a model.
+    refits_accepted, refits_rejected : int
+        Candidate models its validation accepted (swapped in) and rejected so far.
+    note : str
+        The last model event (why a candidate was accepted or rejected), or empty.
+    """
+
+    TYPE: ClassVar[str] = "status"
+    FIELDS: ClassVar[Mapping[str, Callable[[str, Any], Any]]] = {
+        **_HEADER,
+        "incarnation": _ident,
+        "phase": _one_of(("collecting", "fitting", "controlling")),
+        "planner": _ident,
+        "model_version": _int,
+        "refits_accepted": _seq,
+        "refits_rejected": _seq,
+        "note": _text,
+    }
+
+    incarnation: str
+    phase: str
+    planner: str
+    model_version: int
+    refits_accepted: int
+    refits_rejected: int
+    note: str = ""
+
+
 M = TypeVar("M", bound=Message)
 
 _TYPES: dict[str, type[Message]] = {
-    cls.TYPE: cls for cls in (RampMeasurement, NetworkState, Plan, Applied, EndOfRun)
+    cls.TYPE: cls
+    for cls in (RampMeasurement, NetworkState, Plan, Applied, EndOfRun, Layout, CoordinatorStatus)
 }
 
 

@@ -12,8 +12,10 @@ from rampnet.common.wire.protocol import (
     SCHEMA_VERSION,
     Applied,
     Codec,
+    CoordinatorStatus,
     EndOfRun,
     Keys,
+    Layout,
     NetworkState,
     Plan,
     RampMeasurement,
@@ -50,6 +52,12 @@ MESSAGES = [
     Applied(k=3, t_s=840.0, sender="agent:M1", meter="M1", rate_veh_h=650.5, source="mpc",
             note="", plan_wait_s=0.004),
     EndOfRun(k=0, t_s=0.0, sender="bridge", reason="completed"),
+    Layout(k=-2, t_s=0.0, sender="bridge", scenario="corridor:2", scenario_file="/s.toml",
+           station_ids=("S1", "S2"), target_occupancy_pct=(15.0, 18.0), meter_ids=("M1",),
+           meter_stations=("S2",), storage_veh=(40.0,), interval_s=120.0, first_k=-2, steps=8),
+    CoordinatorStatus(k=3, t_s=840.0, sender="coordinator", incarnation="3f9a",
+                      phase="controlling", planner="mpc", model_version=2, refits_accepted=2,
+                      refits_rejected=1, note="step 3: candidate accepted"),
 ]  # fmt: skip
 
 
@@ -188,7 +196,7 @@ def test_load_key(tmp_path, monkeypatch) -> None:
 def test_every_message_class_has_its_wire_type() -> None:
     from rampnet.common.wire.protocol import MESSAGE_TYPES
 
-    classes = (RampMeasurement, NetworkState, Plan, Applied, EndOfRun)
+    classes = (RampMeasurement, NetworkState, Plan, Applied, EndOfRun, Layout, CoordinatorStatus)
     assert sorted(cls.TYPE for cls in classes) == sorted(MESSAGE_TYPES)
 
 
@@ -199,3 +207,21 @@ def test_a_station_without_a_speed_reading_is_null_and_a_bad_speed_is_refused() 
     for bad, match in [((-1.0, 12.5), "speed_m_s\\[0\\]"), (("fast", 1.0), "not a number")]:
         with pytest.raises(ProtocolError, match=match):
             dataclasses.replace(state, speed_m_s=bad)
+
+
+def test_a_layout_must_fit_together() -> None:
+    layout = next(m for m in MESSAGES if isinstance(m, Layout))
+    with pytest.raises(ProtocolError, match="one entry per meter_ids"):
+        dataclasses.replace(layout, storage_veh=(1.0, 2.0))
+    with pytest.raises(ProtocolError, match="unknown stations"):
+        dataclasses.replace(layout, meter_stations=("S9",))
+    with pytest.raises(ProtocolError, match="twice"):
+        dataclasses.replace(layout, station_ids=("S1", "S1"))
+
+
+def test_the_fault_layer_leaves_observer_messages_alone() -> None:
+    from rampnet.common.wire.faults import FaultInjector, FaultSpec
+
+    injector = FaultInjector(FaultSpec(drop=1.0, stall_s=5.0))
+    assert injector.fate("status") == 0.0 and injector.fate("layout") == 0.0
+    assert injector.fate("plan") is None
