@@ -439,7 +439,7 @@ class CoordinatorCore:
             with (self.state_dir / MODEL_EVENTS_FILE).open("a", encoding="utf-8") as fh:
                 fh.write(json.dumps(event.to_dict(), default=float) + "\n")
             verdict = "accepted" if event.accepted else "rejected"
-            self._count_refit(event.accepted, f"step {state.k}: candidate {verdict}: {event.reason}")
+            self._count_refit(event.accepted, f"step {state.k}: {verdict}: {event.reason}")
             log.info("coordinator: model candidate %s at step %d: %s", verdict, state.k,
                      event.reason)  # fmt: skip
         return record
@@ -632,7 +632,8 @@ def _serve(
         answer = coordinator.answer(message)
         outbox.put(keys.plan, answer.plan)
         coordinator.log_step(answer, time.perf_counter() - started)
-        outbox.put(keys.coordinator_status, coordinator.status(answer.plan))  # after: off the plan's path
+        # For observers, after the plan and its log line: never on the plan's path.
+        outbox.put(keys.coordinator_status, coordinator.status(answer.plan))
         coordinator.start_fit_if_due()
 
 

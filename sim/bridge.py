@@ -307,9 +307,7 @@ def run_bridge(
             with world:
                 measurement = world.reset(seed=config.seed, burn_in=control.burn_in)
                 layout = codec.encode(run_layout(scenario, measurement.k))
-                subscribers.append(
-                    session.declare_queryable(keys.layout, _answer_layout(layout))
-                )
+                subscribers.append(session.declare_queryable(keys.layout, _answer_layout(layout)))
                 step_log.append({"k": None, "measurement": measurement.to_record()})
                 steps = range(world.first_step, control.steps)
                 if progress:

@@ -23,6 +23,7 @@ from rampnet.cli.args import (
     scenario_from_args,
     warn_demand_window,
 )
+from rampnet.cli.dashboard import dashboard_address
 from rampnet.cli.processes import (
     add_mpc_option,
     add_process_commands,
@@ -216,6 +217,15 @@ def _add_launch(sub: Any) -> None:
         type=gui_delay_ms,
         metavar="MS",
         help=GUI_DELAY_HELP,
+    )
+    config_flag(
+        p,
+        "--dashboard",
+        to="dashboard",
+        type=dashboard_address,
+        metavar="[HOST:]PORT",
+        help="serve the live, read-only dashboard of the run on this address (a port alone: "
+        "127.0.0.1:PORT); it stops a second after the run (default: none)",
     )
     add_mpc_option(p)
     p.add_argument("--no-progress", action="store_true", help="no progress bar")

@@ -21,6 +21,7 @@ from rampnet.cli.args import (
     scenario_from_args,
     warn_demand_window,
 )
+from rampnet.cli.dashboard import add_dashboard_command
 from rampnet.cli.launch import add_distributed_commands
 from rampnet.common.argtypes import nonnegative_veh_h, seed_list
 from rampnet.common.errors import ConfigError, RampnetError
@@ -470,6 +471,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_cmd_report)
 
     add_distributed_commands(sub)
+    add_dashboard_command(sub)
     return parser
 
 

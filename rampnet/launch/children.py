@@ -73,18 +73,28 @@ class Children:
     def start(self, child: ChildFile) -> subprocess.Popen[bytes]:
         """Start ``rampnet <role> --config <file>`` (its output appended to its log), under the
         child's ``wrap`` command if one is given."""
-        log = self.log_path(child.name).open("ab")
         prefix = list(self.wrap(child)) if self.wrap is not None else []
+        proc = self._spawn(child.name, [*prefix, sys.executable, "-m", "rampnet.cli", child.role,
+                                        "--config", str(child.path)])  # fmt: skip
+        self.files[child.name] = child
+        return proc
+
+    def start_command(self, name: str, args: Sequence[str]) -> subprocess.Popen[bytes]:
+        """Start ``rampnet <args>`` as child ``name`` (an observer, e.g. the dashboard, which
+        has no config file and is never restarted by a fault event)."""
+        return self._spawn(name, [sys.executable, "-m", "rampnet.cli", *args])
+
+    def _spawn(self, name: str, argv: Sequence[str]) -> subprocess.Popen[bytes]:
+        log = self.log_path(name).open("ab")
         proc = subprocess.Popen(
-            [*prefix, sys.executable, "-m", "rampnet.cli", child.role, "--config", str(child.path)],
+            list(argv),
             stdout=log,
             stderr=subprocess.STDOUT,
             env=self.env,
             start_new_session=True,  # Ctrl-C reaches the launcher only; it stops the children
         )
         log.close()
-        self.procs[child.name] = proc
-        self.files[child.name] = child
+        self.procs[name] = proc
         return proc
 
     def apply(self, event: ProcessEvent) -> None:

@@ -67,6 +67,9 @@ class LaunchConfig:
         bridge process needs a display (``$DISPLAY``, which it inherits).
     gui_delay_ms : float
         The GUI's delay between SUMO steps (ms, ``--gui-delay``); only with ``gui``.
+    dashboard : (str, int) or None
+        ``(host, port)`` to serve ``rampnet dashboard`` on for the run (``--dashboard``), started
+        with the children, on the launcher's bus, stopped a second after the end; None: none.
     """
 
     controller: ControllerSpec
@@ -88,12 +91,18 @@ class LaunchConfig:
     allow_rejected: bool = False
     gui: bool = BridgeConfig.gui
     gui_delay_ms: float = BridgeConfig.gui_delay_ms
+    dashboard: tuple[str, int] | None = None
 
     @property
     def reports_faults(self) -> bool:
         return self.fault_report or not self.faults.empty
 
     def __post_init__(self) -> None:
+        if self.dashboard is not None:
+            host, port = self.dashboard
+            port_ok = isinstance(port, int) and not isinstance(port, bool) and 1 <= port <= 65535
+            if not isinstance(host, str) or not host or not port_ok:
+                raise ConfigError(f"dashboard must be (host, port 1-65535), got {self.dashboard!r}")
         gui_settings(self.gui, self.gui_delay_ms)  # a bad delay, or one without the GUI
         if self.deadline_s <= self.plan_timeout_s:
             raise ConfigError(

@@ -19,6 +19,7 @@ import dataclasses
 import json
 import os
 import secrets
+import socket
 import subprocess
 import time
 from collections.abc import Sequence
@@ -26,7 +27,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from rampnet.common.errors import BusError, ProtocolError
+from rampnet.common.errors import BusError, ConfigError, ProtocolError
 from rampnet.common.scenario import Scenario
 from rampnet.common.wire.bus import BusConfig, Inbox, Presence, free_tcp_endpoint
 from rampnet.common.wire.protocol import Codec, NetworkState, key_chunk, load_key
@@ -96,6 +97,7 @@ def launch(
     Raises
     ------
     ConfigError
+        If ``config.dashboard``'s address cannot be served on (the port in use: naming it).
         If the scenario does not fit its network or the controller does not fit the scenario
         (:func:`rampnet.control.preflight.preflight`: before anything starts or ``out`` is created),
         e.g. a model its validation rejected without ``config.allow_rejected`` (ModelError),
@@ -108,6 +110,8 @@ def launch(
     verdicts = preflight(scenario, [config.controller], allow_rejected=config.allow_rejected)
     if config.gui:
         require_display()  # the bridge inherits $DISPLAY
+    if config.dashboard is not None:
+        _check_free(*config.dashboard)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     started = time.perf_counter()
@@ -165,12 +169,16 @@ def _run_children(
                 session.declare_subscriber(keys.state, inbox.callback("state")),
             ]
             token = session.liveliness().declare_token(keys.alive("launcher", "main"))
+            if config.dashboard is not None:
+                _start_dashboard(config, bus, children, progress)
             for child in files:
                 if child.role != "bridge":
                     children.start(child)
             need_coordinator = any(child.role == "coordinator" for child in files)
             _wait_tokens(inbox, bus, scenario, need_coordinator, children,
                          config.start_timeout_s)  # fmt: skip
+            if config.dashboard is not None:
+                _wait_serving(*config.dashboard, children, config.start_timeout_s)
             startup_s = time.perf_counter() - started
             bridge = children.start(next(child for child in files if child.role == "bridge"))
             _follow(bridge, inbox, codec, scenario, children, config.faults.events, progress)
@@ -182,6 +190,64 @@ def _run_children(
         children.stop(grace_s=0.0)
         raise
     return _ChildrenRun(bridge.returncode, startup_s)
+
+
+#: The dashboard's child name (its log is ``logs/dashboard.log``).
+DASHBOARD = "dashboard"
+
+
+def _check_free(host: str, port: int) -> None:
+    """Raise ConfigError naming ``host:port`` if the dashboard could not serve on it."""
+    family = socket.AF_INET6 if ":" in host else socket.AF_INET
+    with socket.socket(family, socket.SOCK_STREAM) as s:
+        s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        try:
+            s.bind((host, port))
+        except OSError as exc:
+            why = "the port is in use" if exc.errno == 98 else exc.strerror or str(exc)
+            raise ConfigError(f"--dashboard {host}:{port}: cannot serve on it: {why}") from None
+
+
+def _start_dashboard(config: LaunchConfig, bus: BusConfig, children: Children,
+                     progress: bool) -> None:  # fmt: skip
+    """Start ``rampnet dashboard`` on the launcher's bus (a client of its router)."""
+    if config.dashboard is None:
+        return
+    host, port = config.dashboard
+    endpoint = bus.listen[0].replace("0.0.0.0", "127.0.0.1").replace("[::]", "[::1]")
+    bind = f"[{host}]:{port}" if ":" in host else f"{host}:{port}"
+    args = ["dashboard", "--bind", bind, "--connect", endpoint, "--mode", "client",
+            "--no-multicast", "--prefix", bus.prefix, "--exit-after-end", "1"]  # fmt: skip
+    children.start_command(DASHBOARD, args)
+    if progress:
+        print(f"dashboard: http://{bind}/ (read-only; log {children.log_path(DASHBOARD)})",
+              flush=True)  # fmt: skip
+
+
+def _wait_serving(host: str, port: int, children: Children, timeout_s: float) -> None:
+    """Until the dashboard accepts connections on ``host:port``.
+
+    Raises
+    ------
+    BusError
+        If it exits first (with its error) or time runs out.
+    """
+    give_up = time.monotonic() + timeout_s
+    target = "127.0.0.1" if host == "0.0.0.0" else "::1" if host == "::" else host
+    while True:
+        if DASHBOARD in children.dead():
+            raise BusError(f"the dashboard exited: {children.last_error(DASHBOARD)}; see "
+                           f"{children.log_path(DASHBOARD)}")  # fmt: skip
+        try:
+            with socket.create_connection((target, port), timeout=0.5):
+                return
+        except OSError:
+            if time.monotonic() > give_up:
+                raise BusError(
+                    f"the dashboard does not serve on {host}:{port} after "
+                    f"{timeout_s:g} s; see {children.log_path(DASHBOARD)}"
+                ) from None
+            time.sleep(0.2)
 
 
 def _wait_tokens(
