@@ -278,10 +278,13 @@ class RunState:
         }
 
     def alarms(self) -> list[Alarm]:
-        """The alarms that hold now."""
+        """The alarms that hold now (after the end of the run only the end, and bad messages:
+        every process leaves the bus then)."""
         alarms: list[Alarm] = []
         last_k = self.last_k
-        if self.seen.get("coordinator") and not self.up.get("coordinator"):
+        if self.ended is not None:
+            pass
+        elif self.seen.get("coordinator") and not self.up.get("coordinator"):
             gone = [v for key, v in self.gone_at_k.items() if key.startswith("coordinator/")]
             since = f" since step {gone[-1]}" if gone and gone[-1] is not None else ""
             alarms.append(Alarm("coordinator-gone", "coordinator",
@@ -293,7 +296,8 @@ class RunState:
                 alarms.append(Alarm("coordinator-silent", "coordinator",
                                     f"coordinator up but its last plan is for step "
                                     f"{max(planned)}, the bridge is at {last_k}"))  # fmt: skip
-        alarms += self._agent_alarms(last_k)
+        if self.ended is None:
+            alarms += self._agent_alarms(last_k)
         if self.ended is not None:
             alarms.append(Alarm("bridge-stopped", "bridge", f"run ended: {self.ended}"))
         elif self.seen.get("bridge") and not self.up.get("bridge"):
@@ -315,15 +319,16 @@ class RunState:
         seen = self.seen.get("agent", set())
         for meter in self.meter_ids:
             answered = [r.k for r in self.rows.values() if meter in r.applied]
-            behind = last_k - max(answered) if answered else None
+            # the latest state's step is not answered yet: count from the step before it
+            behind = last_k - 1 - max(answered) if answered else None
             chunk = key_chunk(meter)
             if chunk in seen and chunk not in up:
                 alarms.append(Alarm("agent-stale", meter,
                                     f"agent {meter} gone: no liveliness token"))  # fmt: skip
             elif behind is not None and behind >= self.stale_steps:
                 alarms.append(Alarm("agent-stale", meter,
-                                    f"agent {meter} stale: last applied rate for step "
-                                    f"{max(answered)}, the bridge is at {last_k}"))  # fmt: skip
+                                    f"agent {meter} stale: its last applied rate is for "
+                                    f"step {max(answered)}, the bridge is at {last_k}"))  # fmt: skip
             row = self.rows.get(last_k - 1) if last_k is not None else None
             if row is not None and row.sources.get(meter) == "hold":
                 alarms.append(Alarm("agent-holding", meter,
