@@ -326,9 +326,9 @@ class RunState:
                 alarms.append(Alarm("agent-stale", meter,
                                     f"agent {meter} gone: no liveliness token"))  # fmt: skip
             elif behind is not None and behind >= self.stale_steps:
-                alarms.append(Alarm("agent-stale", meter,
-                                    f"agent {meter} stale: its last applied rate is for "
-                                    f"step {max(answered)}, the bridge is at {last_k}"))  # fmt: skip
+                text = (f"agent {meter} stale: its last applied rate is for step "
+                        f"{max(answered)}, the bridge is at {last_k}")  # fmt: skip
+                alarms.append(Alarm("agent-stale", meter, text))
             row = self.rows.get(last_k - 1) if last_k is not None else None
             if row is not None and row.sources.get(meter) == "hold":
                 alarms.append(Alarm("agent-holding", meter,

@@ -52,5 +52,6 @@ def test_the_page_its_script_and_the_snapshot_are_served(client) -> None:
 def test_no_secret_reaches_the_page(client) -> None:
     body = client.get("/api/snapshot").text
     assert KEY.hex() not in body and "RAMPNET_KEY" not in body
-    assert set(json.loads(body)) == {"header", "rows", "version", "figures", "alarms", "presence",
-                                     "coordinator", "ended", "bad_messages", "received"}  # fmt: skip
+    fields = {"header", "rows", "version", "figures", "alarms", "presence", "coordinator", "ended",
+              "bad_messages", "received"}  # fmt: skip
+    assert set(json.loads(body)) == fields

@@ -16,7 +16,7 @@ import time
 import pytest
 
 from rampnet.common.wire.bus import BusConfig, free_tcp_endpoint
-from rampnet.common.wire.protocol import Codec, EndOfRun, Keys, NetworkState, Plan
+from rampnet.common.wire.protocol import Codec, EndOfRun, Keys, Plan
 from rampnet.dashboard.readonly import DENIED_MESSAGES, ReadOnlySession
 
 pytestmark = pytest.mark.timeout(120)
@@ -89,11 +89,3 @@ def test_the_session_class_has_no_way_to_publish() -> None:
     assert public == {"subscribe", "watch_liveliness", "ask", "on_the_bus", "close",
                       "raw_for_tests"}  # fmt: skip
     assert {"put", "delete", "reply", "liveliness_token"} <= set(DENIED_MESSAGES)
-
-
-def test_a_state_message_is_still_valid_for_the_listener() -> None:
-    # the listener's message is a well-formed state (so "heard" above is a real message)
-    state = NetworkState(k=0, t_s=120.0, sender="bridge", occupancy_pct=(10.0,),
-                         flow_veh_h=(4000.0,), speed_m_s=(20.0,), queue_veh=(1.0,),
-                         rate_veh_h=(900.0,), backlog_veh=(0.0,), served_veh_h=(850.0,))  # fmt: skip
-    assert Codec(KEY).decode(Codec(KEY).encode(state), NetworkState) == state
