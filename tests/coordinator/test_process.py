@@ -1,4 +1,4 @@
-"""The coordinator without the bus: plan numbering that no clock can make look old, its solve log."""
+"""The coordinator without the bus: plan numbering no clock can make look old; its solve log."""
 
 from __future__ import annotations
 
