@@ -459,8 +459,8 @@ class CoordinatorCore:
         plan = answer.plan
         record = dict(answer.solver)
         for name in _WAIT_FLAGS:
-            if name in record:
-                flags = record[name]
+            flags = record.get(name)
+            if isinstance(flags, (list, tuple)):
                 record[name] = ";".join(m for m, on in zip(self.scenario.meter_ids, flags,
                                                            strict=True) if on)  # fmt: skip
         self.solve_log.write(k=plan.k, t_s=plan.t_s, phase=self.phase.value, seq=plan.seq,
