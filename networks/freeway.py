@@ -506,3 +506,37 @@ def _station_loops(
                 for lane in range(net.lanes(edge_id))
             )
     raise NetworkBuildError(f"{owner}: no room for its station at {at} m")
+
+
+def connector_curve(
+    start: tuple[tuple[float, float], float], end: tuple[tuple[float, float], float]
+) -> tuple[tuple[tuple[float, float], ...], float]:
+    """A smooth connector shape between two anchors and its length (m).
+
+    A cubic Bezier leaving ``start`` along its heading and arriving at ``end`` along its
+    heading, sampled at 17 points.
+
+    Parameters
+    ----------
+    start, end : tuple
+        ``((x, y), heading)``: a point (m) and a heading (rad), as
+        :attr:`FreewayIds.anchors` gives them for a :class:`Diverge` and a :class:`Join`.
+
+    Returns
+    -------
+    tuple
+        The shape's points (m, rounded to 0.01) and its length (m, rounded to 0.1).
+    """
+    (p0, h0), (p3, h3) = start, end
+    reach = math.dist(p0, p3) / 2.0
+    p1 = (p0[0] + reach * math.cos(h0), p0[1] + reach * math.sin(h0))
+    p2 = (p3[0] - reach * math.cos(h3), p3[1] - reach * math.sin(h3))
+    points = []
+    for k in range(17):
+        t = k / 16.0
+        w = ((1 - t) ** 3, 3 * t * (1 - t) ** 2, 3 * t * t * (1 - t), t**3)
+        x = sum(wi * q[0] for wi, q in zip(w, (p0, p1, p2, p3), strict=True))
+        y = sum(wi * q[1] for wi, q in zip(w, (p0, p1, p2, p3), strict=True))
+        points.append((round(x, 2), round(y, 2)))
+    length = sum(math.dist(a, b) for a, b in zip(points, points[1:], strict=False))
+    return tuple(points), round(length, 1)

@@ -57,6 +57,7 @@ from .freeway import (
     OffRamp,
     OnRamp,
     Section,
+    connector_curve,
     lay_out,
 )
 from .model import Control, Design, Edge, Flow, Loop, Meter, Station
@@ -150,29 +151,6 @@ STATION_ORDER = ("134E", "5N", "2S")
 
 def _connector(a: _Road, b: _Road) -> str:
     return f"{a.key}_to_{b.key}"
-
-
-def _curve(
-    start: tuple[tuple[float, float], float], end: tuple[tuple[float, float], float]
-) -> tuple[tuple[tuple[float, float], ...], float]:
-    """A smooth connector shape between two anchors and its length (m).
-
-    A cubic Bezier leaving ``start`` along its heading and arriving at ``end`` along its
-    heading, sampled at 17 points.
-    """
-    (p0, h0), (p3, h3) = start, end
-    reach = math.dist(p0, p3) / 2.0
-    p1 = (p0[0] + reach * math.cos(h0), p0[1] + reach * math.sin(h0))
-    p2 = (p3[0] - reach * math.cos(h3), p3[1] - reach * math.sin(h3))
-    points = []
-    for k in range(17):
-        t = k / 16.0
-        w = ((1 - t) ** 3, 3 * t * (1 - t) ** 2, 3 * t * t * (1 - t), t**3)
-        x = sum(wi * q[0] for wi, q in zip(w, (p0, p1, p2, p3), strict=True))
-        y = sum(wi * q[1] for wi, q in zip(w, (p0, p1, p2, p3), strict=True))
-        points.append((round(x, 2), round(y, 2)))
-    length = sum(math.dist(a, b) for a, b in zip(points, points[1:], strict=False))
-    return tuple(points), round(length, 1)
 
 
 def _corners() -> dict[str, tuple[tuple[float, float], float]]:
@@ -277,7 +255,7 @@ def design(start: str = "alinea") -> Design:
     for i, road in enumerate(ROADS):
         nxt = ROADS[(i + 1) % 3]
         conn = _connector(road, nxt)
-        shape, length = _curve(laid[road.key].anchors[conn], laid[nxt.key].anchors[conn])
+        shape, length = connector_curve(laid[road.key].anchors[conn], laid[nxt.key].anchors[conn])
         net.edge(
             Edge(
                 conn,

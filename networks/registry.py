@@ -17,6 +17,7 @@ from . import (
     glendale_day,
     glendale_morning,
     glendale_storage,
+    metro,
     single,
 )
 from .model import Design
@@ -96,12 +97,21 @@ _BUNDLED = (
         "(capacity drop; a peak the nearest ramp cannot hold alone)",
         "bottleneck",
     ),
+    BundledScenario(
+        "metro",
+        f"metro:GxK - a metropolitan grid: G x G corridors of one-way 3-lane freeway pairs "
+        f"meeting at G**2 interchanges, K metered on-ramps a block, 4 G (G+1) K in all "
+        f"(1 <= G <= {metro.MAX_CORRIDORS}, 1 <= K <= {metro.MAX_RAMPS_PER_BLOCK}); metro is "
+        f"metro:large = metro:4x12 (960 meters), metro:small = metro:2x1 (24)",
+        "metro:small",
+    ),
 )
 
 _VALID = (
     "valid: single, single:merge, single:jam, "
     f"corridor:N (1 <= N <= {corridor.MAX_RAMPS}), glendale, glendale:dark, glendale:day, "
-    "glendale:storage, glendale:morning, bottleneck, "
+    "glendale:storage, glendale:morning, bottleneck, metro, metro:small, metro:large, "
+    f"metro:GxK (1 <= G <= {metro.MAX_CORRIDORS}, 1 <= K <= {metro.MAX_RAMPS_PER_BLOCK}), "
     "or the path of an existing .toml scenario file"
 )
 
@@ -143,6 +153,18 @@ def _plan(spec: str) -> _Plan:
             )
         n = int(arg)
         return _Plan(f"corridor:{n}", {"n": n}, lambda: corridor.design(n))
+    if name == "metro":
+        try:
+            if colon and not arg:
+                raise ConfigError("an empty size after metro: (small, large or GxK)")
+            size = metro.parse_size(arg)
+        except ConfigError as exc:
+            raise ConfigError(f"bad scenario spec {spec!r}: {exc}; {_VALID}") from None
+        return _Plan(
+            size.spec,
+            {"corridors": size.corridors, "ramps_per_block": size.ramps_per_block},
+            lambda: metro.design(size),
+        )
     raise ConfigError(f"unknown scenario spec {spec!r}; {_VALID}")
 
 
@@ -158,7 +180,8 @@ def resolve(spec: str) -> Path:
     spec : str
         A bundled scenario (``"single"``, ``"single:merge"``, ``"corridor:25"``,
         ``"glendale"``, ``"glendale:day"``, ``"glendale:storage"``, ``"glendale:morning"``,
-        ``"bottleneck"``) or the path of an existing ``.toml`` file.
+        ``"bottleneck"``, ``"metro"``, ``"metro:small"``, ``"metro:4x12"``) or the path of an
+        existing ``.toml`` file.
 
     Returns
     -------

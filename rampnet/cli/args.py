@@ -28,13 +28,16 @@ __all__ = [
     "warn_demand_window",
 ]
 
-#: ``--scenario`` of every command; the range is :data:`rampnet.networks.corridor.MAX_RAMPS` (a test
-#: holds them and the README together; building the parser imports no network module).
+#: ``--scenario`` of every command; the ranges are :data:`rampnet.networks.corridor.MAX_RAMPS` and
+#: :data:`rampnet.networks.metro.MAX_CORRIDORS` / ``MAX_RAMPS_PER_BLOCK`` (a test holds them and the
+#: README together; building the parser imports no network module).
 SCENARIO_HELP = (
     "a bundled scenario (single, single:merge, single:jam, corridor:N with 1 <= N <= 200, "
     "glendale (the study's start: ALINEA through the burn-in), glendale:dark (meters dark "
     "through it), glendale:day, glendale:storage (ramp demands the meters can serve), "
-    "glendale:morning (free flow rising, meters dark until needed), bottleneck; "
+    "glendale:morning (free flow rising, meters dark until needed), bottleneck, metro "
+    "(a metropolitan grid of freeways with 960 metered on-ramps; metro:large), metro:small "
+    "(24), metro:GxK with 1 <= G <= 5 corridors each way and 1 <= K <= 15 ramps a block; "
     "`rampnet scenarios` lists them) or a scenario .toml file"
 )
 #: ``compare --controllers``.

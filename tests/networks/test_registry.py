@@ -24,6 +24,7 @@ def test_bundled_lists_every_family():
         "glendale:storage",
         "glendale:morning",
         "bottleneck",
+        "metro",
     ]
     assert all(b.description and b.example_spec for b in items)
     with pytest.raises(AttributeError):
@@ -44,6 +45,9 @@ def test_bundled_lists_every_family():
         "glendale:Storage",
         "bottleneck:2",
         "single:nope",
+        "metro:9x9",
+        "metro:",
+        "Metro",
         "Single",
         "",
         "missing.toml",

@@ -13,6 +13,7 @@ import rampnet
 from rampnet.cli.args import CONTROLLERS_HELP, SCENARIO_HELP
 from rampnet.cli.main import build_parser, main
 from rampnet.networks.corridor import MAX_RAMPS
+from rampnet.networks.metro import MAX_CORRIDORS, MAX_RAMPS_PER_BLOCK, NAMED_SIZES
 
 ROOT = Path(__file__).resolve().parents[3]
 
@@ -78,9 +79,17 @@ def test_scenario_and_controller_help_list_every_name() -> None:
         "glendale:storage",
         "glendale:morning",
         "bottleneck",
+        "metro ",
+        "metro:large",
+        "metro:small",
+        "metro:GxK",
     ):
         assert name in SCENARIO_HELP
     assert f"1 <= N <= {MAX_RAMPS}" in SCENARIO_HELP
+    assert f"1 <= G <= {MAX_CORRIDORS}" in SCENARIO_HELP
+    assert f"1 <= K <= {MAX_RAMPS_PER_BLOCK}" in SCENARIO_HELP
+    assert f"with {NAMED_SIZES['large'].meters} metered" in SCENARIO_HELP
+    assert f"metro:small ({NAMED_SIZES['small'].meters})" in SCENARIO_HELP
     for name in ("none", "fixed:RATE", "alinea", "pi-alinea", "fl-alinea", "sindyc-mpc[:MODEL]",
                  "dmd-mpc[:MODEL]", "hero", "metaline", "policy:PATH", "+q"):  # fmt: skip
         assert name in CONTROLLERS_HELP
@@ -93,6 +102,7 @@ def test_scenario_and_controller_help_list_every_name() -> None:
 def test_readme_agrees_with_the_cli() -> None:
     readme = (ROOT / "README.md").read_text()
     assert f"`corridor:N`: one freeway with N metered on-ramps (1 ≤ N ≤ {MAX_RAMPS})" in readme
+    assert f"`metro:GxK` (1 ≤ G ≤ {MAX_CORRIDORS}, 1 ≤ K ≤ {MAX_RAMPS_PER_BLOCK})" in readme
     # pytest's addopts deselect the slow tests, and a later -m replaces it: -m slow runs only those.
     options = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["pytest"]["ini_options"]
     assert options["addopts"] == "-m 'not slow'"
