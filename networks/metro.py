@@ -39,24 +39,30 @@ leaving at node ``C_<from>_<to>_from`` and joining at ``C_<from>_<to>_to``. Stat
 are listed freeway by freeway (``EB1..EBG, WB1.., NB1.., SB1..``), ramp by ramp.
 
 Demand (Poisson, veh/h). Trips are short, as in a city: every on-ramp ``i`` sends its demand
-:func:`ramp_demand` (four levels, 700, 967, 1233 and 1500, neighbours differing; mean
-``r = 1100``; all inside the meters' [200, 1800) range; about a quarter of the ramps at 1500) in
+:func:`ramp_demand` (four levels, 750, 1017, 1283 and 1550, neighbours differing; mean
+``r = 1150``; all inside the meters' [200, 1800) range; about a quarter of the ramps at 1550) in
 equal parts to the next ``DEST_SPAN = 10`` off-ramps in its path (off-ramp ``i`` first; what
 runs past the freeway's last off-ramp leaves at its end), so trips average about 6 km (four
-minutes at the speed limit). The mainline then carries about ``r (DEST_SPAN - 1) / 2 = 4950``
-veh/h between ramps and ``4950 + r_i`` past merge ``i``, i.e. 5650 to 6450 veh/h: SUMO's
-three lanes carry about 6300 through a merge (:mod:`~rampnet.networks.corridor`), so with the
-meters dark the merges of the 1500 veh/h ramps break down and queue back over the stations
-upstream while most of the others flow. Each freeway's entry stands for the ramps upstream of
-the grid: ``ENTRY_VEH_H = 4500`` veh/h (three lanes insert at most about 4980 at the speed
-limit), of which its k-th off-ramp takes a share ``DEST_SPAN - k`` in 45 (``k = 1..9``), so
-the load is about as high from the first ramp on.
+minutes at the speed limit). The mainline then carries about ``r (DEST_SPAN - 1) / 2 = 5175``
+veh/h between ramps and ``5175 + r_i`` past merge ``i``, i.e. 5925 to 6725 veh/h, about what
+SUMO's three lanes carry through a merge (6300 to 6500; the corridor's 6700 breaks down). Each
+freeway's entry stands for the ramps upstream of the grid: ``ENTRY_VEH_H = 4500`` veh/h (three
+lanes insert at most about 4980 at the speed limit), of which its k-th off-ramp takes a share
+``DEST_SPAN - k`` in 45 (``k = 1..9``), so the load is about as high from the first ramp on.
+
+With the meters dark (raw SUMO, seed 42, ``metro:1x12``: the large size's blocks on four
+freeways, 96 stations) the network fills in about 10 minutes (9300 vehicles) and grows slowly
+after it (10 800 at 30 min, 12 500 at 50 min; 1700 vehicles waiting to enter at ramps then):
+congested at some merges, not gridlocked. Over its 40-50th minute the stations' mean occupancy
+is 13.1 % (9.5 to 20.9 %), 11 stations above the 15 % target (7 behind 1550 veh/h ramps, 4
+behind 1283), 3 above 20 %, the stations' flows 5170 to 6510 veh/h. With 700 to 1500 veh/h ramps
+instead only 2 stations passed 15 % (most of the excess waited on the ramps).
 
 Interchange traffic: of the traffic bound past its freeway's next crossing, ``TURN_SHARE =
 20 %`` turns right there instead, to the off-ramp as many ramps past the join on the crossing
 freeway (that freeway's end if it has fewer; traffic turns at one crossing at most). With
-``K >= DEST_SPAN`` (the large size) every connector carries a fifth of the load crossing, 800
-to 1100 veh/h, and brings the crossing freeway what it lost at its own diverge: the mainline
+``K >= DEST_SPAN`` (the large size) every connector carries a fifth of the load crossing, 970
+to 1070 veh/h, and brings the crossing freeway what it lost at its own diverge: the mainline
 past a join carries about the through load again, well below a merge's capacity, so the
 interchanges are not where the grid breaks down. With fewer ramps a block (``metro:small``)
 the second and later crossings of a freeway carry less (there, about 100-300 veh/h).
@@ -124,7 +130,7 @@ MEDIAN_M = 20.0
 #: Connector lanes and speed limit (m/s), as glendale's.
 CONNECTOR_LANES, CONNECTOR_SPEED_MS = 1, 22.2
 #: Range of on-ramp demands (veh/h).
-RAMP_MIN_VEH_H, RAMP_MAX_VEH_H = 700.0, 1500.0
+RAMP_MIN_VEH_H, RAMP_MAX_VEH_H = 750.0, 1550.0
 #: Number of off-ramps over which each origin spreads its demand.
 DEST_SPAN = 10
 #: Demand (veh/h) entering each freeway at its entry: a little below the through load

@@ -102,9 +102,12 @@ def test_demand_stays_in_the_meters_range_and_crosses_every_interchange():
     assert len(ramp_total) == size.meters
     r_min, r_max = d.control.r_min_veh_h, d.control.r_max_veh_h
     assert all(r_min <= v < r_max for v in ramp_total.values())
-    assert sorted({round(v) for v in ramp_total.values()}) == [700, 967, 1233, 1500]
+    low, high = metro.RAMP_MIN_VEH_H, metro.RAMP_MAX_VEH_H
+    levels = [round(low + step * (high - low) / 3) for step in range(4)]
+    assert sorted({round(v) for v in ramp_total.values()}) == levels
+    assert Counter(round(v) for v in ramp_total.values())[levels[-1]] >= size.meters // 4
     # Every connector is on the fastest path of some flows, and a busy one: with K >= DEST_SPAN
-    # each carries TURN_SHARE of the load crossing (about 900-1000 veh/h).
+    # each carries TURN_SHARE of the load crossing (about 1000 veh/h).
     edges = {e.id: e for e in d.net.edges}
     via: Counter[str] = Counter()
     for flow in d.flows:
@@ -114,7 +117,11 @@ def test_demand_stays_in_the_meters_range_and_crosses_every_interchange():
         if a != b:
             via[f"C_{a}_{b}"] += flow.veh_per_h
     assert set(via) == {e for e in edges if e.startswith("C_")}
-    assert all(800 <= v <= 1100 for v in via.values()), via
+    through = (low + high) / 2 * (metro.DEST_SPAN - 1) / 2
+    assert all(
+        0.8 * metro.TURN_SHARE * through <= v <= 1.2 * metro.TURN_SHARE * through
+        for v in via.values()
+    ), via
     entries = Counter()
     for flow in d.flows:
         if not flow.from_edge.startswith("R_"):
