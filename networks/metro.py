@@ -51,12 +51,12 @@ lanes insert at most about 4980 at the speed limit), of which its k-th off-ramp 
 ``DEST_SPAN - k`` in 45 (``k = 1..9``), so the load is about as high from the first ramp on.
 
 With the meters dark (raw SUMO, seed 42, ``metro:1x12``: the large size's blocks on four
-freeways, 96 stations) the network fills in about 10 minutes (9300 vehicles) and grows slowly
-after it (10 800 at 30 min, 12 500 at 50 min; 1700 vehicles waiting to enter at ramps then):
+freeways, 96 stations) the network fills in about 10 minutes (9750 vehicles at 10 min) and
+grows slowly after it (11 400 at 30 min, 12 500 at 50 min, and 1700 waiting to be inserted):
 congested at some merges, not gridlocked. Over its 40-50th minute the stations' mean occupancy
-is 13.1 % (9.5 to 20.9 %), 11 stations above the 15 % target (7 behind 1550 veh/h ramps, 4
-behind 1283), 3 above 20 %, the stations' flows 5170 to 6510 veh/h. With 700 to 1500 veh/h ramps
-instead only 2 stations passed 15 % (most of the excess waited on the ramps).
+is 13.1 % (9.5 to 20.9 %), 11 stations above the 15 % target (7 of them downstream of 1550 veh/h
+ramps, 4 of 1283), 3 above 20 %, the stations' flows 5170 to 6510 veh/h. With 700 to 1500
+veh/h ramps instead only 2 stations passed 15 % (most of the excess waited on the ramps).
 
 Interchange traffic: of the traffic bound past its freeway's next crossing, ``TURN_SHARE =
 20 %`` turns right there instead, to the off-ramp as many ramps past the join on the crossing
