@@ -15,11 +15,11 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import re
 import sys
-import tomllib
 from pathlib import Path
+
+from sumo_probe import start_sumo  # beside this script: its directory is on sys.path
 
 _FREEWAY = re.compile(r"(?:R_|O_|C_)?([EWNS]B[0-9]+)")
 
@@ -40,31 +40,8 @@ def main(argv: list[str]) -> int:
     opts = parser.parse_args(argv)
 
     import libsumo
-    import sumo
 
-    base = opts.scenario.parent
-    sc = tomllib.loads(opts.scenario.read_text())
-    files = sc["sumo"]
-    libsumo.start(
-        [
-            os.path.join(sumo.SUMO_HOME, "bin", "sumo"),
-            "-n",
-            str(base / files["net"]),
-            "-r",
-            ",".join(str(base / f) for f in files["routes"]),
-            "-a",
-            ",".join(str(base / f) for f in files["additional"]),
-            "--step-length",
-            str(files["step_length_s"]),
-            "--seed",
-            str(opts.seed),
-            "--no-step-log",
-            "true",
-            "--no-warnings",
-            "true",
-            *files["extra_args"],
-        ]
-    )
+    sc = start_sumo(opts.scenario, opts.seed)
     try:
         for tls in libsumo.trafficlight.getIDList():
             n = len(libsumo.trafficlight.getControlledLinks(tls))

@@ -18,22 +18,14 @@ import tomllib
 from pathlib import Path
 
 
-def main(argv: list[str]) -> int:
-    parser = argparse.ArgumentParser()
-    parser.add_argument("scenario", type=Path)
-    parser.add_argument("--mode", choices=("dark", "fixed"), default="dark")
-    parser.add_argument("--rate", type=float, default=600.0)
-    parser.add_argument("--seed", type=int, default=42)
-    parser.add_argument("--end", type=int, default=0, help="simulated seconds (0: whole run)")
-    opts = parser.parse_args(argv)
-
+def start_sumo(scenario: Path, seed: int) -> dict:
+    """Start libsumo on a built scenario's files (no step log, no warnings); its parsed TOML."""
     import libsumo
     import sumo
 
-    base = opts.scenario.parent
-    sc = tomllib.loads(opts.scenario.read_text())
-    ctl, files = sc["control"], sc["sumo"]
-    end = opts.end or ctl["burn_in_s"] + ctl["duration_s"]
+    base = scenario.parent
+    sc = tomllib.loads(scenario.read_text())
+    files = sc["sumo"]
     libsumo.start(
         [
             os.path.join(sumo.SUMO_HOME, "bin", "sumo"),
@@ -46,7 +38,7 @@ def main(argv: list[str]) -> int:
             "--step-length",
             str(files["step_length_s"]),
             "--seed",
-            str(opts.seed),
+            str(seed),
             "--no-step-log",
             "true",
             "--no-warnings",
@@ -54,6 +46,23 @@ def main(argv: list[str]) -> int:
             *files["extra_args"],
         ]
     )
+    return sc
+
+
+def main(argv: list[str]) -> int:
+    parser = argparse.ArgumentParser()
+    parser.add_argument("scenario", type=Path)
+    parser.add_argument("--mode", choices=("dark", "fixed"), default="dark")
+    parser.add_argument("--rate", type=float, default=600.0)
+    parser.add_argument("--seed", type=int, default=42)
+    parser.add_argument("--end", type=int, default=0, help="simulated seconds (0: whole run)")
+    opts = parser.parse_args(argv)
+
+    import libsumo
+
+    sc = start_sumo(opts.scenario, opts.seed)
+    ctl = sc["control"]
+    end = opts.end or ctl["burn_in_s"] + ctl["duration_s"]
     try:
         ramp_links = {}
         for meter in sc["meters"]:
