@@ -6,7 +6,6 @@ meter's source turning ``local`` within two steps. Skips (a failure in CI) witho
 from __future__ import annotations
 
 import json
-import shutil
 import subprocess
 import sys
 import time
@@ -16,19 +15,12 @@ from pathlib import Path
 import pytest
 
 from rampnet.common.wire.bus import free_tcp_endpoint
+from tests.browsers import chromium
 
 pytestmark = pytest.mark.timeout(600)
 ROOT = Path(__file__).resolve().parents[3]
 MODEL = ROOT / "examples" / "models" / "single_dmdc.json"
 KILL_K = 3
-
-
-def _chromium() -> str | None:
-    for name in ("chromium", "chromium-browser", "/usr/bin/chromium"):
-        found = shutil.which(name)
-        if found:
-            return found
-    return None
 
 
 def _wait_serving(url: str, proc: subprocess.Popen[bytes], timeout_s: float = 180.0) -> None:
@@ -55,9 +47,7 @@ SAMPLE = """() => ({
 
 
 def test_the_page_follows_a_live_run_and_shows_the_coordinator_killed(tmp_path: Path) -> None:
-    chromium = _chromium()
-    if chromium is None:
-        pytest.skip("Chromium not found (chromium / chromium-browser on PATH, /usr/bin/chromium)")
+    binary = chromium()
     sync_api = pytest.importorskip("playwright.sync_api")
     key = bytes(range(7, 39))
     (tmp_path / "key").write_text(key.hex())
@@ -75,7 +65,7 @@ def test_the_page_follows_a_live_run_and_shows_the_coordinator_killed(tmp_path: 
     try:
         _wait_serving(url, launch)
         with sync_api.sync_playwright() as p:
-            browser = p.chromium.launch(executable_path=chromium, args=["--no-sandbox"])
+            browser = p.chromium.launch(executable_path=binary, args=["--no-sandbox"])
             page = browser.new_page()
             page.on("console", lambda m: errors.append(m.text) if m.type == "error" else None)
             page.on("pageerror", lambda e: errors.append(str(e)))

@@ -23,6 +23,7 @@ from rampnet.report.page import write_report
 from rampnet.results import study_figures as study
 from rampnet.results.frames import STATION_COLUMNS
 from rampnet.results.tables import paired_ci
+from tests.browsers import chromium
 from tests.markdown import has_row, markdown_rows, markdown_tables
 
 PLOTS = [f"figures/{name}" for name in CAPTIONS]
@@ -292,18 +293,8 @@ def test_out_folder_links_the_plots_back(results: Path, tmp_path: Path) -> None:
     assert all((tmp_path / "rep" / link).resolve().is_file() for link in links)
 
 
-def _chromium() -> str | None:
-    for name in ("chromium", "chromium-browser", "/usr/bin/chromium"):
-        found = shutil.which(name)
-        if found:
-            return found
-    return None
-
-
 def _browser(args: list[str], page: Path, profile: Path) -> subprocess.CompletedProcess[str]:
-    binary = _chromium()
-    if binary is None:
-        pytest.skip("Chromium not found (chromium / chromium-browser on PATH, /usr/bin/chromium)")
+    binary = chromium()
     flags = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
              "--disable-background-networking", "--disable-component-update", "--disable-sync",
              f"--user-data-dir={profile}", "--hide-scrollbars"]  # fmt: skip
