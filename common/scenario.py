@@ -29,6 +29,8 @@ A scenario file looks like this (paths are relative to the file)::
     lanes = ["ramp_meter_0"]    # ramp lanes whose links it switches
     queue_edges = ["ramp_in"]   # edges whose vehicles count as its queue
     station = "S1"              # station its local law reads
+    activation_stations = ["S2"]    # optional, with [control] activation: stations further
+                                    # downstream that switch it on too (the largest reading)
     queue_limit_veh = 40        # optional, for queue override
     ramp_class = "local"        # optional: "local" or "freeway" (freeway-to-freeway)
     max_wait_s = 240            # optional: this meter's wait limit, else its class's
@@ -183,8 +185,9 @@ class ControlSettings:
         Wait limit at a freeway-to-freeway ramp (``ramp_class = "freeway"``; s), default 120 s.
     activation : {"always", "occupancy", "flow"}
         When meters run (:mod:`rampnet.common.activation`): ``always`` (default), or dark until
-        their station's occupancy (%) or flow (veh/h) reaches ``activation_on`` and again once
-        it falls below ``activation_off``.
+        their reading, occupancy (%) or flow (veh/h), reaches ``activation_on`` and again once
+        it falls below ``activation_off``. A meter's reading is its station's, or with
+        ``activation_stations`` (:class:`MeterSpec`) the largest over its station and those.
     activation_on, activation_off : float or None
         The thresholds (% or veh/h), off below on.
     """
@@ -280,6 +283,13 @@ class MeterSpec:
     ``passage_detector`` (both or neither) are the ids of the E1 loops at the ramp's entrance
     and at its meter from which the queue the controllers read is estimated
     (:mod:`rampnet.sim.queue_estimate`); without them they read the exact count.
+
+    ``activation_stations`` (with ``[control] activation`` other than ``always``) are stations
+    whose readings switch the meter as well as its own: its activation reading is the largest
+    occupancy (%) or flow (veh/h) over its ``station`` and these
+    (:func:`rampnet.common.activation.zone_reading`), e.g. the next station downstream, which
+    sees a queue spilling back before the meter's own does. Its own station may be listed too
+    (it is always in the zone; listing it changes nothing); a station listed twice is an error.
     """
 
     id: str
@@ -292,8 +302,26 @@ class MeterSpec:
     max_wait_s: float | None = None
     queue_detector: str | None = None
     passage_detector: str | None = None
+    activation_stations: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
+        extra = self.activation_stations
+        if not isinstance(extra, (list, tuple)):
+            raise ScenarioError(
+                f"meter {self.id!r}: activation_stations must be a list of station ids, "
+                f"got {extra!r}"
+            )
+        for sid in extra:
+            if not isinstance(sid, str) or not sid:
+                raise ScenarioError(
+                    f"meter {self.id!r}: activation_stations has an invalid station id {sid!r}"
+                )
+        twice = sorted({sid for sid in extra if list(extra).count(sid) > 1})
+        if twice:
+            raise ScenarioError(
+                f"meter {self.id!r}: activation_stations lists {twice[0]!r} twice: {list(extra)!r}"
+            )
+        object.__setattr__(self, "activation_stations", tuple(extra))
         loops = (self.queue_detector, self.passage_detector)
         for name, value in zip(("queue_detector", "passage_detector"), loops, strict=True):
             if value is not None and (not isinstance(value, str) or not value):
@@ -366,6 +394,19 @@ class Scenario:
                     f"meter {meter.id!r}: station {meter.station!r} is not one of the "
                     f"scenario's stations {sorted(station_ids)}"
                 )
+            for sid in meter.activation_stations:
+                if sid not in station_ids:
+                    raise ScenarioError(
+                        f"meter {meter.id!r}: activation_stations lists {sid!r}, which is not "
+                        f"one of the scenario's stations {sorted(station_ids)}"
+                    )
+            if meter.activation_stations and self.control.activation_settings.always:
+                raise ScenarioError(
+                    f"meter {meter.id!r}: activation_stations = "
+                    f"{list(meter.activation_stations)!r} would do nothing with [control] "
+                    f'activation = "always" (the meter is never dark); set activation = '
+                    f'"occupancy" or "flow" with its thresholds, or leave them out'
+                )
         _disjoint("loop", [(s.id, s.loops) for s in self.stations], "station")
         _disjoint("lane", [(m.id, m.lanes) for m in self.meters], "meter")
         _disjoint("queue edge", [(m.id, m.queue_edges) for m in self.meters], "meter")
@@ -413,6 +454,20 @@ class Scenario:
     def station_index(self, station_id: str) -> int:
         """Position of a station in the state vector."""
         return self.station_ids.index(station_id)
+
+    @property
+    def activation_zones(self) -> tuple[tuple[int, ...], ...]:
+        """Each meter's zone of stations, shape (m,): what switches it under ``activation``.
+
+        Indices into :attr:`station_ids`: the meter's own station first, then its
+        ``activation_stations`` in their order (its own station, if listed, once); for
+        :func:`rampnet.common.activation.zone_reading`.
+        """
+        index = {sid: i for i, sid in enumerate(self.station_ids)}
+        return tuple(
+            tuple(dict.fromkeys(index[sid] for sid in (m.station, *m.activation_stations)))
+            for m in self.meters
+        )
 
     def with_control(self, **changes: Any) -> Scenario:
         """A copy with some control settings replaced (e.g. ``duration_s=600``), re-validated."""
@@ -466,9 +521,10 @@ _TOP_KEYS = {"name", "description", "sumo", "control", "stations", "meters", "qu
 _SUMO_KEYS = {"net", "routes", "additional", "step_length_s", "extra_args", "config"}
 _STATION_KEYS = {"id", "loops"}
 _METER_KEYS = {"id", "tls", "lanes", "queue_edges", "station", "queue_limit_veh", "ramp_class",
-               "max_wait_s", "queue_detector", "passage_detector"}  # fmt: skip
+               "max_wait_s", "queue_detector", "passage_detector",
+               "activation_stations"}  # fmt: skip
 _METER_OPTIONAL = {"queue_limit_veh", "ramp_class", "max_wait_s", "queue_detector",
-                   "passage_detector"}  # fmt: skip
+                   "passage_detector", "activation_stations"}  # fmt: skip
 
 
 def _check_keys(where: str, table: Any, allowed: set[str], required: set[str]) -> dict[str, Any]:
@@ -520,7 +576,13 @@ def _parse_meter(i: int, raw: Any) -> MeterSpec:
         max_wait_s=max_wait,
         queue_detector=table.get("queue_detector"),
         passage_detector=table.get("passage_detector"),
+        activation_stations=_station_list(table.get("activation_stations", [])),
     )
+
+
+def _station_list(value: Any) -> Any:
+    """A TOML array as a tuple; anything else as it is, for :class:`MeterSpec` to name."""
+    return tuple(value) if isinstance(value, list) else value
 
 
 def _paths(base: Path, where: str, value: Any) -> tuple[Path, ...]:

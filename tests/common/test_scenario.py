@@ -131,3 +131,65 @@ def test_invalid_toml_and_missing_file(tmp_path: Path) -> None:
         load_scenario(_write(tmp_path, GOOD + "\n[[[broken"))
     with pytest.raises(ScenarioError, match="does not exist"):
         load_scenario(tmp_path / "nope.toml")
+
+
+#: GOOD with meters that run only when needed.
+OCCUPANCY = '[control]\nactivation = "occupancy"\nactivation_on = 12\nactivation_off = 8'
+
+
+def _zoned(stations: str, control: str = OCCUPANCY) -> str:
+    """GOOD with ``[control]`` replaced and M1's ``activation_stations = <stations>``."""
+    text = GOOD.replace("[control]", control, 1)
+    return text.replace('station = "S1"\n', f'station = "S1"\nactivation_stations = {stations}\n')
+
+
+def test_activation_stations_make_a_meters_zone(tmp_path: Path) -> None:
+    scn = load_scenario(_write(tmp_path, _zoned('["S2"]')))
+    assert scn.meters[0].activation_stations == ("S2",)
+    assert scn.activation_zones == ((0, 1),)  # its own station first
+    # its own station may be listed: it is in the zone anyway, once
+    assert load_scenario(_write(tmp_path, _zoned('["S2", "S1"]'))).activation_zones == ((0, 1),)
+    assert load_scenario(_write(tmp_path, _zoned('["S1"]'))).activation_zones == ((0,),)
+    assert load_scenario(_write(tmp_path, _zoned("[]"))).activation_zones == ((0,),)
+    plain = load_scenario(_write(tmp_path, GOOD))
+    assert plain.meters[0].activation_stations == () and plain.activation_zones == ((0,),)
+
+
+@pytest.mark.parametrize(
+    ("stations", "control", "message"),
+    [
+        (
+            '["S9"]',
+            OCCUPANCY,
+            r"meter 'M1': activation_stations lists 'S9', which is not one of the scenario's "
+            r"stations \['S1', 'S2'\]",
+        ),
+        ('["S2", "S2"]', OCCUPANCY, r"meter 'M1': activation_stations lists 'S2' twice"),
+        (
+            '["S2"]',
+            "[control]",
+            r"meter 'M1': activation_stations = \['S2'\] would do nothing with \[control\] "
+            r'activation = "always"',
+        ),
+        (
+            '"S2"',
+            OCCUPANCY,
+            "meter 'M1': activation_stations must be a list of station ids, got 'S2'",
+        ),
+        ('["S2", 3]', OCCUPANCY, "meter 'M1': activation_stations has an invalid station id 3"),
+        ('[""]', OCCUPANCY, "meter 'M1': activation_stations has an invalid station id ''"),
+    ],
+)
+def test_bad_activation_stations_are_named(
+    tmp_path: Path, stations: str, control: str, message: str
+) -> None:
+    with pytest.raises(ScenarioError, match=message):
+        load_scenario(_write(tmp_path, _zoned(stations, control)))
+
+
+def test_switching_a_zoned_scenario_to_always_is_refused(tmp_path: Path) -> None:
+    scn = load_scenario(_write(tmp_path, _zoned('["S2"]')))
+    with pytest.raises(ScenarioError, match="would do nothing"):
+        scn.with_control(activation="always", activation_on=None, activation_off=None)
+    flow = scn.with_control(activation="flow", activation_on=4000.0, activation_off=3000.0)
+    assert flow.activation_zones == ((0, 1),)
