@@ -218,8 +218,10 @@ class AgentCore:
         The law of the burn-in's intervals (k < 0) under ``[control] burn_in = "alinea"``
         (ALINEA): it sets their rates whatever plans or a state law say (source ``local``).
     activation : MeterActivation, optional
-        When the meter runs (``[control] activation``): while its station does not call for it
-        the agent answers ``dark`` (rate r_max), whatever its law or a plan says; default: always.
+        When the meter runs (``[control] activation``): while its zone of stations does not call
+        for it (the measurement's ``activation_occupancy_pct`` or ``activation_flow_veh_h``, the
+        largest over its own station and its ``activation_stations``) the agent answers ``dark``
+        (rate r_max), whatever its law or a plan says; default: always.
     """
 
     def __init__(
@@ -275,7 +277,10 @@ class AgentCore:
         )
         self.current, self.local = m, local
         if self.activation is not None:
-            self.active = self.activation.update(m.occupancy_pct, m.flow_veh_h)
+            # the zone's readings (its own station's without activation_stations)
+            self.active = self.activation.update(
+                m.activation_occupancy_pct, m.activation_flow_veh_h
+            )
         self._early = {k: p for k, p in self._early.items() if k >= m.k}
         return local
 

@@ -40,7 +40,8 @@ def attacks(k: int, meters: list[str], rng: random.Random) -> list[tuple[str, st
                     sources=tuple("mpc" for _ in meters))  # fmt: skip
     good_measurement = RampMeasurement(k=k + 1, t_s=0.0, sender="bridge", meter=meter,
                                        occupancy_pct=99.0, flow_veh_h=0.0, queue_veh=0.0,
-                                       rate_veh_h=200.0)  # fmt: skip
+                                       rate_veh_h=200.0, activation_occupancy_pct=99.0,
+                                       activation_flow_veh_h=0.0)  # fmt: skip
     applied = Applied(k=k, t_s=0.0, sender=f"agent:{meter}", meter=meter, rate_veh_h=200.0,
                       source="mpc")  # fmt: skip
     base = json.loads(plain.encode(low_plan))

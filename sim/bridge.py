@@ -24,6 +24,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from rampnet.common.activation import zone_reading
 from rampnet.common.errors import BusError, ConfigError, ProtocolError
 from rampnet.common.rates import RateBounds
 from rampnet.common.scenario import Scenario
@@ -45,7 +46,7 @@ from rampnet.sim.gui import GuiSettings, gui_settings
 from rampnet.sim.measurement import IntervalMeasurement
 from rampnet.sim.world import World
 
-__all__ = ["BridgeConfig", "BridgeProcessConfig", "read_steps", "run_bridge"]
+__all__ = ["BridgeConfig", "BridgeProcessConfig", "ramp_measurements", "read_steps", "run_bridge"]
 
 log = logging.getLogger("rampnet.bridge")
 STEPS_FILE = "steps.jsonl"
@@ -205,12 +206,31 @@ def _answer_layout(payload: bytes) -> Any:
     return on_query
 
 
-def _publish(outbox: Outbox, keys: Keys, scenario: Scenario, m: IntervalMeasurement) -> None:
+def ramp_measurements(scenario: Scenario, m: IntervalMeasurement) -> tuple[RampMeasurement, ...]:
+    """Each meter's :class:`RampMeasurement` of interval ``m``, in scenario order.
+
+    Its own station's occupancy and flow, its queue as the controllers see it, the rate applied,
+    and the activation readings of its zone of stations
+    (:attr:`~rampnet.common.scenario.Scenario.activation_zones`), by the same
+    :func:`~rampnet.common.activation.zone_reading` as the in-process runs.
+
+    Parameters
+    ----------
+    scenario : Scenario
+    m : IntervalMeasurement
+        The interval's measurement of the whole network.
+
+    Returns
+    -------
+    tuple of RampMeasurement, shape (m,)
+    """
     t_s = float(m.t_end_s)
-    for i, meter in enumerate(scenario.meters):
-        s = scenario.station_index(meter.station)
-        outbox.put(
-            keys.measurement(meter.id),
+    seen_queue_veh = m.seen_queue_veh
+    out = []
+    for i, (meter, zone) in enumerate(zip(scenario.meters, scenario.activation_zones, strict=True)):
+        s = zone[0]  # the meter's own station
+        reading = zone_reading(m.occupancy_pct, m.flow_veh_h, zone)
+        out.append(
             RampMeasurement(
                 k=m.k,
                 t_s=t_s,
@@ -218,10 +238,19 @@ def _publish(outbox: Outbox, keys: Keys, scenario: Scenario, m: IntervalMeasurem
                 meter=meter.id,
                 occupancy_pct=float(m.occupancy_pct[s]),
                 flow_veh_h=float(m.flow_veh_h[s]),
-                queue_veh=float(m.seen_queue_veh[i]),
+                queue_veh=float(seen_queue_veh[i]),
                 rate_veh_h=float(m.rate_veh_h[i]),
-            ),
+                activation_occupancy_pct=reading.occupancy_pct,
+                activation_flow_veh_h=reading.flow_veh_h,
+            )
         )
+    return tuple(out)
+
+
+def _publish(outbox: Outbox, keys: Keys, scenario: Scenario, m: IntervalMeasurement) -> None:
+    t_s = float(m.t_end_s)
+    for message in ramp_measurements(scenario, m):
+        outbox.put(keys.measurement(message.meter), message)
     outbox.put(
         keys.state,
         NetworkState(

@@ -128,11 +128,14 @@ def sumocfg_scenario(
     return path
 
 
-def toy_scenario(tmp_path: Path, **control: object):
+def toy_scenario(
+    tmp_path: Path, activation_stations: dict[str, list[str]] | None = None, **control: object
+):
     """A made-up scenario for tests that run no SUMO: stations S1-S4 (S2 with two loops) and
     meters M1 at S1 (queue limit 30 veh), M2 at S3 (none) and M3 at S4 (50 veh); ``control``
     overrides its ``[control]`` entries (default: 120 s intervals, 240 s burn-in, 1200 s
-    window, so 10 steps). The SUMO files are empty placeholders."""
+    window, so 10 steps), ``activation_stations`` gives meters (by id) theirs. The SUMO files
+    are empty placeholders."""
     from rampnet.common.scenario import parse_scenario
 
     for name in ("n.net.xml", "r.rou.xml"):
@@ -146,7 +149,9 @@ def toy_scenario(tmp_path: Path, **control: object):
         "stations": [{"id": s, "loops": loops} for s, loops in station_loops.items()],
         "meters": [
             {"id": m, "tls": f"T{m}", "lanes": [f"r{m}_0"], "queue_edges": [f"r{m}"],
-             "station": s, **({} if limit is None else {"queue_limit_veh": limit})}
+             "station": s, **({} if limit is None else {"queue_limit_veh": limit}),
+             **({"activation_stations": (activation_stations or {})[m]}
+                if m in (activation_stations or {}) else {})}
             for m, s, limit in meters
         ],
     }  # fmt: skip

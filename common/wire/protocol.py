@@ -32,6 +32,14 @@ the control loop reads them, so an observer that joins late or never changes not
 ``<meter>`` is the meter id with every character outside ``[A-Za-z0-9_.-]`` written as ``~xx``
 (its code point in hex), since Zenoh reserves ``*``, ``$``, ``?``, ``#`` and ``/``.
 
+Schema
+------
+:data:`SCHEMA_VERSION` 5: a :class:`RampMeasurement` carries its meter's activation readings,
+the largest occupancy and flow over its zone of stations (``activation_occupancy_pct``,
+``activation_flow_veh_h``; :func:`rampnet.common.activation.zone_reading`), which switch a meter
+that runs only when needed; with no ``activation_stations`` they equal its own station's. (4:
+without them.)
+
 Encoding
 --------
 A message is compact JSON with sorted keys, its ``type`` and schema version ``v``. With a
@@ -80,7 +88,7 @@ __all__ = [
 ]
 
 #: Version of the message schema; a message with another version is rejected.
-SCHEMA_VERSION = 4
+SCHEMA_VERSION = 5
 #: Roles that declare liveliness tokens.
 ROLES: tuple[str, ...] = ("agent", "coordinator", "bridge", "launcher")
 #: A message's ``type`` on the wire (each :class:`Message` subclass's ``TYPE``).
@@ -346,6 +354,15 @@ class RampMeasurement(Message):
         Vehicles on the ramp's queue edges at the end of the interval.
     rate_veh_h : float
         Rate applied at the meter during the interval (veh/h).
+    activation_occupancy_pct : float
+        The largest occupancy over the meter's zone of stations, its own and its
+        ``activation_stations`` (%, 0–100; :func:`rampnet.common.activation.zone_reading`): what
+        switches a meter under ``[control] activation = "occupancy"``. Never below
+        ``occupancy_pct`` (the zone holds the meter's station); equal to it without
+        ``activation_stations``.
+    activation_flow_veh_h : float
+        The largest flow over the zone (veh/h), for ``activation = "flow"``; never below
+        ``flow_veh_h``.
     """
 
     TYPE: ClassVar[str] = "measurement"
@@ -356,6 +373,8 @@ class RampMeasurement(Message):
         "flow_veh_h": _nonnegative,
         "queue_veh": _nonnegative,
         "rate_veh_h": _rate,
+        "activation_occupancy_pct": _occupancy,
+        "activation_flow_veh_h": _nonnegative,
     }
 
     meter: str
@@ -363,6 +382,20 @@ class RampMeasurement(Message):
     flow_veh_h: float
     queue_veh: float
     rate_veh_h: float
+    activation_occupancy_pct: float
+    activation_flow_veh_h: float
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        for zone, own in (("activation_occupancy_pct", "occupancy_pct"),
+                          ("activation_flow_veh_h", "flow_veh_h")):  # fmt: skip
+            if getattr(self, zone) < getattr(self, own):
+                raise _bad(
+                    zone,
+                    getattr(self, zone),
+                    f"is below {own} = {getattr(self, own)!r}: the meter's zone holds its own "
+                    f"station, so its largest reading is at least that",
+                )
 
 
 @dataclass(frozen=True)

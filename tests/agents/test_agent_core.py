@@ -9,6 +9,7 @@ import pytest
 from rampnet.agents.agent_process import AgentConfig, AgentCore
 from rampnet.agents.laws import Alinea
 from rampnet.agents.state_law import StateDecision
+from rampnet.common.activation import ActivationSettings, MeterActivation
 from rampnet.common.errors import ConfigError, ProtocolError
 from rampnet.common.rates import RateBounds
 from rampnet.common.wire.protocol import Plan, RampMeasurement
@@ -20,7 +21,15 @@ def core() -> AgentCore:
     return AgentCore("M1", Alinea(BOUNDS), BOUNDS)
 
 
-def meas(k: int, occ: float = 20.0, rate: float = 1000.0, meter: str = "M1") -> RampMeasurement:
+def meas(
+    k: int,
+    occ: float = 20.0,
+    rate: float = 1000.0,
+    meter: str = "M1",
+    zone_occ: float | None = None,
+    zone_flow: float | None = None,
+) -> RampMeasurement:
+    """A measurement; the zone's readings are the meter's own station's unless given."""
     return RampMeasurement(
         k=k,
         t_s=120.0 * (k + 10),
@@ -30,6 +39,8 @@ def meas(k: int, occ: float = 20.0, rate: float = 1000.0, meter: str = "M1") -> 
         flow_veh_h=4000.0,
         queue_veh=3.0,
         rate_veh_h=rate,
+        activation_occupancy_pct=occ if zone_occ is None else zone_occ,
+        activation_flow_veh_h=4000.0 if zone_flow is None else zone_flow,
     )
 
 
@@ -192,3 +203,32 @@ def test_a_policy_agent_takes_no_plans() -> None:
     with pytest.raises(ConfigError, match="takes no coordinator plans"):
         AgentConfig("M1", policy_path=Path("policy.zip"))
     assert AgentConfig("M1", expect_plans=False, policy_path=Path("policy.zip")).policy_path
+
+
+def _switched(settings: ActivationSettings) -> AgentCore:
+    return AgentCore("M1", Alinea(BOUNDS), BOUNDS, activation=MeterActivation(settings))
+
+
+def test_the_zone_reading_switches_the_meter_on_while_its_own_station_is_low() -> None:
+    """The wave from downstream: the next station reads 29.4 % while the meter's own reads
+    10.9 %; the agent switches on from the measurement's zone reading, not its own."""
+    agent = _switched(ActivationSettings("occupancy", on=12.0, off=8.0))
+    agent.on_measurement(meas(0, occ=10.9))  # no zone beyond its station: dark
+    first = agent.answer(None)
+    assert (first.source, first.rate_veh_h) == ("dark", BOUNDS.r_max_veh_h)
+    local = agent.on_measurement(meas(1, occ=10.9, rate=1000.0, zone_occ=29.4))
+    applied = agent.answer(None)
+    assert agent.active and (applied.source, applied.rate_veh_h) == ("local", local.rate_veh_h)
+    assert local.rate_veh_h == pytest.approx(1000.0 + 70.0 * (15.0 - 10.9))  # ALINEA: own station
+    agent.on_measurement(meas(2, occ=7.0, rate=1800.0, zone_occ=9.0))  # zone still >= off
+    assert agent.answer(None).source == "local"
+    agent.on_measurement(meas(3, occ=7.0, rate=1800.0, zone_occ=7.5))  # zone below off: dark
+    assert agent.answer(None).source == "dark"
+
+
+def test_flow_activation_reads_the_zones_flow() -> None:
+    agent = _switched(ActivationSettings("flow", on=5000.0, off=3000.0))
+    agent.on_measurement(meas(0, zone_flow=4999.0))
+    assert agent.answer(None).source == "dark"
+    agent.on_measurement(meas(1, rate=1800.0, zone_flow=5000.0))  # its own station: 4000 veh/h
+    assert agent.answer(None).source == "local"

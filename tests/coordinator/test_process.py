@@ -30,7 +30,8 @@ def state(k: int) -> NetworkState:
 def measurement(k: int) -> RampMeasurement:
     return RampMeasurement(k=k, t_s=120.0 * (k + 4), sender="bridge", meter="M1",
                            occupancy_pct=20.0, flow_veh_h=4000.0, queue_veh=2.0,
-                           rate_veh_h=900.0)  # fmt: skip
+                           rate_veh_h=900.0, activation_occupancy_pct=20.0,
+                           activation_flow_veh_h=4000.0)  # fmt: skip
 
 
 def test_plans_stay_fresh_when_the_clock_steps_back(tmp_path, monkeypatch) -> None:

@@ -28,7 +28,8 @@ KEY = bytes(range(32))
 
 def measurement(**changes) -> RampMeasurement:
     values = dict(k=3, t_s=840.0, sender="bridge", meter="CA-134E OR #1", occupancy_pct=17.5,
-                  flow_veh_h=5400.0, queue_veh=12.0, rate_veh_h=900.0)  # fmt: skip
+                  flow_veh_h=5400.0, queue_veh=12.0, rate_veh_h=900.0,
+                  activation_occupancy_pct=29.4, activation_flow_veh_h=5400.0)  # fmt: skip
     values.update(changes)
     return RampMeasurement(**values)
 
@@ -133,6 +134,34 @@ def test_missing_fields_nan_and_garbage_are_rejected() -> None:
     with pytest.raises(ProtocolError, match="expected 'plan'") as info:
         Codec().decode(Codec().encode(measurement()), Plan)
     assert info.value.reason == "type"
+
+
+def test_a_measurement_carries_its_zones_readings_and_is_refused_without_them() -> None:
+    """Schema 5: the zone's activation readings are part of the exact field set."""
+    assert SCHEMA_VERSION == 5
+    m = measurement()
+    assert (m.activation_occupancy_pct, m.activation_flow_veh_h) == (29.4, 5400.0)
+    for name in ("activation_occupancy_pct", "activation_flow_veh_h"):
+        doc = _doc(m)
+        del doc[name]
+        with pytest.raises(ProtocolError, match=f"missing \\['{name}'\\]") as info:
+            Codec().decode(_raw(doc))
+        assert info.value.reason == "malformed"
+    old = {k: v for k, v in _doc(m).items() if not k.startswith("activation_")}
+    with pytest.raises(ProtocolError, match="schema version 4, expected 5") as info:
+        Codec().decode(_raw({**old, "v": 4}))  # a bridge of the last schema
+    assert info.value.reason == "schema"
+    for change, match in [
+        ({"activation_occupancy_pct": 100.5}, "activation_occupancy_pct"),
+        ({"activation_flow_veh_h": -1.0}, "activation_flow_veh_h"),
+        ({"activation_occupancy_pct": 17.0}, "below occupancy_pct = 17.5"),
+        ({"activation_flow_veh_h": 5399.0}, "below flow_veh_h = 5400.0"),
+    ]:
+        with pytest.raises(ProtocolError, match=match) as info:
+            Codec().decode(_raw({**_doc(m), **change}))
+        assert info.value.reason == "value"
+        with pytest.raises(ProtocolError, match=match):
+            measurement(**change)
 
 
 def test_constructing_a_message_validates_it() -> None:

@@ -125,7 +125,8 @@ def test_the_coordinator_plans_hero_and_the_agents_apply_it(corridor, tmp_path: 
     agent = AgentCore("M3", law.build(corridor, 2), bounds)
     agent.on_measurement(RampMeasurement(k=0, t_s=plan.t_s, sender="bridge", meter="M3",
                                          occupancy_pct=18.0, flow_veh_h=4000.0, queue_veh=15.0,
-                                         rate_veh_h=700.0))  # fmt: skip
+                                         rate_veh_h=700.0, activation_occupancy_pct=18.0,
+                                         activation_flow_veh_h=4000.0))  # fmt: skip
     applied = agent.answer(agent.check_plan(plan))
     assert (applied.source, applied.rate_veh_h) == ("hero-master", plan.rates_veh_h[2])
     core.log_step(core.answer(_state(1, (1.0, 13.0, 15.0), (1.0, 0.0, 5.0))), 0.01)
