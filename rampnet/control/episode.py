@@ -113,8 +113,10 @@ def run_episode(
     The meters are dark during the burn-in, or from the burn-in's second interval on metered by
     the controller (``[control] burn_in = "law"``) or by ALINEA whatever the controller
     (``"alinea"``, the study's start; the controller takes over at k = 0, source ``local`` before).
-    With ``[control] activation`` a meter is dark (source ``dark``) until its station calls for
-    it (:class:`rampnet.common.activation.MeterActivation`, from its first metered interval on);
+    With ``[control] activation`` a meter is dark (source ``dark``) until its station, or the
+    largest reading of its zone of stations (``activation_stations``,
+    :attr:`rampnet.common.scenario.Scenario.activation_zones`), calls for it
+    (:class:`rampnet.common.activation.MeterActivation`, from its first metered interval on);
     its controller decides every step regardless, so its state follows the run.
 
     Parameters
@@ -152,7 +154,7 @@ def run_episode(
     rng = np.random.default_rng(seed if dither_seed is None else dither_seed)
     settings = control.activation_settings
     switches = [MeterActivation(settings) for _ in scenario.meters]
-    stations = [scenario.station_index(m.station) for m in scenario.meters]
+    zones = scenario.activation_zones
     notes: list[tuple[int, str, str]] = []
     sources: list[tuple[str, ...]] = []
     solver: list[dict[str, object]] = []
@@ -182,8 +184,8 @@ def run_episode(
                 np.clip(rates, control.r_min_veh_h, control.r_max_veh_h, out=rates)
             dark = np.array(
                 [
-                    not switch.update(measurement.occupancy_pct[i], measurement.flow_veh_h[i])
-                    for switch, i in zip(switches, stations, strict=True)
+                    not switch.update_zone(measurement.occupancy_pct, measurement.flow_veh_h, zone)
+                    for switch, zone in zip(switches, zones, strict=True)
                 ]
             )
             if dark.any():

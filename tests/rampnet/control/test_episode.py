@@ -10,6 +10,7 @@ from rampnet.control.episode import run_episode
 from rampnet.control.specs import ControllerSpec
 from rampnet.networks import load_scenario
 from rampnet.results.frames import timeseries_frame
+from tests.scenario_files import scenario_copy
 
 
 @pytest.fixture(scope="module")
@@ -98,3 +99,29 @@ def test_activation_darkens_meters_until_their_station_calls_for_them() -> None:
     for m in ms[1:]:
         if m.dark[0]:  # all green, reported as r_max
             assert m.green_share_pct[0] == 100.0 and m.rate_veh_h[0] == 1800.0
+
+
+def _zone_m1(data: dict) -> None:
+    """corridor:2 with M1 switched by its station S1 and the next one downstream, S2."""
+    data["control"].update(burn_in_s=360, duration_s=960, activation="occupancy",
+                           activation_on=15.0, activation_off=14.5)  # fmt: skip
+    data["meters"][0]["activation_stations"] = ["S2"]
+
+
+def test_a_meters_zone_switches_it_by_the_largest_reading_of_its_stations(tmp_path) -> None:
+    """M1 by the larger of S1's and S2's readings, M2 by its own station's: the hysteresis
+    replayed by hand on the run's readings gives every step's ``dark``."""
+    scenario = load_scenario(scenario_copy(tmp_path, "corridor:2", _zone_m1))
+    assert scenario.activation_zones == ((0, 1), (1,))
+    result = run_episode(scenario, ControllerSpec.parse("alinea"), seed=3)
+    ms = result.measurements
+    state, expected = [False, False], []
+    for m in ms[:-1]:  # reading k sets interval k + 1
+        row = []
+        for j, zone in enumerate(((0, 1), (1,))):
+            reading = max(m.occupancy_pct[i] for i in zone)
+            state[j] = reading >= 15.0 if not state[j] else not reading < 14.5
+            row.append(not state[j])
+        expected.append(row)
+    np.testing.assert_array_equal([m.dark for m in ms[1:]], expected)
+    assert [[s == "dark" for s in step] for step in result.sources] == expected
