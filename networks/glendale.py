@@ -149,6 +149,38 @@ ROADS = (
 STATION_ORDER = ("134E", "5N", "2S")
 
 
+def station_name(road: _Road, ramp: _Ramp) -> str:
+    """The id of the station of ``road``'s on-ramp ``ramp`` (``"CA-2S #3"``)."""
+    return f"{road.label} #{ramp.number}"
+
+
+def meter_name(road: _Road, ramp: _Ramp) -> str:
+    """The id of the meter of ``road``'s on-ramp ``ramp`` (``"CA-2S OR #2"``)."""
+    return f"{road.label} OR #{ramp.number}"
+
+
+def next_station_downstream() -> dict[str, str]:
+    """Each station's next station downstream on its own freeway, from :data:`ROADS`.
+
+    glendale's stations are one per on-ramp,
+    :data:`~rampnet.networks.freeway.STATION_OFFSET_M` past its merge, metered or not, and none
+    elsewhere; so the next one downstream of an on-ramp's station is the station of
+    the freeway's next on-ramp by position. The last on-ramp's station of a freeway has none (the
+    freeway's next station is past its connector, on the next freeway) and is not a key.
+
+    Returns
+    -------
+    dict of str to str
+        Station id to the id of the next station downstream (``"CA-2S #2"`` to ``"CA-2S #3"``).
+    """
+    out = {}
+    for road in ROADS:
+        ramps = sorted(road.ramps, key=lambda ramp: ramp.pos_m)
+        for here, there in zip(ramps, ramps[1:], strict=False):
+            out[station_name(road, here)] = station_name(road, there)
+    return out
+
+
 def _connector(a: _Road, b: _Road) -> str:
     return f"{a.key}_to_{b.key}"
 
@@ -279,13 +311,13 @@ def design(start: str = "alinea") -> Design:
     for key in STATION_ORDER:
         road = by_key[key]
         for ramp, spec in zip(laid[key].ramps, road.ramps, strict=True):
-            station = f"{road.label} #{spec.number}"
+            station = station_name(road, spec)
             stations.append(Station(station, tuple(loop.id for loop in ramp.loops)))
             loops.extend(ramp.loops)
             if ramp.tls is not None:
                 meters.append(
                     Meter(
-                        f"{road.label} OR #{spec.number}",
+                        meter_name(road, spec),
                         ramp.tls,
                         (ramp.stop_lane,),
                         ramp.queue_edges,

@@ -14,9 +14,20 @@ from (h:mm)    length    mainline  ramps
 =============  ========  ========  ======  ==============================
 
 Burn-in 30 min, analysis window 2 h. Its meters run only when needed
-(``activation = "occupancy"``): dark until their station's occupancy reaches
+(``activation = "occupancy"``): dark until their zone's occupancy reaches
 :data:`ACTIVATION_ON_PCT`, below the 15 % target so that a meter switches on before its station
 passes the target, and dark again below :data:`ACTIVATION_OFF_PCT`.
+
+A meter's zone is its own station and the next station downstream on its freeway, if there is
+one (``activation_stations``; :func:`with_zones`, from
+:func:`rampnet.networks.glendale.next_station_downstream`): its reading is the larger of the
+two. Why: a queue that spills back from downstream reaches the next station first. With its own
+station alone (ALINEA, seed 1; BENCHMARKS.md, "glendale:morning") CA-2S OR #2 switched on an
+interval late: its station read 10.9 % and then 29.4 % within one 120 s interval, the wave of
+the CA-2 S bottleneck's queue arriving from downstream, which the station at the unmetered
+CA-2S #3 sees first. Minnesota's stratified zone metering likewise looks at several stations
+downstream. The last metered ramp of CA-134 E and of I-5 N has no station downstream on its own
+freeway and keeps its own alone.
 
 Why not ``glendale:day``: that day has no free-flow hour. Its burn-in is today's demand, which
 breaks glendale's mainline down within the half hour, and the insertion backlog of its peak
@@ -34,7 +45,14 @@ from . import glendale
 from .demand_profile import DemandProfile, apply_profile
 from .model import Design
 
-__all__ = ["ACTIVATION_OFF_PCT", "ACTIVATION_ON_PCT", "MORNING_PROFILE", "NAME", "design"]
+__all__ = [
+    "ACTIVATION_OFF_PCT",
+    "ACTIVATION_ON_PCT",
+    "MORNING_PROFILE",
+    "NAME",
+    "design",
+    "with_zones",
+]
 
 #: Scenario name.
 NAME = "glendale:morning"
@@ -48,10 +66,34 @@ MORNING_ROWS: tuple[tuple[int, float, float], ...] = (
 MORNING_PROFILE = DemandProfile.from_rows(MORNING_ROWS)
 #: Burn-in (s): the first period.
 BURN_IN_S = 1800
-#: A dark meter switches on when its station's occupancy over an interval reaches this (%).
+#: A dark meter switches on when its zone's occupancy over an interval reaches this (%).
 ACTIVATION_ON_PCT = 12.0
-#: A running meter goes dark when its station's occupancy falls below this (%).
+#: A running meter goes dark when its zone's occupancy falls below this (%).
 ACTIVATION_OFF_PCT = 8.0
+
+
+def with_zones(base: Design) -> Design:
+    """``base`` with each meter's ``activation_stations`` the next station downstream.
+
+    Parameters
+    ----------
+    base : Design
+        A design with glendale's stations and meters.
+
+    Returns
+    -------
+    Design
+        The same design; a meter whose station has a next one downstream on its freeway
+        (:func:`rampnet.networks.glendale.next_station_downstream`) lists it, the others none.
+    """
+    downstream = glendale.next_station_downstream()
+    meters = tuple(
+        dataclasses.replace(m, activation_stations=(downstream[m.station],))
+        if m.station in downstream
+        else m
+        for m in base.meters
+    )
+    return dataclasses.replace(base, meters=meters)
 
 
 def design() -> Design:
@@ -63,11 +105,12 @@ def design() -> Design:
         name=NAME,
         description=(
             "Glendale's morning shoulder: 30 min burn-in and an hour of free flow (0.5x mainline, "
-            "0.4x ramps), then rising into today's demand; meters dark until their station "
-            f"reaches {ACTIVATION_ON_PCT:g} % occupancy, dark again below {ACTIVATION_OFF_PCT:g} %"
+            "0.4x ramps), then rising into today's demand; meters dark until their station or "
+            f"the next one downstream reaches {ACTIVATION_ON_PCT:g} % occupancy, dark again "
+            f"below {ACTIVATION_OFF_PCT:g} %"
         ),
     )
     control = dataclasses.replace(shoulder.control, activation="occupancy",
                                   activation_on=ACTIVATION_ON_PCT,
                                   activation_off=ACTIVATION_OFF_PCT)  # fmt: skip
-    return dataclasses.replace(shoulder, control=control)
+    return with_zones(dataclasses.replace(shoulder, control=control))

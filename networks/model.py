@@ -126,7 +126,9 @@ class Station:
 @dataclass(frozen=True)
 class Meter:
     """A ramp meter as the scenario file describes it (see ``scenario.toml``); ``queue_detector``
-    and ``passage_detector`` name its queue loops, if it has them."""
+    and ``passage_detector`` name its queue loops, if it has them; ``activation_stations`` the
+    stations that switch it besides its own (:class:`rampnet.common.scenario.MeterSpec`; written
+    only when there are any, so the files of the scenarios without them stay as they were)."""
 
     id: str
     tls: str
@@ -136,6 +138,7 @@ class Meter:
     queue_limit_veh: int
     queue_detector: str | None = None
     passage_detector: str | None = None
+    activation_stations: tuple[str, ...] = ()
 
 
 @dataclass(frozen=True)

@@ -83,6 +83,9 @@ def scenario_toml(design: Design) -> str:
                 ("lanes", list(m.lanes)),
                 ("queue_edges", list(m.queue_edges)),
                 ("station", m.station),
+                *([] if not m.activation_stations else [
+                    ("activation_stations", list(m.activation_stations)),
+                ]),
                 ("queue_limit_veh", m.queue_limit_veh),
                 *([] if m.queue_detector is None else [("queue_detector", m.queue_detector)]),
                 *([] if m.passage_detector is None else [("passage_detector", m.passage_detector)]),

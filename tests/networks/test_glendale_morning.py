@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import hashlib
 import tomllib
 
 import numpy as np
@@ -10,15 +11,64 @@ import pytest
 from rampnet import networks
 from rampnet.control.episode import run_episode
 from rampnet.control.specs import ControllerSpec
-from rampnet.networks import glendale_morning
+from rampnet.networks import glendale, glendale_morning, registry, tomlout
 from rampnet.networks.check import check_network
 
-#: Measured on seed 1 (BENCHMARKS, "glendale:morning"): why the second slow test fails.
+from .test_glendale_storage import GLENDALE_SHA256
+
+#: Measured on seed 1 with each meter switched by its own station alone (BENCHMARKS,
+#: "glendale:morning"), why the meters now have zones: the second slow test failed then.
 LATE_SWITCH_ON = (
     "CA-2S OR #2's station jumps from 10.9 % to 29.4 % in one interval (the CA-2 S join's queue "
     "arriving from downstream), so that meter switches on an interval after its station passed "
     "15 %; the other four switch on below it"
 )
+
+
+def _next_station_by_position() -> dict[str, tuple[str, ...]]:
+    """Each metered ramp's meter: the station of the next on-ramp downstream on its freeway,
+    worked out here from glendale's ROADS (positions), or none for a freeway's last ramp."""
+    out = {}
+    for road in glendale.ROADS:
+        for ramp in road.ramps:
+            if ramp.metered:
+                after = [r for r in road.ramps if r.pos_m > ramp.pos_m]
+                nxt = min(after, key=lambda r: r.pos_m) if after else None
+                out[f"{road.label} OR #{ramp.number}"] = (
+                    () if nxt is None else (f"{road.label} #{nxt.number}",)
+                )
+    return out
+
+
+def test_each_meter_is_switched_by_the_next_station_downstream_on_its_freeway(tmp_path):
+    """Without netconvert: the design, its scenario file and that file parsed back."""
+    expected = _next_station_by_position()
+    assert expected["CA-2S OR #2"] == ("CA-2S #3",)  # the unmetered ramp's station sees the wave
+    assert expected["CA-134E OR #3"] == expected["I-5N OR #2"] == ()  # last on their freeway
+    design = glendale_morning.design()
+    assert {m.id: m.activation_stations for m in design.meters} == expected
+    for name in ("glendale.net.xml", "glendale.rou.xml", "glendale.det.add.xml"):
+        (tmp_path / name).write_text("<x/>")  # placeholders: the scenario file is what is read
+    path = tmp_path / "scenario.toml"
+    path.write_text(tomlout.scenario_toml(design))
+    written = tomllib.loads(path.read_text())["meters"]
+    assert {m["id"]: tuple(m.get("activation_stations", ())) for m in written} == expected
+    assert sum("activation_stations" in m for m in written) == 4  # none written where empty
+    scenario = networks.load_scenario(str(path))
+    assert {m.id: m.activation_stations for m in scenario.meters} == expected
+    ids = scenario.station_ids
+    for meter, zone in zip(scenario.meters, scenario.activation_zones, strict=True):
+        assert [ids[i] for i in zone] == [meter.station, *expected[meter.id]]
+
+
+def test_the_other_glendale_scenarios_declare_no_zones():
+    for spec in ("glendale", "glendale:dark", "glendale:day", "glendale:storage"):
+        design = registry._plan(spec).design()
+        assert all(m.activation_stations == () for m in design.meters), spec
+        assert "activation_stations" not in tomlout.scenario_toml(design), spec
+    text = tomlout.scenario_toml(glendale.design())
+    digest = hashlib.sha256(text.encode()).hexdigest()
+    assert digest == GLENDALE_SHA256["scenario.toml"]  # the study's file, byte for byte
 
 
 def test_morning_builds_with_its_profile_and_activation(cache):
@@ -37,6 +87,8 @@ def test_morning_builds_with_its_profile_and_activation(cache):
     assert scenario.meter_ids == networks.load_scenario("glendale").meter_ids
     settings = scenario.control.activation_settings
     assert settings.off < settings.on < scenario.control.target_occupancy_pct
+    zones = {m.id: m.activation_stations for m in scenario.meters}
+    assert zones == _next_station_by_position()
 
 
 @pytest.fixture(scope="module")
@@ -49,17 +101,19 @@ def morning_alinea(tmp_path_factory):
         return scenario, run_episode(scenario, ControllerSpec.parse("alinea"), seed=1)
 
 
-def _switch_ons(scenario, result) -> list[tuple[str, int, float]]:
-    """(meter, k, the reading that switched it on (%)) for every dark -> running change."""
+def _switch_ons(scenario, result) -> list[tuple[str, int, float, float]]:
+    """(meter, k, the zone's reading that switched it on, its own station's reading then (%))
+    for every dark -> running change; the zone's reading is the largest over its stations."""
     metered = [m for m in result.measurements if m.k >= 0]
     by_k = {m.k: m for m in result.measurements}
     dark = np.array([m.dark for m in metered])
     out = []
-    for j, meter in enumerate(scenario.meters):
-        i = scenario.station_ids.index(meter.station)
+    for j, (meter, zone) in enumerate(zip(scenario.meters, scenario.activation_zones, strict=True)):
         for row in range(1, len(metered)):
             if dark[row - 1, j] and not dark[row, j]:
-                out.append((meter.id, metered[row].k, by_k[metered[row].k - 1].occupancy_pct[i]))
+                occupancy = by_k[metered[row].k - 1].occupancy_pct
+                reading = max(occupancy[i] for i in zone)
+                out.append((meter.id, metered[row].k, reading, occupancy[zone[0]]))
     return out
 
 
@@ -67,7 +121,8 @@ def _switch_ons(scenario, result) -> list[tuple[str, int, float]]:
 @pytest.mark.timeout(3600)
 def test_meters_are_dark_in_free_flow_and_switch_on_by_their_station(morning_alinea):
     """Every meter dark through the free-flow hour (the time series's ``dark`` and source), and
-    switched on, when it is, by a reading at or above ``activation_on``."""
+    switched on, when it is, by a reading of its zone (its station or the next one downstream)
+    at or above ``activation_on``."""
     scenario, result = morning_alinea
     steps_per_hour = int(3600 / scenario.control.interval_s)
     metered = [m for m in result.measurements if m.k >= 0]
@@ -77,14 +132,15 @@ def test_meters_are_dark_in_free_flow_and_switch_on_by_their_station(morning_ali
     ons = _switch_ons(scenario, result)
     assert len(ons) >= 1  # today's demand at the end calls for metering
     on = scenario.control.activation_settings.on
-    assert all(reading >= on for _, _, reading in ons), ons
+    assert all(reading >= on for _, _, reading, _ in ons), ons
 
 
 @pytest.mark.slow
 @pytest.mark.timeout(3600)
-@pytest.mark.xfail(strict=True, reason=LATE_SWITCH_ON)
 def test_every_meter_switches_on_before_its_station_passes_the_target(morning_alinea):
+    """Was a strict xfail while each meter had its own station alone (:data:`LATE_SWITCH_ON`):
+    the next station downstream is to see the wave first and switch the meter in time."""
     scenario, result = morning_alinea
     target = scenario.control.target_occupancy_pct
-    late = [on for on in _switch_ons(scenario, result) if on[2] >= target]
+    late = [on for on in _switch_ons(scenario, result) if on[3] >= target]
     assert not late, late
