@@ -11,7 +11,13 @@ import pytest
 from rampnet import networks
 from rampnet.control.episode import run_episode
 from rampnet.control.specs import ControllerSpec
-from rampnet.networks import glendale, glendale_morning, registry, tomlout
+from rampnet.networks import (
+    glendale,
+    glendale_day,
+    glendale_morning,
+    glendale_storage,
+    tomlout,
+)
 from rampnet.networks.check import check_network
 
 from .test_glendale_storage import GLENDALE_SHA256
@@ -62,10 +68,11 @@ def test_each_meter_is_switched_by_the_next_station_downstream_on_its_freeway(tm
 
 
 def test_the_other_glendale_scenarios_declare_no_zones():
-    for spec in ("glendale", "glendale:dark", "glendale:day", "glendale:storage"):
-        design = registry._plan(spec).design()
-        assert all(m.activation_stations == () for m in design.meters), spec
-        assert "activation_stations" not in tomlout.scenario_toml(design), spec
+    designs = (glendale.design(), glendale.design(start="dark"), glendale_day.design(),
+               glendale_storage.design())  # fmt: skip
+    for design in designs:
+        assert all(m.activation_stations == () for m in design.meters), design.name
+        assert "activation_stations" not in tomlout.scenario_toml(design), design.name
     text = tomlout.scenario_toml(glendale.design())
     digest = hashlib.sha256(text.encode()).hexdigest()
     assert digest == GLENDALE_SHA256["scenario.toml"]  # the study's file, byte for byte
