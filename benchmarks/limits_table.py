@@ -13,6 +13,11 @@ kept under ``benchmarks/results/``) and writes, per controller:
 
     python benchmarks/limits_table.py results/roads/bottleneck_eval --out limits.md
 
+With ``--per-seed FILE`` also one row per (controller, seed): the worst meter, its ratio, and
+what that meter did over the run (green share %, mean rate veh/h, vehicles still waiting at the
+end), which tells a meter that held its ramp back from one whose merge would not take more
+(green nearly all the time and the queue still growing).
+
 Meters without a ``queue_limit_veh`` are left out of the storage test (and named in the output).
 A (controller, seed) run found in two folders is refused (exit code 2).
 """
@@ -30,7 +35,7 @@ from rampnet.common.errors import ConfigError, RampnetError
 from rampnet.results.merge import check_unique_runs
 from rampnet.results.tables import markdown_table
 
-__all__ = ["limits_frame", "limits_table", "read_folders"]
+__all__ = ["limits_frame", "limits_table", "per_seed_table", "read_folders"]
 
 
 def read_folders(folders: Sequence[Path]) -> tuple[pd.DataFrame, pd.DataFrame, str]:
@@ -120,12 +125,58 @@ def limits_table(
     return markdown_table(table.itertuples(index=False), list(table.columns)), table
 
 
+#: What ``per_seed_table`` reports of each seed's worst meter (``meters.csv`` columns).
+WORST_METER_COLUMNS = ("green_share_pct", "mean_rate_veh_h", "backlog_end_veh")
+
+
+def per_seed_table(frame: pd.DataFrame, meters: pd.DataFrame) -> tuple[str, pd.DataFrame]:
+    """One row per (controller, seed): the worst meter and what it did (markdown, frame).
+
+    Parameters
+    ----------
+    frame : DataFrame
+        :func:`limits_frame`'s rows.
+    meters : DataFrame
+        The ``meters.csv`` rows the frame came from (:data:`WORST_METER_COLUMNS` among them).
+
+    Returns
+    -------
+    str, DataFrame
+        Columns controller, seed, worst_meter, worst_ratio, over_limit_pct and the worst meter's
+        green share (%), mean rate (veh/h) and end backlog (veh).
+    """
+    missing = [c for c in WORST_METER_COLUMNS if c not in meters.columns]
+    if missing:
+        raise ConfigError(f"meters.csv has no column(s) {missing}")
+    cols = ["controller", "seed", "meter", *WORST_METER_COLUMNS]
+    table = frame.merge(
+        meters[cols],
+        left_on=["controller", "seed", "worst_meter"],
+        right_on=["controller", "seed", "meter"],
+        how="left",
+    ).drop(columns="meter")
+    table = table.sort_values(["seed", "controller"], kind="stable").reset_index(drop=True)
+    rows = (
+        (r.controller, int(r.seed), r.worst_meter, f"{r.worst_ratio:.2f}",
+         f"{r.over_limit_pct:.2f}", f"{r.green_share_pct:.0f}", f"{r.mean_rate_veh_h:.0f}",
+         f"{r.backlog_end_veh:.0f}")
+        for r in table.itertuples(index=False)
+    )  # fmt: skip
+    header = ["controller", "seed", "worst meter", "max queue / storage",
+              "% over the wait limit", "its green share (%)", "its mean rate (veh/h)",
+              "its backlog at the end (veh)"]  # fmt: skip
+    return markdown_table(rows, header), table
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("folders", type=Path, nargs="+", help="rampnet compare results folders")
     parser.add_argument("--storage-ratio", type=float, default=1.0)
     parser.add_argument("--within-pct", type=float, default=99.0)
     parser.add_argument("--out", type=Path, help="markdown file to write (and .csv beside it)")
+    parser.add_argument(
+        "--per-seed", type=Path, help="also each seed's worst meter: markdown file (and .csv)"
+    )
     args = parser.parse_args(argv)
     from rampnet.networks import load_scenario
 
@@ -135,9 +186,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         storage = {m.id: float(m.queue_limit_veh) for m in scenario.meters
                    if m.queue_limit_veh}  # fmt: skip
         unlimited = [m.id for m in scenario.meters if not m.queue_limit_veh]
-        text, table = limits_table(limits_frame(meters, summary, storage),
-                                   storage_ratio=args.storage_ratio,
+        frame = limits_frame(meters, summary, storage)
+        text, table = limits_table(frame, storage_ratio=args.storage_ratio,
                                    within_pct=args.within_pct)  # fmt: skip
+        per_seed = per_seed_table(frame, meters) if args.per_seed is not None else None
     except RampnetError as exc:
         parser.error(str(exc))  # exit code 2
     if unlimited:
@@ -147,6 +199,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         args.out.parent.mkdir(parents=True, exist_ok=True)
         args.out.write_text(text)
         table.to_csv(args.out.with_suffix(".csv"), index=False)
+    if per_seed is not None:
+        args.per_seed.parent.mkdir(parents=True, exist_ok=True)
+        args.per_seed.write_text(per_seed[0])
+        per_seed[1].to_csv(args.per_seed.with_suffix(".csv"), index=False)
     return 0
 
 

@@ -48,3 +48,20 @@ def test_no_storage_given_is_a_clear_error() -> None:
     summary = pd.DataFrame({"controller": ["a"], "seed": [1], "ramp_wait_over_limit_pct": [0.0]})
     with pytest.raises(ConfigError, match="queue_limit_veh"):
         limits.limits_frame(_meters(), summary, {"X": 1.0})
+
+
+def test_per_seed_names_the_worst_meter_and_what_it_did() -> None:
+    meters = _meters()
+    meters["green_share_pct"] = [100.0, 50.0, 0.0] * 3
+    meters["mean_rate_veh_h"] = [1800.0, 900.0, 200.0] * 3
+    meters["backlog_end_veh"] = [5.0, 0.0, 0.0] * 3
+    summary = pd.DataFrame({"controller": ["a"] * 3, "seed": [1, 2, 3],
+                            "ramp_wait_over_limit_pct": [0.5, 0.2, 3.0]})  # fmt: skip
+    text, table = limits.per_seed_table(limits.limits_frame(meters, summary, STORAGE), meters)
+    assert list(table.worst_meter) == ["M1", "M1", "M2"]
+    assert list(table.green_share_pct) == [100.0, 100.0, 50.0]
+    assert list(table.mean_rate_veh_h) == [1800.0, 1800.0, 900.0]
+    assert "| a " in text and "M2" in text
+    with pytest.raises(ConfigError, match="backlog_end_veh"):
+        limits.per_seed_table(limits.limits_frame(meters, summary, STORAGE),
+                              meters.drop(columns="backlog_end_veh"))  # fmt: skip
