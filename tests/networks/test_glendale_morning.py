@@ -22,14 +22,6 @@ from rampnet.networks.check import check_network
 
 from .test_glendale_storage import GLENDALE_SHA256
 
-#: Measured on seed 1 with each meter switched by its own station alone (BENCHMARKS,
-#: "glendale:morning"), why the meters now have zones: the second slow test failed then.
-LATE_SWITCH_ON = (
-    "CA-2S OR #2's station jumps from 10.9 % to 29.4 % in one interval (the CA-2 S join's queue "
-    "arriving from downstream), so that meter switches on an interval after its station passed "
-    "15 %; the other four switch on below it"
-)
-
 
 def _next_station_by_position() -> dict[str, tuple[str, ...]]:
     """Each metered ramp's meter: the station of the next on-ramp downstream on its freeway,
@@ -145,8 +137,9 @@ def test_meters_are_dark_in_free_flow_and_switch_on_by_their_station(morning_ali
 @pytest.mark.slow
 @pytest.mark.timeout(3600)
 def test_every_meter_switches_on_before_its_station_passes_the_target(morning_alinea):
-    """Was a strict xfail while each meter had its own station alone (:data:`LATE_SWITCH_ON`):
-    the next station downstream is to see the wave first and switch the meter in time."""
+    """Was a strict xfail while each meter had its own station alone: CA-2S OR #2's station
+    jumped from 10.9 % to 29.4 % in one interval (a queue arriving from downstream), so that meter
+    switched on an interval late. The next station downstream sees the wave first."""
     scenario, result = morning_alinea
     target = scenario.control.target_occupancy_pct
     late = [on for on in _switch_ons(scenario, result) if on[3] >= target]
