@@ -216,6 +216,12 @@ function connect() {
     for (const row of update.rows) run.rows.set(row.k, row);
     run.live = update;
     schedule();
+    if (update.ended) {
+      // the run is over and the dashboard stops a second later: stop listening, so the page
+      // keeps the run's last state without a broken stream or refused reconnects
+      source.close();
+      status.textContent = "run ended";
+    }
   });
 }
 

@@ -79,13 +79,18 @@ def test_the_page_follows_a_live_run_and_shows_the_coordinator_killed(tmp_path: 
                     break
                 time.sleep(0.2)
             html = page.content()
+            # the page stays open while the dashboard stops after the run: it must let go of
+            # the stream by itself (no broken stream, no refused reconnects in its console)
+            assert launch.wait(timeout=240) == 0, (tmp_path / "launch.log").read_text()[-3000:]
+            page.wait_for_timeout(1500)
+            connection = page.text_content("#connection")
             browser.close()
-        assert launch.wait(timeout=240) == 0, (tmp_path / "launch.log").read_text()[-3000:]
     finally:
         if launch.poll() is None:
             launch.kill()
         log.close()
     assert errors == []
+    assert connection == "run ended"
     assert samples and samples[-1]["meters"] == ["M1"]  # every meter of `single`
     assert samples[-1]["strips"] == 1  # one freeway
     steps = [int(s["step"]) for s in samples if s["step"].lstrip("-").isdigit()]
