@@ -25,6 +25,7 @@ import time
 from collections import Counter
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from rampnet.agents.law_spec import LawSpec
 from rampnet.agents.laws import ControlLaw, Decision, LocalMeasurement
@@ -47,6 +48,7 @@ from rampnet.common.wire.protocol import (
     Applied,
     Codec,
     EndOfRun,
+    Keys,
     NetworkState,
     Plan,
     RampMeasurement,
@@ -54,17 +56,30 @@ from rampnet.common.wire.protocol import (
 )
 from rampnet.networks import ScenarioRef
 
+if TYPE_CHECKING:
+    import zenoh
+
 __all__ = [
     "BURN_IN_NOTE",
+    "STOP_CHANNEL",
     "AgentConfig",
     "AgentCore",
     "AgentProcessConfig",
     "AgentStats",
+    "HostShare",
+    "check_agent",
+    "peak_rss_mib",
     "run_agent",
+    "serve_agent",
 ]
 
 #: The note of a burn-in step under ``[control] burn_in = "alinea"``.
 BURN_IN_NOTE = "burn-in: ALINEA"
+#: The inbox channel on which an agent host stops one agent's loop as if its process were
+#: killed (:func:`serve_agent`; :mod:`rampnet.agents.agent_host`).
+STOP_CHANNEL = "stop"
+#: The exit reason of an agent stopped on :data:`STOP_CHANNEL`.
+KILLED = "killed"
 
 log = logging.getLogger("rampnet.agent")
 
@@ -145,6 +160,30 @@ class AgentProcessConfig:
     stats_path: Path | None = None
 
 
+@dataclass(frozen=True)
+class HostShare:
+    """The agent host an agent runs in (:mod:`rampnet.agents.agent_host`).
+
+    An agent in a host shares the host's process: its stats give the host's peak memory and CPU
+    time divided by the agents the host runs (``max_rss_mib``, ``cpu_s``: its share), and the
+    host's own figures beside them (``host``).
+
+    Parameters
+    ----------
+    name : str
+        The host's name (e.g. ``host:0``).
+    agents : int
+        How many agents the host runs (>= 1).
+    """
+
+    name: str
+    agents: int
+
+    def __post_init__(self) -> None:
+        if isinstance(self.agents, bool) or not isinstance(self.agents, int) or self.agents < 1:
+            raise ConfigError(f"HostShare.agents must be an integer >= 1, got {self.agents!r}")
+
+
 @dataclass
 class AgentStats:
     """What one agent did over a run.
@@ -162,6 +201,10 @@ class AgentStats:
         Plans that arrived after the agent had applied its local rate for their step.
     plan_wait_s : list of float
         Per plan used: wall time from measurement to plan (s).
+    exit_reason : str
+        Why its loop ended (``end of run: …``, ``bridge gone``, ``killed`` …).
+    host : HostShare, optional
+        The agent host it runs in; None: a process of its own.
     """
 
     meter_id: str
@@ -171,10 +214,15 @@ class AgentStats:
     late_plans: int = 0
     plan_wait_s: list[float] = field(default_factory=list)
     exit_reason: str = ""
+    host: HostShare | None = None
 
     def to_dict(self) -> dict[str, object]:
+        """The stats as JSON-ready data, with the process's peak memory (``max_rss_mib``, MiB)
+        and CPU time (``cpu_s``, s); in a host, this agent's share of the host's and the
+        host's own under ``host``."""
         usage = resource.getrusage(resource.RUSAGE_SELF)
-        return {
+        rss_mib, cpu_s = peak_rss_mib(usage), usage.ru_utime + usage.ru_stime
+        data: dict[str, object] = {
             "meter": self.meter_id,
             "steps": self.steps,
             "sources": dict(self.sources),
@@ -182,12 +230,18 @@ class AgentStats:
             "late_plans": self.late_plans,
             "plan_wait_s": self.plan_wait_s,
             "exit_reason": self.exit_reason,
-            "max_rss_mib": _peak_rss_mib(usage),
-            "cpu_s": usage.ru_utime + usage.ru_stime,
+            "max_rss_mib": rss_mib,
+            "cpu_s": cpu_s,
         }
+        if self.host is not None:
+            n = self.host.agents
+            data["max_rss_mib"], data["cpu_s"] = rss_mib / n, cpu_s / n
+            data["host"] = {"name": self.host.name, "agents": n, "max_rss_mib": rss_mib,
+                            "cpu_s": cpu_s}  # fmt: skip
+        return data
 
 
-def _peak_rss_mib(usage: resource.struct_rusage) -> float:
+def peak_rss_mib(usage: resource.struct_rusage | None = None) -> float:
     """Peak resident memory of this process (MiB).
 
     ``/proc/self/status`` VmHWM where there is one: ``ru_maxrss`` survives ``exec`` on Linux,
@@ -202,6 +256,7 @@ def _peak_rss_mib(usage: resource.struct_rusage) -> float:
                 return int(line.split()[1]) / 1024.0
     except OSError:
         pass
+    usage = usage if usage is not None else resource.getrusage(resource.RUSAGE_SELF)
     return usage.ru_maxrss / 1024.0
 
 
@@ -408,6 +463,27 @@ class AgentCore:
         return self.current is not None and self.answered_k != self.current.k
 
 
+def check_agent(scenario: Scenario, config: AgentConfig, state_law: StateLaw | None) -> None:
+    """Check that ``config`` fits ``scenario`` and ``state_law`` before the agent joins the bus.
+
+    Raises
+    ------
+    ConfigError
+        If its meter is not the scenario's, or a state law is given without the config naming a
+        policy (or the other way round).
+    """
+    if config.meter_id not in scenario.meter_ids:
+        raise ConfigError(
+            f"meter {config.meter_id!r} is not in scenario {scenario.name!r} "
+            f"(meters: {list(scenario.meter_ids)})"
+        )
+    if (state_law is None) != (config.policy_path is None):
+        raise ConfigError(
+            f"agent {config.meter_id!r}: a state law must be given exactly when the config "
+            f"names a policy (policy_path {config.policy_path!r})"
+        )
+
+
 def run_agent(
     scenario: Scenario,
     config: AgentConfig,
@@ -418,7 +494,8 @@ def run_agent(
     stats_path: Path | None = None,
     state_law: StateLaw | None = None,
 ) -> AgentStats:
-    """Run one agent on the bus until the bridge ends the run (or goes away for good).
+    """Run one agent on the bus until the bridge ends the run (or goes away for good), in a
+    Zenoh session of its own (the ``rampnet agent`` process): :func:`serve_agent` on it.
 
     Parameters
     ----------
@@ -434,17 +511,70 @@ def run_agent(
     state_law : StateLaw, optional
         The law built from ``config.policy_path`` (given exactly when that is): the agent
         answers each step with its rate on the step's network state.
+
+    Raises
+    ------
+    ConfigError
+        See :func:`check_agent` (before the session opens).
+    BusError
+        If the session cannot be opened.
     """
-    if config.meter_id not in scenario.meter_ids:
-        raise ConfigError(
-            f"meter {config.meter_id!r} is not in scenario {scenario.name!r} "
-            f"(meters: {list(scenario.meter_ids)})"
-        )
-    if (state_law is None) != (config.policy_path is None):
-        raise ConfigError(
-            f"agent {config.meter_id!r}: a state law must be given exactly when the config "
-            f"names a policy (policy_path {config.policy_path!r})"
-        )
+    check_agent(scenario, config, state_law)
+    with bus.open() as session:
+        return serve_agent(session, scenario, config, bus.keys, key=key, faults=faults,
+                           stats_path=stats_path, state_law=state_law)  # fmt: skip
+
+
+def serve_agent(
+    session: zenoh.Session,
+    scenario: Scenario,
+    config: AgentConfig,
+    keys: Keys,
+    *,
+    key: bytes | None = None,
+    faults: FaultSpec | None = None,
+    stats_path: Path | None = None,
+    state_law: StateLaw | None = None,
+    inbox: Inbox | None = None,
+    host: HostShare | None = None,
+) -> AgentStats:
+    """Run one agent on an open Zenoh session until the bridge ends the run (or goes away for
+    good): its subscriptions, its liveliness token, its loop. The one agent loop, of the
+    ``rampnet agent`` process (:func:`run_agent`) and of each agent of an agent host
+    (:mod:`rampnet.agents.agent_host`), which gives each agent a session of its own.
+
+    Parameters
+    ----------
+    session : zenoh.Session
+        The agent's own session (it declares its token on it; the caller closes it).
+    scenario : Scenario
+    config : AgentConfig
+    keys : Keys
+        The deployment's keys (:attr:`BusConfig.keys`).
+    key, faults, stats_path, state_law
+        As for :func:`run_agent`.
+    inbox : Inbox, optional
+        The inbox the subscriptions feed (default: a new one). An item another thread puts on
+        channel :data:`STOP_CHANNEL` (:meth:`Inbox.wake`) ends the loop as a kill ends the agent
+        process: the open step is not answered, no stats file is written, the exit reason is
+        ``killed``; the caller then closes the session, which takes the token away.
+    host : HostShare, optional
+        The agent host it runs in (its stats give their memory and CPU as a share).
+
+    Returns
+    -------
+    AgentStats
+
+    Raises
+    ------
+    ConfigError
+        See :func:`check_agent`.
+    Exception
+        Whatever its law raises outside :class:`~rampnet.common.errors.RampnetError` (the
+        stats file is written first); a bus message it cannot use is counted and logged,
+        never raised.
+    """
+    check_agent(scenario, config, state_law)
     index = scenario.meter_ids.index(config.meter_id)
     control = scenario.control
     bounds = RateBounds(control.r_min_veh_h, control.r_max_veh_h)
@@ -458,11 +588,11 @@ def run_agent(
         None if control.activation_settings.always else MeterActivation(control.activation_settings)
     )
     core = AgentCore(config.meter_id, law, bounds, burn_in_law, activation)
+    core.stats.host = host
     rejects = RejectLog(log, f"agent {config.meter_id}")
     rejects.counts = core.stats.rejected
     codec = Codec(key)
-    keys = bus.keys
-    inbox = Inbox()
+    inbox = inbox if inbox is not None else Inbox()
     coordinators = Presence(keys, "coordinator")
     bridges = Presence(keys, "bridge")
     injector = FaultInjector(faults) if faults is not None and faults.active else None
@@ -473,147 +603,153 @@ def run_agent(
     states: dict[int, NetworkState] = {}  # network states that came before their measurement
     refused = ""  # why the last plan refused during the open step was, for the applied note
     waits_for = "network state" if state_law is not None else "plan"
-    with bus.open() as session:
-        subscribers = [
-            session.declare_subscriber(
-                keys.measurement(config.meter_id), inbox.callback("measurement")
-            ),
-            session.declare_subscriber(keys.plan, inbox.callback("plan")),
-            *(
-                [session.declare_subscriber(keys.state, inbox.callback("state"))]
-                if state_law is not None
-                else []
-            ),
-            session.declare_subscriber(keys.control, inbox.callback("control")),
-            session.liveliness().declare_subscriber(
-                keys.all_alive(), inbox.liveliness_callback(), history=True
-            ),
-        ]
-        token = session.liveliness().declare_token(keys.alive("agent", config.meter_id))
-        outbox = Outbox(session, codec, injector)
-        applied_key = keys.applied(config.meter_id)
+    killed = False
+    subscribers = [
+        session.declare_subscriber(
+            keys.measurement(config.meter_id), inbox.callback("measurement")
+        ),
+        session.declare_subscriber(keys.plan, inbox.callback("plan")),
+        *(
+            [session.declare_subscriber(keys.state, inbox.callback("state"))]
+            if state_law is not None
+            else []
+        ),
+        session.declare_subscriber(keys.control, inbox.callback("control")),
+        session.liveliness().declare_subscriber(
+            keys.all_alive(), inbox.liveliness_callback(), history=True
+        ),
+    ]
+    token = session.liveliness().declare_token(keys.alive("agent", config.meter_id))
+    outbox = Outbox(session, codec, injector)
+    applied_key = keys.applied(config.meter_id)
 
-        def reply(plan: Plan | None, why: str = "", decided: StateDecision | None = None) -> None:
-            nonlocal deadline
-            answered = plan is not None or decided is not None
-            wait = max(0.0, time.monotonic() - received_at) if answered else 0.0
-            outbox.put(applied_key, core.answer(plan, wait, why, decided))
-            deadline = None
+    def reply(plan: Plan | None, why: str = "", decided: StateDecision | None = None) -> None:
+        nonlocal deadline
+        answered = plan is not None or decided is not None
+        wait = max(0.0, time.monotonic() - received_at) if answered else 0.0
+        outbox.put(applied_key, core.answer(plan, wait, why, decided))
+        deadline = None
 
-        def reply_state(law: StateLaw, state: NetworkState) -> None:
-            """Answer the open step with the state law's rate, or locally if it fails."""
-            try:
-                decided = law.decide(state)
-                if not bounds.contains(decided.rate_veh_h):
-                    raise ProtocolError(f"state law rate {decided.rate_veh_h!r} veh/h is outside "
-                                        f"{bounds}", reason="range")  # fmt: skip
-            except RampnetError as exc:
-                log.warning("agent %s: %s failed on step %d: %s", config.meter_id,
-                            law.label, state.k, exc)  # fmt: skip
-                reply(None, f"{law.label} failed: {exc}")
-                return
-            reply(None, decided=decided)
-
-        log.info(
-            "agent %s up (law %s, plans %s)",
-            config.meter_id,
-            config.law.label
-            if state_law is None
-            else f"{state_law.label}, {config.law.label} without a network state",
-            "expected" if config.expect_plans else "off",
-        )
+    def reply_state(law: StateLaw, state: NetworkState) -> None:
+        """Answer the open step with the state law's rate, or locally if it fails."""
         try:
-            while True:
-                now = time.monotonic()
-                if deadline is not None and now >= deadline:
-                    why = f"no {waits_for} before the deadline"
-                    reply(None, f"{why} (refused a plan: {refused})" if refused else why)
+            decided = law.decide(state)
+            if not bounds.contains(decided.rate_veh_h):
+                raise ProtocolError(f"state law rate {decided.rate_veh_h!r} veh/h is outside "
+                                    f"{bounds}", reason="range")  # fmt: skip
+        except RampnetError as exc:
+            log.warning("agent %s: %s failed on step %d: %s", config.meter_id,
+                        law.label, state.k, exc)  # fmt: skip
+            reply(None, f"{law.label} failed: {exc}")
+            return
+        reply(None, decided=decided)
+
+    log.info(
+        "agent %s up (law %s, plans %s)",
+        config.meter_id,
+        config.law.label
+        if state_law is None
+        else f"{state_law.label}, {config.law.label} without a network state",
+        "expected" if config.expect_plans else "off",
+    )
+    try:
+        while True:
+            now = time.monotonic()
+            if deadline is not None and now >= deadline:
+                why = f"no {waits_for} before the deadline"
+                reply(None, f"{why} (refused a plan: {refused})" if refused else why)
+                continue
+            if bridge_gone_at is not None and now - bridge_gone_at > config.bridge_grace_s:
+                if not on_the_bus(session):  # our own link is down: wait for it
+                    if not cut_off:
+                        log.warning("agent %s: cut off from the bus, waiting for the link",
+                                    config.meter_id)  # fmt: skip
+                    cut_off, bridge_gone_at = True, now
                     continue
-                if bridge_gone_at is not None and now - bridge_gone_at > config.bridge_grace_s:
-                    if not on_the_bus(session):  # our own link is down: wait for it
-                        if not cut_off:
-                            log.warning("agent %s: cut off from the bus, waiting for the link",
-                                        config.meter_id)  # fmt: skip
-                        cut_off, bridge_gone_at = True, now
-                        continue
-                    core.stats.exit_reason = "bridge gone"
-                    log.warning(
-                        "agent %s: bridge gone for %.0f s, exiting",
-                        config.meter_id,
-                        now - bridge_gone_at,
-                    )
-                    break
-                wait = deadline - now if deadline is not None else 0.5
-                item = inbox.get(wait)
-                if item is None:
-                    continue
-                if item.channel == "alive":
-                    if coordinators.update(item) and not item.alive:
-                        core.coordinator_gone()
-                    if bridges.update(item):
-                        seen_bridge = seen_bridge or bool(bridges.up)
-                        bridge_gone_at = None if bridges.up or not seen_bridge else time.monotonic()
-                        cut_off = cut_off and not bridges.up
-                    if deadline is not None and state_law is None and not coordinators.up:
-                        reply(None, "coordinator gone")
-                    continue
-                try:
-                    if item.channel == "measurement":
-                        message = codec.decode(item.payload, RampMeasurement)
-                        if core.open:  # the bridge moved on before we answered
-                            reply(None, "superseded by a newer measurement")
-                        core.on_measurement(message)
-                        received_at, refused = item.received, ""
-                        early = core.early_plan()
-                        if core.in_burn_in:
-                            states = {k: v for k, v in states.items() if k > message.k}
-                            reply(None)
-                        elif early is not None:
-                            reply(early)
-                        elif state_law is not None:
-                            states = {k: v for k, v in states.items() if k >= message.k}
-                            state = states.pop(message.k, None)
-                            if state is not None:
-                                reply_state(state_law, state)
-                            else:
-                                deadline = received_at + config.plan_timeout_s
-                        elif not config.expect_plans or not coordinators.up:
-                            reply(None)
+                core.stats.exit_reason = "bridge gone"
+                log.warning(
+                    "agent %s: bridge gone for %.0f s, exiting",
+                    config.meter_id,
+                    now - bridge_gone_at,
+                )
+                break
+            wait = deadline - now if deadline is not None else 0.5
+            item = inbox.get(wait)
+            if item is None:
+                continue
+            if item.channel == STOP_CHANNEL:  # its host kills it: no answer, no stats file
+                core.stats.exit_reason, killed = KILLED, True
+                log.warning("agent %s: killed by its host", config.meter_id)
+                break
+            if item.channel == "alive":
+                if coordinators.update(item) and not item.alive:
+                    core.coordinator_gone()
+                if bridges.update(item):
+                    seen_bridge = seen_bridge or bool(bridges.up)
+                    bridge_gone_at = None if bridges.up or not seen_bridge else time.monotonic()
+                    cut_off = cut_off and not bridges.up
+                if deadline is not None and state_law is None and not coordinators.up:
+                    reply(None, "coordinator gone")
+                continue
+            try:
+                if item.channel == "measurement":
+                    message = codec.decode(item.payload, RampMeasurement)
+                    if core.open:  # the bridge moved on before we answered
+                        reply(None, "superseded by a newer measurement")
+                    core.on_measurement(message)
+                    received_at, refused = item.received, ""
+                    early = core.early_plan()
+                    if core.in_burn_in:
+                        states = {k: v for k, v in states.items() if k > message.k}
+                        reply(None)
+                    elif early is not None:
+                        reply(early)
+                    elif state_law is not None:
+                        states = {k: v for k, v in states.items() if k >= message.k}
+                        state = states.pop(message.k, None)
+                        if state is not None:
+                            reply_state(state_law, state)
                         else:
                             deadline = received_at + config.plan_timeout_s
-                    elif item.channel == "plan":
-                        plan = core.check_plan(codec.decode(item.payload, Plan))
-                        if plan is not None and core.open:
-                            reply(plan)
-                    elif item.channel == "state" and state_law is not None:
-                        state = codec.decode(item.payload, NetworkState)
-                        current = core.current
-                        burn_in = core.burn_in_law is not None and state.k + 1 < 0
-                        if burn_in:  # the burn-in's steps are the burn-in law's: nothing to do
-                            continue
-                        if current is not None and state.k == current.k and core.open:
-                            reply_state(state_law, state)
-                        elif current is not None and state.k <= current.k:
-                            raise ProtocolError(f"network state for step {state.k}, current "
-                                                f"step {current.k}", reason="stale")  # fmt: skip
-                        elif len(states) < 8:
-                            states[state.k] = state
-                    elif item.channel == "control":
-                        end = codec.decode(item.payload, EndOfRun)
-                        core.stats.exit_reason = f"end of run: {end.reason}"
-                        break
-                except RampnetError as exc:
-                    reason = exc.reason if isinstance(exc, ProtocolError) else type(exc).__name__
-                    rejects.reject(reason, item.channel, item.key, exc)
-                    if item.channel == "plan" and reason != "stale":
-                        refused = f"{reason}: {exc}"[:300]
-        finally:
+                    elif not config.expect_plans or not coordinators.up:
+                        reply(None)
+                    else:
+                        deadline = received_at + config.plan_timeout_s
+                elif item.channel == "plan":
+                    plan = core.check_plan(codec.decode(item.payload, Plan))
+                    if plan is not None and core.open:
+                        reply(plan)
+                elif item.channel == "state" and state_law is not None:
+                    state = codec.decode(item.payload, NetworkState)
+                    current = core.current
+                    burn_in = core.burn_in_law is not None and state.k + 1 < 0
+                    if burn_in:  # the burn-in's steps are the burn-in law's: nothing to do
+                        continue
+                    if current is not None and state.k == current.k and core.open:
+                        reply_state(state_law, state)
+                    elif current is not None and state.k <= current.k:
+                        raise ProtocolError(f"network state for step {state.k}, current "
+                                            f"step {current.k}", reason="stale")  # fmt: skip
+                    elif len(states) < 8:
+                        states[state.k] = state
+                elif item.channel == "control":
+                    end = codec.decode(item.payload, EndOfRun)
+                    core.stats.exit_reason = f"end of run: {end.reason}"
+                    break
+            except RampnetError as exc:
+                reason = exc.reason if isinstance(exc, ProtocolError) else type(exc).__name__
+                rejects.reject(reason, item.channel, item.key, exc)
+                if item.channel == "plan" and reason != "stale":
+                    refused = f"{reason}: {exc}"[:300]
+    finally:
+        # Killed, it does nothing more, as a killed process: closing the session takes its token.
+        if not killed:
             if core.open and deadline is not None:
                 reply(None, "agent stopping")
             token.undeclare()
             for sub in subscribers:
                 sub.undeclare()
-            if stats_path is not None:
-                stats_path.parent.mkdir(parents=True, exist_ok=True)
-                stats_path.write_text(json.dumps(core.stats.to_dict(), indent=1))
+        if stats_path is not None and not killed:
+            stats_path.parent.mkdir(parents=True, exist_ok=True)
+            stats_path.write_text(json.dumps(core.stats.to_dict(), indent=1))
     return core.stats

@@ -183,3 +183,32 @@ def toy_measurement(**values: object):
     }  # fmt: skip
     fields.update(values)
     return IntervalMeasurement(**fields)  # type: ignore[arg-type]
+
+
+def placeholder_corridor(tmp_path: Path, meters: int) -> Path:
+    """A ``corridor:N``-shaped scenario file (stations S1..SN, meters M1..MN) whose SUMO files are
+    placeholders (empty roots): for tests that load a scenario and run agents, never SUMO (nothing
+    is built). Its control settings are corridor's (120 s intervals, rates 200-1800 veh/h, ô 15
+    %)."""
+    folder = tmp_path / f"placeholder_corridor_{meters}"
+    folder.mkdir(parents=True, exist_ok=True)
+    for name, root in (("corridor.net.xml", "net"), ("corridor.rou.xml", "routes"),
+                       ("corridor.det.add.xml", "additional")):  # fmt: skip
+        (folder / name).write_text(f"<{root}/>\n")
+    data: dict = {
+        "name": f"placeholder:{meters}",
+        "description": "corridor-shaped, SUMO files are placeholders",
+        "sumo": {"net": "corridor.net.xml", "routes": ["corridor.rou.xml"],
+                 "additional": ["corridor.det.add.xml"], "step_length_s": 1.0},
+        "control": {"interval_s": 120, "burn_in_s": 240, "burn_in": "dark", "duration_s": 1200,
+                    "r_min_veh_h": 200, "r_max_veh_h": 1800, "green_s": 2,
+                    "target_occupancy_pct": 15},
+        "stations": [{"id": f"S{i}", "loops": [f"S{i}_0", f"S{i}_1", f"S{i}_2"]}
+                     for i in range(1, meters + 1)],
+        "meters": [{"id": f"M{i}", "tls": f"M{i}", "lanes": [f"ramp{i}_meter_0"],
+                    "queue_edges": [f"ramp{i}_in", f"ramp{i}_meter"], "station": f"S{i}",
+                    "queue_limit_veh": 36} for i in range(1, meters + 1)],
+    }  # fmt: skip
+    path = folder / "scenario.toml"
+    path.write_text(_dump_toml(data))
+    return path

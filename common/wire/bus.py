@@ -199,6 +199,11 @@ class Inbox:
 
         return on_change
 
+    def wake(self, channel: str) -> None:
+        """Enqueue an item with no payload on ``channel``: another thread's word to the loop
+        draining the inbox (e.g. an agent host stopping one of its agents)."""
+        self._queue.put(InboxItem(channel, "", b"", None, time.monotonic()))
+
     def get(self, timeout: float | None) -> InboxItem | None:
         """The next item, waiting at most ``timeout`` s (None: forever); None on timeout."""
         try:

@@ -227,6 +227,18 @@ def _add_launch(sub: Any) -> None:
         help="serve the live, read-only dashboard of the run on this address (a port alone: "
         "127.0.0.1:PORT); it stops a second after the run (default: none)",
     )
+    config_flag(
+        p,
+        "--agents-per-process",
+        to="agents_per_process",
+        defaults=launch,
+        type=int,
+        metavar="N",
+        help="agents per process: 1, one `rampnet agent` process per meter; N > 1, one "
+        "`rampnet agent-host` process per N agents, each agent with its own Zenoh session, "
+        "thread and failure domain (kill-agent / restart-agent faults stop and start it in its "
+        "host)",
+    )
     add_mpc_option(p)
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_launch)
@@ -262,7 +274,8 @@ def _add_router(sub: Any) -> None:
 
 
 def add_distributed_commands(sub: Any) -> None:
-    """Register ``launch``, ``router``, ``agent``, ``coordinator`` and ``bridge`` on ``sub``."""
+    """Register ``launch``, ``router``, ``agent``, ``agent-host``, ``coordinator`` and ``bridge``
+    on ``sub``."""
     _add_launch(sub)
     _add_router(sub)
     add_process_commands(sub)

@@ -1,5 +1,6 @@
-"""The processes of the distributed runtime as commands: ``rampnet agent``, ``coordinator``,
-``bridge``. ``rampnet launch`` starts them; each also runs by hand on any host of the bus.
+"""The processes of the distributed runtime as commands: ``rampnet agent``, ``agent-host``,
+``coordinator``, ``bridge``. ``rampnet launch`` starts them; each also runs by hand on any host of
+the bus.
 
 Each process reads one config object: ``--config FILE`` (as the launcher writes it) or its flags,
 which fill in the same object field by field. A flag not given leaves the field to the config
@@ -52,6 +53,7 @@ _REQUIRED = {
     "agent": {"scenario.spec": "--scenario", "agent.meter_id": "--meter"},
     "coordinator": {"scenario.spec": "--scenario"},
     "bridge": {"scenario.spec": "--scenario", "out": "--out"},
+    "agent-host": {"agents": "--agent"},
 }
 
 
@@ -301,6 +303,22 @@ def _cmd_agent(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_agent_host(args: argparse.Namespace) -> int:
+    from rampnet.agents.agent_host import AgentHostConfig, run_host
+
+    _logging()
+    config = process_config_from_args(args, AgentHostConfig)
+
+    def state_law_for(scenario: Any, agent: Any) -> Any:
+        from rampnet.control.policies.state_law import PolicyStateLaw
+
+        return PolicyStateLaw(scenario, agent.policy_path, agent.meter_id)
+
+    code = run_host(config, state_law_for=state_law_for)
+    print(f"agent host {config.name}: exit code {code}")
+    return code
+
+
 def _cmd_coordinator(args: argparse.Namespace) -> int:
     from rampnet.control.specs import coordinator_planner
     from rampnet.coordinator.config import CoordinatorProcessConfig
@@ -424,6 +442,50 @@ def _add_agent(sub: Any) -> None:
         help="write the agent's counters here (JSON) at exit (default: not written)",
     )
     p.set_defaults(func=_cmd_agent)
+
+
+def _add_agent_host(sub: Any) -> None:
+    text = (
+        "run several ramps' agents in one process, each with its own Zenoh session, in its own "
+        "thread and failure domain (`rampnet launch --agents-per-process N` starts these)"
+    )
+    p = sub.add_parser("agent-host", help=text, description=text, formatter_class=HelpWithDefaults)
+    _add_config_file(p)
+    host = "rampnet.agents.agent_host:AgentHostConfig"
+    config_flag(
+        p,
+        "--agent",
+        to="agents",
+        action="append",
+        type=Path,
+        metavar="AGENT_CONFIG",
+        help="an agent's config file, as `rampnet agent --config` reads it (repeatable; required "
+        "without --config)",
+    )
+    config_flag(p, "--name", to="name", defaults=host, help="the host's name in logs and stats")
+    config_flag(
+        p,
+        "--stats",
+        to="stats_path",
+        type=Path,
+        help="write the host's figures (agents, failures, peak RSS) here (JSON) at exit "
+        "(default: not written)",
+    )
+    config_flag(
+        p,
+        "--log-dir",
+        to="log_dir",
+        type=Path,
+        help="also write each agent's log lines to DIR/agent_<meter>.log (default: none)",
+    )
+    config_flag(
+        p,
+        "--commands",
+        to="commands",
+        action="store_true",
+        help="read 'kill METER' and 'restart METER' lines on standard input",
+    )
+    p.set_defaults(func=_cmd_agent_host)
 
 
 def _add_coordinator(sub: Any) -> None:
@@ -599,7 +661,8 @@ def _add_bridge(sub: Any) -> None:
 
 
 def add_process_commands(sub: Any) -> None:
-    """Register ``agent``, ``coordinator`` and ``bridge`` on ``sub``."""
+    """Register ``agent``, ``agent-host``, ``coordinator`` and ``bridge`` on ``sub``."""
     _add_agent(sub)
+    _add_agent_host(sub)
     _add_coordinator(sub)
     _add_bridge(sub)

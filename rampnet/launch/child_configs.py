@@ -4,7 +4,10 @@ The launcher turns its :class:`~rampnet.launch.config.LaunchConfig` into one val
 object per child (:class:`ChildConfigs`) and writes each as a JSON file under the run's folder
 (``config/coordinator.json``, ``config/agent-<meter>.json``, ``config/bridge.json``); a child is
 started as ``rampnet <role> --config FILE`` and reads nothing else (bar the deployment key, which
-stays in the environment).
+stays in the environment). With ``agents_per_process`` N > 1 the agents' files are written all
+the same, and ``config/host-<i>.json`` (:class:`~rampnet.agents.agent_host.AgentHostConfig`) lists
+the files of host ``i``'s agents: the launcher starts the hosts (``rampnet agent-host``), not the
+agents.
 
 The per-station targets of the run (``target = "auto"``) are resolved once, here: each agent's
 config holds its station's, and ``targets.json`` (:class:`RunTargets`) beside the children's
@@ -20,6 +23,7 @@ from typing import Literal
 
 import numpy as np
 
+from rampnet.agents.agent_host import AgentHostConfig
 from rampnet.agents.agent_process import AgentConfig, AgentProcessConfig
 from rampnet.agents.law_spec import meter_target
 from rampnet.common.configfile import read_config, write_config
@@ -36,17 +40,22 @@ from rampnet.sim.bridge import BridgeConfig, BridgeProcessConfig
 __all__ = [
     "CONFIG_DIR",
     "TARGETS_FILE",
+    "HOSTS_DIR",
     "ChildConfigs",
     "ChildFile",
+    "HostPlan",
     "RunTargets",
     "child_configs",
+    "host_plans",
     "read_run_targets",
     "write_child_configs",
 ]
 
-ChildRole = Literal["coordinator", "agent", "bridge"]
+ChildRole = Literal["coordinator", "agent", "agent-host", "bridge"]
 #: The folder under a run's folder the launcher writes the children's configs into.
 CONFIG_DIR = "config"
+#: The folder under a run's folder the agent hosts write their figures into.
+HOSTS_DIR = "hosts"
 #: The file beside the children's configs with the run's per-station targets.
 TARGETS_FILE = "targets.json"
 
@@ -108,6 +117,40 @@ def read_run_targets(folder: Path) -> RunTargets | None:
 
 
 @dataclass(frozen=True)
+class HostPlan:
+    """One agent host of a launch: the agents it runs and where its files go.
+
+    Attributes
+    ----------
+    name : str
+        Its child name, ``host:<i>``.
+    meters : tuple of str
+        The meters of its agents, in scenario order.
+    stats_path : Path
+        Its figures (``hosts/host-<i>.json`` under the run's folder).
+    log_dir : Path
+        The folder of the per-agent logs (the run's ``logs/``).
+    """
+
+    name: str
+    meters: tuple[str, ...]
+    stats_path: Path
+    log_dir: Path
+
+
+def host_plans(meters: tuple[str, ...], per_process: int, out: Path) -> tuple[HostPlan, ...]:
+    """The agent hosts of a run into ``out``: consecutive meters, ``per_process`` a host (the
+    last host takes the rest); none for ``per_process`` 1 (one process per agent)."""
+    if per_process <= 1:
+        return ()
+    groups = [meters[i : i + per_process] for i in range(0, len(meters), per_process)]
+    return tuple(
+        HostPlan(f"host:{i}", tuple(group), out / HOSTS_DIR / f"host-{i}.json", out / "logs")
+        for i, group in enumerate(groups)
+    )
+
+
+@dataclass(frozen=True)
 class ChildConfigs:
     """Every child's config object of one launch.
 
@@ -122,21 +165,37 @@ class ChildConfigs:
     targets : RunTargets or None
         The run's per-station targets, resolved once (each agent's config holds its station's);
         None: not resolved (nothing is written for them).
+    hosts : tuple of HostPlan
+        The agent hosts that run the agents (``agents_per_process`` > 1); empty: one process per
+        agent.
     """
 
     coordinator: CoordinatorProcessConfig | None
     agents: dict[str, AgentProcessConfig]
     bridge: BridgeProcessConfig
     targets: RunTargets | None = None
+    hosts: tuple[HostPlan, ...] = ()
 
 
 @dataclass(frozen=True)
 class ChildFile:
-    """A child as the launcher starts it: ``rampnet <role> --config <path>``."""
+    """A child as the launcher starts it: ``rampnet <role> --config <path>``.
+
+    Attributes
+    ----------
+    name : str
+        Its name (``coordinator``, ``agent:<meter>``, ``host:<i>``, ``bridge``).
+    role : {"coordinator", "agent", "agent-host", "bridge"}
+    path : Path
+        Its config file.
+    agents : tuple of str
+        An agent host's meters (empty for the other roles).
+    """
 
     name: str
     role: ChildRole
     path: Path
+    agents: tuple[str, ...] = ()
 
 
 def child_configs(
@@ -202,7 +261,8 @@ def child_configs(
         bus=bus,
         faults=config.faults.for_role("bridge"),
     )
-    return ChildConfigs(coordinator, agents, bridge, run_targets)
+    hosts = host_plans(tuple(scenario.meter_ids), config.agents_per_process, out)
+    return ChildConfigs(coordinator, agents, bridge, run_targets, hosts)
 
 
 def _coordinator_config(config: LaunchConfig) -> CoordinatorConfig:
@@ -232,18 +292,31 @@ def _coordinator_config(config: LaunchConfig) -> CoordinatorConfig:
 
 def write_child_configs(folder: Path, configs: ChildConfigs) -> list[ChildFile]:
     """Write each child's config into ``folder``; the children in start order (coordinator,
-    agents, bridge), named as the fault plan names them (``coordinator``, ``agent:<meter>``,
-    ``bridge``). The run's targets, when resolved, go to ``folder/targets.json``
-    (:func:`read_run_targets`)."""
+    agents or agent hosts, bridge), named as the fault plan names them (``coordinator``,
+    ``agent:<meter>``, ``bridge``; a host ``host:<i>``). The run's targets, when resolved, go to
+    ``folder/targets.json`` (:func:`read_run_targets`). Each agent's file is written with or
+    without hosts; with hosts, ``host-<i>.json`` lists its agents' files."""
     if configs.targets is not None:
         write_config(folder / TARGETS_FILE, configs.targets)
     files = []
     if configs.coordinator is not None:
         path = write_config(folder / "coordinator.json", configs.coordinator)
         files.append(ChildFile("coordinator", "coordinator", path))
+    agent_files = {}
     for meter, agent in configs.agents.items():
-        path = write_config(folder / f"agent-{key_chunk(meter)}.json", agent)
-        files.append(ChildFile(f"agent:{meter}", "agent", path))
+        agent_files[meter] = write_config(folder / f"agent-{key_chunk(meter)}.json", agent)
+        if not configs.hosts:
+            files.append(ChildFile(f"agent:{meter}", "agent", agent_files[meter]))
+    for i, host in enumerate(configs.hosts):
+        host_config = AgentHostConfig(
+            agents=tuple(agent_files[m] for m in host.meters),
+            name=host.name,
+            stats_path=host.stats_path,
+            log_dir=host.log_dir,
+            commands=True,
+        )
+        path = write_config(folder / f"host-{i}.json", host_config)
+        files.append(ChildFile(host.name, "agent-host", path, host.meters))
     files.append(
         ChildFile("bridge", "bridge", write_config(folder / "bridge.json", configs.bridge))
     )

@@ -1,5 +1,11 @@
 """The processes ``rampnet launch`` starts: each ``rampnet <role> --config FILE``, its log, and a
-clean stop for all of them."""
+clean stop for all of them.
+
+An agent host (``rampnet agent-host``, role ``agent-host``) is started with a pipe on its standard
+input: a fault event for one of its agents (``kill-agent:M@K``, ``restart-agent:M@K``) is written
+to it as a line ``kill M`` / ``restart M``, which the host carries out on that agent alone
+(:mod:`rampnet.agents.agent_host`); the pipe is closed when the children are stopped.
+"""
 
 from __future__ import annotations
 
@@ -72,10 +78,12 @@ class Children:
 
     def start(self, child: ChildFile) -> subprocess.Popen[bytes]:
         """Start ``rampnet <role> --config <file>`` (its output appended to its log), under the
-        child's ``wrap`` command if one is given."""
+        child's ``wrap`` command if one is given; an agent host with a pipe on its standard
+        input for its commands."""
         prefix = list(self.wrap(child)) if self.wrap is not None else []
         proc = self._spawn(child.name, [*prefix, sys.executable, "-m", "rampnet.cli", child.role,
-                                        "--config", str(child.path)])  # fmt: skip
+                                        "--config", str(child.path)],
+                           commands=child.role == "agent-host")  # fmt: skip
         self.files[child.name] = child
         return proc
 
@@ -84,10 +92,13 @@ class Children:
         has no config file and is never restarted by a fault event)."""
         return self._spawn(name, [sys.executable, "-m", "rampnet.cli", *args])
 
-    def _spawn(self, name: str, argv: Sequence[str]) -> subprocess.Popen[bytes]:
+    def _spawn(
+        self, name: str, argv: Sequence[str], commands: bool = False
+    ) -> subprocess.Popen[bytes]:
         log = self.log_path(name).open("ab")
         proc = subprocess.Popen(
             list(argv),
+            stdin=subprocess.PIPE if commands else None,
             stdout=log,
             stderr=subprocess.STDOUT,
             env=self.env,
@@ -97,8 +108,22 @@ class Children:
         self.procs[name] = proc
         return proc
 
+    def host_of(self, target: str) -> str | None:
+        """The agent host running ``target`` (``agent:<meter>``), if an agent host does."""
+        meter = target.removeprefix("agent:")
+        if meter == target:
+            return None
+        return next((n for n, f in self.files.items() if f.role == "agent-host"
+                     and meter in f.agents), None)  # fmt: skip
+
     def apply(self, event: ProcessEvent) -> None:
-        """Kill (SIGKILL, with its descendants) or restart (same config file) a child."""
+        """Kill (SIGKILL, with its descendants) or restart (same config file) a child; for an
+        agent in an agent host, the host kills or restarts that agent (its command line)."""
+        host = self.host_of(event.target) if event.target not in self.procs else None
+        if host is not None:
+            self._command(host, f"{event.action} {event.target.removeprefix('agent:')}")
+            self.events.append({"event": str(event), "wall_unix_s": time.time(), "host": host})
+            return
         proc = self.procs.get(event.target)
         if event.action == "kill" and proc is not None and proc.poll() is None:
             below = _descendants(proc.pid)
@@ -109,6 +134,26 @@ class Children:
         elif event.action == "restart" and (proc is None or proc.poll() is not None):
             self.start(self.files[event.target])
         self.events.append({"event": str(event), "wall_unix_s": time.time()})
+
+    def _command(self, name: str, line: str) -> None:
+        """Write one command line to child ``name``'s standard input (a host gone: nothing)."""
+        proc = self.procs.get(name)
+        if proc is None or proc.stdin is None or proc.poll() is not None:
+            return
+        try:
+            proc.stdin.write(line.encode() + b"\n")
+            proc.stdin.flush()
+        except OSError:  # it exited meanwhile
+            pass
+
+    def _close_commands(self) -> None:
+        """Close every child's command pipe: a host waits for no more commands."""
+        for proc in self.procs.values():
+            if proc.stdin is not None and not proc.stdin.closed:
+                try:
+                    proc.stdin.close()
+                except OSError:
+                    pass
 
     def exit_codes(self) -> dict[str, int | None]:
         return {n: p.poll() for n, p in self.procs.items()}
@@ -133,8 +178,10 @@ class Children:
 
         The children themselves are signalled and waited for through their ``Popen`` (which
         keeps their exit codes: psutil reaping them would leave ``Popen`` a code of 0), their
-        descendants (found with psutil) through psutil.
+        descendants (found with psutil) through psutil. The agent hosts' command pipes are
+        closed first.
         """
+        self._close_commands()
         alive = [p for p in self.procs.values() if p.poll() is None]
         below = [d for p in alive for d in _descendants(p.pid)]
         wait_s = grace_s

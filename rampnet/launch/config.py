@@ -70,6 +70,12 @@ class LaunchConfig:
     dashboard : (str, int) or None
         ``(host, port)`` to serve ``rampnet dashboard`` on for the run (``--dashboard``), started
         with the children, on the launcher's bus, stopped a second after the end; None: none.
+    agents_per_process : int
+        Agents per process (``--agents-per-process``, >= 1): 1, one ``rampnet agent`` process per
+        meter; N > 1, ceil(meters / N) ``rampnet agent-host`` processes of N agents each (the
+        last may have fewer), each agent with its own Zenoh session, thread and failure domain
+        (:mod:`rampnet.agents.agent_host`); ``kill-agent``/``restart-agent`` faults then stop and
+        start the agent inside its host.
     """
 
     controller: ControllerSpec
@@ -92,12 +98,17 @@ class LaunchConfig:
     gui: bool = BridgeConfig.gui
     gui_delay_ms: float = BridgeConfig.gui_delay_ms
     dashboard: tuple[str, int] | None = None
+    agents_per_process: int = 1
 
     @property
     def reports_faults(self) -> bool:
         return self.fault_report or not self.faults.empty
 
     def __post_init__(self) -> None:
+        n = self.agents_per_process
+        if isinstance(n, bool) or not isinstance(n, int) or n < 1:
+            raise ConfigError(f"agents_per_process (--agents-per-process) must be an integer >= 1, "
+                              f"got {n!r}")  # fmt: skip
         if self.dashboard is not None:
             host, port = self.dashboard
             port_ok = isinstance(port, int) and not isinstance(port, bool) and 1 <= port <= 65535

@@ -3,8 +3,9 @@
 The launcher hosts the bus (a Zenoh session in router mode on a free loopback port, or on
 ``--listen``), writes one config file per child under ``config/``
 (:mod:`rampnet.launch.child_configs`), starts the coordinator (for an MPC or a network law) and one
-agent process per meter, each as ``rampnet <role> --config FILE``, waits for all their liveliness
-tokens, then starts the bridge, which runs the world. When the bridge ends the run, every child
+agent process per meter (or, with ``--agents-per-process N``, one agent host per N meters), each
+as ``rampnet <role> --config FILE``, waits for all the agents' liveliness tokens, then starts the
+bridge, which runs the world. When the bridge ends the run, every child
 exits; on an error or Ctrl-C the launcher terminates them (then kills what is left), so no process
 outlives it. It writes the same result files as ``rampnet compare``, plus ``distributed.json``
 (misses, latencies, deadline share, per-process figures) and the children's logs under ``logs/``.
