@@ -61,6 +61,7 @@ if TYPE_CHECKING:
 
 __all__ = [
     "BURN_IN_NOTE",
+    "KILLED",
     "STOP_CHANNEL",
     "AgentConfig",
     "AgentCore",

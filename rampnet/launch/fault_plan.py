@@ -12,6 +12,14 @@ Each ``--inject`` value is one of
   after its solve (past the agents' deadline when S exceeds their plan timeout); the coordinator
   is blocked meanwhile. Its fault layer stalls (:class:`~rampnet.common.wire.faults.FaultSpec`
   ``stall_s``), not its own loop.
+
+With ``--agents-per-process N`` > 1 (agent hosts) an agent is no process of its own: its host
+carries out ``kill-agent:M@K`` by stopping that agent alone, as its death (no answer to the open
+step, no stats file, its Zenoh session closed and so its token gone: the bridge holds its rate),
+and ``restart-agent:M@K`` by starting it again in the same host from its config file, with a new
+session and a fresh state (see :mod:`rampnet.agents.agent_host`). The other agents of the host
+run on; bus faults (``agent:drop=…``) apply to each hosted agent's own fault layer as to a
+process's.
 """
 
 from __future__ import annotations
