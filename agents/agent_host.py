@@ -143,6 +143,8 @@ class HostedAgent:
         Each failure, with its exception.
     exit_reason : str
         Why its last run ended (its loop's exit reason, or the failure).
+    thread_cpu_s : float
+        CPU time of its thread over its runs (s; its loop and law, not Zenoh's own threads).
     """
 
     path: Path
@@ -152,12 +154,14 @@ class HostedAgent:
     starts: int = 0
     errors: list[str] = field(default_factory=list)
     exit_reason: str = ""
+    thread_cpu_s: float = 0.0
     inbox: Inbox = field(default_factory=Inbox)
     thread: threading.Thread | None = None
 
     def to_dict(self) -> dict[str, object]:
         return {"config": str(self.path), "status": self.status, "starts": self.starts,
-                "errors": self.errors, "exit_reason": self.exit_reason}  # fmt: skip
+                "errors": self.errors, "exit_reason": self.exit_reason,
+                "thread_cpu_s": self.thread_cpu_s}  # fmt: skip
 
 
 class _ThreadFilter(logging.Filter):
@@ -267,6 +271,7 @@ class AgentHost:
                           agent.meter_id, type(exc).__name__, exc)  # fmt: skip
             self._failed(agent, exc)
         finally:
+            agent.thread_cpu_s += time.thread_time()
             if handler is not None:
                 logging.getLogger().removeHandler(handler)
                 handler.close()

@@ -15,14 +15,17 @@ window) runs while this script watches it from outside:
   agents' and hosts' stats files), per agent (a host's divided by its agents) and the sum over
   the agent-side processes; sampled every ``--every`` s from outside, the resident memory of the
   whole process tree (RSS counts shared pages once per process) and the machine's used memory
-  over its value before the run (each page once: what the run costs the machine);
+  over its value before the run (each page once: what the run costs the machine, give or take
+  what other work on the machine does meanwhile), and every ``--pss-every`` s the agent-side
+  processes' proportional set size (PSS: shared pages split between their users);
 * wall time, and the load average before, during (max) and after.
 
 With a local law as controller no plan is made; the default, ``metaline``, is the coordinator's
 network law: it plans every meter each step without a model file (``sindyc-mpc`` and
 ``dmd-mpc`` need one, and none is shipped for ``corridor:200``), so the agents wait for plans and
-the plan path is what is measured. A run whose sampled tree RSS passes ``--max-rss-gib`` is
-stopped (SIGTERM to the launcher, which stops its children) and recorded as stopped.
+the plan path is what is measured. A run that takes more than ``--max-gib`` of the machine's
+memory (its used memory over its value before the run) is stopped (SIGTERM to the launcher,
+which stops its children) and recorded as stopped.
 
 Written into ``--out``: ``many_agents.csv`` (one row per run), ``many_agents.json`` (the rows,
 the commands, the memory samples' summary, the machine), ``many_agents.md`` (the table) and per
@@ -70,6 +73,7 @@ class Watch:
     t_first_step_s: float | None = None
     tree_rss_peak_mib: float = 0.0
     agents_rss_peak_mib: float = 0.0
+    agents_pss_peak_mib: float = 0.0
     used_peak_mib: float = 0.0
     load_max: float = 0.0
     processes_peak: int = 0
@@ -108,12 +112,25 @@ def _used_mib() -> float:
     return (vm.total - vm.available) / MIB
 
 
+def _pss_mib(pids: list[int]) -> float:
+    """Proportional set size of ``pids`` together (MiB; a process gone counts 0)."""
+    total = 0.0
+    for pid in pids:
+        try:
+            total += psutil.Process(pid).memory_full_info().pss / MIB
+        except (psutil.Error, AttributeError):
+            continue
+    return total
+
+
 def watch(launch: subprocess.Popen[bytes], run_dir: Path, t0: float, every_s: float,
-          max_rss_mib: float, seen: Watch) -> None:  # fmt: skip
-    """Sample the launch's process tree until it ends; stop it past ``max_rss_mib``."""
+          max_mib: float, seen: Watch, pss_every_s: float = 10.0) -> None:  # fmt: skip
+    """Sample the launch's process tree until it ends; stop it when the machine's used memory
+    has grown by more than ``max_mib`` (MiB) since the start."""
     progress = BridgeProgress(run_dir / "bridge" / "steps.jsonl")
     roles: dict[int, str] = {}
     base = _used_mib()
+    next_pss = 0.0
     while launch.poll() is None:
         now = time.perf_counter() - t0
         progress.poll()
@@ -126,6 +143,11 @@ def watch(launch: subprocess.Popen[bytes], run_dir: Path, t0: float, every_s: fl
         agents = sum(p.rss_mib for p in procs if p.role.startswith("agent"))
         used = _used_mib() - base
         load = os.getloadavg()[0]
+        pss = None
+        if now >= next_pss:
+            pss = _pss_mib([p.pid for p in procs if p.role.startswith("agent")])
+            seen.agents_pss_peak_mib = max(seen.agents_pss_peak_mib, pss)
+            next_pss = now + pss_every_s
         seen.tree_rss_peak_mib = max(seen.tree_rss_peak_mib, tree)
         seen.agents_rss_peak_mib = max(seen.agents_rss_peak_mib, agents)
         seen.used_peak_mib = max(seen.used_peak_mib, used)
@@ -134,11 +156,12 @@ def watch(launch: subprocess.Popen[bytes], run_dir: Path, t0: float, every_s: fl
         seen.samples += 1
         seen.series.append({"t_s": round(now, 2), "tree_rss_mib": round(tree, 1),
                             "agents_rss_mib": round(agents, 1), "used_mib": round(used, 1),
+                            "agents_pss_mib": -1.0 if pss is None else round(pss, 1),
                             "processes": len(procs), "records": progress.records,
                             "load_1min": load})  # fmt: skip
-        if tree > max_rss_mib and not seen.stopped:
-            seen.stopped = (f"stopped at {now:.0f} s: the process tree's RSS {tree:.0f} MiB "
-                            f"passed {max_rss_mib:.0f} MiB")  # fmt: skip
+        if used > max_mib and not seen.stopped:
+            seen.stopped = (f"stopped at {now:.0f} s: the machine's used memory grew by "
+                            f"{used:.0f} MiB, past {max_mib:.0f} MiB")  # fmt: skip
             launch.send_signal(signal.SIGTERM)
         time.sleep(every_s)
 
@@ -210,7 +233,8 @@ def one_run(args: argparse.Namespace, n: int) -> tuple[dict[str, Any], list[str]
     with log_path.open("w") as log:
         launch = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT)
         sampler = threading.Thread(target=watch, args=(launch, run_dir, t0, args.every,
-                                                       args.max_rss_gib * 1024, seen))  # fmt: skip
+                                                       args.max_gib * 1024, seen,
+                                                       args.pss_every))  # fmt: skip
         sampler.start()
         code = launch.wait()
         sampler.join()
@@ -224,6 +248,7 @@ def one_run(args: argparse.Namespace, n: int) -> tuple[dict[str, Any], list[str]
         "t_first_step_s": seen.t_first_step_s,
         "tree_rss_peak_mib": seen.tree_rss_peak_mib,
         "agents_rss_peak_sampled_mib": seen.agents_rss_peak_mib,
+        "agents_pss_peak_sampled_mib": seen.agents_pss_peak_mib,
         "machine_used_peak_mib": seen.used_peak_mib,
         "processes_peak": seen.processes_peak,
         "load_before": load_before,
@@ -269,6 +294,8 @@ def markdown(rows: list[dict[str, Any]], args: argparse.Namespace) -> str:
         ("rss_per_process_mean_mib", "peak RSS per agent process / host, mean (MiB)", 1),
         ("rss_per_process_max_mib", "peak RSS per agent process / host, max (MiB)", 1),
         ("rss_agent_processes_total_mib", "peak RSS, sum over agent processes (MiB)", 0),
+        ("agents_pss_peak_sampled_mib", "PSS, sum over agent processes, peak sampled (MiB)", 0),
+        ("tree_rss_peak_mib", "RSS, sum over every process of the run, peak sampled (MiB)", 0),
         ("machine_used_peak_mib", "machine's used memory over before the run, peak (MiB)", 0),
         ("agent_cpu_s_total", "agents' CPU time, total (s)", 1),
         ("wall_s", "wall time (s)", 1),
@@ -301,8 +328,10 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--duration", type=float, default=2400.0, help="s (default: 20 steps)")
     p.add_argument("--modes", default="1,50", help="--agents-per-process values, in run order")
     p.add_argument("--every", type=float, default=1.0, help="sampling period (s)")
-    p.add_argument("--max-rss-gib", type=float, default=16.0,
-                   help="stop a run whose process tree's RSS passes this (GiB)")  # fmt: skip
+    p.add_argument("--pss-every", type=float, default=10.0, help="PSS sampling period (s)")
+    p.add_argument("--max-gib", type=float, default=16.0,
+                   help="stop a run that takes more of the machine's memory than this "
+                   "(GiB)")  # fmt: skip
     p.add_argument("--launch-arg", action="append", default=[],
                    help="one more argument of rampnet launch (repeatable: "
                    "--launch-arg=--pace=1)")  # fmt: skip

@@ -235,6 +235,7 @@ def test_one_agent_failing_leaves_the_others_answering(tmp_path, bus, monkeypatc
     assert "RuntimeError: law blew up" in agents["M2"]["errors"][0]
     assert "BusError" in agents["M4"]["errors"][0]
     assert agents["M3"]["starts"] == 2 and agents["M3"]["status"] == "done"
+    assert agents["M1"]["thread_cpu_s"] > 0
     assert report["max_rss_mib"] > 10
     assert report["max_rss_mib_per_agent"] == pytest.approx(report["max_rss_mib"] / 4)
     # Each agent's stats file as its process writes it, memory as a share of the host's.

@@ -75,11 +75,11 @@ def test_a_run_past_the_memory_limit_is_stopped(tmp_path: Path) -> None:
     seen = Watch()
     started = time.perf_counter()
     try:
-        watch(proc, tmp_path, started, 0.1, 0.0, seen)  # any RSS is past 0 MiB
+        watch(proc, tmp_path, started, 0.1, -1e9, seen)  # whatever it uses is past the limit
     finally:
         if proc.poll() is None:
             proc.kill()
         proc.wait()
     assert proc.returncode == -15 and seen.stopped.startswith("stopped at")
-    assert seen.samples >= 1 and seen.tree_rss_peak_mib > 1.0
+    assert seen.samples >= 1 and seen.tree_rss_peak_mib > 1.0 and seen.agents_pss_peak_mib == 0
     assert time.perf_counter() - started < 30
