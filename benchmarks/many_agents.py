@@ -221,8 +221,8 @@ def one_run(args: argparse.Namespace, n: int) -> tuple[dict[str, Any], list[str]
     cmd = [sys.executable, "-m", "rampnet.cli", "launch", "--scenario", args.scenario,
            "--controller", args.controller, "--seed", str(args.seed),
            "--duration", repr(args.duration), "--burn-in", repr(args.burn_in),
-           "--agents-per-process", str(n), "--out", str(run_dir), "--no-progress",
-           *args.launch_arg]  # fmt: skip
+           "--agents-per-process", str(n), "--start-timeout", repr(args.start_timeout),
+           "--out", str(run_dir), "--no-progress", *args.launch_arg]  # fmt: skip
     seen = Watch()
     load_before = os.getloadavg()[0]
     available = psutil.virtual_memory().available / MIB
@@ -327,6 +327,8 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--burn-in", type=float, default=240.0, help="s (default: 2 intervals)")
     p.add_argument("--duration", type=float, default=2400.0, help="s (default: 20 steps)")
     p.add_argument("--modes", default="1,50", help="--agents-per-process values, in run order")
+    p.add_argument("--start-timeout", type=float, default=900.0,
+                   help="launch's wait for every token (s): 200 processes start slowly")  # fmt: skip
     p.add_argument("--every", type=float, default=1.0, help="sampling period (s)")
     p.add_argument("--pss-every", type=float, default=10.0, help="PSS sampling period (s)")
     p.add_argument("--max-gib", type=float, default=16.0,

@@ -229,6 +229,14 @@ def _add_launch(sub: Any) -> None:
     )
     config_flag(
         p,
+        "--start-timeout",
+        to="start_timeout_s",
+        defaults=launch,
+        type=positive_seconds,
+        help="how long to wait for every agent's (and the coordinator's) token before the run (s)",
+    )
+    config_flag(
+        p,
         "--agents-per-process",
         to="agents_per_process",
         defaults=launch,
