@@ -328,7 +328,7 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--duration", type=float, default=2400.0, help="s (default: 20 steps)")
     p.add_argument("--modes", default="1,50", help="--agents-per-process values, in run order")
     p.add_argument("--start-timeout", type=float, default=900.0,
-                   help="launch's wait for every token (s): 200 processes start slowly")  # fmt: skip
+                   help="launch's wait for every token (s)")  # fmt: skip
     p.add_argument("--every", type=float, default=1.0, help="sampling period (s)")
     p.add_argument("--pss-every", type=float, default=10.0, help="PSS sampling period (s)")
     p.add_argument("--max-gib", type=float, default=16.0,
