@@ -70,6 +70,7 @@ __all__ = [
     "AgentHost",
     "AgentHostConfig",
     "HostedAgent",
+    "OPEN_AT_ONCE",
     "StateLawFactory",
     "agent_log_path",
     "run_host",
@@ -77,6 +78,10 @@ __all__ = [
 
 log = logging.getLogger("rampnet.agent_host")
 
+#: How many of a host's agents open their Zenoh session at once: a router refuses handshakes past
+#: its pending limit (Zenoh's ``transport/unicast/accept_pending``, 100), and a host of 50 opening
+#: all at once (four such hosts together) would make its refused sessions retry for many seconds.
+OPEN_AT_ONCE = 8
 #: Builds an agent's state law (its ``policy:PATH``) from the scenario and its config.
 StateLawFactory = Callable[[Scenario, AgentConfig], StateLaw]
 Status = Literal["starting", "running", "done", "killed", "failed"]
@@ -194,6 +199,7 @@ class AgentHost:
         self._changed = threading.Condition(self._lock)
         self._scenarios: dict[ScenarioRef, Scenario] = {}
         self._commands_open = False
+        self._opening = threading.BoundedSemaphore(OPEN_AT_ONCE)
         self.started = time.monotonic()
         for path in config.agents:
             agent = HostedAgent(Path(path), str(path))
@@ -255,7 +261,9 @@ class AgentHost:
                     raise ConfigError(f"agent {agent.meter_id!r}: this host cannot load policies")
                 state_law = self.state_law_for(scenario, config.agent)
             key = load_key(config.key_file)
-            with config.bus.open() as session:
+            with self._opening:
+                session = config.bus.open()
+            with session:
                 stats = serve_agent(session, scenario, config.agent, config.bus.keys, key=key,
                                     faults=config.faults, stats_path=config.stats_path,
                                     state_law=state_law, inbox=inbox, host=self.share)  # fmt: skip
