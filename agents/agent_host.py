@@ -198,6 +198,7 @@ class AgentHost:
         self._lock = threading.Lock()
         self._changed = threading.Condition(self._lock)
         self._scenarios: dict[ScenarioRef, Scenario] = {}
+        self._scenario_lock = threading.Lock()
         self._commands_open = False
         self._opening = threading.BoundedSemaphore(OPEN_AT_ONCE)
         self.started = time.monotonic()
@@ -242,16 +243,17 @@ class AgentHost:
 
     def _scenario(self, ref: ScenarioRef) -> Scenario:
         """The scenario, loaded once per reference for all the host's agents."""
-        with self._lock:
+        with self._scenario_lock:
             if ref not in self._scenarios:
                 self._scenarios[ref] = ref.load()
             return self._scenarios[ref]
 
     def _run(self, agent: HostedAgent, inbox: Inbox) -> None:
         """One agent's thread: its session and its loop; whatever it raises ends it alone."""
-        handler = self._log_handler(agent)
+        handler = None
         config = agent.config
         try:
+            handler = self._log_handler(agent)
             if config is None:  # not reached: only agents whose file was read start
                 raise ConfigError(f"agent {agent.meter_id!r} has no config")
             scenario = self._scenario(config.scenario)
