@@ -30,7 +30,10 @@ pytestmark = pytest.mark.timeout(180)
 KEY = bytes(range(32))
 #: The occupancy (%) on which the patched ALINEA raises: the crafted measurement that kills M2.
 CRASH_OCC = 66.6
-PLAN_TIMEOUT_S = 0.3
+#: The agents' wait for a plan (s): each step without one takes that long. Plans published before
+#: the measurement can still reach an agent's inbox after it (each subscription has its own
+#: callback thread), so it must outlast a loaded machine's thread hand-over.
+PLAN_TIMEOUT_S = 1.5
 #: How long the test waits for an answer or a token (s): generous on a loaded 2-core machine.
 WAIT_S = 20.0
 
