@@ -129,3 +129,22 @@ def test_a_fault_event_for_a_hosted_agent_goes_to_its_host(tmp_path: Path) -> No
             if proc.poll() is None:
                 proc.send_signal(signal.SIGKILL)
                 proc.wait()
+
+
+def test_the_agent_host_command_takes_a_file_or_its_flags(tmp_path: Path) -> None:
+    from rampnet.agents.agent_host import AgentHostConfig as Host
+    from rampnet.cli.main import build_parser
+    from rampnet.cli.processes import process_config_from_args
+
+    def parse(argv: list[str]) -> Host:
+        return process_config_from_args(build_parser().parse_args(["agent-host", *argv]), Host)
+
+    by_hand = parse(["--agent", "a.json", "--agent", "b.json", "--name", "host:7", "--stats",
+                     "h.json", "--log-dir", "logs", "--commands"])  # fmt: skip
+    expected = Host(agents=(Path("a.json"), Path("b.json")), name="host:7",
+                    stats_path=Path("h.json"), log_dir=Path("logs"), commands=True)  # fmt: skip
+    assert by_hand == expected
+    with pytest.raises(ConfigError, match="missing --agent"):
+        parse(["--name", "x"])
+    with pytest.raises(ConfigError, match="listed twice"):
+        parse(["--agent", "a.json", "--agent", "a.json"])
