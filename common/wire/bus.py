@@ -84,6 +84,11 @@ class BusConfig:
     config_file : Path, optional
         A Zenoh JSON5 configuration (TLS, access control, …) the settings above are applied on
         top of (see ``examples/zenoh/``).
+    connect_timeout_s : float, optional
+        How long opening the session keeps trying its ``connect`` endpoints (s; Zenoh's
+        ``connect/timeout_ms``, retried with Zenoh's back-off); None: Zenoh's default (a client
+        tries once). The launcher gives its children its start-up timeout, so a child whose
+        handshake a router under a start-up storm refuses tries again instead of exiting.
     """
 
     mode: Mode = "peer"
@@ -92,6 +97,7 @@ class BusConfig:
     multicast_scouting: bool | None = None
     prefix: str = "rampnet"
     config_file: Path | None = None
+    connect_timeout_s: float | None = None
 
     def __post_init__(self) -> None:
         if self.mode not in ("peer", "client", "router"):
@@ -106,6 +112,9 @@ class BusConfig:
                     )
         if self.mode == "client" and not self.connect and self.multicast_scouting is False:
             raise ConfigError("a client with multicast scouting off needs a connect endpoint")
+        timeout = self.connect_timeout_s
+        if timeout is not None and (isinstance(timeout, bool) or not 0.0 < timeout <= 86400.0):
+            raise ConfigError(f"connect_timeout_s must be in (0, 86400] s, got {timeout!r}")
         if self.config_file is not None and not Path(self.config_file).is_file():
             raise ConfigError(f"Zenoh config file {str(self.config_file)!r} does not exist")
         Keys(self.prefix)
@@ -131,6 +140,9 @@ class BusConfig:
             conf.insert_json5("connect/endpoints", json.dumps(list(self.connect)))
         if self.listen:
             conf.insert_json5("listen/endpoints", json.dumps(list(self.listen)))
+        if self.connect_timeout_s is not None:
+            timeout_ms = round(1000 * self.connect_timeout_s)
+            conf.insert_json5("connect/timeout_ms", json.dumps(timeout_ms))
         return conf
 
     def open(self) -> zenoh.Session:

@@ -142,8 +142,11 @@ def _buses(config: LaunchConfig) -> _Buses:
     child_endpoint = listen[0].replace("0.0.0.0", "127.0.0.1").replace("[::]", "[::1]")
     host = BusConfig(mode="router", listen=listen, connect=config.connect,
                      multicast_scouting=False, prefix=config.prefix)  # fmt: skip
+    # Children keep trying the router for as long as the launcher waits for them: 200 starting at
+    # once on 2 cores can keep a router from answering a first handshake in time.
     child = BusConfig(mode="client", connect=(child_endpoint,), multicast_scouting=False,
-                      prefix=config.prefix)  # fmt: skip
+                      prefix=config.prefix,
+                      connect_timeout_s=min(config.start_timeout_s, 86400.0))  # fmt: skip
     return _Buses(host, child)
 
 
