@@ -30,7 +30,8 @@ which stops its children) and recorded as stopped.
 Written into ``--out``: ``many_agents.csv`` (one row per run), ``many_agents.json`` (the rows,
 the commands, the memory samples' summary, the machine), ``many_agents.md`` (the table) and per
 run ``N<n>_distributed.json``, ``N<n>_hosts.json`` and the launch's output ``N<n>_launch.log``;
-the runs' own folders go under ``--work`` (large: SUMO outputs, 200 logs).
+the runs' own folders go under ``--work`` (large: SUMO outputs, 200 logs). The scenario's
+network is built (on first use) before the first run, so no start-up figure includes it.
 
 Usage::
 
@@ -350,6 +351,9 @@ def main(argv: list[str] | None = None) -> None:
     args.out.mkdir(parents=True, exist_ok=True)
     args.work.mkdir(parents=True, exist_ok=True)
     machine = machine_info()
+    from rampnet.networks import load_scenario
+
+    load_scenario(args.scenario)  # built now (on first use), so no run's start-up includes it
     rows, commands = [], []
     for n in args.modes:
         row, cmd = one_run(args, n)
