@@ -320,6 +320,15 @@ def markdown(rows: list[dict[str, Any]], args: argparse.Namespace) -> str:
     return "\n".join(lines) + "\n"
 
 
+def cool_down(load: float, max_s: float) -> float:
+    """Wait until the 1-minute load average is below ``load`` (a run's start-up storm fades) or
+    ``max_s`` (s) passed; the time waited (s)."""
+    started = time.monotonic()
+    while os.getloadavg()[0] >= load and time.monotonic() - started < max_s:
+        time.sleep(5.0)
+    return time.monotonic() - started
+
+
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--scenario", default="corridor:200")
@@ -331,6 +340,10 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--start-timeout", type=float, default=900.0,
                    help="launch's wait for every token (s)")  # fmt: skip
     p.add_argument("--every", type=float, default=1.0, help="sampling period (s)")
+    p.add_argument("--cool-load", type=float, default=3.0,
+                   help="before each run but the first, wait for a 1-minute load below "
+                   "this")  # fmt: skip
+    p.add_argument("--cool-max-s", type=float, default=300.0, help="... but at most this (s)")
     p.add_argument("--pss-every", type=float, default=10.0, help="PSS sampling period (s)")
     p.add_argument("--max-gib", type=float, default=16.0,
                    help="stop a run that takes more of the machine's memory than this "
@@ -355,7 +368,9 @@ def main(argv: list[str] | None = None) -> None:
 
     load_scenario(args.scenario)  # built now (on first use), so no run's start-up includes it
     rows, commands = [], []
-    for n in args.modes:
+    for i, n in enumerate(args.modes):
+        if i:
+            cool_down(args.cool_load, args.cool_max_s)
         row, cmd = one_run(args, n)
         rows.append(row)
         commands.append(" ".join(cmd[2:]).replace("rampnet.cli", "rampnet", 1))
