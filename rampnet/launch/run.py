@@ -3,8 +3,9 @@
 The launcher hosts the bus (a Zenoh session in router mode on a free loopback port, or on
 ``--listen``), writes one config file per child under ``config/``
 (:mod:`rampnet.launch.child_configs`), starts the coordinator (for an MPC or a network law) and one
-agent process per meter, each as ``rampnet <role> --config FILE``, waits for all their liveliness
-tokens, then starts the bridge, which runs the world. When the bridge ends the run, every child
+agent process per meter (or, with ``--agents-per-process N``, one agent host per N meters), each
+as ``rampnet <role> --config FILE``, waits for all the agents' liveliness tokens, then starts the
+bridge, which runs the world. When the bridge ends the run, every child
 exits; on an error or Ctrl-C the launcher terminates them (then kills what is left), so no process
 outlives it. It writes the same result files as ``rampnet compare``, plus ``distributed.json``
 (misses, latencies, deadline share, per-process figures) and the children's logs under ``logs/``.
@@ -141,8 +142,11 @@ def _buses(config: LaunchConfig) -> _Buses:
     child_endpoint = listen[0].replace("0.0.0.0", "127.0.0.1").replace("[::]", "[::1]")
     host = BusConfig(mode="router", listen=listen, connect=config.connect,
                      multicast_scouting=False, prefix=config.prefix)  # fmt: skip
+    # Children keep trying the router for as long as the launcher waits for them: 200 starting at
+    # once on 2 cores can keep a router from answering a first handshake in time.
     child = BusConfig(mode="client", connect=(child_endpoint,), multicast_scouting=False,
-                      prefix=config.prefix)  # fmt: skip
+                      prefix=config.prefix,
+                      connect_timeout_s=min(config.start_timeout_s, 86400.0))  # fmt: skip
     return _Buses(host, child)
 
 
