@@ -214,6 +214,58 @@ def run_figures(run_dir: Path) -> dict[str, Any]:
     }
 
 
+#: Steps left out of the steady-state latency: the first plans meet processes still starting up.
+WARM_STEPS = 2
+
+
+def step_latencies(run_dir: Path) -> list[dict[str, Any]]:
+    """Per control step, the plan latency over the meters that answered (ms: p50, p99, max, min)
+    and the misses, from the bridge's ``steps.jsonl``."""
+    rows = []
+    with (run_dir / "bridge" / "steps.jsonl").open() as fh:
+        for line in fh:
+            step = json.loads(line)
+            if step.get("k") is None or "latency_s" not in step:
+                continue
+            lat = [1e3 * x for x in step["latency_s"] if x is not None]
+            rows.append({"k": step["k"], "answered": len(lat),
+                         "missed": len(step["latency_s"]) - len(lat),
+                         "p50_ms": _pct(lat, 50), "p99_ms": _pct(lat, 99),
+                         "max_ms": max(lat, default=None), "min_ms": min(lat, default=None),
+                         "values_ms": lat})  # fmt: skip
+    return rows
+
+
+def _pct(values: list[float], q: float) -> float | None:
+    if not values:
+        return None
+    ordered = sorted(values)
+    # numpy's default (linear) percentile, without numpy for one list
+    pos = (len(ordered) - 1) * q / 100.0
+    lo = int(pos)
+    hi = min(lo + 1, len(ordered) - 1)
+    return ordered[lo] + (ordered[hi] - ordered[lo]) * (pos - lo)
+
+
+def write_step_latencies(rows: list[dict[str, Any]], path: Path) -> None:
+    """``N<n>_latency_steps.csv``: one row per step and meter answer (k, latency ms)."""
+    with path.open("w", newline="") as fh:
+        writer = csv.writer(fh)
+        writer.writerow(["k", "latency_ms"])
+        for r in rows:
+            writer.writerows([r["k"], f"{v:.3f}"] for v in r["values_ms"])
+
+
+def steady_latency(path: Path) -> dict[str, float | None]:
+    """p50 / p99 / max of the latencies of ``N<n>_latency_steps.csv`` from step ``WARM_STEPS``
+    on (ms): the plan path once every process is up."""
+    with path.open() as fh:
+        values = [float(r["latency_ms"]) for r in csv.DictReader(fh)
+                  if int(r["k"]) >= WARM_STEPS]  # fmt: skip
+    return {"latency_steady_p50_ms": _pct(values, 50), "latency_steady_p99_ms": _pct(values, 99),
+            "latency_steady_max_ms": max(values, default=None)}  # fmt: skip
+
+
 def one_run(args: argparse.Namespace, n: int) -> tuple[dict[str, Any], list[str]]:
     """One ``rampnet launch`` with ``--agents-per-process n``, watched; its row and command."""
     run_dir = args.work / f"N{n}"
@@ -259,6 +311,9 @@ def one_run(args: argparse.Namespace, n: int) -> tuple[dict[str, Any], list[str]
     if code == 0 and (run_dir / "distributed.json").is_file():
         row.update(run_figures(run_dir))
         shutil.copy(run_dir / "distributed.json", args.out / f"N{n}_distributed.json")
+        steps_csv = args.out / f"N{n}_latency_steps.csv"
+        write_step_latencies(step_latencies(run_dir), steps_csv)
+        row.update(steady_latency(steps_csv))
         hosts = {p.stem: json.loads(p.read_text()) for p in (run_dir / "hosts").glob("*.json")}
         if hosts:
             (args.out / f"N{n}_hosts.json").write_text(json.dumps(hosts, indent=1))
@@ -289,6 +344,8 @@ def markdown(rows: list[dict[str, Any]], args: argparse.Namespace) -> str:
         ("latency_p50_ms", "plan latency p50 (ms)", 1),
         ("latency_p99_ms", "plan latency p99 (ms)", 1),
         ("latency_max_ms", "plan latency max (ms)", 1),
+        ("latency_steady_p50_ms", f"plan latency p50 from step {WARM_STEPS} on (ms)", 1),
+        ("latency_steady_p99_ms", f"plan latency p99 from step {WARM_STEPS} on (ms)", 1),
         ("misses", "misses (meter-steps held)", 0),
         ("local_steps", "meter-steps on local fallback", 0),
         ("rss_per_agent_mean_mib", "peak RSS per agent, mean (MiB)", 1),
@@ -354,13 +411,36 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--work", type=Path, default=Path("/tmp/many_agents_runs"),
                    help="where the runs' own folders go")  # fmt: skip
     p.add_argument("--out", type=Path, required=True)
+    p.add_argument("--table-from", action="store_true",
+                   help="no runs: rebuild many_agents.md from --out's many_agents.json and "
+                   "N<n>_latency_steps.csv")  # fmt: skip
     args = p.parse_args(argv)
     args.modes = [int(m) for m in args.modes.split(",")]
     return args
 
 
+def table_from(args: argparse.Namespace) -> str:
+    """The table again from a kept ``--out`` folder (the steady latencies from its CSVs)."""
+    doc = json.loads((args.out / "many_agents.json").read_text())
+    rows = doc["runs"]
+    for row in rows:
+        steps_csv = args.out / f"N{row['agents_per_process']}_latency_steps.csv"
+        if steps_csv.is_file():
+            row.update(steady_latency(steps_csv))
+    kept = doc["args"]
+    args.scenario, args.controller = kept["scenario"], kept["controller"]
+    args.seed, args.burn_in, args.duration = int(kept["seed"]), float(kept["burn_in"]), float(
+        kept["duration"])  # fmt: skip
+    return markdown(rows, args)
+
+
 def main(argv: list[str] | None = None) -> None:
     args = parse_args(argv)
+    if args.table_from:
+        table = table_from(args)
+        (args.out / "many_agents.md").write_text(table)
+        print(table)
+        return
     args.out.mkdir(parents=True, exist_ok=True)
     args.work.mkdir(parents=True, exist_ok=True)
     machine = machine_info()

@@ -14,7 +14,17 @@ import pytest
 _BENCH = Path(__file__).resolve().parents[2] / "benchmarks"
 sys.path.insert(0, str(_BENCH))
 
-from many_agents import Watch, markdown, parse_args, run_figures, watch  # noqa: E402
+from many_agents import (  # noqa: E402
+    Watch,
+    markdown,
+    parse_args,
+    run_figures,
+    steady_latency,
+    step_latencies,
+    table_from,
+    watch,
+    write_step_latencies,
+)
 
 
 def _run_folder(root: Path, hosts: bool) -> Path:
@@ -83,3 +93,38 @@ def test_a_run_past_the_memory_limit_is_stopped(tmp_path: Path) -> None:
     assert proc.returncode == -15 and seen.stopped.startswith("stopped at")
     assert seen.samples >= 1 and seen.tree_rss_peak_mib > 1.0 and seen.agents_pss_peak_mib == 0
     assert time.perf_counter() - started < 30
+
+
+def test_step_latencies_leave_out_the_first_steps_and_rebuild_the_table(tmp_path: Path) -> None:
+    run = tmp_path / "run"
+    (run / "bridge").mkdir(parents=True)
+    steps = [{"k": None, "measurement": {}}]  # the initial measurement: no latencies
+    steps += [{"k": k, "latency_s": [1.0, 1.2, None]} for k in (-1, 0, 1)]  # start-up
+    steps += [{"k": k, "latency_s": [0.01 * (k + 1), 0.02 * (k + 1)]} for k in (2, 3)]
+    (run / "bridge" / "steps.jsonl").write_text("".join(json.dumps(s) + "\n" for s in steps))
+    rows = step_latencies(run)
+    assert [r["k"] for r in rows] == [-1, 0, 1, 2, 3]
+    assert rows[0]["missed"] == 1 and rows[0]["max_ms"] == pytest.approx(1200.0)
+    out = tmp_path / "out"
+    out.mkdir()
+    write_step_latencies(rows, out / "N1_latency_steps.csv")
+    steady = steady_latency(out / "N1_latency_steps.csv")
+    # steps 2 and 3 only: 30, 40, 60, 80 ms
+    assert steady["latency_steady_max_ms"] == pytest.approx(80.0)
+    assert steady["latency_steady_p50_ms"] == pytest.approx(50.0)
+    row = {
+        "agents_per_process": 1,
+        "wall_s": 30.0,
+        "load_before": 1.0,
+        "load_max": 2.0,
+        "load_after": 1.5,
+        "exit_code": 0,
+        "stopped": "",
+        "latency_p99_ms": 1200.0,
+    }
+    args = parse_args(["--out", str(out), "--scenario", "corridor:4", "--duration", "600"])
+    (out / "many_agents.json").write_text(json.dumps(
+        {"runs": [row], "args": {k: str(v) for k, v in vars(args).items()}}))  # fmt: skip
+    table = table_from(args)
+    assert "`corridor:4`" in table and "window 600 s" in table
+    assert "| plan latency p50 from step 2 on (ms) | 50.0 |" in table
