@@ -57,6 +57,8 @@ import json
 import math
 import os
 import re
+import threading
+from collections import OrderedDict
 from collections.abc import Callable, Mapping
 from dataclasses import asdict, dataclass, fields
 from pathlib import Path
@@ -282,15 +284,50 @@ def _one_of(choices: tuple[str, ...]) -> Callable[[str, Any], Any]:
     return check
 
 
-def _array(item: Callable[[str, Any], Any]) -> Callable[[str, Any], tuple[Any, ...]]:
+def _array(
+    item: Callable[[str, Any], Any], all_valid: Callable[[list[Any]], bool] | None = None
+) -> Callable[[str, Any], tuple[Any, ...]]:
+    """A list of ``item``s. ``all_valid`` is a quick check of the whole list (True only where
+    ``item`` would take every entry unchanged but for int → float); where it holds the entries
+    are taken at once, else each goes through ``item``, which names the first bad one. A plan is
+    decoded by every agent, so its arrays of hundreds of meters are on the latency path."""
+
     def check(name: str, value: Any) -> tuple[Any, ...]:
         if not isinstance(value, list):
             raise _bad(name, value, "is not a list", "type")
         if len(value) > 10_000:
             raise _bad(name, f"<{len(value)} items>", "is too long")
+        if all_valid is not None and all_valid(value):
+            return tuple(value)
         return tuple(item(f"{name}[{i}]", v) for i, v in enumerate(value))
 
     return check
+
+
+def _all_reals(lo: float, hi: float, *, positive: bool = False) -> Callable[[list[Any]], bool]:
+    """Quick check for :func:`_array` of :func:`_real` in [lo, hi] (and > 0 with ``positive``):
+    every entry a float (ints go the slow way, which makes them floats), NaN failing the bounds."""
+
+    def all_valid(values: list[Any]) -> bool:
+        return all(type(v) is float and lo <= v <= hi and (v > 0 or not positive) for v in values)
+
+    return all_valid
+
+
+def _all_idents(values: list[Any]) -> bool:
+    return all(type(v) is str and 0 < len(v) <= _MAX_TEXT for v in values)
+
+
+def _all_in(choices: tuple[str, ...]) -> Callable[[list[Any]], bool]:
+    allowed = frozenset(choices)
+
+    def all_valid(values: list[Any]) -> bool:
+        try:  # the choices are strings, so nothing else is in them
+            return allowed.issuperset(values)
+        except TypeError:  # an unhashable entry
+            return False
+
+    return all_valid
 
 
 # --------------------------------------------------------------------------------------------
@@ -418,13 +455,13 @@ class NetworkState(Message):
     TYPE: ClassVar[str] = "state"
     FIELDS: ClassVar[Mapping[str, Callable[[str, Any], Any]]] = {
         **_HEADER,
-        "occupancy_pct": _array(_occupancy),
-        "flow_veh_h": _array(_nonnegative),
+        "occupancy_pct": _array(_occupancy, _all_reals(0.0, 100.0)),
+        "flow_veh_h": _array(_nonnegative, _all_reals(0.0, _MAX_ABS)),
         "speed_m_s": _array(_speed),
-        "queue_veh": _array(_nonnegative),
-        "rate_veh_h": _array(_rate),
-        "backlog_veh": _array(_nonnegative),
-        "served_veh_h": _array(_nonnegative),
+        "queue_veh": _array(_nonnegative, _all_reals(0.0, _MAX_ABS)),
+        "rate_veh_h": _array(_rate, _all_reals(0.0, _MAX_ABS, positive=True)),
+        "backlog_veh": _array(_nonnegative, _all_reals(0.0, _MAX_ABS)),
+        "served_veh_h": _array(_nonnegative, _all_reals(0.0, _MAX_ABS)),
     }
 
     occupancy_pct: tuple[float, ...]
@@ -492,10 +529,10 @@ class Plan(Message):
         "incarnation": _ident,
         "seq": _seq,
         "status": _one_of(PLAN_STATUSES),
-        "meter_ids": _array(_ident),
-        "rates_veh_h": _array(_rate),
+        "meter_ids": _array(_ident, _all_idents),
+        "rates_veh_h": _array(_rate, _all_reals(0.0, _MAX_ABS, positive=True)),
         "detail": _text,
-        "sources": _array(_one_of(SOURCES)),
+        "sources": _array(_one_of(SOURCES), _all_in(SOURCES)),
     }
 
     incarnation: str
@@ -618,7 +655,7 @@ class Layout(Message):
         "scenario_file": _text,
         "station_ids": _array(_ident),
         "target_occupancy_pct": _array(_occupancy),
-        "meter_ids": _array(_ident),
+        "meter_ids": _array(_ident, _all_idents),
         "meter_stations": _array(_ident),
         "storage_veh": _array(_nonnegative),
         "interval_s": _nonnegative,
@@ -743,6 +780,38 @@ def load_key(path: str | Path | None = None, *, env: str = "RAMPNET_KEY") -> byt
     return key
 
 
+class _DecodedMemo:
+    """The messages of the last few large payloads decoded in this process, by (key, payload).
+
+    Every agent decodes the coordinator's one plan for all meters; in an agent host that is the
+    same payload once per hosted agent. A message is immutable, so the agents of one process can
+    share one decode of it. Only payloads that decoded (and verified) go in, under the key that
+    verified them; a payload changed by one byte is another entry."""
+
+    def __init__(self, size: int, min_bytes: int) -> None:
+        self.size, self.min_bytes = size, min_bytes
+        self._items: OrderedDict[tuple[bytes | None, bytes], Message] = OrderedDict()
+        self._lock = threading.Lock()
+
+    def get(self, key: bytes | None, payload: bytes) -> Message | None:
+        with self._lock:
+            return self._items.get((key, payload))
+
+    def put(self, key: bytes | None, payload: bytes, message: Message) -> None:
+        with self._lock:
+            self._items[(key, payload)] = message
+            while len(self._items) > self.size:
+                self._items.popitem(last=False)
+
+
+#: Payloads from 2 KB up: plans, network states and layouts of networks of some tens of meters.
+_DECODED = _DecodedMemo(size=16, min_bytes=2048)
+
+
+def _wrong_type(cls: type[Message], expect: type[Message]) -> ProtocolError:
+    return ProtocolError(f"got a {cls.TYPE!r} message, expected {expect.TYPE!r}", reason="type")
+
+
 class Codec:
     """Encodes messages to bytes and decodes and validates bytes into messages.
 
@@ -794,6 +863,17 @@ class Codec:
         if not isinstance(payload, bytes | bytearray):
             raise ProtocolError(f"payload is {type(payload).__name__}, not bytes")
         payload = bytes(payload)
+        memo = len(payload) >= _DECODED.min_bytes
+        if memo and (seen := _DECODED.get(self._key, payload)) is not None:
+            if expect is not None and type(seen) is not expect:
+                raise _wrong_type(type(seen), expect)
+            return seen
+        message = self._decode(payload, expect)
+        if memo:
+            _DECODED.put(self._key, payload, message)
+        return message
+
+    def _decode(self, payload: bytes, expect: type[Message] | None) -> Message:
         if payload[:1] == b"{":
             if self._key is not None:
                 raise ProtocolError("unsigned message", reason="signature")
@@ -825,9 +905,7 @@ class Codec:
         if cls is None:
             raise ProtocolError(f"unknown message type {doc.get('type')!r}", reason="type")
         if expect is not None and cls is not expect:
-            raise ProtocolError(
-                f"got a {cls.TYPE!r} message, expected {expect.TYPE!r}", reason="type"
-            )
+            raise _wrong_type(cls, expect)
         given = set(doc) - {"type", "v"}
         wanted = {f.name for f in fields(cls)}
         if given != wanted:

@@ -254,3 +254,62 @@ def test_the_fault_layer_leaves_observer_messages_alone() -> None:
     injector = FaultInjector(FaultSpec(drop=1.0, stall_s=5.0))
     assert injector.fate("status") == 0.0 and injector.fate("layout") == 0.0
     assert injector.fate("plan") is None
+
+
+def _big_plan(n: int = 120, **changes) -> Plan:
+    ids = tuple(f"M{i}" for i in range(n))
+    values = dict(meter_ids=ids, rates_veh_h=tuple(600.0 + i for i in range(n)),
+                  sources=("metaline",) * n)  # fmt: skip
+    values.update(changes)
+    return plan(**values)
+
+
+@pytest.mark.parametrize(
+    ("field", "bad", "match"),
+    [
+        ("rates_veh_h", float("nan"), r"'rates_veh_h\[57\]' = nan is not finite"),
+        ("rates_veh_h", 0.0, r"'rates_veh_h\[57\]' = 0.0 is not a positive rate"),
+        ("rates_veh_h", True, r"'rates_veh_h\[57\]' = True is not a number"),
+        ("rates_veh_h", "900", r"'rates_veh_h\[57\]' = '900' is not a number"),
+        ("rates_veh_h", 2e6, r"'rates_veh_h\[57\]' = 2000000.0 is outside"),
+        ("meter_ids", "", r"'meter_ids\[57\]' = '' is empty"),
+        ("meter_ids", 57, r"'meter_ids\[57\]' = 57 is not a string"),
+        ("sources", "rogue", r"'sources\[57\]' = 'rogue' is not one of"),
+        ("sources", ["mpc"], r"'sources\[57\]' = \['mpc'\] is not one of"),
+    ],
+)
+def test_a_bad_entry_of_a_long_array_is_named_by_its_index(field, bad, match) -> None:
+    doc = _doc(_big_plan())
+    doc[field][57] = bad
+    payload = json.dumps(doc).encode()  # NaN as JSON's NaN: the parser refuses constants
+    with pytest.raises(ProtocolError, match=match if bad == bad else "NaN"):
+        Codec().decode(payload)
+
+
+def test_ints_in_real_arrays_become_floats() -> None:
+    doc = _doc(_big_plan())
+    doc["rates_veh_h"] = [900] * 120
+    decoded = Codec().decode(_raw(doc), Plan)
+    assert decoded.rates_veh_h == (900.0,) * 120
+    assert all(type(r) is float for r in decoded.rates_veh_h)
+    rates = [900.0] * 120
+    rates[57] = float("nan")  # only a constructed message can carry one
+    with pytest.raises(ProtocolError, match=r"'rates_veh_h\[57\]' = nan is not finite"):
+        _big_plan(rates_veh_h=tuple(rates))
+
+
+def test_a_large_payload_is_decoded_once_per_process_and_checked_each_time() -> None:
+    codec = Codec(KEY)
+    payload = codec.encode(_big_plan())
+    assert len(payload) >= 2048
+    first = codec.decode(payload, Plan)
+    again = Codec(KEY).decode(bytes(bytearray(payload)), Plan)  # another agent, same bytes
+    assert again is first  # one immutable message shared, not decoded again
+    with pytest.raises(ProtocolError, match="expected 'applied'") as info:
+        Codec(KEY).decode(payload, Applied)
+    assert info.value.reason == "type"
+    with pytest.raises(ProtocolError, match="wrong signature"):
+        Codec(bytes(32)).decode(payload, Plan)  # another key: verified, not taken from the memo
+    tampered = payload.replace(b'"seq":10', b'"seq":11')
+    with pytest.raises(ProtocolError, match="wrong signature"):
+        Codec(KEY).decode(tampered, Plan)
