@@ -166,15 +166,27 @@ class RampQueueModel:
             mask_a[:n, n:] = mask_b_b
         return mask_a, mask_b
 
-    def casadi_step(self, x: Any, u: Any) -> Any:
-        """The same step as a CasADi expression (for the IPOPT reference), if the base has one."""
+    def casadi_parameters(self) -> np.ndarray:
+        """The values the CasADi step takes as parameters (the ramp demand d, veh/h, shape (m,)),
+        so that a reference solver built once follows :meth:`set_demand`."""
+        return self.demand_veh_h.copy()
+
+    def casadi_step(self, x: Any, u: Any, p: Any = None) -> Any:
+        """The same step as a CasADi expression (for the IPOPT reference), if the base has one.
+
+        ``p`` (m, 1), if given, is the demand (veh/h) as a symbol (:meth:`casadi_parameters`
+        gives its value); without it the demand as set is a constant of the expression. The
+        softplus is written so that it does not overflow for long queues:
+        β (max(z, 0) + log1p(exp(−|z|))).
+        """
         import casadi as ca
 
         n = self.n
-        d = ca.DM(self.demand_veh_h)
+        d = ca.DM(self.demand_veh_h) if p is None else p
         pre = x[n:] + self.hours * (d - u)
         if self.cap:
-            w_next = self.beta * ca.log1p(ca.exp(pre / self.beta))
+            z = pre / self.beta
+            w_next = self.beta * (ca.fmax(z, 0) + ca.log1p(ca.exp(-ca.fabs(z))))
             served = d + (x[n:] - w_next) / self.hours
         else:
             w_next, served = pre, u

@@ -1,8 +1,10 @@
 """Linear MPC (DMD-MPC): the same problem on x(k+1) = A x + B u + c, one QP per control step.
 
 The QP (:mod:`rampnet.coordinator.mpc.qp`) is set up once with the constant A, B; each step only the
-right-hand sides (A x0 + c in the first dynamics row), the linear cost term of u_prev and the
-warm start change, so OSQP keeps its factorisation from step to step. The soft-bounded linear
+right-hand sides (A x0 + c in the first dynamics row; c taken from the model at every solve, so
+an input set between solves, such as the ramp demand of
+:class:`~rampnet.coordinator.mpc.augment.RampQueueModel`, is followed), the linear cost term of
+u_prev and the warm start change, so OSQP keeps its factorisation from step to step. The soft-bounded linear
 problem is a convex QP, so its OSQP solution is the MPC's optimum (status ``OPTIMAL`` when OSQP
 reports "solved"; ``MAX_ITER`` when OSQP's answer is usable but not to tolerance).
 """
@@ -74,12 +76,12 @@ class LinearMPC:
                 )
         self.model = model
         self.a, self.b, self.c = a, b, c
+        self._xr, self._ur = xr, ur
         self.problem = pr = Problem.build(cfg, n, m)
         self._qp = make_qp(pr, a != 0, b != 0)
         n_h = pr.horizon
         self._As = np.broadcast_to(a, (n_h, n, n))
         self._Bs = np.broadcast_to(b * cfg.rate_scale, (n_h, n, m))
-        self._c = np.tile(c, (n_h, 1))
         self._first = True
         self._prev_plan: np.ndarray | None = None
 
@@ -128,7 +130,12 @@ class LinearMPC:
         su = cfg.rate_scale
         qp = self._qp
         setups0 = qp.setups
-        c = self._c.copy()
+        # the offset as the model gives it now: a model's inputs set between solves (the ramp
+        # demand of RampQueueModel) move it while A and B stay
+        self.c = np.asarray(self.model.predict(self._xr, self._ur), dtype=float) - (
+            self.a @ self._xr + self.b @ self._ur
+        )
+        c = np.tile(self.c, (pr.horizon, 1))
         c[0] += self.a @ x0
         qp.set_dynamics(self._As, self._Bs, c, matrices_changed=self._first)
         self._first = False

@@ -7,7 +7,17 @@ solver is built (it is a test extra, not a runtime dependency).
 The model enters symbolically. A model offers ``casadi_step(x, u)`` (:data:`CASADI_STEP`): given
 CasADi column symbols x (n, 1) of occupancies (%) and u (m, 1) of rates (veh/h) it returns the
 (n, 1) expression of x(k+1) (%), built from arithmetic CasADi can differentiate (polynomials
-for SINDYc, matrix products for DMDc). Any callable with that signature works too.
+for SINDYc, matrix products for DMDc). Any callable with that signature works too. A model whose
+step depends on values set between solves (the ramp demand of
+:class:`~rampnet.coordinator.mpc.augment.RampQueueModel`) also offers
+``casadi_parameters()`` (:data:`CASADI_PARAMETERS`): their current values; its step then takes
+them as a third symbol, ``casadi_step(x, u, p)``, and each solve passes the values of the moment,
+so one solver built once follows them.
+
+The soft state bounds and the wait rows are read from :attr:`IpoptMPC.problem` at every solve:
+bounds changed in place there (``problem.x_lo``, ``problem.x_hi``, ``problem.wait_on``, as the
+:class:`~rampnet.coordinator.mpc.planning.Planner` changes its MPC's with the ramp demand) apply
+to the next solve, a wait row that is off is dropped.
 
 The NLP is the softened problem of :mod:`rampnet.coordinator.mpc.config` in multiple-shooting form:
 variables (scaled rates v = u / s_u, states x_1..x_N, slacks s), dynamics as equality
@@ -29,10 +39,13 @@ from rampnet.coordinator.model import DynamicsModel
 from rampnet.coordinator.mpc.config import MPCConfig, MPCResult, MPCStatus
 from rampnet.coordinator.mpc.problem import Predictor, Problem, check_u_prev, rollout
 
-__all__ = ["CASADI_STEP", "CasadiSQPMPC", "IpoptMPC", "casadi_available"]
+__all__ = ["CASADI_PARAMETERS", "CASADI_STEP", "CasadiSQPMPC", "IpoptMPC", "casadi_available"]
 
 #: Name of the optional model method giving x(k+1) as a CasADi expression.
 CASADI_STEP = "casadi_step"
+
+#: Name of the optional model method giving the current values of its step's parameters.
+CASADI_PARAMETERS = "casadi_parameters"
 
 _IPOPT_OK = {"Solve_Succeeded", "Solved_To_Acceptable_Level"}
 
@@ -72,6 +85,9 @@ class IpoptMPC:
         Used to evaluate the returned plan (rollout); default: the step evaluated numerically.
     ipopt_options : mapping, optional
         Extra IPOPT options (``"ipopt."`` prefix not needed), e.g. ``{"tol": 1e-10}``.
+    parameters : callable () -> ndarray, optional
+        The current values of the step's parameters; ``step`` is then called as
+        ``step(x, u, p)`` with p a (len, 1) symbol (see the module docstring).
 
     Raises
     ------
@@ -88,11 +104,12 @@ class IpoptMPC:
         *,
         model: DynamicsModel | None = None,
         ipopt_options: Mapping[str, object] | None = None,
+        parameters: Callable[[], np.ndarray] | None = None,
     ) -> None:
         # CasADi option values (bool, number, str, nested dicts): typed Any, as nlpsol takes them
         opts: dict[str, Any] = {"ipopt.print_level": 0, "ipopt.sb": "yes", "print_time": False}
         opts.update({f"ipopt.{key}": value for key, value in (ipopt_options or {}).items()})
-        self._setup(step, n, m, config, model, "ipopt", opts)
+        self._setup(step, n, m, config, model, "ipopt", opts, parameters)
 
     def _setup(
         self,
@@ -103,6 +120,7 @@ class IpoptMPC:
         model: DynamicsModel | None,
         plugin: str,
         opts: Mapping[str, Any],
+        parameters: Callable[[], np.ndarray] | None = None,
     ) -> None:
         """Build the NLP and its CasADi solver ``plugin`` with options ``opts``."""
         import casadi as ca
@@ -111,21 +129,28 @@ class IpoptMPC:
         self.problem = pr = Problem.build(self.config, n, m)
         cfg = self.config
         n_h, su = pr.horizon, cfg.rate_scale
-        xs, us = ca.SX.sym("x", n), ca.SX.sym("u", m)
-        nxt = step(xs, us)
+        self._parameters = parameters
+        n_p = 0 if parameters is None else int(np.asarray(parameters(), dtype=float).size)
+        xs, us, ps = ca.SX.sym("x", n), ca.SX.sym("u", m), ca.SX.sym("d", n_p)
+        nxt = step(xs, us) if parameters is None else step(xs, us, ps)
         if nxt.shape != (n, 1):
             raise ConfigError(f"step returned shape {nxt.shape}, expected ({n}, 1)")
-        self._step_fun = ca.Function("F", [xs, us], [nxt])
+        step_fun = ca.Function("F", [xs, us, ps], [nxt])
+        self._step_fun = step_fun
+        if model is None and parameters is not None:
+            raise ConfigError("a parametrised step needs the model to evaluate its plans")
         self._eval_model: Predictor = (
-            model if model is not None else _CasadiModel(self._step_fun, n)
+            model
+            if model is not None
+            else _CasadiModel(ca.Function("F0", [xs, us], [nxt]), n)
         )
         v = ca.SX.sym("v", m, n_h)
         x = ca.SX.sym("x", n, n_h)
         s = ca.SX.sym("s", n, n_h)
         n_t = m if pr.wait_h is not None else 0
         t = ca.SX.sym("t", n_t, n_h)  # the wait rows' slacks (veh)
-        par = ca.SX.sym("p", n + m)
-        x0, v_prev = par[:n], par[n:]
+        par = ca.SX.sym("p", n + m + n_p)
+        x0, v_prev, p_model = par[:n], par[n : n + m], par[n + m :]
         f: ca.SX | float = pr.residual_const if (pr.config.economic or pr.config.ramp_queues) else 0
         g = []
         state, v_last = x0, v_prev
@@ -135,7 +160,7 @@ class IpoptMPC:
         rho1, rho2 = ca.DM(pr.rho1), ca.DM(pr.rho2)
         w_dv = ca.DM(pr.w_dv)
         for stage in range(n_h):
-            g.append(x[:, stage] - self._step_fun(state, v[:, stage] * su))
+            g.append(x[:, stage] - step_fun(state, v[:, stage] * su, p_model))
             g.append(x[:, stage] + s[:, stage])
             g.append(x[:, stage] - s[:, stage])
             dev = x[:, stage] - target
@@ -158,13 +183,21 @@ class IpoptMPC:
                                     np.zeros(nt)])  # fmt: skip
         self._ubw = np.concatenate([np.full(nv, pr.v_hi), np.full(nx, inf), np.full(nx, inf),
                                     np.full(nt, inf)])  # fmt: skip
-        lbg, ubg = [], []
-        for _ in range(n_h):
-            lbg += [np.zeros(n), pr.x_lo, np.full(n, -inf), np.full(n_t, -inf)]
-            ubg += [np.zeros(n), np.full(n, inf), pr.x_hi, np.zeros(n_t)]
-        self._lbg, self._ubg = np.concatenate(lbg), np.concatenate(ubg)
+        self._n_t = n_t
         self._prev: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
         self._last_rates: np.ndarray | None = None
+
+    def _constraint_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """(lbg, ubg) of the constraints from the problem's bounds as they are now: per stage
+        the dynamics (= 0), x + s >= x_lo, x − s <= x_hi and the wait rows (<= 0, or free
+        where ``problem.wait_on`` is off)."""
+        pr, n, n_t, inf = self.problem, self.problem.n, self._n_t, np.inf
+        wait_hi = np.zeros(n_t)
+        if n_t and pr.wait_on is not None:
+            wait_hi = np.where(pr.wait_on, 0.0, inf)
+        lbg = np.concatenate([np.zeros(n), pr.x_lo, np.full(n, -inf), np.full(n_t, -inf)])
+        ubg = np.concatenate([np.zeros(n), np.full(n, inf), pr.x_hi, wait_hi])
+        return np.tile(lbg, pr.horizon), np.tile(ubg, pr.horizon)
 
     @classmethod
     def from_model(cls, model: DynamicsModel, config: MPCConfig | None = None,
@@ -179,6 +212,9 @@ class IpoptMPC:
         step = getattr(model, CASADI_STEP, None)
         if not callable(step):
             raise ConfigError(f"{type(model).__name__} has no {CASADI_STEP}(x, u) method")
+        parameters = getattr(model, CASADI_PARAMETERS, None)
+        if callable(parameters):
+            kwargs.setdefault("parameters", parameters)
         return cls(step, len(model.station_ids), len(model.meter_ids), config, model=model,
                    **kwargs)  # fmt: skip
 
@@ -253,8 +289,11 @@ class IpoptMPC:
         if pr.wait_h is not None:  # column-major like ca.vec: stage by stage
             parts.append(np.maximum(0.0, pr.wait_excess(xg, v0 * su)).ravel())
         w0 = np.concatenate(parts)
-        sol = self._solver(x0=w0, lbx=self._lbw, ubx=self._ubw, lbg=self._lbg, ubg=self._ubg,
-                           p=np.concatenate([x0, u_prev / su]))  # fmt: skip
+        lbg, ubg = self._constraint_bounds()
+        p_model = (np.zeros(0) if self._parameters is None
+                   else np.asarray(self._parameters(), dtype=float).ravel())  # fmt: skip
+        sol = self._solver(x0=w0, lbx=self._lbw, ubx=self._ubw, lbg=lbg, ubg=ubg,
+                           p=np.concatenate([x0, u_prev / su, p_model]))  # fmt: skip
         try:
             stats = self._solver.stats()
         except RuntimeError as exc:  # seen with sqpmethod's eigen-clip convexification
@@ -302,7 +341,7 @@ class CasadiSQPMPC(IpoptMPC):
 
     Parameters
     ----------
-    step, n, m, config, model
+    step, n, m, config, model, parameters
         As for :class:`IpoptMPC`.
     qpsol : str
         CasADi QP plugin for the subproblems (``"osqp"``, or CasADi's active-set ``"qrqp"``).
@@ -334,6 +373,7 @@ class CasadiSQPMPC(IpoptMPC):
         qpsol: str = "osqp",
         qpsol_options: Mapping[str, object] | None = None,
         sqp_options: Mapping[str, object] | None = None,
+        parameters: Callable[[], np.ndarray] | None = None,
     ) -> None:
         if qpsol == "osqp":
             accurate = {"eps_abs": 1e-9, "eps_rel": 1e-9, "max_iter": 100_000, "polishing": True}
@@ -350,4 +390,4 @@ class CasadiSQPMPC(IpoptMPC):
             "error_on_fail": False,
             **dict(sqp_options or {}),
         }
-        self._setup(step, n, m, config, model, "sqpmethod", opts)
+        self._setup(step, n, m, config, model, "sqpmethod", opts, parameters)

@@ -451,3 +451,72 @@ class TestWaitLimits:
     def test_bad_wait_settings_are_clear_errors(self, changes, match) -> None:
         with pytest.raises(ConfigError, match=match):
             MPCConfig(**changes)
+
+
+def test_linear_mpc_follows_a_demand_set_after_it_was_built() -> None:
+    """The DMD-MPC's offset c is the model's at each solve: a demand set between solves (as the
+    Planner sets it every step) moves the queue prediction as if the MPC had been built with it."""
+    z0 = np.array([20.0, 20.0, 10.0, 5.0])
+    u_prev = np.array([600.0, 600.0])
+    model = RampQueueModel(two_station_affine(), T, cap=False)
+    cfg = MPCConfig(ramp_queues=True, interval_s=T, target=(15.0, 15.0), queue_limits=(30.0, 30.0))
+    built_before = LinearMPC(model, cfg)
+    model.set_demand([1500.0, 900.0])
+    fresh = LinearMPC(model, cfg)
+    a, b = built_before.solve(z0, u_prev, warm=False), fresh.solve(z0, u_prev, warm=False)
+    assert a.u_plan == pytest.approx(b.u_plan, abs=1e-6)
+    assert a.x_pred == pytest.approx(b.x_pred, abs=1e-6)
+    # and the prediction is the model's own rollout of the plan (queues grow with the demand)
+    state = z0
+    for stage, u in enumerate(a.u_plan):
+        state = model.predict(state, u)
+        assert a.x_pred[stage + 1] == pytest.approx(state, abs=1e-6)
+
+
+@pytest.mark.parametrize("cap", [True, False])
+def test_reference_built_once_follows_demand_bounds_and_wait_rows(cap: bool) -> None:
+    """IPOPT built once on a RampQueueModel takes the demand as a parameter and the problem's
+    bounds and wait rows as they are at each solve: the same answer as a reference built afresh
+    for the new values."""
+    pytest.importorskip("casadi", reason="CasADi (test extra) is not installed")
+    from rampnet.coordinator.mpc.reference import IpoptMPC
+
+    model = RampQueueModel(two_station_affine(), T, cap=cap)
+    cfg = MPCConfig(ramp_queues=True, interval_s=T, target=(15.0, 15.0), queue_cap=cap,
+                    queue_limits=(30.0, 30.0), queue_penalty=5.0,
+                    wait_limits_s=(240.0, 240.0))  # fmt: skip
+    z0 = np.array([30.0, 30.0, 25.0, 900.0])  # ramp 2's queue: far beyond what a wait row allows
+    u_prev = np.array([600.0, 600.0])
+    once = IpoptMPC.from_model(model, cfg, ipopt_options={"tol": 1e-10})
+    first = once.solve(z0, u_prev, warm=False)
+    model.set_demand([1500.0, 900.0])
+    for pr in (once.problem,):
+        pr.x_hi[2:] = (30.0, np.inf)
+        pr.wait_on[:] = (True, False)
+    again = once.solve(z0, u_prev, warm=False)
+    fresh = IpoptMPC.from_model(model, cfg, ipopt_options={"tol": 1e-10})
+    fresh.problem.x_hi[2:] = (30.0, np.inf)
+    fresh.problem.wait_on[:] = (True, False)
+    new = fresh.solve(z0, u_prev, warm=False)
+    assert first.ok and again.ok and new.ok
+    assert again.u_plan == pytest.approx(new.u_plan, abs=1e-3)
+    assert not np.allclose(first.u_plan, again.u_plan, atol=1.0)  # the changes did matter
+    # the wait row of ramp 2 is off: its excess is not priced in the answer
+    assert again.merit == pytest.approx(new.merit, rel=1e-9)
+
+
+def test_capped_queue_step_in_casadi_does_not_overflow_for_long_queues() -> None:
+    """The smooth cap β softplus(z) of a queue of thousands of vehicles stays finite (a plain
+    log1p(exp(z)) overflows beyond z ≈ 709) and equals the numpy model's."""
+    ca = pytest.importorskip("casadi", reason="CasADi (test extra) is not installed")
+    model = RampQueueModel(two_station_affine(), T, cap=True, smoothing_veh=1.0)
+    model.set_demand([1500.0, 900.0])
+    z = np.array([20.0, 10.0, 3000.0, 0.5])
+    u = np.array([600.0, 1200.0])
+    xs, us = ca.SX.sym("x", 4), ca.SX.sym("u", 2)
+    fun = ca.Function("F", [xs, us], [model.casadi_step(xs, us)])
+    jac = ca.Function("J", [xs, us], [ca.jacobian(model.casadi_step(xs, us), xs)])
+    value = np.asarray(fun(z, u), dtype=float).ravel()
+    assert np.all(np.isfinite(value))
+    assert value == pytest.approx(model.predict(z, u), rel=1e-12, abs=1e-9)
+    assert np.asarray(jac(z, u), dtype=float) == pytest.approx(model.jacobians(z, u)[0], abs=1e-9)
