@@ -4,9 +4,10 @@ The QP (:mod:`rampnet.coordinator.mpc.qp`) is set up once with the constant A, B
 right-hand sides (A x0 + c in the first dynamics row; c taken from the model at every solve, so
 an input set between solves, such as the ramp demand of
 :class:`~rampnet.coordinator.mpc.augment.RampQueueModel`, is followed), the linear cost term of
-u_prev and the warm start change, so OSQP keeps its factorisation from step to step. The soft-bounded linear
-problem is a convex QP, so its OSQP solution is the MPC's optimum (status ``OPTIMAL`` when OSQP
-reports "solved"; ``MAX_ITER`` when OSQP's answer is usable but not to tolerance).
+u_prev and the warm start change, so OSQP keeps its factorisation from step to step. The
+soft-bounded linear problem is a convex QP, so its OSQP solution is the MPC's optimum (status
+``OPTIMAL`` when OSQP reports "solved"; ``MAX_ITER`` when OSQP's answer is usable but not to
+tolerance).
 """
 
 from __future__ import annotations

@@ -140,9 +140,7 @@ class IpoptMPC:
         if model is None and parameters is not None:
             raise ConfigError("a parametrised step needs the model to evaluate its plans")
         self._eval_model: Predictor = (
-            model
-            if model is not None
-            else _CasadiModel(ca.Function("F0", [xs, us], [nxt]), n)
+            model if model is not None else _CasadiModel(ca.Function("F0", [xs, us], [nxt]), n)
         )
         v = ca.SX.sym("v", m, n_h)
         x = ca.SX.sym("x", n, n_h)
