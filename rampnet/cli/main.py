@@ -172,6 +172,7 @@ def _cmd_identify(args: argparse.Namespace) -> int:
         threshold=args.threshold,
         rank=args.rank,
         kind=args.kind,
+        holdout_seeds=args.holdout,
         scenario=args.scenario,
     )
     print(result.summary())
@@ -422,6 +423,14 @@ def build_parser() -> argparse.ArgumentParser:
         type=_cv_or_number,
         default="cv",
         help="DMDc's truncation rank, full, or cv (cross-validated)",
+    )
+    p.add_argument(
+        "--holdout",
+        type=seed_list,
+        default=None,
+        metavar="SEEDS",
+        help="seeds held out for the validation, e.g. 102 or 109,110 (default: the two largest, "
+        "which needs three seeds or more); the rest are fitted",
     )
     p.add_argument(
         "--scenario",

@@ -137,6 +137,26 @@ def test_identify_takes_numbers(data: Path, tmp_path: Path) -> None:
               "--threshold", "lots"])  # fmt: skip
 
 
+def test_identify_holds_out_the_seeds_named(data: Path, tmp_path: Path, capsys) -> None:
+    """``--holdout``: the validation seeds as given, also with two seeds only (the default needs
+    three); the rest are fitted."""
+    code = main(["identify", "--data", str(data), "--out", str(tmp_path / "h.json"),
+                 "--kind", "dmdc", "--rank", "2", "--holdout", "1,4"])  # fmt: skip
+    saved = read_model_file(_written(tmp_path / "h.json", code))
+    assert saved.provenance["holdout_seeds"] == [1, 4]
+    assert saved.provenance["fit"]["seeds"] == [0, 2, 3]
+    two = tmp_path / "two"
+    two.mkdir()
+    for seed in (0, 1):
+        (two / f"alinea_seed{seed}.npz").write_bytes((data / f"alinea_seed{seed}.npz").read_bytes())
+    assert main(["identify", "--data", str(two), "--out", str(tmp_path / "t.json"),
+                 "--kind", "dmdc", "--rank", "2"]) == 2  # fmt: skip
+    assert "at least three seeds" in capsys.readouterr().err
+    code = main(["identify", "--data", str(two), "--out", str(tmp_path / "t.json"),
+                 "--kind", "dmdc", "--rank", "2", "--holdout", "1"])  # fmt: skip
+    assert read_model_file(_written(tmp_path / "t.json", code)).provenance["holdout_seeds"] == [1]
+
+
 def test_inspect_tells_a_configuration_from_its_root_element_not_its_name(
     tmp_path: Path, capsys
 ) -> None:
