@@ -26,7 +26,9 @@ shipped ones (corridor:100 ships none). The bundled ramp-state files::
 
     rampnet compare --scenario glendale --controllers alinea --seeds 109 --dither 150 \\
         --jobs 1 --out /tmp/glen109
-    python benchmarks/bundle_states.py --run /tmp/glen109 --seeds 109 \\
+    rampnet compare --scenario glendale --controllers alinea --seeds 110 --dither 150 \\
+        --jobs 1 --out /tmp/glen110
+    python benchmarks/bundle_states.py --run /tmp/glen109 /tmp/glen110 \\
         --out benchmarks/data/glendale_ramp_states.npz
     rampnet compare --scenario corridor:100 --controllers alinea --seeds 101,102 --dither 100 \\
         --jobs 1 --out /tmp/corr100
@@ -150,14 +152,35 @@ def compact_model(source: Path, out: Path) -> None:
     print(f"wrote {out} ({out.stat().st_size} bytes; {keep.size} of {coef.shape[1]} features)")
 
 
+def _has_seed(folder: Path, seed: int) -> bool:
+    """Whether a compare folder holds a run of ``seed`` (its runs.json's seeds)."""
+    return seed in json.loads((folder / "runs.json").read_text()).get("seeds", [])
+
+
+def merge(parts: list[dict[str, np.ndarray]]) -> dict[str, np.ndarray]:
+    """Several :func:`bundle_run` results as one (the same stations and meters)."""
+    first = parts[0]
+    for other in parts[1:]:
+        for key in ("station_ids", "meter_ids"):
+            if not np.array_equal(first[key], other[key]):
+                raise SystemExit("the runs disagree on station / meter ids")
+    out = {key: np.concatenate([p[key] for p in parts]) for key in first
+           if key not in ("station_ids", "meter_ids", "meta")}  # fmt: skip
+    metas = [json.loads(str(p["meta"])) for p in parts]
+    meta = {**metas[0], "sources": [s for m in metas for s in m["sources"]],
+            "seeds": [s for m in metas for s in m["seeds"]]}  # fmt: skip
+    return {**out, "station_ids": first["station_ids"], "meter_ids": first["meter_ids"],
+            "meta": np.array(json.dumps(meta))}  # fmt: skip
+
+
 def main() -> None:
     from rampnet.coordinator.identification.dataset import load_trajectory
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("trajectories", nargs="*", type=Path, help="trajectory .npz files")
     parser.add_argument("--scenario", default="glendale", help="whose shipped models to match")
-    parser.add_argument("--run", type=Path, default=None,
-                        help="a rampnet compare folder (with ramp queues) instead")  # fmt: skip
+    parser.add_argument("--run", type=Path, nargs="+", default=None,
+                        help="rampnet compare folder(s) (with ramp queues) instead")  # fmt: skip
     parser.add_argument("--seeds", default="", help="--run: seeds to keep (default: all)")
     parser.add_argument("--controller", default="alinea", help="--run: the runs' controller")
     parser.add_argument("--solve-from", type=int, default=1, help="--run: first k to solve")
@@ -183,7 +206,10 @@ def main() -> None:
         return
     if args.run is not None:
         seeds = [int(s) for s in args.seeds.split(",") if s]
-        arrays = bundle_run(args.run, seeds, args.controller, args.solve_from, args.max_states)
+        parts = [bundle_run(folder, [s for s in seeds if _has_seed(folder, s)] or None,
+                            args.controller, args.solve_from, args.max_states)
+                 for folder in args.run]  # fmt: skip
+        arrays = merge(parts)
         meta = json.loads(str(arrays["meta"]))
         _check_ids(tuple(arrays["station_ids"]), tuple(arrays["meter_ids"]), meta["scenario"],
                    args.model)  # fmt: skip

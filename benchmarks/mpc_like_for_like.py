@@ -70,7 +70,11 @@ class Case:
     model: Path
     kind: str  # "sindyc" or "dmdc"
     preset: str  # "study" or "rampnet"
-    anchors: tuple[str, ...] = ("qrqp", "osqp")  # sqpmethod's QP solvers
+    # sqpmethod's QP solvers. With OSQP only on the study's problem: on the queue-augmented NLP
+    # (queues in vehicles, unscaled in CasADi) its subproblems at 1e-9 do not converge within
+    # 100 000 ADMM iterations, and one solve at the tight setting took over 40 s.
+    anchors: tuple[str, ...] = ("qrqp", "osqp")
+    max_states: int = 0  # the first N states only (0: all)
 
 
 CASES: dict[str, Case] = {
@@ -79,14 +83,15 @@ CASES: dict[str, Case] = {
     "glendale_dmdc_study": Case("glendale_states.npz", MODELS / "glendale_dmdc.json", "dmdc",
                                 "study"),
     "glendale_sindyc_rampnet": Case("glendale_ramp_states.npz", MODELS / "glendale_sindyc.json",
-                                    "sindyc", "rampnet"),
+                                    "sindyc", "rampnet", ("qrqp",)),
     "glendale_dmdc_rampnet": Case("glendale_ramp_states.npz", MODELS / "glendale_dmdc.json",
-                                  "dmdc", "rampnet"),
+                                  "dmdc", "rampnet", ("qrqp",)),
     "corridor100_sindyc_study": Case("corridor100_states.npz", DATA / "corridor100_sindyc.json",
                                      "sindyc", "study", ("qrqp",)),
+    # IPOPT takes 1-3 s a solve here and sqpmethod + qrqp 3-15 s (failing): 10 states, no anchor
     "corridor100_sindyc_rampnet": Case("corridor100_states.npz",
                                        DATA / "corridor100_sindyc.json", "sindyc", "rampnet",
-                                       ("qrqp",)),
+                                       (), 10),
 }  # fmt: skip
 
 
@@ -135,14 +140,15 @@ LADDERS: dict[str, list[tuple[str, dict[str, Any]]]] = {
         ("tol=1e-4", _ipopt(1e-4)),
         ("tol=1e-6", _ipopt(1e-6)),
         ("default", _ipopt(None)),
-        ("tight", {**_ipopt(1e-10), "max_iter": 10_000}),
+        ("tight", {**_ipopt(1e-10), "max_iter": 3000}),
     ],
     "casadi_sqp": [
         ("tol=1e-2", {"tol_pr": 1e-2, "tol_du": 1e-2}),
         ("tol=1e-3", {"tol_pr": 1e-3, "tol_du": 1e-3}),
         ("tol=1e-4", {"tol_pr": 1e-4, "tol_du": 1e-4}),
         ("default", {}),
-        ("tight", {"tol_pr": 1e-10, "tol_du": 1e-10, "max_iter": 1000}),
+        # (1e-9: its OSQP subproblems are solved to 1e-9, a tighter SQP tolerance is never met)
+        ("tight", {"tol_pr": 1e-9, "tol_du": 1e-9, "max_iter": 200}),
     ],
 }  # fmt: skip
 
@@ -281,8 +287,10 @@ class Solvers:
         return mpc._primary_plan(state.x0, state.u_prev, False)[1]
 
     def solve(self, solver: str, setting: str, state: State,
-              start: np.ndarray) -> tuple[float, float, float, str, int]:  # fmt: skip
-        """(wall ms, merit, objective, status, iterations) of one cold solve."""
+              start: np.ndarray) -> tuple[float, float, float, str, int, int]:  # fmt: skip
+        """(wall ms, merit, objective, status, iterations, QP iterations) of one cold solve:
+        SQP iterations (QPs) and OSQP's ADMM iterations for rampnet's, the NLP solver's
+        iterations and 0 for the others."""
         from rampnet.coordinator.mpc.problem import rollout
 
         obj = self.built[(solver, setting)]
@@ -296,7 +304,8 @@ class Solvers:
         with np.errstate(all="ignore"):
             costs = self.eval.costs(rollout(self.model, state.x0, u), u, state.u_prev)
         merit = float(costs.merit) if np.isfinite(costs.merit) else float("inf")
-        return ms, merit, float(costs.objective), res.status.value, int(res.iterations)
+        return (ms, merit, float(costs.objective), res.status.value, int(res.iterations),
+                int(res.qp_iterations))  # fmt: skip
 
 
 # -- the measurement -------------------------------------------------------------------------
@@ -312,6 +321,7 @@ def run_case(name: str, case: Case, rel_tol: float, limit: int,
 
     data = load_states(DATA / case.states)
     scenario = networks.load_scenario(data["meta"]["scenario"])
+    limit = min(x for x in (limit, case.max_states) if x) if (limit or case.max_states) else 0
     config, states = replay(data, scenario, case.model, case.preset, case.kind == "dmdc", limit)
     solvers = Solvers(case, config)
     names = list(solvers.ladders)
@@ -326,7 +336,7 @@ def run_case(name: str, case: Case, rel_tol: float, limit: int,
         start = solvers.start_plan(state)
         starts.append(start)
         for key in solvers.built:
-            ms, merit, _, status, _ = solvers.solve(*key, state, start)
+            ms, merit, _, status, _, _ = solvers.solve(*key, state, start)
             merits.setdefault(key, []).append(merit)
             statuses.setdefault(key, []).append(status)
             times.setdefault(key, []).append(ms)
@@ -380,7 +390,7 @@ def run_case(name: str, case: Case, rel_tol: float, limit: int,
         log(f"{name}: {solver} -> {chosen[solver]} ({top}/{len(states)})")
     # 2. timing at the chosen settings: three interleaved passes, rotating order
     timed = Solvers(case, config, chosen)
-    runs: dict[tuple[str, int], list[tuple[float, float, float, str, int]]] = {}
+    runs: dict[tuple[str, int], list[tuple[float, float, float, str, int, int]]] = {}
     for rep in range(3):
         for i, state in enumerate(states):
             timed.set_state(state)
@@ -400,6 +410,7 @@ def run_case(name: str, case: Case, rel_tol: float, limit: int,
                          "objective": trio[median][2], "reference_merit": reference[i],
                          "rel_gap": max(gaps), "matched": all(g <= rel_tol for g in gaps),
                          "status": trio[median][3], "iterations": trio[median][4],
+                         "qp_iterations": trio[median][5],
                          "t1_ms": trio[0][0], "t2_ms": trio[1][0], "t3_ms": trio[2][0],
                          "median_ms": trio[median][0],
                          "merits": " ".join(repr(t[1]) for t in trio)})  # fmt: skip
@@ -449,8 +460,9 @@ def table_from(folder: Path, rel_tol: float | None = None) -> str:
         "solver at its tightest setting) in all three timed solves.",
         "",
         "| case | states | solver | setting (calibrated) | states matched | median ms | "
-        "p90 ms | IPOPT / solver, ratio of medians | median of per-state ratios |",
-        "|---|---|---|---|---|---|---|---|---|",
+        "p90 ms | IPOPT / solver, ratio of medians | median of per-state ratios | "
+        "iterations, median | OSQP iterations, median |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for case in _cases_in(states):
         rows = [r for r in states if r["case"] == case]
@@ -469,10 +481,13 @@ def table_from(folder: Path, rel_tol: float | None = None) -> str:
                 merits = [float(v) for v in r["merits"].split()]
                 matched += all(rel_gap(m, ref) <= tol for m in merits)
             ratios = [ipopt_ms[i] / float(r["median_ms"]) for i, r in recs.items()]
+            its = statistics.median(int(r["iterations"]) for r in recs.values())
+            qp_its = statistics.median(int(r.get("qp_iterations") or 0) for r in recs.values())
             lines.append(
                 f"| {case} | {len(recs)} | {s} | {recs[0]['setting']} | {matched} / {len(recs)} "
                 f"| {statistics.median(ms):.3g} | {np.percentile(ms, 90):.3g} | "
-                f"{ipopt_med / statistics.median(ms):.2f}× | {statistics.median(ratios):.2f}× |"
+                f"{ipopt_med / statistics.median(ms):.2f}× | {statistics.median(ratios):.2f}× | "
+                f"{its:g} | {qp_its:g} |"
             )
     lines += ["", "Calibration (every setting on every state, one cold solve each; the chosen "
               "one is the loosest matching on as many states as the solver's best):", "",

@@ -75,7 +75,7 @@ class IpoptMPC:
 
     Parameters
     ----------
-    step : callable (x, u) -> expression
+    step : callable (x, u) -> expression, or (x, u, p) -> expression with ``parameters``
         The symbolic model step (see the module docstring).
     n, m : int
         Stations and meters.
@@ -97,7 +97,7 @@ class IpoptMPC:
 
     def __init__(
         self,
-        step: Callable[[Any, Any], Any],
+        step: Callable[..., Any],
         n: int,
         m: int,
         config: MPCConfig | None = None,
@@ -113,7 +113,7 @@ class IpoptMPC:
 
     def _setup(
         self,
-        step: Callable[[Any, Any], Any],
+        step: Callable[..., Any],
         n: int,
         m: int,
         config: MPCConfig | None,
@@ -362,7 +362,7 @@ class CasadiSQPMPC(IpoptMPC):
 
     def __init__(
         self,
-        step: Callable[[Any, Any], Any],
+        step: Callable[..., Any],
         n: int,
         m: int,
         config: MPCConfig | None = None,

@@ -16,7 +16,14 @@ _BENCH = Path(__file__).resolve().parents[2] / "benchmarks"
 sys.path.insert(0, str(_BENCH))  # the script imports its sibling mpc_bench_output
 _spec = importlib.util.spec_from_file_location("mpc_like_for_like", _BENCH / "mpc_like_for_like.py")
 lfl = importlib.util.module_from_spec(_spec)
+sys.modules["mpc_like_for_like"] = lfl  # its dataclasses look their module up
 _spec.loader.exec_module(lfl)
+
+
+SOLVERS = {
+    "glendale_sindyc_study": {"rampnet", "ipopt", "casadi_qrqp", "casadi_osqp"},
+    "glendale_dmdc_rampnet": {"rampnet", "ipopt", "casadi_qrqp"},
+}
 
 
 def _rows(path: Path) -> list[dict[str, str]]:
@@ -29,7 +36,7 @@ def _table_rows(text: str, case: str) -> dict[str, list[str]]:
     out = {}
     for line in text.splitlines():
         cells = [c.strip() for c in line.strip("|").split("|")]
-        if len(cells) == 9 and cells[0] == case:
+        if len(cells) == 11 and cells[0] == case:
             out[cells[2]] = cells
     return out
 
@@ -53,8 +60,8 @@ def test_every_solver_solves_every_state_three_times_against_one_reference(run: 
     for case in ("glendale_sindyc_study", "glendale_dmdc_rampnet"):
         rows = [r for r in states if r["case"] == case]
         solvers = {r["solver"] for r in rows}
-        assert solvers == {"rampnet", "ipopt", "casadi_qrqp", "casadi_osqp"}
-        assert len(rows) == 4 * 3
+        assert solvers == SOLVERS[case]
+        assert len(rows) == len(solvers) * 3
         refs = {r["state"]: float(r["reference_merit"]) for r in reference if r["case"] == case}
         for r in rows:
             merits = [float(v) for v in r["merits"].split()]
@@ -68,16 +75,22 @@ def test_every_solver_solves_every_state_three_times_against_one_reference(run: 
             tight = [r2 for r2 in reference if r2["case"] == case and r2["state"] == r["state"]]
             lows = [float(tight[0][f"{s}_tight_merit"]) for s in solvers]
             assert min(lows) >= refs[r["state"]] - 1e-12 * abs(refs[r["state"]])
-    # the rampnet preset's problem carries its queues: the states have 8 stations + 6 queues
+    # the rampnet preset's problem carries its queues: 8 stations + 6 queues, and wait rows
     run_info = json.loads((run / "run.json").read_text())
     assert run_info["cases"] == ["glendale_sindyc_study", "glendale_dmdc_rampnet"]
     assert set(run_info["case_wall_s"]) == set(run_info["cases"])
+    info = run_info["case_info"]
+    study, ramp = info["glendale_sindyc_study"], info["glendale_dmdc_rampnet"]
+    assert (study["state_size"], study["meters"], study["rampnet_solver"]) == (8, 6, "SQPMPC")
+    assert not study["ramp_queues"] and not study["wait_rows"]
+    assert (ramp["state_size"], ramp["meters"], ramp["rampnet_solver"]) == (14, 6, "LinearMPC")
+    assert ramp["wait_rows"] and ramp["ramp_queues"]
 
 
 def test_calibration_picks_the_loosest_setting_that_matches_as_often_as_the_best(run: Path) -> None:
     cal = _rows(run / "calibration.csv")
     for case in ("glendale_sindyc_study", "glendale_dmdc_rampnet"):
-        for solver in ("rampnet", "ipopt", "casadi_qrqp", "casadi_osqp"):
+        for solver in SOLVERS[case]:
             rows = [r for r in cal if r["case"] == case and r["solver"] == solver]
             assert rows[-1]["setting"] == "tight"
             chosen = [i for i, r in enumerate(rows) if r["chosen"] == "True"]
