@@ -366,7 +366,8 @@ def run_case(name: str, case: Case, rel_tol: float, limit: int,
         counts = []
         for setting in solvers.settings(solver):
             key = (solver, setting)
-            match = [rel_gap(m, r) <= rel_tol for m, r in zip(merits[key], reference, strict=True)]
+            gaps = [rel_gap(m, r) for m, r in zip(merits[key], reference, strict=True)]
+            match = [g <= rel_tol for g in gaps]
             counts.append((setting, int(sum(match))))
             cal_rows.append(
                 {
@@ -377,6 +378,8 @@ def run_case(name: str, case: Case, rel_tol: float, limit: int,
                     "matched": int(sum(match)),
                     "states": len(states),
                     "median_ms": statistics.median(times[key]),
+                    "median_gap": float(np.median(gaps)),
+                    "max_gap": float(np.max(gaps)),
                     "statuses": " ".join(
                         f"{s}:{statuses[key].count(s)}" for s in sorted(set(statuses[key]))
                     ),
@@ -491,12 +494,14 @@ def table_from(folder: Path, rel_tol: float | None = None) -> str:
             )
     lines += ["", "Calibration (every setting on every state, one cold solve each; the chosen "
               "one is the loosest matching on as many states as the solver's best):", "",
-              "| case | solver | setting | options | states matched | median ms | statuses |",
-              "|---|---|---|---|---|---|---|"]  # fmt: skip
+              "| case | solver | setting | options | states matched | gap to the reference, "
+              "median / max | median ms | statuses |",
+              "|---|---|---|---|---|---|---|---|"]  # fmt: skip
     for r in cal:
         mark = "**" if r["chosen"] == "True" else ""
         lines.append(f"| {r['case']} | {r['solver']} | {mark}{r['setting']}{mark} | "
                      f"`{r['options']}` | {r['matched']} / {r['states']} | "
+                     f"{float(r['median_gap']):.1e} / {float(r['max_gap']):.1e} | "
                      f"{float(r['median_ms']):.3g} | {r['statuses']} |")  # fmt: skip
     return "\n".join(lines)
 
