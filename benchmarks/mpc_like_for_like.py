@@ -77,21 +77,21 @@ class Case:
     max_states: int = 0  # the first N states only (0: all)
 
 
-CASES: dict[str, Case] = {
-    "glendale_sindyc_study": Case("glendale_states.npz", MODELS / "glendale_sindyc.json",
-                                  "sindyc", "study"),
-    "glendale_dmdc_study": Case("glendale_states.npz", MODELS / "glendale_dmdc.json", "dmdc",
-                                "study"),
+CASES: dict[str, Case] = {  # the goal cases first (a run cut short keeps them)
     "glendale_sindyc_rampnet": Case("glendale_ramp_states.npz", MODELS / "glendale_sindyc.json",
                                     "sindyc", "rampnet", ("qrqp",)),
-    "glendale_dmdc_rampnet": Case("glendale_ramp_states.npz", MODELS / "glendale_dmdc.json",
-                                  "dmdc", "rampnet", ("qrqp",)),
-    "corridor100_sindyc_study": Case("corridor100_states.npz", DATA / "corridor100_sindyc.json",
-                                     "sindyc", "study", ("qrqp",)),
+    "glendale_sindyc_study": Case("glendale_states.npz", MODELS / "glendale_sindyc.json",
+                                  "sindyc", "study"),
     # IPOPT takes 1-3 s a solve here and sqpmethod + qrqp 3-15 s (failing): 10 states, no anchor
     "corridor100_sindyc_rampnet": Case("corridor100_states.npz",
                                        DATA / "corridor100_sindyc.json", "sindyc", "rampnet",
                                        (), 10),
+    "corridor100_sindyc_study": Case("corridor100_states.npz", DATA / "corridor100_sindyc.json",
+                                     "sindyc", "study", ("qrqp",)),
+    "glendale_dmdc_rampnet": Case("glendale_ramp_states.npz", MODELS / "glendale_dmdc.json",
+                                  "dmdc", "rampnet", ("qrqp",)),
+    "glendale_dmdc_study": Case("glendale_states.npz", MODELS / "glendale_dmdc.json", "dmdc",
+                                "study"),
 }  # fmt: skip
 
 
