@@ -23,6 +23,7 @@ key                                publisher             message
 ``<p>/control``                    bridge                :class:`EndOfRun`
 ``<p>/layout``                     bridge (queryable)    :class:`Layout`, as a query's reply
 ``<p>/status/coordinator``         coordinator           :class:`CoordinatorStatus`
+``<p>/boundary/<district>``        district coordinator  :class:`BoundaryPrediction`
 ``<p>/alive/<role>/<id>``          every process         liveliness token (no payload)
 =================================  ====================  =====================================
 
@@ -30,7 +31,13 @@ The layout and the coordinator's status are for observers (``rampnet dashboard``
 the control loop reads them, so an observer that joins late or never changes nothing.
 
 ``<meter>`` is the meter id with every character outside ``[A-Za-z0-9_.-]`` written as ``~xx``
-(its code point in hex), since Zenoh reserves ``*``, ``$``, ``?``, ``#`` and ``/``.
+(its code point in hex), since Zenoh reserves ``*``, ``$``, ``?``, ``#`` and ``/``; so is
+``<district>``.
+
+The boundary messages are the district MPC's (:mod:`rampnet.coordinator.districts`): each
+district coordinator publishes, per iteration of a step, its predicted trajectories of the
+stations and meters on its neighbours' boundaries; the in-process district MPC exchanges the
+same message through the same codec.
 
 Schema
 ------
@@ -38,7 +45,8 @@ Schema
 the largest occupancy and flow over its zone of stations (``activation_occupancy_pct``,
 ``activation_flow_veh_h``; :func:`rampnet.common.activation.zone_reading`), which switch a meter
 that runs only when needed; with no ``activation_stations`` they equal its own station's. (4:
-without them.)
+without them.) The ``boundary`` type was added within version 5: no existing message changed,
+and no process that predates it subscribes to its key.
 
 Encoding
 --------
@@ -71,6 +79,7 @@ __all__ = [
     "SCHEMA_VERSION",
     "SOURCES",
     "Applied",
+    "BoundaryPrediction",
     "Codec",
     "CoordinatorStatus",
     "EndOfRun",
@@ -92,7 +101,9 @@ SCHEMA_VERSION = 5
 #: Roles that declare liveliness tokens.
 ROLES: tuple[str, ...] = ("agent", "coordinator", "bridge", "launcher")
 #: A message's ``type`` on the wire (each :class:`Message` subclass's ``TYPE``).
-MessageType = Literal["measurement", "state", "plan", "applied", "end", "layout", "status"]
+MessageType = Literal[
+    "measurement", "state", "plan", "applied", "end", "layout", "status", "boundary"
+]
 #  Where an agent's applied rate came from: ``local`` (its own law), ``policy`` (a trained  policy
 # the agent runs on the network state, :mod:`rampnet.agents.state_law`) or the law that made the
 # coordinator's plan: ``mpc``, ``metaline``, or HERO with the ramp's role (``hero-master``,
@@ -175,6 +186,14 @@ class Keys:
     @property
     def coordinator_status(self) -> str:
         return f"{self.prefix}/status/coordinator"
+
+    def boundary(self, district_id: str) -> str:
+        """Where district ``district_id``'s coordinator publishes its boundary predictions."""
+        return f"{self.prefix}/boundary/{key_chunk(district_id)}"
+
+    @property
+    def all_boundaries(self) -> str:
+        return f"{self.prefix}/boundary/*"
 
     @property
     def everything(self) -> str:
@@ -697,11 +716,99 @@ class CoordinatorStatus(Message):
     note: str = ""
 
 
+def _matrix(item: Callable[[str, Any], Any]) -> Callable[[str, Any], tuple[tuple[Any, ...], ...]]:
+    """A list of rows, each a list of ``item`` (rectangularity is the message's to check)."""
+    row = _array(item)
+
+    def check(name: str, value: Any) -> tuple[tuple[Any, ...], ...]:
+        if not isinstance(value, list):
+            raise _bad(name, value, "is not a list", "type")
+        if len(value) > 1000:
+            raise _bad(name, f"<{len(value)} rows>", "is too long")
+        return tuple(row(f"{name}[{i}]", v) for i, v in enumerate(value))
+
+    return check
+
+
+@dataclass(frozen=True)
+class BoundaryPrediction(Message):
+    """A district's predicted boundary trajectories at one iteration of step ``k`` (district
+    coordinator → its neighbours).
+
+    Attributes
+    ----------
+    district : str
+        The sending district's id.
+    iteration : int
+        The iteration of step ``k`` the prediction comes from (1, 2, …; 0 for the shifted
+        prediction of the step before).
+    station_ids : tuple of str, shape (s,)
+        The district's stations on some neighbour's boundary.
+    occupancy_pct : tuple of tuple of float, shape (N+1, s)
+        Their predicted occupancy at stages 0 … N of its plan (%, stage 0 the measurement).
+    meter_ids : tuple of str, shape (r,)
+        The district's meters on some neighbour's boundary.
+    input_veh_h : tuple of tuple of float, shape (N, r)
+        What its plan feeds the model for them at stages 0 … N-1 (veh/h): the rates, or with
+        the ramp-aware MPC the served flows.
+    """
+
+    TYPE: ClassVar[str] = "boundary"
+    FIELDS: ClassVar[Mapping[str, Callable[[str, Any], Any]]] = {
+        **_HEADER,
+        "district": _ident,
+        "iteration": _seq,
+        "station_ids": _array(_ident),
+        "occupancy_pct": _matrix(_occupancy),
+        "meter_ids": _array(_ident),
+        "input_veh_h": _matrix(_nonnegative),
+    }
+
+    district: str
+    iteration: int
+    station_ids: tuple[str, ...]
+    occupancy_pct: tuple[tuple[float, ...], ...]
+    meter_ids: tuple[str, ...]
+    input_veh_h: tuple[tuple[float, ...], ...]
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if len(self.occupancy_pct) < 2:
+            raise _bad("occupancy_pct", self.occupancy_pct, "needs stages 0 … N, N >= 1")
+        horizon = len(self.occupancy_pct) - 1
+        if len(self.input_veh_h) != horizon:
+            raise _bad("input_veh_h", self.input_veh_h,
+                       f"must have N = {horizon} stages (occupancy_pct has N + 1)")  # fmt: skip
+        for name, ids, rows in (("occupancy_pct", self.station_ids, self.occupancy_pct),
+                                ("input_veh_h", self.meter_ids, self.input_veh_h)):  # fmt: skip
+            for i, row in enumerate(rows):
+                if len(row) != len(ids):
+                    raise _bad(f"{name}[{i}]", row, f"must have one entry per id ({len(ids)})")
+        for name in ("station_ids", "meter_ids"):
+            ids = getattr(self, name)
+            if len(set(ids)) != len(ids):
+                raise _bad(name, ids, "names an id twice")
+
+    @property
+    def horizon(self) -> int:
+        """N, the plan's horizon."""
+        return len(self.input_veh_h)
+
+
 M = TypeVar("M", bound=Message)
 
 _TYPES: dict[str, type[Message]] = {
     cls.TYPE: cls
-    for cls in (RampMeasurement, NetworkState, Plan, Applied, EndOfRun, Layout, CoordinatorStatus)
+    for cls in (
+        RampMeasurement,
+        NetworkState,
+        Plan,
+        Applied,
+        EndOfRun,
+        Layout,
+        CoordinatorStatus,
+        BoundaryPrediction,
+    )
 }
 
 

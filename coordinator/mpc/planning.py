@@ -21,7 +21,7 @@ import numpy as np
 
 from rampnet.common.errors import MeasurementError, ModelError, RateOutOfRangeError
 from rampnet.coordinator.model import DynamicsModel
-from rampnet.coordinator.mpc import SQPMPC, LinearMPC, MPCConfig
+from rampnet.coordinator.mpc import SQPMPC, LinearMPC, MPCConfig, MPCResult
 from rampnet.coordinator.mpc.augment import OffsetFreeModel, RampQueueModel
 from rampnet.coordinator.mpc.problem import Problem
 
@@ -290,6 +290,54 @@ class Planner:
         self._last_state = state
         return state
 
+    def estimate(
+        self,
+        occupancy_pct: np.ndarray,
+        applied_veh_h: np.ndarray,
+        ramps: RampReadings | None = None,
+    ) -> np.ndarray:
+        """Take a measurement into the estimators (ramp demand, disturbance) and return the
+        checked state the MPC starts from (occupancies, then with ramp queues the queues).
+
+        :meth:`plan` is this, then :meth:`solve`; a caller that solves one step several times
+        (the district MPC's iterations) estimates once and solves each time.
+
+        Raises
+        ------
+        MeasurementError, RateOutOfRangeError
+            A measurement the MPC cannot use.
+        """
+        return self._estimate(occupancy_pct, np.asarray(applied_veh_h, dtype=float), ramps)
+
+    def solve(self, state: np.ndarray, applied_veh_h: np.ndarray) -> tuple[PlanOutcome, MPCResult]:
+        """Solve the MPC from ``state`` (as :meth:`estimate` returned it) after ``applied_veh_h``.
+
+        Returns
+        -------
+        outcome : PlanOutcome
+        result : MPCResult
+            The solver's own result (the whole plan and its prediction).
+
+        Raises
+        ------
+        MeasurementError, RateOutOfRangeError
+            A state or rate the MPC cannot use.
+        """
+        result = self.mpc.solve(state, np.asarray(applied_veh_h, dtype=float))
+        solver: dict[str, object] = {
+            "status": result.status.value,
+            "solve_time_s": result.solve_time,
+            "iterations": result.iterations,
+            "qp_iterations": result.qp_iterations,
+            "objective": result.objective,
+            "x_pred": np.asarray(result.x_pred, dtype=float).tolist(),
+        }
+        solver.update(wait_record(self.mpc.problem, result.x_pred, result.u_plan,
+                                  self.mpc.wait_soft))  # fmt: skip
+        if not result.ok:
+            return PlanOutcome(None, solver), result
+        return PlanOutcome(np.asarray(result.rates, dtype=float).copy(), solver), result
+
     def plan(
         self,
         occupancy_pct: np.ndarray,
@@ -310,19 +358,6 @@ class Planner:
         try:
             applied = np.asarray(applied_veh_h, dtype=float)
             state = self._estimate(occupancy_pct, applied, ramps)
-            result = self.mpc.solve(state, applied)
+            return self.solve(state, applied)[0]
         except (MeasurementError, RateOutOfRangeError) as exc:
             return PlanOutcome(None, {"status": "rejected_input", "message": str(exc)})
-        solver: dict[str, object] = {
-            "status": result.status.value,
-            "solve_time_s": result.solve_time,
-            "iterations": result.iterations,
-            "qp_iterations": result.qp_iterations,
-            "objective": result.objective,
-            "x_pred": np.asarray(result.x_pred, dtype=float).tolist(),
-        }
-        solver.update(wait_record(self.mpc.problem, result.x_pred, result.u_plan,
-                                  self.mpc.wait_soft))  # fmt: skip
-        if not result.ok:
-            return PlanOutcome(None, solver)
-        return PlanOutcome(np.asarray(result.rates, dtype=float).copy(), solver)

@@ -493,6 +493,22 @@ class SQPMPC:
         """Forget the previous plan (the next solve starts cold)."""
         self._prev_plan = None
 
+    def warm_state(self) -> tuple[np.ndarray | None, tuple[np.ndarray, np.ndarray] | None]:
+        """The warm start the next solve takes: the previous plan (N, m) and the last QP's
+        primal-dual pair, or None for either. With :meth:`set_warm_state`, several solves of
+        one step (the district MPC's iterations) each start where the step's first did."""
+        last = self._qp.last
+        plan = None if self._prev_plan is None else self._prev_plan.copy()
+        return plan, None if last is None else (last[0].copy(), last[1].copy())
+
+    def set_warm_state(
+        self, state: tuple[np.ndarray | None, tuple[np.ndarray, np.ndarray] | None]
+    ) -> None:
+        """Restore a warm start :meth:`warm_state` returned."""
+        plan, last = state
+        self._prev_plan = None if plan is None else plan.copy()
+        self._qp.last = None if last is None else (last[0].copy(), last[1].copy())
+
     # -- helpers ------------------------------------------------------------------------------
     def _linearise(self, x: np.ndarray, u: np.ndarray, f: np.ndarray) -> _Linearisation | None:
         """A_l, scaled B_l and offsets c_l at the stage points; None if a value is not finite.

@@ -44,8 +44,10 @@ SCENARIO_HELP = (
 CONTROLLERS_HELP = (
     "comma-separated controllers: none, fixed:RATE (veh/h), alinea, pi-alinea, fl-alinea, "
     "sindyc-mpc[:MODEL], dmd-mpc[:MODEL] (without MODEL identified first from ALINEA runs on "
-    "--train-seeds), hero[:PARAMS.toml], metaline[:GAINS.toml], policy:PATH (a "
-    "Stable-Baselines3 policy); append +q for the queue override (hero has it built in)"
+    "--train-seeds), district-mpc[:MODEL][:K] (the SINDYc-MPC in K districts exchanging "
+    "boundary predictions, default 2; a local-library model), hero[:PARAMS.toml], "
+    "metaline[:GAINS.toml], policy:PATH (a Stable-Baselines3 policy); append +q for the queue "
+    "override (hero has it built in)"
 )
 
 

@@ -25,7 +25,7 @@ from rampnet.compare.executors import (
 from rampnet.compare.model_lines import validation_line
 from rampnet.control.episode import EpisodeResult, run_episode
 from rampnet.control.preflight import ModelVerdict, preflight, seed_overlap
-from rampnet.control.specs import MPC_KINDS, ControllerSpec
+from rampnet.control.specs import DISTRICT_MPC, MPC_KINDS, ControllerSpec
 from rampnet.coordinator.identification.dataset import INPUT_KINDS
 from rampnet.results.folder import clear_batch, earlier_batch, save_run_trajectory, write_results
 from rampnet.results.run_records import (
@@ -238,7 +238,8 @@ def _identify_missing_models(
     The training runs use ``train_seeds`` (disjoint from the evaluation seeds) with dither; their
     trajectories (u the ``train_input``: commanded rates or served flows) go to
     ``out/training`` and the models to ``out/models/<kind>.json`` (a model its validation
-    rejected to ``out/models/<kind>.rejected.json``). Each fitted model's verdict goes to
+    rejected to ``out/models/<kind>.rejected.json``; a district MPC's is the local library's,
+    ``sindyc-local.json``). Each fitted model's verdict goes to
     ``notify`` as one line (:func:`rampnet.compare.model_lines.validation_line`), a rejected one
     before the ModelError.
 
@@ -247,7 +248,7 @@ def _identify_missing_models(
     ModelError
         If validation rejected an identified model and ``allow_rejected`` is False.
     """
-    missing = {MPC_KINDS[c.law] for c in controllers if c.is_mpc and c.model_path is None}
+    missing = {_model_key(c) for c in controllers if c.is_mpc and c.model_path is None}
     if not missing:
         return list(controllers), {}, {}
     overlap = sorted(set(train_seeds) & set(seeds))
@@ -269,8 +270,10 @@ def _identify_missing_models(
                                "train_dither_veh_h": train_dither_veh_h,
                                "train_input": train_input}  # fmt: skip
     for kind in sorted(missing):
+        library = "local" if kind.endswith(_LOCAL) else "full"
         result = identify([training / "trajectories"], out / "models" / f"{kind}.json",
-                          kind=kind, scenario=scenario)  # fmt: skip
+                          kind=kind.removesuffix(_LOCAL), scenario=scenario,
+                          library=library)  # fmt: skip
         info[kind] = {"model": str(result.model_path), "accepted": result.validation.accepted,
                       "validation": result.validation.summary(),
                       "validation_file": str(result.report_path)}  # fmt: skip
@@ -286,14 +289,25 @@ def _identify_missing_models(
         verdicts[kind] = ModelVerdict(str(result.model_path), result.accepted, reasons,
                                       not result.accepted)  # fmt: skip
     specs = [
-        dataclasses.replace(c, model_path=Path(verdicts[MPC_KINDS[c.law]].model))
+        dataclasses.replace(c, model_path=Path(verdicts[_model_key(c)].model))
         if c.is_mpc and c.model_path is None
         else c
         for c in controllers
     ]
-    by_label = {c.label: verdicts[MPC_KINDS[c.law]] for c in controllers
+    by_label = {c.label: verdicts[_model_key(c)] for c in controllers
                 if c.is_mpc and c.model_path is None}  # fmt: skip
     return specs, info, by_label
+
+
+#: The suffix of the model a district MPC without a model file gets: SINDYc of the local library.
+_LOCAL = "-local"
+
+
+def _model_key(controller: ControllerSpec) -> str:
+    """Which identified model an MPC without a model file runs on: its kind's, or for the district
+    MPC (whose districts read only their neighbourhoods) the local library's (``sindyc-local``)."""
+    kind = MPC_KINDS[controller.law]
+    return kind + _LOCAL if controller.law == DISTRICT_MPC else kind
 
 
 def _sumo_warnings(out: Path, runs: Sequence[tuple[str, int]]) -> dict[str, int | None]:

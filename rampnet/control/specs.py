@@ -5,15 +5,18 @@ A spec names a local law from :mod:`rampnet.agents.laws`, optionally with a para
 limit per meter comes from the scenario's ``queue_limit_veh``; or an MPC: ``sindyc-mpc`` (SQP on a
 SINDYc model) or ``dmd-mpc`` (one QP on a DMDc model), with the model file after a colon
 (``sindyc-mpc:model.json``) or, without one, a model that ``rampnet compare`` identifies first from
-ALINEA runs on training seeds. MPC controllers fall back to ALINEA (with ``+q``, ALINEA with queue
-override) for any step whose solve fails. ``policy:PATH`` runs a policy trained on the ParallelEnv,
-a Stable-Baselines3 zip or an RLlib checkpoint folder (:mod:`rampnet.control.policies.controller`;
-needs the ``marl`` extra, RLlib also the ``scale`` extra). ``hero`` (HERO: ALINEA with queue
-control, coordinated along each freeway's chain of ramps) and ``metaline`` (METALINE: ALINEA with
-gain matrices over all stations) are network laws; a TOML file after the colon sets HERO's
-parameters (``hero:params.toml``, the fields of :class:`rampnet.agents.hero.HeroParams`) or
-METALINE's gains (``metaline:gains.toml``: the matrices ``k1`` and ``k2``, see
-:func:`rampnet.agents.metaline.load_gains`, or the fields of
+ALINEA runs on training seeds; or ``district-mpc`` (the SINDYc-MPC split into districts that
+exchange boundary predictions, :mod:`rampnet.coordinator.districts`; in-process only), with the
+number of districts after the model file (``district-mpc:model.json:3``, ``district-mpc:3`` without
+one; default 2). MPC controllers fall back to ALINEA (with ``+q``, ALINEA with queue override) for
+any step whose solve fails (the district MPC: per district). ``policy:PATH`` runs a policy trained
+on the ParallelEnv, a Stable-Baselines3 zip or an RLlib checkpoint folder
+(:mod:`rampnet.control.policies.controller`; needs the ``marl`` extra, RLlib also the ``scale``
+extra). ``hero`` (HERO: ALINEA with queue control, coordinated along each freeway's chain of ramps)
+and ``metaline`` (METALINE: ALINEA with gain matrices over all stations) are network laws; a TOML
+file after the colon sets HERO's parameters (``hero:params.toml``, the fields of
+:class:`rampnet.agents.hero.HeroParams`) or METALINE's gains (``metaline:gains.toml``: the matrices
+``k1`` and ``k2``, see :func:`rampnet.agents.metaline.load_gains`, or the fields of
 :class:`rampnet.agents.metaline.MetalineDesign` for the default design). HERO has queue control
 built in and takes no ``+q``; ``metaline+q`` raises METALINE's rates to the queue override's.
 
@@ -49,6 +52,7 @@ from rampnet.common.rates import RateBounds
 from rampnet.common.scenario import Scenario
 from rampnet.control.network_laws import HeroPlanner, MetalinePlanner
 from rampnet.control.step_controllers import (
+    DistrictMPCController,
     HeroController,
     LocalLawsController,
     MetalineController,
@@ -56,6 +60,7 @@ from rampnet.control.step_controllers import (
     StepController,
 )
 from rampnet.coordinator.config import CoordinatorConfig, ModelKind
+from rampnet.coordinator.districts.scheme import DistrictSettings
 from rampnet.coordinator.identification.online import OnlineConfig
 from rampnet.coordinator.mpc import MPCConfig
 
@@ -63,6 +68,8 @@ if TYPE_CHECKING:
     from rampnet.coordinator.identification.model_io import SavedModel
 
 __all__ = [
+    "DEFAULT_DISTRICTS",
+    "DISTRICT_MPC",
     "MPC_KINDS",
     "NETWORK_LAWS",
     "ControllerSpec",
@@ -71,7 +78,13 @@ __all__ = [
 ]
 
 #: MPC controller names and the model kind each one needs.
-MPC_KINDS: dict[str, ModelKind] = {"sindyc-mpc": "sindyc", "dmd-mpc": "dmdc"}
+MPC_KINDS: dict[str, ModelKind] = {
+    "sindyc-mpc": "sindyc",
+    "dmd-mpc": "dmdc",
+    "district-mpc": "sindyc",
+}
+#: The district MPC's name, and its number of districts when the spec gives none.
+DISTRICT_MPC, DEFAULT_DISTRICTS = "district-mpc", 2
 #: Laws computed over the whole network in one place (they read neighbouring ramps).
 NETWORK_LAWS: tuple[str, ...] = ("hero", "metaline")
 _POLICY = "policy"
@@ -107,6 +120,10 @@ class ControllerSpec:
         An MPC that keeps learning in the loop (``+learn``, or ``+learn:SETTINGS.toml`` with the
         fields of :class:`rampnet.coordinator.identification.online.OnlineConfig`); None: its
         model stays as loaded.
+    districts : int or None
+        The district MPC's number of districts (``district-mpc:model.json:3``, or
+        ``district-mpc:3`` for a model identified first; default
+        :data:`DEFAULT_DISTRICTS`); None for every other controller.
     """
 
     label: str
@@ -118,6 +135,7 @@ class ControllerSpec:
     mpc_preset: str | None = None
     settings_path: Path | None = None
     online: OnlineConfig | None = None
+    districts: int | None = None
 
     @property
     def preset(self) -> str:
@@ -175,6 +193,18 @@ class ControllerSpec:
                     f"{list(PRESETS)}"
                 )
             name, _, arg = (head if at else body).partition(":")
+            districts = None
+            if name == DISTRICT_MPC:
+                rest, sep, tail = arg.rpartition(":")
+                districts = DEFAULT_DISTRICTS
+                if tail.isdigit():
+                    districts, arg = int(tail), rest
+                elif tail and not sep and tail.lstrip("+-").isdigit():
+                    raise ConfigError(f"controller {label!r}: the districts must be >= 1")
+                if districts < 1:
+                    raise ConfigError(f"controller {label!r}: the districts must be >= 1")
+                if online is not None:
+                    raise ConfigError(f"controller {label!r}: the district MPC takes no '+learn'")
             model = Path(arg) if arg else None
             if model is not None and not model.is_file():
                 raise ConfigError(f"controller {label!r}: model file {arg!r} does not exist")
@@ -184,7 +214,8 @@ class ControllerSpec:
                     f"('{name}:model.json+learn'); without one, `rampnet learn` makes one"
                 )
             return cls(label=label, law=name, queue_override=override, model_path=model,
-                       mpc_preset=preset if at else None, online=online)  # fmt: skip
+                       mpc_preset=preset if at else None, online=online,
+                       districts=districts)  # fmt: skip
         if name == _POLICY:
             if override or not (arg and (Path(arg).is_file() or Path(arg).is_dir())):
                 raise ConfigError(f"controller {label!r}: needs an existing policy, "
@@ -368,8 +399,34 @@ class ControllerSpec:
         config = self.mpc_config or self.default_mpc_config(
             scenario, station_targets_pct=targets, saved=saved
         )
+        if self.law == DISTRICT_MPC:
+            return self._district_controller(scenario, saved, fallback, config)
         return MPCController(scenario, saved.model, fallback, config, linear=self.law == "dmd-mpc",
                              online=self.online)  # fmt: skip
+
+    def _district_controller(
+        self,
+        scenario: Scenario,
+        saved: SavedModel,
+        fallback: LocalLawsController,
+        config: MPCConfig,
+    ) -> DistrictMPCController:
+        """The district MPC on the model file: the scenario split into :attr:`districts`,
+        boundaries as far as the cooperative districts' models read (twice the local library's
+        neighbourhood)."""
+        from rampnet.control.districts import scenario_districts
+        from rampnet.coordinator.identification.sindyc import SINDYcModel
+
+        model = saved.model
+        if not isinstance(model, SINDYcModel) or model.config.library != "local":
+            raise ConfigError(
+                f"controller {self.label!r}: the district MPC needs a SINDYc model of the local "
+                f"library (rampnet identify --library local)"
+            )
+        settings = DistrictSettings()
+        hops = model.config.neighbourhood * (2 if settings.cooperative else 1)
+        split = scenario_districts(scenario, self.districts or DEFAULT_DISTRICTS, distance=hops)
+        return DistrictMPCController(scenario, model, fallback, config, split, settings)
 
     def network_planner(self, scenario: Scenario) -> HeroPlanner | MetalinePlanner:
         """A fresh planner of this network law for ``scenario``, as the coordinator runs it.

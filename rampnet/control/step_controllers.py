@@ -24,6 +24,8 @@ from rampnet.agents.queue_override import QueueControl
 from rampnet.common.errors import ConfigError
 from rampnet.common.scenario import Scenario
 from rampnet.control.network_laws import HeroPlanner, MetalinePlanner
+from rampnet.coordinator.districts.scheme import DistrictMPC, DistrictSettings
+from rampnet.coordinator.districts.split import DistrictSplit
 from rampnet.coordinator.identification.online import OnlineConfig, OnlineLearner
 from rampnet.coordinator.model import DynamicsModel
 from rampnet.coordinator.mpc import MPCConfig
@@ -32,6 +34,7 @@ from rampnet.coordinator.planner import learn_step
 from rampnet.sim.measurement import IntervalMeasurement
 
 __all__ = [
+    "DistrictMPCController",
     "HeroController",
     "LocalLawsController",
     "MPCController",
@@ -186,6 +189,59 @@ class MPCController(StepController):
         m = measurement
         return learn_step(self.learner, self.planner, m.k, m.occupancy_pct, m.rate_veh_h,
                           m.served_veh_h)[1]  # fmt: skip
+
+
+class DistrictMPCController(StepController):
+    """The MPC split into districts (:mod:`rampnet.coordinator.districts`), with the local laws as
+    fallback: a district whose solve gave no usable plan runs its meters' local rates.
+
+    Parameters
+    ----------
+    scenario : Scenario
+    model : DynamicsModel
+        The network's SINDYc model (local library); its stations and meters the scenario's.
+    fallback : LocalLawsController
+    config : MPCConfig
+        The network MPC's configuration, applied to every district.
+    split : DistrictSplit
+    settings : DistrictSettings, optional
+    """
+
+    def __init__(
+        self,
+        scenario: Scenario,
+        model: DynamicsModel,
+        fallback: LocalLawsController,
+        config: MPCConfig,
+        split: DistrictSplit,
+        settings: DistrictSettings | None = None,
+    ) -> None:
+        if (tuple(model.station_ids), tuple(model.meter_ids)) != (
+            scenario.station_ids,
+            scenario.meter_ids,
+        ):
+            raise ConfigError("the model's stations and meters are not the scenario's")
+        self.scenario = scenario
+        self.fallback = fallback
+        self.mpc = DistrictMPC(model, config, split, settings)
+
+    def decide(self, measurement: IntervalMeasurement) -> StepDecision:
+        local = self.fallback.decide(measurement)
+        ramps = RampReadings(measurement.ramp_queue_veh, measurement.served_veh_h)
+        step = self.mpc.plan(measurement.occupancy_pct, measurement.rate_veh_h, ramps,
+                             k=measurement.k, t_s=measurement.t_end_s)  # fmt: skip
+        rates = np.where(step.planned, step.rates_veh_h, local.rates_veh_h)
+        sources = tuple(
+            "mpc" if planned else source
+            for planned, source in zip(step.planned, local.sources, strict=True)
+        )
+        return StepDecision(rates, sources, local.notes, step.solver)
+
+    def observe(self, measurement: IntervalMeasurement) -> dict[str, object]:
+        """A burn-in measurement: every district's estimators take it in."""
+        ramps = RampReadings(measurement.ramp_queue_veh, measurement.served_veh_h)
+        self.mpc.observe(measurement.occupancy_pct, measurement.rate_veh_h, ramps)
+        return {}
 
 
 def _meter_notes(scenario: Scenario, notes: tuple[str | None, ...]) -> tuple[tuple[str, str], ...]:

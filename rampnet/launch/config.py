@@ -109,6 +109,11 @@ class LaunchConfig:
                 f"the bridge's deadline ({self.deadline_s} s) must exceed the agents' plan "
                 f"timeout ({self.plan_timeout_s} s)"
             )
+        if self.controller.law == "district-mpc":
+            raise ConfigError(
+                f"controller {self.controller.label!r}: the district MPC runs in-process "
+                f"(rampnet compare) only; rampnet launch has no district coordinators yet"
+            )
         if self.learn_online and not self.controller.is_mpc:
             raise ConfigError(
                 f"--learn-online needs an MPC controller; {self.controller.label!r} learns no model"

@@ -11,6 +11,7 @@ from rampnet.common.errors import ConfigError, ProtocolError
 from rampnet.common.wire.protocol import (
     SCHEMA_VERSION,
     Applied,
+    BoundaryPrediction,
     Codec,
     CoordinatorStatus,
     EndOfRun,
@@ -59,6 +60,10 @@ MESSAGES = [
     CoordinatorStatus(k=3, t_s=840.0, sender="coordinator", incarnation="3f9a",
                       phase="controlling", planner="mpc", model_version=2, refits_accepted=2,
                       refits_rejected=1, note="step 3: candidate accepted"),
+    BoundaryPrediction(k=3, t_s=840.0, sender="district:D1", district="D1", iteration=2,
+                       station_ids=("S3", "S4"),
+                       occupancy_pct=((12.0, 30.5), (13.0, 29.0), (14.5, 27.0)),
+                       meter_ids=("M4",), input_veh_h=((900.0,), (850.5,))),
 ]  # fmt: skip
 
 
@@ -225,7 +230,8 @@ def test_load_key(tmp_path, monkeypatch) -> None:
 def test_every_message_class_has_its_wire_type() -> None:
     from rampnet.common.wire.protocol import MESSAGE_TYPES
 
-    classes = (RampMeasurement, NetworkState, Plan, Applied, EndOfRun, Layout, CoordinatorStatus)
+    classes = (RampMeasurement, NetworkState, Plan, Applied, EndOfRun, Layout, CoordinatorStatus,
+               BoundaryPrediction)  # fmt: skip
     assert sorted(cls.TYPE for cls in classes) == sorted(MESSAGE_TYPES)
 
 
@@ -254,3 +260,26 @@ def test_the_fault_layer_leaves_observer_messages_alone() -> None:
     injector = FaultInjector(FaultSpec(drop=1.0, stall_s=5.0))
     assert injector.fate("status") == 0.0 and injector.fate("layout") == 0.0
     assert injector.fate("plan") is None
+
+
+def test_a_boundary_prediction_is_checked_for_its_shapes() -> None:
+    message = MESSAGES[-1]
+    assert isinstance(message, BoundaryPrediction) and message.horizon == 2
+    assert Keys("rampnet").boundary("D 1") == "rampnet/boundary/D~201"
+    assert Keys("rampnet").all_boundaries == "rampnet/boundary/*"
+    for change, match in [
+        ({"occupancy_pct": ((12.0, 30.5),)}, "stages 0"),
+        ({"input_veh_h": ((900.0,),)}, "N = 2 stages"),
+        ({"occupancy_pct": ((12.0,), (13.0, 29.0), (14.5, 27.0))}, "occupancy_pct\\[0\\]"),
+        ({"input_veh_h": ((900.0, 1.0), (850.5,))}, "input_veh_h\\[0\\]"),
+        ({"station_ids": ("S3", "S3")}, "twice"),
+        ({"occupancy_pct": ((12.0, 130.5), (13.0, 29.0), (14.5, 27.0))}, "outside"),
+        ({"input_veh_h": ((-1.0,), (850.5,))}, "outside"),
+        ({"iteration": -1}, "iteration"),
+    ]:
+        with pytest.raises(ProtocolError, match=match):
+            dataclasses.replace(message, **change)
+    doc = _doc(message)
+    doc["occupancy_pct"] = [[12.0, 30.5], "x", [14.5, 27.0]]
+    with pytest.raises(ProtocolError, match="not a list"):
+        Codec().decode(_raw(doc))

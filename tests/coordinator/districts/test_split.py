@@ -147,8 +147,8 @@ def test_a_split_checks_itself() -> None:
     with pytest.raises(ConfigError, match="owned by"):
         DistrictSplit(("S1", "S2"), ("M1", "M2"), (District("D1", ("S1",), ("M1",), ("S2",)), b))
     with pytest.raises(ConfigError, match="but not"):
-        DistrictSplit(("S1", "S2"), ("M1", "M2"), (District("D1", ("S1",), ("M1",), (), (), ("D2",)),
-                                                    District("D2", ("S2",), ("M2",))))  # fmt: skip
+        lonely = District("D1", ("S1",), ("M1",), (), (), ("D2",))
+        DistrictSplit(("S1", "S2"), ("M1", "M2"), (lonely, District("D2", ("S2",), ("M2",))))
     with pytest.raises(ConfigError, match="has no meter"):
         District("D1", ("S1",), ())
     with pytest.raises(ConfigError, match="both its own and on its boundary"):

@@ -451,3 +451,28 @@ class TestWaitLimits:
     def test_bad_wait_settings_are_clear_errors(self, changes, match) -> None:
         with pytest.raises(ConfigError, match=match):
             MPCConfig(**changes)
+
+
+def test_estimate_then_solve_is_a_plan_and_a_warm_start_can_be_taken_again() -> None:
+    cfg = MPCConfig(horizon=4, target=15.0, ramp_queues=True, queue_limits=40.0)
+    model = corridor_model(4)
+    rng = np.random.default_rng(7)
+    one, two = Planner(model, cfg, linear=False), Planner(model, cfg, linear=False)
+    for step in range(3):
+        occ, u = rng.uniform(8.0, 30.0, 4), rng.uniform(300.0, 1500.0, 4)
+        ramps = RampReadings(rng.uniform(0.0, 20.0, 4), u * 0.9)
+        plan = one.plan(occ, u, ramps)
+        state = two.estimate(occ, u, ramps)
+        assert isinstance(two.mpc, SQPMPC)
+        warm = two.mpc.warm_state()
+        outcome, result = two.solve(state, u)
+        assert plan.rates_veh_h is not None and outcome.rates_veh_h is not None
+        assert np.array_equal(result.rates, outcome.rates_veh_h)
+        if step == 0:  # the same plan while the two planners have solved alike (later the
+            # second one's extra solves left OSQP another iterate to start from)
+            assert np.array_equal(plan.rates_veh_h, outcome.rates_veh_h)
+        # solved again from the same warm start: that plan again, not the plan shifted twice
+        two.mpc.set_warm_state(warm)
+        again, _ = two.solve(state, u)
+        assert again.rates_veh_h is not None
+        assert np.allclose(again.rates_veh_h, outcome.rates_veh_h, atol=5.0)

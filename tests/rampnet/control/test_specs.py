@@ -161,3 +161,25 @@ def test_the_cli_preset_fills_in_only_mpc_specs_without_one() -> None:
     specs = [ControllerSpec.parse(t) for t in ("sindyc-mpc", "sindyc-mpc@study", "alinea")]
     assert [s.with_preset("rampnet").mpc_preset for s in specs] == ["rampnet", "study", None]
     assert [s.with_preset(None).preset for s in specs[:2]] == [specs[0].preset, "study"]
+
+
+def test_district_mpc_specs(tmp_path: Path) -> None:
+    model = tmp_path / "model.json"
+    model.write_text("{}")
+    spec = ControllerSpec.parse(f"district-mpc:{model}:3")
+    assert spec.is_mpc and spec.law == "district-mpc" and spec.districts == 3
+    assert spec.model_path == model and spec.uses_coordinator
+    assert spec.local_law.label == "alinea"
+    assert ControllerSpec.parse(f"district-mpc:{model}").districts == 2
+    untrained = ControllerSpec.parse("district-mpc:4+q")
+    assert untrained.model_path is None and untrained.districts == 4 and untrained.queue_override
+    assert ControllerSpec.parse("district-mpc").districts == 2
+    preset = ControllerSpec.parse(f"district-mpc:{model}:2@study")
+    assert preset.preset == "study" and preset.districts == 2
+    assert ControllerSpec.parse("sindyc-mpc").districts is None
+    with pytest.raises(ConfigError, match="districts must be >= 1"):
+        ControllerSpec.parse(f"district-mpc:{model}:0")
+    with pytest.raises(ConfigError, match="takes no '\\+learn'"):
+        ControllerSpec.parse(f"district-mpc:{model}+learn")
+    with pytest.raises(ConfigError, match="does not exist"):
+        ControllerSpec.parse("district-mpc:missing.json:2")
