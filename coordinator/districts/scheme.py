@@ -34,6 +34,7 @@ Gauss-Seidel: every solve in turn).
 from __future__ import annotations
 
 import time
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Literal
 
@@ -48,7 +49,15 @@ from rampnet.coordinator.model import DynamicsModel
 from rampnet.coordinator.mpc import MPCConfig, MPCResult
 from rampnet.coordinator.mpc.planning import Planner, RampReadings
 
-__all__ = ["SCHEMES", "DistrictCoordinator", "DistrictMPC", "DistrictSettings", "DistrictStep"]
+__all__ = [
+    "SCHEMES",
+    "DistrictCoordinator",
+    "DistrictMPC",
+    "DistrictSettings",
+    "DistrictStep",
+    "prediction_change",
+    "shifted_predictions",
+]
 
 #: The iteration orders.
 SCHEMES = ("jacobi", "gauss-seidel")
@@ -171,7 +180,11 @@ class DistrictCoordinator:
         self.own_m = np.array([m_index[m] for m in district.meter_ids], dtype=int)
         self.bnd_s = np.array([s_index[s] for s in self.model.boundary_stations], dtype=int)
         self.bnd_m = np.array([m_index[m] for m in self.model.boundary_meters], dtype=int)
+        self._station_owner = {s: d.id for d in split.districts for s in d.station_ids}
+        self._meter_owner = {m: d.id for d in split.districts for m in d.meter_ids}
         self.set_exports((), ())
+        self._step: tuple[np.ndarray, np.ndarray] | None = None
+        self._held: tuple[np.ndarray, np.ndarray] | None = None
         self._state: np.ndarray | None = None
         self._applied: np.ndarray | None = None
         self._warm: tuple[np.ndarray | None, tuple[np.ndarray, np.ndarray] | None] | None = None
@@ -193,6 +206,88 @@ class DistrictCoordinator:
         """Where its ramp queues sit in its state (after the predicted stations and the
         register)."""
         return slice(self.model.n_pred + self.model.n_register, None)
+
+    @property
+    def reads(self) -> tuple[str, ...]:
+        """The districts whose predictions its model reads, in the split's order."""
+        owners = {self._station_owner[s] for s in self.model.boundary_stations}
+        owners |= {self._meter_owner[m] for m in self.model.boundary_meters}
+        return tuple(d for d in dict.fromkeys(self._station_owner.values()) if d in owners)
+
+    def measured_inputs(self, applied_veh_h: np.ndarray, ramps: RampReadings | None) -> np.ndarray:
+        """Every meter's measured model input (m,): the served flows where the model is fed
+        them (the ramp-aware MPC), else the applied rates (veh/h)."""
+        if self.planner.feeds_served_flow and ramps is not None:
+            return np.asarray(ramps.served_veh_h, dtype=float)
+        return np.asarray(applied_veh_h, dtype=float)
+
+    def trajectories(
+        self,
+        occupancy: np.ndarray,
+        measured_inputs: np.ndarray,
+        messages: Mapping[str, BoundaryPrediction],
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """The boundary trajectories it reads from ``messages`` (by district), stage 0 of the
+        stations the measurement; (N, n_E) %, (N, m_E) veh/h. Without a message: the
+        measurement held."""
+        n_h = self.horizon
+        stations = np.tile(occupancy[self.bnd_s], (n_h, 1))
+        inputs = np.tile(measured_inputs[self.bnd_m], (n_h, 1))
+        for j, sid in enumerate(self.model.boundary_stations):
+            msg = messages.get(self._station_owner[sid])
+            if msg is not None and sid in msg.station_ids:
+                col = msg.station_ids.index(sid)
+                for stage in range(1, n_h):
+                    stations[stage, j] = msg.occupancy_pct[min(stage, msg.horizon)][col]
+        for j, mid in enumerate(self.model.boundary_meters):
+            msg = messages.get(self._meter_owner[mid])
+            if msg is not None and mid in msg.meter_ids:
+                col = msg.meter_ids.index(mid)
+                for stage in range(n_h):
+                    inputs[stage, j] = msg.input_veh_h[min(stage, msg.horizon - 1)][col]
+        return stations, inputs
+
+    def start(
+        self,
+        occupancy_pct: np.ndarray,
+        applied_veh_h: np.ndarray,
+        ramps: RampReadings | None,
+        messages: Mapping[str, BoundaryPrediction],
+    ) -> None:
+        """Begin step k from the network's measurement and the first guesses ``messages``
+        (the step before's predictions shifted, :func:`shifted_predictions`).
+
+        Raises
+        ------
+        MeasurementError, RateOutOfRangeError
+            A measurement its MPC cannot use.
+        """
+        occ = np.asarray(occupancy_pct, dtype=float)
+        measured = self.measured_inputs(np.asarray(applied_veh_h, dtype=float), ramps)
+        self._step = (occ, measured)
+        self._held = self.trajectories(occ, measured, messages)
+        self.begin(occ, applied_veh_h, ramps, self.model.register(*self._held))
+
+    def iterate(
+        self, messages: Mapping[str, BoundaryPrediction], relaxation: float = 1.0
+    ) -> MPCResult | None:
+        """One iteration of step k: its MPC on the trajectories ``messages`` give (``relaxation``
+        of them, the rest the trajectories of its last iteration); None without a usable plan."""
+        if self._step is None or self._held is None:
+            raise ConfigError(f"district {self.district.id!r}: iterate before start")
+        s, u = self.trajectories(*self._step, messages)
+        if relaxation < 1.0:
+            old_s, old_u = self._held
+            s, u = (
+                relaxation * s + (1 - relaxation) * old_s,
+                relaxation * u + (1 - relaxation) * old_u,
+            )
+        self._held = (s, u)
+        try:
+            result = self.solve(self.model.register(s, u))
+        except (MeasurementError, RateOutOfRangeError):
+            return None
+        return result if result.ok else None
 
     def _ramps(self, ramps: RampReadings | None) -> RampReadings | None:
         if ramps is None:
@@ -334,55 +429,6 @@ class DistrictMPC:
         """Whether the districts' models are fed the served flows (the ramp-aware MPC)."""
         return self.coordinators[0].planner.feeds_served_flow
 
-    # ----------------------------------------------------------------- boundary guesses
-    def _measured_inputs(self, applied: np.ndarray, ramps: RampReadings | None) -> np.ndarray:
-        if self.feeds_served_flow and ramps is not None:
-            return np.asarray(ramps.served_veh_h, dtype=float)
-        return np.asarray(applied, dtype=float)
-
-    def _trajectories(
-        self,
-        c: DistrictCoordinator,
-        occupancy: np.ndarray,
-        measured_inputs: np.ndarray,
-        messages: dict[str, BoundaryPrediction],
-    ) -> tuple[np.ndarray, np.ndarray]:
-        """The boundary trajectories district ``c`` reads from ``messages``, stage 0 of the
-        stations the measurement; (N, n_B), (N, m_B). Without a message: the measurement
-        held."""
-        n_h = c.horizon
-        stations = np.tile(occupancy[c.bnd_s], (n_h, 1))
-        inputs = np.tile(measured_inputs[c.bnd_m], (n_h, 1))
-        for j, sid in enumerate(c.model.boundary_stations):
-            msg = messages.get(self.split.station_owner(sid))
-            if msg is not None and sid in msg.station_ids:
-                col = msg.station_ids.index(sid)
-                for stage in range(1, n_h):
-                    stations[stage, j] = msg.occupancy_pct[min(stage, msg.horizon)][col]
-        for j, mid in enumerate(c.model.boundary_meters):
-            msg = messages.get(self.split.meter_owner(mid))
-            if msg is not None and mid in msg.meter_ids:
-                col = msg.meter_ids.index(mid)
-                for stage in range(n_h):
-                    inputs[stage, j] = msg.input_veh_h[min(stage, msg.horizon - 1)][col]
-        return stations, inputs
-
-    @staticmethod
-    def _shifted(
-        message: BoundaryPrediction, occupancy: np.ndarray, index: dict[str, int], k: int
-    ) -> BoundaryPrediction:
-        """A district's last prediction of the step before, as a guess for step ``k``
-        (iteration 0): one stage on, the last stage held, stage 0 the measurement."""
-        n_h = message.horizon
-        occ = [tuple(float(occupancy[index[s]]) for s in message.station_ids)]
-        occ += [message.occupancy_pct[min(stage + 1, n_h)] for stage in range(1, n_h + 1)]
-        inputs = [message.input_veh_h[min(stage + 1, n_h - 1)] for stage in range(n_h)]
-        return BoundaryPrediction(
-            k=k, t_s=message.t_s, sender=message.sender, district=message.district, iteration=0,
-            station_ids=message.station_ids, occupancy_pct=tuple(occ),
-            meter_ids=message.meter_ids, input_veh_h=tuple(inputs),
-        )  # fmt: skip
-
     def _send(self, message: BoundaryPrediction) -> tuple[BoundaryPrediction, int]:
         """The message as its readers receive it (through the codec) and its size (bytes)."""
         payload = self.codec.encode(message)
@@ -395,9 +441,9 @@ class DistrictMPC:
         """A burn-in measurement whose rates another law set: every district's estimators
         take it in (the boundary held at its measurement)."""
         occ = np.asarray(occupancy_pct, dtype=float)
-        measured = self._measured_inputs(np.asarray(applied_veh_h, dtype=float), ramps)
         for c in self.coordinators:
-            s, u = self._trajectories(c, occ, measured, {})
+            measured = c.measured_inputs(np.asarray(applied_veh_h, dtype=float), ramps)
+            s, u = c.trajectories(occ, measured, {})
             c.observe(occ, applied_veh_h, ramps, c.model.register(s, u))
         self._last = {}
 
@@ -425,7 +471,6 @@ class DistrictMPC:
         settings = self.settings
         occ = np.asarray(occupancy_pct, dtype=float)
         applied = np.asarray(applied_veh_h, dtype=float)
-        measured = self._measured_inputs(applied, ramps)
         rates = np.full(self.m, np.nan)
         planned = np.zeros(self.m, dtype=bool)
         try:
@@ -434,14 +479,10 @@ class DistrictMPC:
                     f"the district MPC needs {self.n} occupancies and {self.m} rates, got "
                     f"{occ.shape} and {applied.shape}"
                 )
-            index = {sid: i for i, sid in enumerate(self.split.station_ids)}
             # the latest prediction of every district this step: first the step before's, shifted
-            messages = {did: self._shifted(msg, occ, index, k) for did, msg in self._last.items()}
-            held = {}
+            messages = shifted_predictions(self._last, self.split.station_ids, occ, k)
             for c in self.coordinators:
-                s, u = self._trajectories(c, occ, measured, messages)
-                held[c.district.id] = (s, u)
-                c.begin(occ, applied, ramps, c.model.register(s, u))
+                c.start(occ, applied, ramps, messages)
         except (MeasurementError, RateOutOfRangeError) as exc:
             self._last = {}
             return DistrictStep(rates, planned, {"status": "rejected_input", "message": str(exc)})
@@ -457,30 +498,20 @@ class DistrictMPC:
             seen = dict(messages)  # Jacobi reads the previous iteration's
             fresh: dict[str, BoundaryPrediction] = {}
             slowest = 0.0
+            relaxation = settings.relaxation if p > 1 else 1.0
             for c in self.coordinators:
                 did = c.district.id
                 source = seen if settings.scheme == "jacobi" else {**messages, **fresh}
-                s, u = self._trajectories(c, occ, measured, source)
-                if settings.relaxation < 1.0 and p > 1:
-                    old_s, old_u = held[did]
-                    a = settings.relaxation
-                    s, u = a * s + (1 - a) * old_s, a * u + (1 - a) * old_u
-                held[did] = (s, u)
                 t0 = time.perf_counter()
-                try:
-                    result = c.solve(c.model.register(s, u))
-                except (MeasurementError, RateOutOfRangeError):
+                result = c.iterate(source, relaxation)
+                spent = time.perf_counter() - t0
+                times[did] += spent
+                slowest = max(slowest, spent)
+                latency += spent if settings.scheme == "gauss-seidel" else 0.0
+                if result is None:
                     results.pop(did, None)
                     continue
-                finally:
-                    spent = time.perf_counter() - t0
-                    times[did] += spent
-                    slowest = max(slowest, spent)
-                    latency += spent if settings.scheme == "gauss-seidel" else 0.0
                 sqp_iterations += result.iterations
-                if not result.ok:
-                    results.pop(did, None)
-                    continue
                 results[did] = result
                 if c.export_s or c.export_m:
                     received, nbytes = self._send(c.message(k, t_s, p, result))
@@ -490,7 +521,7 @@ class DistrictMPC:
                     deliveries += self._readers[did]
             if settings.scheme == "jacobi":
                 latency += slowest
-            change_pct, change_veh_h = self._change(messages, fresh)
+            change_pct, change_veh_h = prediction_change(messages, fresh)
             messages.update(fresh)
             if change_pct <= settings.tolerance_pct and change_veh_h <= settings.tolerance_veh_h:
                 converged = True
@@ -537,28 +568,52 @@ class DistrictMPC:
         }
         return DistrictStep(rates, planned, solver)
 
-    @staticmethod
-    def _change(
-        old: dict[str, BoundaryPrediction], new: dict[str, BoundaryPrediction]
-    ) -> tuple[float, float]:
-        """Largest move of a boundary prediction between ``old`` and ``new`` (%, veh/h); inf
-        for a district whose prediction is new (or of another shape)."""
-        pct = veh = 0.0
-        for did, msg in new.items():
-            before = old.get(did)
-            if (
-                before is None
-                or before.station_ids != msg.station_ids
-                or (before.meter_ids != msg.meter_ids)
-            ):
-                return float("inf"), float("inf")
-            if msg.station_ids:
-                moved = np.abs(np.subtract(msg.occupancy_pct, before.occupancy_pct))
-                pct = max(pct, float(moved.max()))
-            if msg.meter_ids:
-                moved = np.abs(np.subtract(msg.input_veh_h, before.input_veh_h))
-                veh = max(veh, float(moved.max()))
-        return pct, veh
+
+def shifted_predictions(
+    previous: Mapping[str, BoundaryPrediction],
+    station_ids: Sequence[str],
+    occupancy_pct: np.ndarray,
+    k: int,
+) -> dict[str, BoundaryPrediction]:
+    """The districts' last predictions of the step before as first guesses for step ``k``
+    (iteration 0): one stage on, the last stage held, stage 0 the measurement (network order
+    ``station_ids``)."""
+    index = {sid: i for i, sid in enumerate(station_ids)}
+    out = {}
+    for did, message in previous.items():
+        n_h = message.horizon
+        occ = [tuple(float(occupancy_pct[index[s]]) for s in message.station_ids)]
+        occ += [message.occupancy_pct[min(stage + 1, n_h)] for stage in range(1, n_h + 1)]
+        inputs = [message.input_veh_h[min(stage + 1, n_h - 1)] for stage in range(n_h)]
+        out[did] = BoundaryPrediction(
+            k=k, t_s=message.t_s, sender=message.sender, district=message.district, iteration=0,
+            station_ids=message.station_ids, occupancy_pct=tuple(occ),
+            meter_ids=message.meter_ids, input_veh_h=tuple(inputs),
+        )  # fmt: skip
+    return out
+
+
+def prediction_change(
+    old: Mapping[str, BoundaryPrediction], new: Mapping[str, BoundaryPrediction]
+) -> tuple[float, float]:
+    """Largest move of a boundary prediction between ``old`` and ``new`` (%, veh/h); inf
+    for a district whose prediction is new (or of another shape)."""
+    pct = veh = 0.0
+    for did, msg in new.items():
+        before = old.get(did)
+        if (
+            before is None
+            or before.station_ids != msg.station_ids
+            or (before.meter_ids != msg.meter_ids)
+        ):
+            return float("inf"), float("inf")
+        if msg.station_ids:
+            moved = np.abs(np.subtract(msg.occupancy_pct, before.occupancy_pct))
+            pct = max(pct, float(moved.max()))
+        if msg.meter_ids:
+            moved = np.abs(np.subtract(msg.input_veh_h, before.input_veh_h))
+            veh = max(veh, float(moved.max()))
+    return pct, veh
 
 
 def _finite(value: float) -> float | None:
