@@ -3,7 +3,11 @@
 The identified model (SINDYc with the network-local library) gives each station's equation over
 the stations and meters near it. A district keeps its own stations' equations; the variables
 they read beyond its own (its boundary: neighbours' stations and meters) are exogenous over the
-horizon, known trajectories b_0 … b_{N-1} its neighbours predicted.
+horizon, known trajectories b_0 … b_{N-1} its neighbours predicted. With ``cooperative`` it
+also keeps the equations of the neighbours' stations its own stations and meters act on (the
+stations whose equations read them), so that its MPC weighs what its meters do to them as the
+central MPC would (the cooperative district cost); their equations' variables beyond the
+district join the exogenous ones, so a cooperative district reads twice as far.
 
 So that the MPC's solver (:class:`~rampnet.coordinator.mpc.SQPMPC`) solves the district's
 problem unchanged, the trajectories ride in the state as a shift register (an exosystem): per
