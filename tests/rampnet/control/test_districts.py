@@ -69,3 +69,51 @@ def test_metro_small_splits_by_freeway_and_interchange() -> None:
         for b in d.boundary_station_ids:
             assert min(min(hops[index[b], index[s]], hops[index[s], index[b]])
                        for s in d.station_ids) <= 2  # fmt: skip
+
+
+def _random_model(scenario, library: str, path):
+    import numpy as np
+
+    from rampnet.coordinator.identification.dataset import Dataset, Trajectory
+    from rampnet.coordinator.identification.model_io import save_model
+    from rampnet.coordinator.identification.sindyc import SINDYcConfig, SINDYcModel
+
+    rng = np.random.default_rng(0)
+    n, m = len(scenario.station_ids), len(scenario.meter_ids)
+    runs = []
+    for seed in range(4):
+        x = np.clip(15 + np.cumsum(rng.normal(0, 1, (30, n)), axis=0), 0, 80)
+        runs.append(Trajectory(x=x, u=rng.uniform(300, 1500, (29, m)), flow=np.full((30, n), 4e3),
+                               station_ids=scenario.station_ids, meter_ids=scenario.meter_ids,
+                               interval_s=120.0, scenario=scenario.name, controller="alinea",
+                               seed=seed))  # fmt: skip
+    top = topology_from_scenario(scenario) if library == "local" else None
+    model = SINDYcModel.fit(Dataset(tuple(runs)), SINDYcConfig(library=library), top)
+    return save_model(model, path)
+
+
+def test_the_district_mpc_spec_builds_its_districts(tmp_path) -> None:
+    import numpy as np
+
+    from rampnet.control.specs import ControllerSpec
+    from rampnet.control.step_controllers import DistrictMPCController
+    from rampnet.coordinator.mpc.planning import RampReadings
+
+    scenario = load_scenario("corridor:6")
+    local = _random_model(scenario, "local", tmp_path / "local.json")
+    controller = ControllerSpec.parse(f"district-mpc:{local}:3").build(scenario)
+    assert isinstance(controller, DistrictMPCController)
+    assert [c.district.meter_ids for c in controller.mpc.coordinators] == [
+        ("M1", "M2"),
+        ("M3", "M4"),
+        ("M5", "M6"),
+    ]
+    # the rampnet preset's per-meter settings (storage, waits) restricted to each district
+    first = controller.mpc.coordinators[0].config
+    assert first.queue_limits is not None and len(first.queue_limits) == 2  # type: ignore[arg-type]
+    u = np.full(6, 900.0)
+    step = controller.mpc.plan(np.full(6, 14.0), u, RampReadings(np.full(6, 5.0), u))
+    assert step.ok and step.solver["messages"] >= 3
+    full = _random_model(scenario, "full", tmp_path / "full.json")
+    with pytest.raises(ConfigError, match="local library"):
+        ControllerSpec.parse(f"district-mpc:{full}").build(scenario)
