@@ -3,10 +3,12 @@
 One :meth:`World.step` applies a metering rate per meter for one control interval and returns an
 :class:`~rampnet.sim.measurement.IntervalMeasurement`. Meter programs are handed to SUMO once per
 interval; per SUMO step the world only advances the simulation, reads a few subscribed values
-(vehicles in the network, waiting insertions, arrivals, vehicles on each ramp edge) and integrates
-the loops' occupied time (:mod:`rampnet.sim.loop_reading`), so that station occupancy is SUMO's E1
-output value. A meter that declares a queue and a passage loop has its queue estimated from them
-each interval (:mod:`rampnet.sim.queue_estimate`); that is the queue its controllers read.
+(SUMO's running and waiting totals, the vehicles built, inserted, arrived and teleported in the
+step, vehicles on each ramp edge), keeps the ramps' insertion backlog and the vehicles in the
+network from them (:mod:`rampnet.sim.step_counts`) and integrates the loops' occupied time
+(:mod:`rampnet.sim.loop_reading`), so that station occupancy is SUMO's E1 output value. A meter
+that declares a queue and a passage loop has its queue estimated from them each interval
+(:mod:`rampnet.sim.queue_estimate`); that is the queue its controllers read.
 """
 
 from __future__ import annotations
@@ -39,16 +41,20 @@ from rampnet.sim.meter import MeterClock, check_rate, program_phases
 from rampnet.sim.queue_estimate import LoopCounts, QueueEstimator
 from rampnet.sim.ramp_waits import VEHICLE_ID_LIST, RampWaitTracker
 from rampnet.sim.runfiles import meter_loop_ids, write_run_files
+from rampnet.sim.step_counts import InsertionBacklog, NetworkCount, uses_depart_edge
 from rampnet.sim.sumo_log import log_options
 
 __all__ = ["World"]
 
 # TraCI variable ids (traci.constants), inlined so that importing this module loads no SUMO code.
 _LAST_STEP_VEHICLE_NUMBER = 0x10
-_VAR_PENDING_VEHICLES = 0x94
+_VAR_LOADED_VEHICLES_IDS = 0x72
+_VAR_DEPARTED_VEHICLES_IDS = 0x74
 _VAR_ARRIVED_VEHICLES_NUMBER = 0x79
 _VAR_ARRIVED_VEHICLES_IDS = 0x7A
 _VAR_TELEPORT_STARTING_VEHICLES_NUMBER = 0x75
+_VAR_TELEPORT_STARTING_VEHICLES_IDS = 0x76
+_VAR_TELEPORT_ENDING_VEHICLES_IDS = 0x78
 _PROGRAM_ID = "rampnet"
 #: SUMO options every run gets unless the scenario sets them; a run with an output folder also
 #: logs SUMO's messages, warnings included, to its ``sumo.log`` (:mod:`rampnet.sim.sumo_log`).
@@ -170,6 +176,10 @@ class World:
         self.last_queue_inputs: list[LoopCounts | None] = [None] * self.n_meters
         self._clocks: list[MeterClock] = []
         self._waits = RampWaitTracker([m.queue_edges for m in self.scenario.meters], self._dt)
+        sumo = self.scenario.sumo
+        self._ask_backlog = uses_depart_edge([*sumo.routes, *sumo.additional])
+        self._backlog = InsertionBacklog(self._queue_edges, ask_every_step=self._ask_backlog)
+        self._in_network = NetworkCount()
         #: The last interval's finished waits per meter: each vehicle's ``(id, start_s, end_s)``
         #: (:meth:`rampnet.sim.ramp_waits.RampWaitTracker.take`; empty before the first one).
         self.last_ramp_waits: list[list[tuple[str, float, float]]] = [
@@ -259,6 +269,8 @@ class World:
         self._step = 0
         self._clocks = [MeterClock(self._green_steps, self._dt) for _ in self.scenario.meters]
         self._waits = RampWaitTracker([m.queue_edges for m in self.scenario.meters], self._dt)
+        self._backlog = InsertionBacklog(self._queue_edges, ask_every_step=self._ask_backlog)
+        self._in_network = NetworkCount()
         self._estimators = [
             QueueEstimator(q.length_m, self.scenario.queue_estimate)
             for q in self.index.queue_loops
@@ -267,14 +279,16 @@ class World:
         self._last_green[:] = False
         self.last_queue_inputs = [None] * self.n_meters
         for edge in self._queue_edges:
-            api.edge.subscribe(
-                edge, [_LAST_STEP_VEHICLE_NUMBER, _VAR_PENDING_VEHICLES, VEHICLE_ID_LIST]
-            )
+            api.edge.subscribe(edge, [_LAST_STEP_VEHICLE_NUMBER, VEHICLE_ID_LIST])
         api.simulation.subscribe(
             [
+                _VAR_LOADED_VEHICLES_IDS,
+                _VAR_DEPARTED_VEHICLES_IDS,
                 _VAR_ARRIVED_VEHICLES_NUMBER,
                 _VAR_ARRIVED_VEHICLES_IDS,
                 _VAR_TELEPORT_STARTING_VEHICLES_NUMBER,
+                _VAR_TELEPORT_STARTING_VEHICLES_IDS,
+                _VAR_TELEPORT_ENDING_VEHICLES_IDS,
             ]
         )
         self._loops.subscribe(api)
@@ -437,6 +451,7 @@ class World:
         in_system = np.zeros(n)
         arrived = teleports = 0
         sim, vehicle, edges = api.simulation, api.vehicle, self._queue_edges
+        stat = sim.getParameter
         try:
             for s in range(n):
                 api.simulationStep()
@@ -444,25 +459,39 @@ class World:
                 self._loops.after_step(api, self.time_s)
                 results = api.edge.getAllSubscriptionResults()
                 for j, edge in enumerate(edges):
-                    values = results[edge]
-                    edge_veh[s, j] = values[_LAST_STEP_VEHICLE_NUMBER]
-                    edge_pending[s, j] = len(values[_VAR_PENDING_VEHICLES])
+                    edge_veh[s, j] = results[edge][_LAST_STEP_VEHICLE_NUMBER]
                 counts = sim.getSubscriptionResults()
-                self._waits.after_step(
-                    results, vehicle, counts[_VAR_ARRIVED_VEHICLES_IDS], self.time_s
+                waiting = int(stat("", "stats.vehicles.waiting"))
+                edge_pending[s] = self._backlog.after_step(
+                    api,
+                    counts[_VAR_LOADED_VEHICLES_IDS],
+                    counts[_VAR_DEPARTED_VEHICLES_IDS],
+                    int(stat("", "stats.vehicles.loaded")),
+                    waiting,
                 )
+                arrived_ids = counts[_VAR_ARRIVED_VEHICLES_IDS]
+                self._waits.after_step(results, vehicle, arrived_ids, self.time_s)
                 arrived += counts[_VAR_ARRIVED_VEHICLES_NUMBER]
                 teleports += counts[_VAR_TELEPORT_STARTING_VEHICLES_NUMBER]
-                in_system[s] = vehicle.getIDCount() + int(
-                    sim.getParameter("", "stats.vehicles.waiting")
+                running = self._in_network.after_step(
+                    api,
+                    int(stat("", "stats.vehicles.running")),
+                    counts[_VAR_TELEPORT_STARTING_VEHICLES_IDS],
+                    counts[_VAR_TELEPORT_ENDING_VEHICLES_IDS],
+                    arrived_ids,
                 )
+                in_system[s] = running + waiting
         except Exception as exc:
             self.k = None
             raise SimulationError(f"SUMO failed at t = {self.time_s} s: {exc}") from exc
-        running = vehicle.getIDCount()
+        if vehicle.getIDCount() != running:
+            self.k = None
+            raise SimulationError(
+                f"at t = {self.time_s} s the world counted {running} vehicles in the network, "
+                f"SUMO {vehicle.getIDCount()} (rampnet.sim.step_counts.NetworkCount)"
+            )
         waits = self._waits.take()
         self.last_ramp_waits = waits
-        waiting = int(sim.getParameter("", "stats.vehicles.waiting"))
         readings = self.last_loop_readings = self._loops.finish(api, self.time_s, n * self._dt)
         occupancy = np.array([readings.occupancy_pct[p].mean() for p in self._station_parts])
         loop_counts = [readings.count_veh[p] for p in self._station_parts]
