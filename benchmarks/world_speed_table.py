@@ -44,7 +44,8 @@ def main() -> None:
         print("| cost (share of the env run's samples) | before | after |")
         print("|---|---|---|")
         for r in _rows(profile):
-            print(f"| {r['cost']} | {r['before_pct']} % | {r['after_pct']} % |")
+            unit = "" if r["cost"] == "samples" else " %"  # the last row: samples per profile
+            print(f"| {r['cost']} | {r['before_pct']}{unit} | {r['after_pct']}{unit} |")
 
 
 if __name__ == "__main__":

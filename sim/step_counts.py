@@ -85,7 +85,11 @@ class InsertionBacklog:
         """
         vehicle = api.vehicle
         for vid in loaded:
-            j = self._index.get(vehicle.getRoute(vid)[0])
+            try:
+                first = vehicle.getRoute(vid)[0]
+            except Exception:  # noqa: BLE001 - discarded in the step it was built: not pending
+                continue  # (the totals then differ, and the steps ask SUMO)
+            j = self._index.get(first)
             if j is not None:
                 self._on_edge[vid] = j
                 self._counts[j] += 1

@@ -484,11 +484,12 @@ class World:
         except Exception as exc:
             self.k = None
             raise SimulationError(f"SUMO failed at t = {self.time_s} s: {exc}") from exc
-        if vehicle.getIDCount() != running:
+        sumo_running = vehicle.getIDCount()  # once per interval: the kept count checked
+        if sumo_running != running:
             self.k = None
             raise SimulationError(
                 f"at t = {self.time_s} s the world counted {running} vehicles in the network, "
-                f"SUMO {vehicle.getIDCount()} (rampnet.sim.step_counts.NetworkCount)"
+                f"SUMO {sumo_running} (rampnet.sim.step_counts.NetworkCount)"
             )
         waits = self._waits.take()
         self.last_ramp_waits = waits

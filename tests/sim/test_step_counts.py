@@ -23,9 +23,9 @@ _SUBSCRIBED = (0x72, 0x74, 0x7A, 0x76, 0x78)  # loaded, departed, arrived, telep
 
 
 def _run(tmp_path: Path, extra_routes: tuple[Path, ...] = ()) -> dict[str, object]:
-    """``single`` with its meter red half of the time (a standing queue and a backlog on the
+    """``single:jam`` with its meter red half of the time (a standing queue and a backlog on the
     ramp) and jams teleported after 10 s; the kept counts and SUMO's every step."""
-    scenario = load_scenario("single")
+    scenario = load_scenario("single:jam")
     index = check_network(scenario)
     edges = scenario.meters[0].queue_edges
     links = index.meters[0]
@@ -39,7 +39,7 @@ def _run(tmp_path: Path, extra_routes: tuple[Path, ...] = ()) -> dict[str, objec
                    "--no-step-log", "true", "--no-warnings", "true",
                    "--time-to-teleport", "10"])  # fmt: skip
     backlog, network = InsertionBacklog(edges), NetworkCount()
-    mine, sumo = [], []
+    mine, sumo, invisible = [], [], 0
     try:
         libsumo.simulation.subscribe(list(_SUBSCRIBED))
         for step in range(900):
@@ -53,9 +53,9 @@ def _run(tmp_path: Path, extra_routes: tuple[Path, ...] = ()) -> dict[str, objec
                 libsumo, got[0x72], got[0x74], int(stat("", "stats.vehicles.loaded")),
                 int(stat("", "stats.vehicles.waiting")),
             )  # fmt: skip
-            running = network.after_step(
-                libsumo, int(stat("", "stats.vehicles.running")), got[0x76], got[0x78], got[0x7A]
-            )
+            running_total = int(stat("", "stats.vehicles.running"))
+            running = network.after_step(libsumo, running_total, got[0x76], got[0x78], got[0x7A])
+            invisible += running_total != libsumo.vehicle.getIDCount()  # teleporting
             mine.append([*pending, running])
             sumo.append([*(len(libsumo.edge.getPendingVehicles(e)) for e in edges),
                          libsumo.vehicle.getIDCount()])  # fmt: skip
@@ -63,7 +63,8 @@ def _run(tmp_path: Path, extra_routes: tuple[Path, ...] = ()) -> dict[str, objec
     finally:
         libsumo.close()
     return {"mine": np.array(mine), "sumo": np.array(sumo), "teleports": teleports,
-            "backlog_asked": backlog.asked_steps, "network_asked": network.asked_steps}  # fmt: skip
+            "backlog_asked": backlog.asked_steps, "network_asked": network.asked_steps,
+            "invisible_steps": invisible}  # fmt: skip
 
 
 def test_backlog_and_vehicles_in_network_are_sumos_every_step(tmp_path: Path) -> None:
@@ -71,9 +72,10 @@ def test_backlog_and_vehicles_in_network_are_sumos_every_step(tmp_path: Path) ->
     mine, sumo = run["mine"], run["sumo"]
     np.testing.assert_array_equal(mine, sumo)
     assert sumo[:, 0].max() > 10, "the test needs an insertion backlog on the ramp"
-    assert run["teleports"] > 0, "the test needs teleports"
+    assert run["invisible_steps"] > 0, "the test needs vehicles teleporting over several steps"
     assert run["backlog_asked"] == 0  # kept, not asked
-    assert 0 < run["network_asked"] < 900 / 2  # asked only while a vehicle teleports
+    # asked only while a vehicle teleports
+    assert run["invisible_steps"] <= run["network_asked"] < 900 / 2
 
 
 def test_vehicles_loaded_ahead_of_departure_are_counted_when_due(tmp_path: Path) -> None:
