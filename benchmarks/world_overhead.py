@@ -84,13 +84,15 @@ print(json.dumps({"wall_s": wall, "startup_s": t1 - t0, "sim_s": end}))
 """
 
 _ENV = """
-import json, sys, time
+import json, pathlib, sys, time
 from rampnet import sim
 if sys.argv[3] == "no_e1":
     from rampnet.sim.loop_reading import LoopIntervalReader
     LoopIntervalReader.after_step = lambda self, api, t_now_s: None
 env = sim.parallel_env(sys.argv[1], sumo_args=("--statistic-output", sys.argv[2],
                                                 "--duration-log.statistics", "true"))
+# a world without an output folder drops SUMO's output options: give it the statistic file's
+env.world.output_dir = pathlib.Path(sys.argv[2]).parent.resolve()
 c = env.scenario.control
 t0 = time.perf_counter()
 env.reset(seed=1)

@@ -33,11 +33,12 @@ def main() -> None:
     print("| scenario | env / raw | env_no_e1 / raw | E1 reading (share of raw) | same traffic |")
     print("|---|---|---|---|---|")
     for r in _rows(folder / "summary.csv"):
-        e1 = float(r["e1_reading_share_of_raw"]) * 100
-        env, no_e1 = float(r["env_over_raw"]), float(r["env_no_e1_over_raw"])
-        print(
-            f"| {r['scenario']} | **{env:.3f}** | {no_e1:.3f} | {e1:+.1f} % | {r['same_traffic']} |"
-        )
+        env = float(r["env_over_raw"])
+        no_e1 = r.get("env_no_e1_over_raw")
+        no_e1 = f"{float(no_e1):.3f}" if no_e1 else "not run"
+        e1 = r.get("e1_reading_share_of_raw")
+        e1 = f"{float(e1) * 100:+.1f} %" if e1 else "not run"
+        print(f"| {r['scenario']} | **{env:.3f}** | {no_e1} | {e1} | {r['same_traffic']} |")
     profile = folder / "profile.csv"
     if profile.exists():
         print()
