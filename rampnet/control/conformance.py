@@ -26,7 +26,8 @@ naming the check, the step and the offending value):
     ``x_pred`` a list of rows of floats).
 ``deterministic``
     A fresh build fed the same measurements decides the same: rates bit for bit, sources, notes
-    and the solver record (``solve_time_s`` aside). With ``build`` the controller itself is
+    and the solver record (its measured times aside: ``solve_time_s``, ``latency_s``, ``wall_s``,
+    at any depth). With ``build`` the controller itself is
     compared with a fresh build; without it, two deep copies of the controller as passed in
     are compared with each other (a copy may lay its arrays out differently in memory, e.g. a
     broadcast view becomes a full array, which changes the rounding of matrix products, and an
@@ -421,11 +422,22 @@ def _difference(a: StepDecision, b: StepDecision) -> str | None:
         return f"sources {a.sources!r} and {b.sources!r}"
     if a.notes != b.notes:
         return f"notes {a.notes!r} and {b.notes!r}"
-    sa = {key: value for key, value in a.solver.items() if key != "solve_time_s"}
-    sb = {key: value for key, value in b.solver.items() if key != "solve_time_s"}
+    sa, sb = _without_times(a.solver), _without_times(b.solver)
     if not _equal(sa, sb):
         return f"solver records {sa!r} and {sb!r}"
     return None
+
+
+#: Measured times in a solver record (s), at any depth (a district MPC reports its districts'):
+#: the one thing two runs of the same decisions do not share.
+_TIME_KEYS = frozenset({"solve_time_s", "latency_s", "wall_s"})
+
+
+def _without_times(record: object) -> object:
+    """``record`` without its measured times (:data:`_TIME_KEYS`), through nested dicts."""
+    if isinstance(record, dict):
+        return {k: _without_times(v) for k, v in record.items() if k not in _TIME_KEYS}
+    return record
 
 
 def _equal(a: object, b: object) -> bool:

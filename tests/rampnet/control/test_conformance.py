@@ -37,13 +37,15 @@ from rampnet.coordinator.identification.dmdc import DMDcModel
 from rampnet.coordinator.identification.model_io import save_model
 from rampnet.coordinator.identification.sindyc import SINDYcConfig, SINDYcModel
 from rampnet.coordinator.identification.synthetic import CorridorConfig, corridor_dataset
+from rampnet.coordinator.identification.topology import topology_from_scenario
 from rampnet.networks import load_scenario
 from rampnet.sim.measurement import IntervalMeasurement
 from rampnet.sim.observation import agent_observation_space
 from tests.rampnet.policy_files import save_policy
 from tests.scenario_files import toy_measurement, toy_scenario
 
-#: One spec per controller family and variant; {sindyc}, {dmdc}, {rate}, {residual} are files.
+#: One spec per controller family and variant; {sindyc}, {sindyc_local} (the local library, for
+#: the district MPC), {dmdc}, {rate}, {residual} are files.
 SPECS = [
     "none",
     "fixed:600",
@@ -62,6 +64,7 @@ SPECS = [
     "sindyc-mpc:{sindyc}+q",
     "dmd-mpc:{dmdc}",
     "dmd-mpc:{dmdc}@study",
+    "district-mpc:{sindyc_local}:2",
     "policy:{rate}",
     "policy:{residual}",
 ]
@@ -83,6 +86,14 @@ def files(tmp_path_factory) -> dict[str, Path]:
     return {
         "sindyc": save_model(SINDYcModel.fit(data, SINDYcConfig()), out / "sindyc.json"),
         "dmdc": save_model(DMDcModel.fit(data), out / "dmdc.json"),
+        "sindyc_local": save_model(
+            SINDYcModel.fit(
+                data,
+                SINDYcConfig(library="local"),
+                topology_from_scenario(load_scenario("corridor:3")),
+            ),
+            out / "sindyc_local.json",
+        ),  # fmt: skip
         "rate": rate,
         "residual": residual,
     }
