@@ -110,7 +110,7 @@ def _child(opts: argparse.Namespace) -> int:
     rss_start = _rss_mib()
     from rampnet import networks
     from rampnet.control.districts import scenario_districts
-    from rampnet.coordinator.districts.scheme import DistrictMPC
+    from rampnet.coordinator.districts.scheme import DistrictMPC, DistrictSettings
     from rampnet.coordinator.identification.model_io import load_model
     from rampnet.coordinator.mpc.planning import Planner, RampReadings
     from rampnet.coordinator.presets import mpc_config
@@ -127,7 +127,11 @@ def _child(opts: argparse.Namespace) -> int:
     if kind == "central":
         planner: Any = Planner(model, config, linear=False)
     else:
-        planner = DistrictMPC(model, config, scenario_districts(scenario, k_districts))
+        # boundaries as compare's district-mpc draws them: as far as the districts' models read
+        settings = DistrictSettings()
+        hops = model.config.neighbourhood * (2 if settings.cooperative else 1)
+        split = scenario_districts(scenario, k_districts, distance=hops)
+        planner = DistrictMPC(model, config, split, settings)
     build_s = time.perf_counter() - t
     memory = {"mode": opts.child, "rss_start_mib": rss_start, "rss_imports_mib": rss_imports,
               "rss_model_mib": rss_model, "rss_built_mib": _rss_mib(), "build_s": build_s,
@@ -151,6 +155,31 @@ def _child(opts: argparse.Namespace) -> int:
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     print(json.dumps({"mode": opts.child, "peak_rss_mib": peak, "rss_end_mib": _rss_mib()}))
     return 0
+
+
+def identify_outcome(model_out: Path) -> dict[str, Any]:
+    """What ``rampnet identify`` wrote for ``model_out``: accepted or not, the validation's
+    reasons and held-out mean RMSE (model and persistence, %), the fit's own time (s), the model
+    file, its size and its library terms."""
+    accepted = model_out.exists()
+    stem = model_out.stem if accepted else f"{model_out.stem}.rejected"
+    fitted = model_out if accepted else model_out.with_name(f"{stem}.json")
+    report_file = model_out.with_name(f"{stem}.validation.json")
+    report = json.loads(report_file.read_text()) if report_file.exists() else {}
+    validation = report.get("validation", {})
+    outcome: dict[str, Any] = {
+        "accepted": accepted,
+        "fit_time_s": report.get("fit_time_s"),
+        "reasons": validation.get("reasons"),
+        "mean_rmse_pct": validation.get("mean_rmse_pct"),
+        "mean_persistence_rmse_pct": validation.get("mean_persistence_rmse_pct"),
+        "model_file": str(fitted) if fitted.exists() else None,
+        "model_bytes": fitted.stat().st_size if fitted.exists() else None,
+    }
+    info = report.get("fit_info", {})
+    outcome["n_candidate_terms"] = info.get("n_candidate_terms")
+    outcome["n_nonzero"] = info.get("n_nonzero")
+    return outcome
 
 
 def _identify(opts: argparse.Namespace, out: Path) -> dict[str, Any]:
@@ -181,30 +210,16 @@ def _identify(opts: argparse.Namespace, out: Path) -> dict[str, Any]:
             time.sleep(0.2)
     wall = time.perf_counter() - t
     after = resource.getrusage(resource.RUSAGE_CHILDREN)
-    accepted = model_out.exists()
-    stem = model_out.stem if accepted else f"{model_out.stem}.rejected"
-    validation_file = model_out.with_name(f"{stem}.validation.json")
-    validation = json.loads(validation_file.read_text()) if validation_file.exists() else {}
-    fitted = model_out if accepted else model_out.with_name(f"{stem}.json")
     result = {
         "command": cmd,
         "returncode": proc.returncode,
         "wall_s": wall,
         "cpu_s": (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime),
         "peak_rss_mib": max(peak, after.ru_maxrss / 1024),
-        "accepted": accepted,
-        "reasons": validation.get("reasons"),
-        "mean_rmse_pct": validation.get("mean_rmse_pct"),
-        "mean_persistence_rmse_pct": validation.get("mean_persistence_rmse_pct"),
-        "model_file": str(fitted) if fitted.exists() else None,
-        "model_bytes": fitted.stat().st_size if fitted.exists() else None,
         "load_average_before": list(load),
         "load_average_after": list(os.getloadavg()),
+        **identify_outcome(model_out),
     }
-    if fitted.exists():
-        info = json.loads(fitted.read_text()).get("fit_info", {})
-        result["n_candidate_terms"] = info.get("n_candidate_terms")
-        result["n_nonzero"] = info.get("n_nonzero")
     (out / "identify.json").write_text(json.dumps(result, indent=2) + "\n")
     return result
 

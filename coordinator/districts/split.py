@@ -2,10 +2,15 @@
 
 A district is what one district coordinator plans: its own stations and meters. Its *boundary*
 is what of its neighbours enters its model: the stations and meters of other districts within
-``distance`` station hops of one of its stations (:meth:`Topology.neighbourhood`, the hops the
-network-local SINDYc library uses, default 2). A district's model then reads its own stations,
-its own meters and its boundary, nothing else; the boundary's trajectories over the horizon come
-from the neighbours that own them (:mod:`rampnet.coordinator.districts.scheme`).
+``distance`` hops of one of its stations, counted along the station graph's arcs taken either
+way at every hop (a path may turn at a merge or a diverge), and the meters attached to those
+stations. That holds every station the network-local SINDYc library of ``distance`` hops reads
+(:meth:`Topology.neighbourhood`: within that many directed hops, downstream or upstream) and,
+what the cooperative scheme needs, every station read by a station that reads the district at
+half that distance: downstream two hops to a merge and upstream two on the road joining there
+is four hops either way, but on no directed path. A district's model then reads its own
+stations, its own meters and its boundary, nothing else; the boundary's trajectories over the
+horizon come from the neighbours that own them (:mod:`rampnet.coordinator.districts.scheme`).
 
 How the split is made (:func:`split_districts`), from each freeway's stations in driving order
 (``chains``, upstream first; every station on exactly one) and the station each meter reads:
@@ -242,6 +247,22 @@ def _apportion(counts: Sequence[int], k: int) -> list[int]:
     return parts
 
 
+def _either_way(topology: Topology, distance: int) -> tuple[np.ndarray, np.ndarray]:
+    """Stations (n, n) and meters (n, m) within ``distance`` hops of each station, every hop
+    along a station-graph arc taken either way; a meter is near where a station it is attached
+    to is."""
+    hops = topology.hops()
+    adjacent = (hops == 1) | (hops.T == 1)
+    near = np.eye(len(topology.station_ids), dtype=bool)
+    for _ in range(distance):
+        near = near | ((near.astype(np.int32) @ adjacent.astype(np.int32)) > 0)
+    index = {s: i for i, s in enumerate(topology.station_ids)}
+    near_meters = np.zeros((len(topology.station_ids), len(topology.meter_ids)), dtype=bool)
+    for col, mid in enumerate(topology.meter_ids):
+        near_meters[:, col] = near[:, [index[s] for s in topology.meter_stations[mid]]].any(axis=1)
+    return near, near_meters
+
+
 def split_districts(
     chains: Sequence[Sequence[str]],
     meter_stations: Mapping[str, str],
@@ -264,7 +285,8 @@ def split_districts(
     k : int
         Number of districts, 1 <= k <= number of meters.
     distance : int
-        Station hops of the boundaries (>= 0): the neighbourhood of the model's local library.
+        Hops of the boundaries (>= 0), each arc either way (module docstring): at least the
+        model's local library's neighbourhood, twice it for the cooperative scheme.
 
     Returns
     -------
@@ -376,7 +398,7 @@ def split_districts(
             groups[best[1]][0].append(s)
         for s in chain:
             owner[s] = next(g for g, (ss, _) in enumerate(groups) if s in ss)
-    hood = topology.neighbourhood(distance)
+    near_stations, near_meters = _either_way(topology, distance)
     meter_index = {m: i for i, m in enumerate(meters)}
     names = [f"D{g + 1}" for g in range(len(groups))]
     station_of = {s: names[g] for g, (ss, _) in enumerate(groups) for s in ss}
@@ -384,8 +406,8 @@ def split_districts(
     boundaries = []
     for ss, ms in groups:
         rows = [index[s] for s in ss]
-        near_s = np.asarray(hood.stations[rows].any(axis=0), dtype=bool)
-        near_m = np.asarray(hood.meters[rows].any(axis=0), dtype=bool)
+        near_s = near_stations[rows].any(axis=0)
+        near_m = near_meters[rows].any(axis=0)
         b_s = tuple(s for s in stations if near_s[index[s]] and s not in ss)
         b_m = tuple(m for m in meters if near_m[meter_index[m]] and m not in ms)
         boundaries.append((b_s, b_m))

@@ -32,18 +32,34 @@ def grid() -> tuple[list[list[str]], dict[str, str], Topology]:
     return list(chains.values()), meters, top
 
 
+def either_way_hops(top: Topology) -> dict[tuple[str, str], float]:
+    """Fewest arcs between two stations, each arc taken in either direction (breadth first)."""
+    links: dict[str, set[str]] = {s: set() for s in top.station_ids}
+    for a in top.station_ids:
+        for b in top.downstream.get(a, ()):
+            links[a].add(b)
+            links[b].add(a)
+    out: dict[tuple[str, str], float] = {}
+    for a in top.station_ids:
+        dist, frontier, hops = {a: 0}, [a], 0
+        while frontier:
+            hops += 1
+            frontier = sorted({b for x in frontier for b in links[x] if b not in dist})
+            dist.update({b: hops for b in frontier})
+        out.update({(a, b): float(dist.get(b, float("inf"))) for b in top.station_ids})
+    return out
+
+
 def check(split: DistrictSplit, top: Topology) -> None:
     """Every station and meter once; boundaries within the hops and symmetric."""
     stations = [s for d in split.districts for s in d.station_ids]
     meters = [m for d in split.districts for m in d.meter_ids]
     assert sorted(stations) == sorted(top.station_ids)
     assert sorted(meters) == sorted(top.meter_ids)
-    hops = top.hops()
-    index = {s: i for i, s in enumerate(top.station_ids)}
+    within = either_way_hops(top)
 
     def near(a: str, b: str) -> bool:
-        i, j = index[a], index[b]
-        return min(hops[i, j], hops[j, i]) <= split.distance
+        return within[(a, b)] <= split.distance
 
     for d in split.districts:
         others = [s for s in top.station_ids if s not in d.station_ids]
@@ -109,6 +125,22 @@ def test_a_grid_of_freeways_splits_by_freeway_and_along_them(k: int) -> None:
             freeways = {s[0] for s in d.station_ids} - {"E"}
             if len(freeways) == 2:
                 assert freeways in ({"A", "B"}, {"A", "C"}, {"C", "D"})
+
+
+def test_a_boundary_follows_a_path_that_turns_at_a_diverge() -> None:
+    # A1 feeds A2 and B2: B2 and A2 are two hops apart through A1 and on no directed path. A
+    # cooperative district of freeway B on a one-hop library needs A2: A1's equation reads B2
+    # (so B's plan acts on A1) and A2 (so A1's prediction needs A2's trajectory).
+    chains, meters, top = grid()
+    split = split_districts(chains, meters, top, 4, distance=2)
+    (b,) = [d for d in split.districts if "B2" in d.station_ids]
+    assert "A2" in b.boundary_station_ids and "MA2" in b.boundary_meter_ids
+    assert (
+        "A2"
+        not in split_districts(chains, meters, top, 4, distance=1)
+        .districts[[d.id for d in split.districts].index(b.id)]
+        .boundary_station_ids
+    )
 
 
 def test_two_districts_of_the_grid_take_joined_freeways() -> None:

@@ -8,6 +8,7 @@ from rampnet.common.errors import ConfigError
 from rampnet.control.districts import freeway_stations, scenario_districts
 from rampnet.coordinator.identification.topology import topology_from_scenario
 from rampnet.networks import load_scenario
+from tests.coordinator.districts.test_split import either_way_hops
 
 
 def _check(split, scenario) -> None:
@@ -63,12 +64,10 @@ def test_metro_small_splits_by_freeway_and_interchange() -> None:
     assert [len(d.meter_ids) for d in two.districts] == [12, 12]
     # the two halves meet at interchanges: each has the other's stations on its boundary
     assert all(d.neighbours for d in two.districts)
-    hops = top.hops()
-    index = {s: i for i, s in enumerate(top.station_ids)}
+    within = either_way_hops(top)  # the boundary's hops: each arc either way
     for d in two.districts:
         for b in d.boundary_station_ids:
-            assert min(min(hops[index[b], index[s]], hops[index[s], index[b]])
-                       for s in d.station_ids) <= 2  # fmt: skip
+            assert min(within[(b, s)] for s in d.station_ids) <= 2
 
 
 def _random_model(scenario, library: str, path):
