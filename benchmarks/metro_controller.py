@@ -242,10 +242,12 @@ def _run_mode(opts: argparse.Namespace, mode: str, model: Path) -> tuple[list[di
                 print(f"{mode} k={record['k']}: {record['step_ms']:.0f} ms", flush=True)
             else:
                 memory.update(record)
-    if child.returncode != 0:
-        raise RuntimeError(f"mode {mode} exited with {child.returncode}")
+    # a mode that fails or is stopped keeps the steps it timed, marked incomplete
     memory.update(wall_s=time.perf_counter() - t, load_before=list(load),
-                  load_after=list(os.getloadavg()))  # fmt: skip
+                  load_after=list(os.getloadavg()), returncode=child.returncode)  # fmt: skip
+    if child.returncode != 0:
+        print(f"mode {mode} exited with {child.returncode} after {len(rows)} states",
+              file=sys.stderr)  # fmt: skip
     return rows, memory
 
 
@@ -282,8 +284,11 @@ def table(out: Path) -> str:
             st, lat = timed["step_ms"].to_numpy(), timed["latency_ms"].to_numpy()
             statuses = ", ".join(f"{s}: {c}" for s, c in timed["status"].value_counts().items())
             mem = memory.loc[mode]
+            code = mem.get("returncode", 0)
+            stopped = " (stopped)" if pd.notna(code) and code != 0 else ""
             lines.append(
-                f"| {mode} | {len(timed)} | {np.median(st):.0f} / {np.percentile(st, 99):.0f} / "
+                f"| {mode}{stopped} | {len(timed)} | {np.median(st):.0f} / "
+                f"{np.percentile(st, 99):.0f} / "
                 f"{st.max():.0f} | {timed['solve_ms'].median():.0f} | "
                 f"{np.median(lat):.0f} / {np.percentile(lat, 99):.0f} | {statuses} | "
                 f"{mem['rss_model_mib']:.0f} / {mem['rss_built_mib']:.0f} / "
