@@ -406,8 +406,8 @@ def split_districts(
     boundaries = []
     for ss, ms in groups:
         rows = [index[s] for s in ss]
-        near_s = near_stations[rows].any(axis=0)
-        near_m = near_meters[rows].any(axis=0)
+        near_s = np.asarray(near_stations[rows].any(axis=0), dtype=bool)
+        near_m = np.asarray(near_meters[rows].any(axis=0), dtype=bool)
         b_s = tuple(s for s in stations if near_s[index[s]] and s not in ss)
         b_m = tuple(m for m in meters if near_m[meter_index[m]] and m not in ms)
         boundaries.append((b_s, b_m))
