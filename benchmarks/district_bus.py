@@ -44,15 +44,16 @@ __all__ = ["State", "bus_run", "in_process", "recorded_states", "synthetic_case"
 State = tuple[int, float, np.ndarray, np.ndarray, np.ndarray, np.ndarray]
 
 
-def recorded_states(run_file: Path, steps: int | None = None) -> list[State]:
-    """The controlled steps' measurements (k >= 0) of a ``rampnet compare`` run file."""
+def recorded_states(run_file: Path, steps: int | None = None, first_k: int = 0) -> list[State]:
+    """The measurements from step ``first_k`` on (default: the controlled steps, k >= 0; -1 adds
+    the last burn-in interval) of a ``rampnet compare`` run file."""
     from rampnet.sim.measurement import IntervalMeasurement
 
     record = json.loads(Path(run_file).read_text(encoding="utf-8"))
     out: list[State] = []
     for raw in record["measurements"]:
         m = IntervalMeasurement.from_record(raw)
-        if m.k < 0:
+        if m.k < first_k:
             continue
         out.append((m.k, m.t_end_s, m.occupancy_pct, m.rate_veh_h, m.ramp_queue_veh,
                     m.served_veh_h))  # fmt: skip
@@ -187,7 +188,7 @@ def bus_run(
 def _scenario_case(
     scenario_spec: str, model_path: Path, k: int
 ) -> tuple[Any, MPCConfig, DistrictSplit]:
-    from rampnet.control.districts import scenario_districts
+    from rampnet.control.districts import model_districts
     from rampnet.coordinator.identification.model_io import read_model_file
     from rampnet.coordinator.presets import mpc_config
     from rampnet.networks import load_scenario
@@ -196,8 +197,7 @@ def _scenario_case(
     saved = read_model_file(model_path, expect_stations=scenario.station_ids,
                             expect_meters=scenario.meter_ids)  # fmt: skip
     config = mpc_config("rampnet", scenario, model_path, saved=saved)
-    hops = 2 * saved.model.config.neighbourhood  # type: ignore[attr-defined]
-    return saved.model, config, scenario_districts(scenario, k, distance=hops)
+    return saved.model, config, model_districts(scenario, saved.model, k)  # type: ignore[arg-type]
 
 
 def main() -> int:

@@ -50,6 +50,8 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))  # district_bus
+
 STEP_FIELDS = (
     "mode",
     "k",
@@ -79,46 +81,23 @@ def parse_mode(mode: str) -> tuple[str, int, str]:
     raise ValueError(f"mode {mode!r}: expected central:PRESET or district:K:PRESET")
 
 
-def run_file(folder: Path, controller: str, seed: int) -> Path:
-    """The run file of ``controller`` on ``seed`` in a ``rampnet compare`` folder."""
-    from rampnet.results.run_records import run_stem
-
-    path = folder / "runs" / f"{run_stem(controller, seed)}.json"
-    if not path.exists():
-        raise ValueError(f"no run of {controller!r} on seed {seed} in {folder} ({path})")
-    return path
-
-
-def recorded_states(path: Path, scenario: Any) -> list[tuple]:
-    """(k, t_s, occupancy %, applied rates veh/h, ramp queues veh, served veh/h) per recorded
-    interval from k = -1 (the last burn-in interval) of a run file, as the coordinator reads
-    them from the world's measurement (the rates clipped into the meters' range)."""
-    from rampnet.sim.measurement import IntervalMeasurement
-
-    low, high = scenario.control.r_min_veh_h, scenario.control.r_max_veh_h
-    out = []
-    for raw in json.loads(path.read_text(encoding="utf-8"))["measurements"]:
-        m = IntervalMeasurement.from_record(raw)
-        if m.k >= -1:
-            out.append((m.k, m.t_end_s, m.occupancy_pct, np.clip(m.rate_veh_h, low, high),
-                        m.ramp_queue_veh, m.served_veh_h))  # fmt: skip
-    return out
-
-
 def _child(opts: argparse.Namespace) -> int:
     """One MPC mode on the recorded states; JSON lines on stdout (memory, then one per state)."""
     rss_start = _rss_mib()
+    from district_bus import recorded_states
+
     from rampnet import networks
-    from rampnet.control.districts import scenario_districts
-    from rampnet.coordinator.districts.scheme import DistrictMPC, DistrictSettings
+    from rampnet.control.districts import model_districts
+    from rampnet.coordinator.districts.scheme import DistrictMPC
     from rampnet.coordinator.identification.model_io import load_model
     from rampnet.coordinator.mpc.planning import Planner, RampReadings
     from rampnet.coordinator.presets import mpc_config
+    from rampnet.results.run_records import run_path
 
     kind, k_districts, preset = parse_mode(opts.child)
-    path = run_file(opts.folder, opts.controller, opts.seed)
+    path = run_path(opts.folder, opts.controller, opts.seed)
     scenario = networks.load_scenario(json.loads(path.read_text())["scenario_file"])
-    states = recorded_states(path, scenario)[: opts.steps]
+    states = recorded_states(path, opts.steps, first_k=-1)
     rss_imports = _rss_mib()
     model = load_model(opts.model)
     rss_model = _rss_mib()
@@ -127,11 +106,8 @@ def _child(opts: argparse.Namespace) -> int:
     if kind == "central":
         planner: Any = Planner(model, config, linear=False)
     else:
-        # boundaries as compare's district-mpc draws them: as far as the districts' models read
-        settings = DistrictSettings()
-        hops = model.config.neighbourhood * (2 if settings.cooperative else 1)
-        split = scenario_districts(scenario, k_districts, distance=hops)
-        planner = DistrictMPC(model, config, split, settings)
+        # boundaries as compare's district-mpc draws them (the default, cooperative scheme)
+        planner = DistrictMPC(model, config, model_districts(scenario, model, k_districts))
     build_s = time.perf_counter() - t
     memory = {"mode": opts.child, "rss_start_mib": rss_start, "rss_imports_mib": rss_imports,
               "rss_model_mib": rss_model, "rss_built_mib": _rss_mib(), "build_s": build_s,
@@ -187,9 +163,11 @@ def _identify(opts: argparse.Namespace, out: Path) -> dict[str, Any]:
     import psutil
 
     exe = shutil.which("rampnet") or str(Path(sys.executable).with_name("rampnet"))
-    model_out = out / "model" / opts.model_name
+    model_out = out / "model" / "sindyc_local.json"
     model_out.parent.mkdir(parents=True, exist_ok=True)
-    spec = json.loads(run_file(opts.folder, opts.controller, opts.holdout).read_text())[
+    from rampnet.results.run_records import run_path
+
+    spec = json.loads(run_path(opts.folder, opts.controller, opts.holdout).read_text())[
         "scenario_file"
     ]
     cmd = [exe, "identify", "--data", str(opts.folder / "trajectories"), "--library", "local",
@@ -311,7 +289,6 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--modes", default="central:study,central:rampnet",
                         help="comma-separated central:PRESET and district:K:PRESET")  # fmt: skip
     parser.add_argument("--model", type=Path, help="a model file instead of identifying one")
-    parser.add_argument("--model-name", default="sindyc_local.json", help=argparse.SUPPRESS)
     parser.add_argument("--steps", type=int, default=1000, help="most states replayed per mode")
     parser.add_argument("--out", type=Path, help="results folder")
     parser.add_argument("--table-from", type=Path, help="rebuild table.md of a results folder")

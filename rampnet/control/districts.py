@@ -14,11 +14,15 @@ ring of one road class is cut before its first station (scenario order).
 from __future__ import annotations
 
 from collections import defaultdict
+from typing import TYPE_CHECKING
 
 from rampnet.common.scenario import Scenario
 from rampnet.coordinator.districts.split import DistrictSplit, split_districts
 
-__all__ = ["freeway_stations", "scenario_districts"]
+if TYPE_CHECKING:
+    from rampnet.coordinator.identification.sindyc import SINDYcModel
+
+__all__ = ["freeway_stations", "model_districts", "scenario_districts"]
 
 
 def freeway_stations(scenario: Scenario) -> tuple[tuple[str, ...], ...]:
@@ -91,3 +95,19 @@ def scenario_districts(scenario: Scenario, k: int, *, distance: int = 2) -> Dist
         k,
         distance=distance,
     )
+
+
+def model_districts(
+    scenario: Scenario, model: SINDYcModel, k: int, *, cooperative: bool = True
+) -> DistrictSplit:
+    """``scenario`` in ``k`` districts with boundaries as far as the districts' models read: the
+    local library's neighbourhood of ``model``, twice it for the cooperative scheme (a district
+    then also predicts the stations its plan acts on, which read that far again).
+
+    Raises
+    ------
+    ConfigError
+        A bad ``k``, or a network that cannot be read.
+    """
+    hops = model.config.neighbourhood * (2 if cooperative else 1)
+    return scenario_districts(scenario, k, distance=hops)

@@ -414,7 +414,7 @@ class ControllerSpec:
         """The district MPC on the model file: the scenario split into :attr:`districts`,
         boundaries as far as the cooperative districts' models read (twice the local library's
         neighbourhood)."""
-        from rampnet.control.districts import scenario_districts
+        from rampnet.control.districts import model_districts
         from rampnet.coordinator.identification.sindyc import SINDYcModel
 
         model = saved.model
@@ -424,8 +424,8 @@ class ControllerSpec:
                 f"library (rampnet identify --library local)"
             )
         settings = DistrictSettings()
-        hops = model.config.neighbourhood * (2 if settings.cooperative else 1)
-        split = scenario_districts(scenario, self.districts or DEFAULT_DISTRICTS, distance=hops)
+        split = model_districts(scenario, model, self.districts or DEFAULT_DISTRICTS,
+                                cooperative=settings.cooperative)  # fmt: skip
         return DistrictMPCController(scenario, model, fallback, config, split, settings)
 
     def network_planner(self, scenario: Scenario) -> HeroPlanner | MetalinePlanner:
